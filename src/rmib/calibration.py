@@ -1,0 +1,562 @@
+"""Stiffness and strength calibration of the bonded sheet (linear static lattice solves).
+
+The force law is the one in ``docs/model.md``; this module uses its linearisation about the flat,
+unstressed reference sheet:
+
+* in-plane: linear axial springs, k_b = c_E E h (A_T1 + A_T2) / L0^2  [N/m];
+* out-of-plane: the LMN tangent-plane spring, linearised. For a flat sheet the LSQ plane through x_i
+  has slope g_i = (R^T R)^-1 R^T (z_nbr - z_i) (rows of R: r_ij = X_j - X_i), the deviation is
+  w_ij = z_j - z_i - g_i . r_ij, i.e. w = B_i z, and E_i = 1/2 k_s,i |B_i z|^2 with
+  k_s,i = c_B (32/3) D A_i / sum_j L0_ij^4  [N/m]. This is the exact linearisation of the LMN spring
+  (the d a_i / d x terms vanish, physics.md section 0.3).
+
+`calibrate` imposes affine in-plane fields and quadratic out-of-plane fields on the boundary, solves
+the interior equilibrium (scipy.sparse direct solves), measures the homogenised membrane stiffness and
+bending rigidity in an interior window and returns the correction factors c_E, c_B and the strain
+concentration factors c_T, c_F used by the failure criterion. Results are cached on disk.
+
+SI units throughout: lengths [m], E [Pa], D [N m], k [N/m], membrane stress [N/m].
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.spatial import cKDTree
+
+# Bump whenever the method or its numbers change, so old cache entries are ignored.
+CALIBRATION_VERSION = "1"
+
+# Interior window: nodes at least WINDOW_MARGIN mean bond lengths from the nearest boundary node.
+WINDOW_MARGIN = 3.0
+# A node whose neighbour moment matrix has lambda_min < COLLINEAR_TOL * lambda_max has no bending
+# spring (model.md: collinear neighbours -> free hinge).
+COLLINEAR_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Material:
+    """Ice sheet material. youngs_modulus [Pa], poisson_ratio [-], thickness [m], strengths [Pa]."""
+
+    youngs_modulus: float
+    poisson_ratio: float
+    thickness: float
+    tensile_strength: float
+    flexural_strength: float
+
+    @property
+    def flexural_rigidity(self) -> float:
+        """D = E h^3 / (12 (1 - nu^2)) [N m]."""
+        return self.youngs_modulus * self.thickness**3 / (12.0 * (1.0 - self.poisson_ratio**2))
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Calibration factors of a mesh and the measured sheet constants.
+
+    stiffness_factor c_E = E_target / E_measured (in-plane, area-local k with c_E = 1) [-]
+    bending_factor   c_B = D_target / D_measured (LMN spring with c_B = 1) [-]
+    tensile_factor   c_T = max interior bond axial strain / affine strain, uniaxial stress (max of x, y) [-]
+    flexural_factor  c_F = max interior bond fibre strain h|w|/L0^2 / (h/2) kappa, cylindrical bending [-]
+    *_raw: measured with all factors 1; youngs_modulus [Pa], poisson_ratio, flexural_rigidity [N m]:
+    re-measured with c_E and c_B applied (a check: they must equal the targets).
+    tensile/flexural_factor_p99: the 99th percentile instead of the maximum.
+    bending_poisson_ratio_raw: "bending Poisson ratio" of the lattice from a two-parameter fit (1/3 ideal).
+    D_measured is the mean of the three single-mode fits (z = x^2/2, y^2/2, xy) with nu fixed at the
+    target nu.
+    """
+
+    stiffness_factor: float
+    bending_factor: float
+    tensile_factor: float
+    flexural_factor: float
+    youngs_modulus_raw: float
+    poisson_ratio_raw: float
+    flexural_rigidity_raw: float
+    youngs_modulus: float
+    poisson_ratio: float
+    flexural_rigidity: float
+    tensile_factor_p99: float = float("nan")
+    flexural_factor_p99: float = float("nan")
+    bending_poisson_ratio_raw: float = float("nan")
+    window_node_count: int = 0
+    mean_bond_length: float = float("nan")
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Calibration":
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+
+# ----------------------------------------------------------------------------------------------
+# Stiffnesses and matrices
+
+
+def _bond_vectors(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Rest vectors R_b = X_j - X_i (b, 2) [m] and rest lengths L0 (b,) [m]."""
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    d = pts[bonds[:, 1]] - pts[bonds[:, 0]]
+    return d, np.hypot(d[:, 0], d[:, 1])
+
+
+def axial_stiffness(mesh, material: Material) -> np.ndarray:
+    """Area-local axial stiffness k_b = E h (A_T1 + A_T2) / L0^2 [N/m], shape (b,), without c_E."""
+    _, length = _bond_vectors(mesh)
+    area = np.asarray(mesh.bond_triangle_area, dtype=np.float64)
+    return material.youngs_modulus * material.thickness * area / length**2
+
+
+def bending_stiffness(mesh, material: Material) -> np.ndarray:
+    """LMN spring k_s,i = (32/3) D A_i / sum_j L0_ij^4 [N/m], shape (n,), without c_B.
+
+    The sum runs over all (initial) bonded neighbours of i; isolated nodes get 0.
+    """
+    _, length = _bond_vectors(mesh)
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+    n = len(mesh.points)
+    l4 = np.bincount(bonds[:, 0], weights=length**4, minlength=n) + np.bincount(
+        bonds[:, 1], weights=length**4, minlength=n
+    )
+    area = np.asarray(mesh.particle_area, dtype=np.float64)
+    out = np.zeros(n)
+    ok = l4 > 0
+    out[ok] = (32.0 / 3.0) * material.flexural_rigidity * area[ok] / l4[ok]
+    return out
+
+
+def inplane_stiffness_matrix(mesh, k_b: np.ndarray) -> sp.csr_matrix:
+    """(2n, 2n) stiffness of linear axial springs [N/m]; dof 2i = u_x, 2i+1 = u_y of node i.
+
+    Each bond contributes k e e^T to the (i,i), (j,j) blocks and -k e e^T to (i,j), (j,i)
+    (the small-strain limit of k (L - L0) e; no transverse stiffness).
+    """
+    d, length = _bond_vectors(mesh)
+    e = d / length[:, None]
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+    n = len(mesh.points)
+    kb = np.asarray(k_b, dtype=np.float64)
+    # block[b, a, c] = k e_a e_c
+    block = kb[:, None, None] * e[:, :, None] * e[:, None, :]
+    a = np.array([0, 0, 1, 1])
+    c = np.array([0, 1, 0, 1])
+    vals = block[:, a, c]  # (b, 4)
+    i2 = 2 * bonds[:, 0:1]
+    j2 = 2 * bonds[:, 1:2]
+    rows = np.concatenate([i2 + a, j2 + a, i2 + a, j2 + a], axis=1).ravel()
+    cols = np.concatenate([i2 + c, j2 + c, j2 + c, i2 + c], axis=1).ravel()
+    data = np.concatenate([vals, vals, -vals, -vals], axis=1).ravel()
+    return sp.coo_matrix((data, (rows, cols)), shape=(2 * n, 2 * n)).tocsr()
+
+
+@dataclass(frozen=True)
+class _BendingOperator:
+    """Linear map w = B z over the half-edges (i -> j) of nodes with an active bending spring."""
+
+    B: sp.csr_matrix  # (e, n): w_e = sum_k B[e, k] z_k [m per m of z]
+    owner: np.ndarray  # (e,) node i of the half-edge
+    neighbor: np.ndarray  # (e,) node j
+    length: np.ndarray  # (e,) L0_ij [m]
+    active: np.ndarray  # (n,) node has a bending spring
+
+
+def _bending_operator(mesh) -> _BendingOperator:
+    """Build B: w_ij = z_j - z_i - r_ij^T M_i^-1 sum_k r_ik (z_k - z_i), M_i = sum_k r_ik r_ik^T."""
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    n = len(pts)
+    off = np.asarray(mesh.neighbor_offsets, dtype=np.int64)
+    nbr = np.asarray(mesh.neighbor_index, dtype=np.int64)
+    deg = np.diff(off)
+    owner = np.repeat(np.arange(n), deg)
+    r = pts[nbr] - pts[owner]
+
+    mxx = np.bincount(owner, r[:, 0] * r[:, 0], minlength=n)
+    mxy = np.bincount(owner, r[:, 0] * r[:, 1], minlength=n)
+    myy = np.bincount(owner, r[:, 1] * r[:, 1], minlength=n)
+    # Eigenvalues of the 2x2 moment matrix; collinear or < 2 neighbours -> free hinge.
+    tr = mxx + myy
+    disc = np.sqrt(np.maximum(0.25 * (mxx - myy) ** 2 + mxy**2, 0.0))
+    lam_max = 0.5 * tr + disc
+    lam_min = 0.5 * tr - disc
+    active = (deg >= 2) & (lam_min > COLLINEAR_TOL * lam_max)
+
+    det = np.where(active, mxx * myy - mxy**2, 1.0)
+    # M^-1 = [[myy, -mxy], [-mxy, mxx]] / det
+    ixx, ixy, iyy = myy / det, -mxy / det, mxx / det
+
+    keep = active[owner]
+    e_idx = np.flatnonzero(keep)  # half-edges kept, in CSR order
+    own = owner[e_idx]
+    re = r[e_idx]
+    # q_e = M_i^-1 r_e, so P_ek = q_e . r_k (hat matrix of the LSQ slope fit)
+    q = np.stack([ixx[own] * re[:, 0] + ixy[own] * re[:, 1], ixy[own] * re[:, 0] + iyy[own] * re[:, 1]], axis=1)
+
+    # All (e, k) pairs within the same node: e repeated deg times, k runs over that node's entries.
+    m = deg[own]
+    e_rep = np.repeat(np.arange(len(e_idx)), m)
+    block_start = np.cumsum(m) - m
+    pos = np.arange(len(e_rep)) - np.repeat(block_start, m)
+    k_glob = off[own[e_rep]] + pos  # global CSR entry of neighbour k
+    p_ek = np.einsum("ij,ij->i", q[e_rep], r[k_glob])
+    # column nbr_k: delta_ek - P_ek; the delta lands where k == e
+    self_pair = k_glob == e_idx[e_rep]
+    pair_val = self_pair.astype(np.float64) - p_ek
+    # column i: -(1 - sum_k P_ek)
+    centre_val = -np.bincount(e_rep, weights=pair_val, minlength=len(e_idx))
+
+    rows = np.concatenate([e_rep, np.arange(len(e_idx))])
+    cols = np.concatenate([nbr[k_glob], own])
+    data = np.concatenate([pair_val, centre_val])
+    B = sp.csr_matrix((data, (rows, cols)), shape=(len(e_idx), n))
+    length = np.hypot(re[:, 0], re[:, 1])
+    return _BendingOperator(B=B, owner=own, neighbor=nbr[e_idx], length=length, active=active)
+
+
+def bending_stiffness_matrix(mesh, k_s: np.ndarray, _op: _BendingOperator | None = None) -> sp.csr_matrix:
+    """(n, n) stiffness of the linearised LMN springs on the vertical displacement z [N/m].
+
+    K_b = sum_i k_s,i B_i^T B_i, so z^T K_b z / 2 = sum_i k_s,i |w_i|^2 / 2.
+    """
+    op = _bending_operator(mesh) if _op is None else _op
+    ks = np.asarray(k_s, dtype=np.float64)[op.owner]
+    return (op.B.T @ sp.diags(ks) @ op.B).tocsr()
+
+
+# ----------------------------------------------------------------------------------------------
+# Solves and measurements
+
+
+def _spd_factor(A: sp.spmatrix):
+    """SuperLU factor of a symmetric positive definite matrix.
+
+    SPD needs no pivoting: symmetric mode with MMD on A^T + A keeps the fill of a 2D stencil low
+    (17k nodes: 0.3 s instead of 11 s with the default partial pivoting and COLAMD).
+    """
+    return spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options=dict(SymmetricMode=True))
+
+
+def _solve_dirichlet(K: sp.csr_matrix, fixed: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Solve K u = 0 on free dofs with u[fixed] = values (nfixed, m); returns u (ndof, m)."""
+    free = ~fixed
+    Kc = K.tocsc()
+    K_ff = Kc[free][:, free]
+    K_fc = Kc[free][:, fixed]
+    rhs = -(K_fc @ values)
+    u = np.zeros((K.shape[0], values.shape[1]))
+    u[fixed] = values
+    if free.any():
+        u[free] = _spd_factor(K_ff).solve(rhs)
+    return u
+
+
+def _graph_hops(mesh, sources: np.ndarray, max_hops: int) -> np.ndarray:
+    """Bond-graph distance (capped at max_hops + 1) from the `sources` node mask."""
+    n = len(mesh.points)
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+    hops = np.full(n, max_hops + 1, dtype=np.int64)
+    hops[sources] = 0
+    front = sources.copy()
+    for h in range(1, max_hops + 1):
+        reach = np.zeros(n, dtype=bool)
+        f = front[bonds[:, 0]] | front[bonds[:, 1]]
+        reach[bonds[f].ravel()] = True
+        new = reach & (hops > h)
+        hops[new] = h
+        front = new
+    return hops
+
+
+def _window(mesh, mean_length: float) -> np.ndarray:
+    """Interior window: nodes at least WINDOW_MARGIN mean bond lengths from any boundary node.
+
+    Narrow sheets (a 2 m strip) fall back to the inner half of the distance range so that a window
+    always exists.
+    """
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
+    dist, _ = cKDTree(pts[bnd]).query(pts)
+    margin = min(WINDOW_MARGIN * mean_length, 0.5 * dist.max())
+    win = (dist >= margin) & ~bnd
+    if win.sum() < 3:
+        raise ValueError("mesh has no interior window for calibration (too few interior nodes)")
+    return win
+
+
+def _fit_gradient(X: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """LSQ affine fit u ~ u0 + G X; X (m, 2), u (m, c) -> G (c, 2)."""
+    A = np.column_stack([np.ones(len(X)), X])
+    coef, *_ = np.linalg.lstsq(A, u, rcond=None)
+    return coef[1:].T
+
+
+def _measure_inplane(mesh, k_b, win, centre):
+    """Three affine boundary fields -> window strain E (3,3), membrane stress S (3,3) [N/m] (Voigt,
+    columns = cases xx, yy, shear) and bond strains (b, 3)."""
+    pts = np.asarray(mesh.points, dtype=np.float64) - centre
+    n = len(pts)
+    bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
+    d, length = _bond_vectors(mesh)
+    e = d / length[:, None]
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+
+    grads = [np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([[0.0, 0.0], [0.0, 1.0]]),
+             np.array([[0.0, 1.0], [0.0, 0.0]])]  # simple shear u_x = y (gamma_xy = 1)
+    fixed = np.repeat(bnd, 2)
+    vals = np.stack([(pts[bnd] @ G.T).ravel() for G in grads], axis=1)
+    K = inplane_stiffness_matrix(mesh, k_b)
+    U = _solve_dirichlet(K, fixed, vals).reshape(n, 2, 3)
+
+    du = U[bonds[:, 1]] - U[bonds[:, 0]]  # (b, 2, 3)
+    bond_strain = np.einsum("ba,bac->bc", e, du) / length[:, None]  # (b, 3)
+
+    # Window-average stress from the particle virial: node i owns 1/2 of each of its bonds,
+    # sigma = sum_i 1/2 sum_j f_ij (x) d_ij / sum_i A_i (force per unit width).
+    weight = 0.5 * (win[bonds[:, 0]].astype(float) + win[bonds[:, 1]])
+    tension = np.asarray(k_b)[:, None] * bond_strain * length[:, None]  # axial force f_b (b, 3) [N]
+    area = np.asarray(mesh.particle_area)[win].sum()
+    ee = np.stack([e[:, 0] * e[:, 0], e[:, 1] * e[:, 1], e[:, 0] * e[:, 1]], axis=1)  # (b, 3)
+    S = ((weight * length)[:, None] * ee).T @ tension / area  # (3 comps, 3 cases)
+
+    Xw = pts[win]
+    E = np.zeros((3, 3))
+    for c in range(3):
+        G = _fit_gradient(Xw, U[win][:, :, c])
+        E[:, c] = [G[0, 0], G[1, 1], G[0, 1] + G[1, 0]]
+    return E, S, bond_strain
+
+
+def _isotropic_membrane(E: np.ndarray, S: np.ndarray) -> tuple[float, float, float]:
+    """Fit plane-stress isotropic (lambda', mu) to C = S E^-1; returns (E h [N/m], nu, anisotropy)."""
+    C = S @ np.linalg.inv(E)
+    A = np.array([[1.0, 2.0], [1.0, 2.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    b = np.array([C[0, 0], C[1, 1], C[0, 1], C[1, 0], C[2, 2]])
+    (lam, mu), *_ = np.linalg.lstsq(A, b, rcond=None)
+    eh = 4.0 * mu * (lam + mu) / (lam + 2.0 * mu)
+    nu = lam / (lam + 2.0 * mu)
+    aniso = float(np.linalg.norm(A @ [lam, mu] - b) / np.linalg.norm(b))
+    return float(eh), float(nu), aniso
+
+
+def _uniaxial_concentration(E, S, bond_strain, bond_win) -> tuple[float, float]:
+    """Max / p99 of bond strain over the affine strain along the load, uniaxial stress in x and y."""
+    worst, p99 = 0.0, 0.0
+    for axis in (0, 1):
+        target = np.zeros(3)
+        target[axis] = 1.0
+        alpha = np.linalg.solve(S, target)  # combination of the 3 cases with sigma = e_axis
+        eps = E @ alpha
+        ratio = (bond_strain[bond_win] @ alpha) / eps[axis]
+        worst = max(worst, float(ratio.max()))
+        p99 = max(p99, float(np.percentile(ratio, 99)))
+    return worst, p99
+
+
+def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre):
+    """Three quadratic boundary fields -> window curvatures Kc (3,3) (Voigt kxx, kyy, 2kxy; columns =
+    cases), cross energy densities W (3,3) [N m / m^2 per curvature^2] and half-edge w (e, 3) [m]."""
+    pts = np.asarray(mesh.points, dtype=np.float64) - centre
+    n = len(pts)
+    bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
+    # Fix two rings (value and slope), the discrete analogue of the clamped plate's two conditions.
+    fixed = _graph_hops(mesh, bnd, 1) <= 1
+    x, y = pts[:, 0], pts[:, 1]
+    Z = np.stack([0.5 * x * x, 0.5 * y * y, x * y], axis=1)
+    K = bending_stiffness_matrix(mesh, k_s, _op=op)
+    z = _solve_dirichlet(K, fixed, Z[fixed])
+
+    w = op.B @ z  # (e, 3)
+    ks_e = np.asarray(k_s)[op.owner]
+    in_win = win[op.owner]
+    area = np.asarray(mesh.particle_area)[win].sum()
+    W = 0.5 * (w[in_win] * ks_e[in_win, None]).T @ w[in_win] / area
+
+    Xw = pts[win]
+    A = np.column_stack([np.ones(len(Xw)), Xw, 0.5 * Xw[:, 0] ** 2, Xw[:, 0] * Xw[:, 1], 0.5 * Xw[:, 1] ** 2])
+    coef, *_ = np.linalg.lstsq(A, z[win], rcond=None)
+    Kc = np.stack([coef[3], coef[5], 2.0 * coef[4]])  # (kxx, kyy, 2 kxy) per case
+    return Kc, W, w
+
+
+def _plate_matrix(nu: float) -> np.ndarray:
+    """Continuum D-matrix per unit D in Voigt (kxx, kyy, 2kxy): W = 1/2 k^T Dm k."""
+    return np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
+
+
+def _fit_rigidity(Kc, W, nu_target) -> tuple[float, float]:
+    """D with nu fixed at the target (mean of the three single-mode fits) and the two-parameter
+    (D, nu_b) fit of the measured bending matrix; returns (D [N m], nu_b)."""
+    unit = _plate_matrix(nu_target)
+    per_mode = [W[c, c] / (0.5 * Kc[:, c] @ unit @ Kc[:, c]) for c in range(3)]
+    d_fixed = float(np.mean(per_mode))
+    Kinv = np.linalg.inv(Kc)
+    Dm = 2.0 * Kinv.T @ W @ Kinv
+    # D11 = D22 = D, D12 = D nu, D66 = D (1 - nu)/2 -> linear in (D, D nu)
+    A = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.5, -0.5]])
+    b = np.array([Dm[0, 0], Dm[1, 1], Dm[0, 1], Dm[1, 0], Dm[2, 2]])
+    (d2, dnu), *_ = np.linalg.lstsq(A, b, rcond=None)
+    return d_fixed, float(dnu / d2)
+
+
+def _flexural_concentration(Kc, w, op, win, h) -> tuple[float, float]:
+    """Max / p99 of h|w|/L0^2 over (h/2) kappa_max for the two cylindrical cases."""
+    e_win = win[op.owner] & win[op.neighbor]
+    fibre = h * np.abs(w[e_win]) / op.length[e_win, None] ** 2
+    worst, p99 = 0.0, 0.0
+    for c in (0, 1):
+        kxx, kyy, kxy = Kc[0, c], Kc[1, c], 0.5 * Kc[2, c]
+        kmax = np.max(np.abs(np.linalg.eigvalsh([[kxx, kxy], [kxy, kyy]])))
+        ratio = fibre[:, c] / (0.5 * h * kmax)
+        worst = max(worst, float(ratio.max()))
+        p99 = max(p99, float(np.percentile(ratio, 99)))
+    return worst, p99
+
+
+def _measure(mesh, material: Material, c_e: float, c_b: float, op=None):
+    """One full measurement with factors c_E, c_B; returns a dict of raw numbers."""
+    _, length = _bond_vectors(mesh)
+    l_mean = float(length.mean())
+    win = _window(mesh, l_mean)
+    centre = np.asarray(mesh.points)[win].mean(axis=0)
+    h = material.thickness
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+
+    k_b = c_e * axial_stiffness(mesh, material)
+    E, S, bond_strain = _measure_inplane(mesh, k_b, win, centre)
+    eh, nu, _ = _isotropic_membrane(E, S)
+    bond_win = win[bonds[:, 0]] & win[bonds[:, 1]]
+    c_t, c_t99 = _uniaxial_concentration(E, S, bond_strain, bond_win)
+
+    op = _bending_operator(mesh) if op is None else op
+    k_s = c_b * bending_stiffness(mesh, material)
+    Kc, W, w = _measure_bending(mesh, op, k_s, win, centre)
+    d, nu_b = _fit_rigidity(Kc, W, material.poisson_ratio)
+    c_f, c_f99 = _flexural_concentration(Kc, w, op, win, h)
+    return dict(E=eh / h, nu=nu, D=d, nu_b=nu_b, c_T=c_t, c_T99=c_t99, c_F=c_f, c_F99=c_f99,
+                window=int(win.sum()), l_mean=l_mean, op=op)
+
+
+# ----------------------------------------------------------------------------------------------
+# Cache and public entry point
+
+
+def _default_cache_dir() -> Path:
+    env = os.environ.get("RMIB_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "rmib" / "calibration"
+
+
+def calibration_key(mesh, material: Material) -> str:
+    """sha256 over the mesh geometry (points, bonds, areas), the material and CALIBRATION_VERSION."""
+    h = hashlib.sha256()
+    h.update(CALIBRATION_VERSION.encode())
+    for arr, dtype in ((mesh.points, np.float64), (mesh.bonds, np.int64),
+                       (mesh.bond_triangle_area, np.float64), (mesh.particle_area, np.float64)):
+        a = np.ascontiguousarray(arr, dtype=dtype)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update(json.dumps(asdict(material), sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _read_cache(path: Path) -> Calibration | None:
+    try:
+        data = json.loads(path.read_text())
+        if data.get("version") != CALIBRATION_VERSION:
+            return None
+        return Calibration.from_dict(data["calibration"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # missing or corrupt entry: recompute
+
+
+def _write_cache(path: Path, cal: Calibration) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = json.dumps({"version": CALIBRATION_VERSION, "calibration": cal.as_dict()}, indent=1)
+    # Temp file in the same directory + os.replace: readers never see a half-written file.
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(payload)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) -> Calibration:
+    """Calibrate c_E, c_B, c_T, c_F for `mesh` (any outline) and `material`.
+
+    Measures E, nu (affine boundary strains, interior virial stress) and D (quadratic boundary
+    deflections, interior LMN energy) with the factors at 1, sets c_E = E/E_raw, c_B = D/D_raw, and
+    re-measures with the factors applied. cache_dir: JSON cache folder (default $RMIB_CACHE_DIR or
+    ~/.cache/rmib/calibration); use_cache=False skips reading and writing it.
+    """
+    path = None
+    if use_cache:
+        folder = Path(cache_dir) if cache_dir is not None else _default_cache_dir()
+        path = folder / f"{calibration_key(mesh, material)}.json"
+        cached = _read_cache(path)
+        if cached is not None:
+            return cached
+
+    raw = _measure(mesh, material, 1.0, 1.0)
+    c_e = material.youngs_modulus / raw["E"]
+    c_b = material.flexural_rigidity / raw["D"]
+    fixed = _measure(mesh, material, c_e, c_b, op=raw["op"])
+    cal = Calibration(
+        stiffness_factor=float(c_e),
+        bending_factor=float(c_b),
+        tensile_factor=raw["c_T"],
+        flexural_factor=raw["c_F"],
+        youngs_modulus_raw=raw["E"],
+        poisson_ratio_raw=raw["nu"],
+        flexural_rigidity_raw=raw["D"],
+        youngs_modulus=fixed["E"],
+        poisson_ratio=fixed["nu"],
+        flexural_rigidity=fixed["D"],
+        tensile_factor_p99=raw["c_T99"],
+        flexural_factor_p99=raw["c_F99"],
+        bending_poisson_ratio_raw=raw["nu_b"],
+        window_node_count=raw["window"],
+        mean_bond_length=raw["l_mean"],
+    )
+    if path is not None:
+        _write_cache(path, cal)
+    return cal
+
+
+# ----------------------------------------------------------------------------------------------
+# Floating plate (test T2)
+
+
+def floating_plate_deflection(mesh, material: Material, water_density: float, gravity: float,
+                              load_points_mask: np.ndarray, total_load: float,
+                              calibration: Calibration | None = None) -> np.ndarray:
+    """Static vertical displacement z (n,) [m, positive up] of the floating sheet under a load.
+
+    Solves (c_B K_b + diag(rho_w g A_i)) z = f, a Winkler foundation of stiffness rho_w g [N/m^3],
+    water_density [kg/m^3], gravity [m/s^2]. total_load [N] acts downward and is spread over the
+    nodes in load_points_mask in proportion to their area. Free edges; calibration None -> c_B = 1.
+    """
+    mask = np.asarray(load_points_mask, dtype=bool)
+    area = np.asarray(mesh.particle_area, dtype=np.float64)
+    if not mask.any():
+        raise ValueError("load_points_mask selects no node")
+    c_b = 1.0 if calibration is None else calibration.bending_factor
+    K = bending_stiffness_matrix(mesh, c_b * bending_stiffness(mesh, material))
+    K = K + sp.diags(water_density * gravity * area)
+    f = np.zeros(len(area))
+    f[mask] = -total_load * area[mask] / area[mask].sum()
+    return _spd_factor(K).solve(f)

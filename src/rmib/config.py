@@ -1,0 +1,291 @@
+"""Typed, frozen case configuration, parsed once at the edge (CLI / API) and passed down as objects.
+
+A case is a TOML file (or a shipped preset) with the sections below; every field states its unit.
+Errors are reported as one line naming the key, the value and what is allowed (`CaseError`).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
+
+
+class CaseError(ValueError):
+    """Bad case input: the message is one line naming the key, the value and what is allowed."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Ice(_Section):
+    thickness: Positive = 0.3
+    "Ice thickness h [m]."
+    density: Positive = 920.0
+    "Ice density rho_i [kg/m^3]."
+    youngs_modulus: Positive = 1.0e9
+    "Young's modulus E [Pa]."
+    poisson_ratio: Annotated[float, Field(gt=-1.0, lt=0.5)] = 0.33
+    "Poisson ratio nu [-]. Pair springs on a 2D fabric give nu = 1/3 (see docs/model.md)."
+    flexural_strength: Positive = 0.5e6
+    "Flexural strength sigma_f [Pa]."
+    tensile_strength: Positive = 0.5e6
+    "Tensile strength sigma_t [Pa]."
+
+
+class Water(_Section):
+    enabled: bool = True
+    "Hydrostatic buoyancy and drag on (False: a dry sheet)."
+    density: Positive = 1025.0
+    "Water density rho_w [kg/m^3] (sea water)."
+    level: float = 0.0
+    "Water line z_w [m]."
+    vertical_drag: NonNegative = 1.0
+    "Vertical form-drag coefficient C_dz [-]."
+    skin_drag: NonNegative = 0.0055
+    "Horizontal ice-ocean skin-drag coefficient C_w [-]."
+    heave_damping_ratio: NonNegative = 0.2
+    "Heave dashpot damping ratio zeta_h [-] (stands in for wave radiation)."
+
+
+class Band(_Section):
+    kind: Literal["band"] = "band"
+    p0: Vec2
+    "Band start point [m]."
+    p1: Vec2
+    "Band end point [m]."
+    half_width: Positive
+    "Half width of the band [m]."
+    spacing: Positive
+    "Target bond length inside the band [m]."
+
+
+class Disk(_Section):
+    kind: Literal["disk"] = "disk"
+    center: Vec2
+    "Disk centre [m]."
+    radius: Positive
+    "Disk radius [m]."
+    spacing: Positive
+    "Target bond length inside the disk [m]."
+
+
+class Mesh(_Section):
+    width: Positive | None = 60.0
+    "Width of a rectangular floe along x [m] (ignored when `polygon` is given)."
+    height: Positive | None = 60.0
+    "Height of a rectangular floe along y [m]."
+    origin: Vec2 = (0.0, 0.0)
+    "Lower-left corner of the rectangle [m]."
+    polygon: list[Vec2] | None = None
+    "Floe outline as a list of [x, y] vertices [m]; replaces width/height."
+    holes: list[list[Vec2]] = []
+    "Holes inside the polygon, each a list of [x, y] vertices [m]."
+    spacing: Positive = 1.0
+    "Target mean bond length [m]."
+    refine: list[Annotated[Union[Band, Disk], Field(discriminator="kind")]] = []
+    "Refined regions (bands or disks with their own spacing)."
+    lloyd_iterations: Annotated[int, Field(ge=0, le=200)] = 20
+    "Lloyd (CVT) smoothing iterations of interior nodes."
+    min_angle: Annotated[float, Field(gt=0, le=34)] = 30.0
+    "Minimum triangle angle for the quality CDT [deg]."
+
+
+class Bond(_Section):
+    model: Literal["calibrated", "thesis"] = "calibrated"
+    "'calibrated' (plane-stress axial + LMN bending, fibre-strain failure) or 'thesis' (eqs. 1-3, |u| > delta0)."
+    damping_ratio: NonNegative = 0.05
+    "Axial bond dashpot damping ratio zeta_b [-]."
+    bending_damping_ratio: NonNegative = 0.05
+    "Bending dashpot damping ratio zeta_s [-]."
+    calibrate: bool = True
+    "Compute the calibration factors on the actual mesh (cached). False: all factors 1."
+    stiffness_factor: Positive | None = None
+    "Override c_E (in-plane stiffness factor) [-]."
+    bending_factor: Positive | None = None
+    "Override c_B (bending stiffness factor) [-]."
+    tensile_factor: Positive | None = None
+    "Override c_T (tensile strain-concentration factor) [-]."
+    flexural_factor: Positive | None = None
+    "Override c_F (flexural strain-concentration factor) [-]."
+    breakable: bool = True
+    "Bonds can fail."
+    thesis_delta0: Positive | None = None
+    "Thesis model critical deformation delta0 [m]; default sigma_t * mean bond length / E."
+
+
+class Contact(_Section):
+    ice_ice_friction: NonNegative = 0.05
+    "Ice-ice Coulomb friction coefficient mu_ii [-] (broken bonds)."
+
+
+class Region(_Section):
+    """A set of particles selected by shape; `velocity` is prescribed on the `fix` components."""
+
+    shape: Literal["box", "disk", "edge"] = "box"
+    "'box' (min/max corners), 'disk' (center, radius) or 'edge' (side of the floe's bounding box within `depth`)."
+    min: Vec2 = (-1e30, -1e30)
+    "Box lower corner [m]."
+    max: Vec2 = (1e30, 1e30)
+    "Box upper corner [m]."
+    center: Vec2 = (0.0, 0.0)
+    "Disk centre [m]."
+    radius: NonNegative = 0.0
+    "Disk radius [m]."
+    side: Literal["left", "right", "bottom", "top"] = "left"
+    "Edge of the bounding box for shape='edge'."
+    depth: NonNegative = 0.0
+    "Distance from the edge within which particles are selected [m] (0: one spacing)."
+
+
+class Hold(Region):
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+    "Prescribed velocity [m/s] on the fixed components."
+    fix: list[Literal["x", "y", "z"]] = ["x", "y", "z"]
+    "Velocity components that are prescribed."
+    ramp_time: NonNegative = 0.0
+    "Velocity ramps linearly from 0 over this time [s]."
+
+
+class Load(Region):
+    shape: Literal["box", "disk", "edge"] = "disk"
+    force: Vec3 = (0.0, 0.0, -1.0e4)
+    "Total force at full load [N], spread over the region by particle area."
+    ramp_time: NonNegative = 0.0
+    "Load ramps linearly from 0 to `force` over this time [s] (0: applied at once)."
+    rate: Vec3 | None = None
+    "Alternative to force/ramp_time: load grows without bound at this rate [N/s]."
+
+
+class Run(_Section):
+    duration: Positive = 10.0
+    "Simulated time [s]."
+    dt: Positive | Literal["auto"] = "auto"
+    "Time step [s] or 'auto' (dt_safety x the Gershgorin critical step)."
+    dt_safety: Annotated[float, Field(gt=0, le=1)] = 0.25
+    "Fraction of the critical time step used by dt='auto' [-]."
+    output_interval: Positive = 0.5
+    "Simulated time between output frames [s]."
+    mass_scale: Annotated[float, Field(ge=1)] = 1.0
+    "Inertia scaling for quasi-static relaxation only (1 = true dynamics) [-]."
+    viscous_damping: NonNegative = 0.0
+    "Mass-proportional velocity damping for quasi-static relaxation only (0 = none) [1/s]."
+    device: str | None = None
+    "'cpu', 'cuda' or 'cuda:N'; default CUDA when present, else CPU."
+    gravity: NonNegative = 9.81
+    "Gravity g [m/s^2]."
+
+
+class Case(_Section):
+    name: str = "case"
+    description: str = ""
+    ice: Ice = Ice()
+    water: Water = Water()
+    mesh: Mesh = Mesh()
+    bond: Bond = Bond()
+    contact: Contact = Contact()
+    hold: list[Hold] = []
+    load: list[Load] = []
+    run: Run = Run()
+
+    @model_validator(mode="after")
+    def _outline_given(self) -> "Case":
+        if self.mesh.polygon is None and (self.mesh.width is None or self.mesh.height is None):
+            raise ValueError("mesh: give width and height, or a polygon")
+        return self
+
+
+# ----------------------------------------------------------------------------------------------
+# Loading, overrides, errors
+
+
+def preset_names() -> list[str]:
+    return sorted(p.name[:-5] for p in resources.files("rmib.cases").iterdir() if p.name.endswith(".toml"))
+
+
+def _read_toml(source: str | Path) -> tuple[dict, str]:
+    """Return (data, name) for a preset name or a TOML path."""
+    path = Path(source)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise CaseError(f"case file '{source}' not found")
+        text, name = path.read_text(), path.stem
+    else:
+        names = preset_names()
+        if str(source) not in names:
+            raise CaseError(f"case '{source}' is neither a TOML file nor a preset; presets: {', '.join(names)}")
+        text, name = (resources.files("rmib.cases") / f"{source}.toml").read_text(), str(source)
+    try:
+        return tomllib.loads(text), name
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"case '{source}': invalid TOML: {exc}") from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'ice.thickness=0.5' -> ('ice.thickness', 0.5). Values are TOML values; bare words are strings."""
+    if "=" not in text:
+        raise CaseError(f"--set '{text}': expected KEY=VALUE, e.g. ice.thickness=0.5")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def apply_overrides(data: dict, overrides: list[str] | dict | None) -> dict:
+    data = copy.deepcopy(data)
+    items = overrides.items() if isinstance(overrides, dict) else [parse_override(o) for o in overrides or []]
+    for key, value in items:
+        parts = key.split(".")
+        node = data
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise CaseError(f"--set {key}: '{p}' is not a section")
+        node[parts[-1]] = value
+    return data
+
+
+def _format_error(exc: ValidationError) -> str:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    value = err.get("input")
+    shown = json.dumps(value, default=str) if not isinstance(value, dict) else "{...}"
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    more = f" (+{len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    return f"{loc or 'case'} = {shown}: {msg}{more}"
+
+
+def build_case(data: dict, name: str = "case") -> Case:
+    data = dict(data)
+    data.setdefault("name", name)
+    try:
+        return Case.model_validate(data)
+    except ValidationError as exc:
+        raise CaseError(_format_error(exc)) from None
+
+
+def load_case(source: str | Path | None = None, overrides: list[str] | dict | None = None) -> Case:
+    """Load a preset name or TOML path (None: the default case) and apply KEY=VALUE overrides."""
+    data, name = _read_toml(source or "default")
+    return build_case(apply_overrides(data, overrides), name)
+
+
+def case_to_dict(case: Case) -> dict:
+    return case.model_dump(mode="json")

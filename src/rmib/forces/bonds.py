@@ -1,0 +1,375 @@
+"""Static-bond forces: axial springs, LMN tangent-plane bending, failure, broken-bond friction.
+
+Three layers per term: pure `@wp.func` laws, thin kernels, and Python launchers (`eval_*`).
+The exact formulas are in docs/model.md; tests/reference/ holds numpy oracles of each.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..sim.model import BOND_BROKEN, BOND_INTACT, BOND_RELEASED, MODEL_THESIS, Model, State
+
+INTACT = wp.constant(BOND_INTACT)
+BROKEN = wp.constant(BOND_BROKEN)
+RELEASED = wp.constant(BOND_RELEASED)
+
+
+# ----------------------------------------------------------------------------------------------
+# Laws
+
+
+@wp.func
+def bond_vector(rest: wp.vec3, u_i: wp.vec3, u_j: wp.vec3):
+    """Current bond vector d = R + (u_j - u_i): accurate in float32 far from the origin."""
+    return rest + (u_j - u_i)
+
+
+@wp.func
+def axial_force(d: wp.vec3, dv: wp.vec3, rest_length: float, k: float, c: float, compression_only: int):
+    """Force on particle i of an axial spring-dashpot along the bond (F_j = -F_i)."""
+    length = wp.length(d)
+    e = d / wp.max(length, 1.0e-12)
+    stretch = length - rest_length
+    if compression_only != 0 and stretch >= 0.0:
+        return wp.vec3(0.0)
+    return (k * stretch + c * wp.dot(dv, e)) * e
+
+
+@wp.func
+def smallest_eigenvector(C: wp.mat33):
+    """Unit eigenvector of the smallest eigenvalue of a symmetric PSD 3x3 matrix, oriented +z.
+
+    Closed form (trigonometric eigenvalues, then the largest cross product of two rows of C - lambda I):
+    ~20x cheaper than Jacobi sweeps, and accurate here because the smallest eigenvalue of a bond stencil
+    is well separated from the two in-plane ones. Returns (normal, ratio), ratio = middle / largest
+    eigenvalue (near 0: collinear stencil)."""
+    q = (C[0, 0] + C[1, 1] + C[2, 2]) / 3.0
+    p1 = C[0, 1] * C[0, 1] + C[0, 2] * C[0, 2] + C[1, 2] * C[1, 2]
+    p2 = (C[0, 0] - q) * (C[0, 0] - q) + (C[1, 1] - q) * (C[1, 1] - q) + (C[2, 2] - q) * (C[2, 2] - q) + 2.0 * p1
+    p = wp.sqrt(p2 / 6.0)
+    if p <= 1.0e-30:
+        return wp.vec3(0.0, 0.0, 1.0), 0.0
+    B = (C - q * wp.identity(n=3, dtype=float)) / p
+    r = wp.clamp(0.5 * wp.determinant(B), -1.0, 1.0)
+    phi = wp.acos(r) / 3.0
+    hi = q + 2.0 * p * wp.cos(phi)
+    lo = q + 2.0 * p * wp.cos(phi + 2.0943951023931953)
+    mid = 3.0 * q - hi - lo
+    M = C - lo * wp.identity(n=3, dtype=float)
+    r0 = wp.vec3(M[0, 0], M[0, 1], M[0, 2])
+    r1 = wp.vec3(M[1, 0], M[1, 1], M[1, 2])
+    r2 = wp.vec3(M[2, 0], M[2, 1], M[2, 2])
+    c01 = wp.cross(r0, r1)
+    c02 = wp.cross(r0, r2)
+    c12 = wp.cross(r1, r2)
+    a = c01
+    if wp.length_sq(c02) > wp.length_sq(a):
+        a = c02
+    if wp.length_sq(c12) > wp.length_sq(a):
+        a = c12
+    if a[2] < 0.0:
+        a = -a
+    return wp.normalize(a), mid / wp.max(hi, 1.0e-30)
+
+
+@wp.func
+def fibre_strain_index(
+    stretch: float, w_max: float, rest_length: float, thickness: float, E: float, st: float, sf: float
+):
+    """Failure index E eps_a / st + E eps_f / sf (>= 1 breaks); st, sf include the mesh factors."""
+    eps_a = stretch / rest_length
+    eps_f = thickness * w_max / (rest_length * rest_length)
+    return E * eps_a / st + E * eps_f / sf
+
+
+@wp.func
+def friction_update(slip: wp.vec3, dv: wp.vec3, e: wp.vec3, dt: float, k_t: float, f_cap: float):
+    """Incremental tangential spring with a Coulomb cap; returns the new slip (force = k_t * slip)."""
+    s = slip - wp.dot(slip, e) * e
+    s = s + (dv - wp.dot(dv, e) * e) * dt
+    f = k_t * wp.length(s)
+    if f > f_cap:
+        s = s * (f_cap / f)
+    return s
+
+
+# ----------------------------------------------------------------------------------------------
+# Kernels
+
+
+@wp.kernel
+def lmn_normal_kernel(
+    # Model:
+    bond_rest: wp.array(dtype=wp.vec3),
+    neighbor_offsets: wp.array(dtype=wp.int32),
+    neighbor_index: wp.array(dtype=wp.int32),
+    neighbor_bond: wp.array(dtype=wp.int32),
+    bond_i: wp.array(dtype=wp.int32),
+    # State in:
+    particle_u: wp.array(dtype=wp.vec3),
+    bond_state: wp.array(dtype=wp.int32),
+    # Out:
+    normal_out: wp.array(dtype=wp.vec3),
+    normal_ok_out: wp.array(dtype=wp.int32),
+):
+    """Least-squares tangent-plane normal through x_i over intact bonded neighbours."""
+    i = wp.tid()
+    C = wp.mat33(0.0)
+    count = int(0)
+    for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
+        b = neighbor_bond[e]
+        if bond_state[b] == INTACT:
+            j = neighbor_index[e]
+            d = bond_vector(bond_rest[b], particle_u[i], particle_u[j])
+            if bond_i[b] != i:
+                d = -d
+            C += wp.outer(d, d)
+            count += 1
+    normal_out[i] = wp.vec3(0.0, 0.0, 1.0)
+    normal_ok_out[i] = 0
+    if count >= 2:
+        a, ratio = smallest_eigenvector(C)
+        if ratio > 1.0e-6:
+            normal_out[i] = a
+            normal_ok_out[i] = 1
+
+
+@wp.kernel
+def triangle_normal_kernel(
+    # Model:
+    particle_X: wp.array(dtype=wp.vec3),
+    triangles: wp.array(dtype=wp.int32),
+    ring_offsets: wp.array(dtype=wp.int32),
+    ring_triangles: wp.array(dtype=wp.int32),
+    # State in:
+    particle_u: wp.array(dtype=wp.vec3),
+    # Out:
+    normal_out: wp.array(dtype=wp.vec3),
+    normal_ok_out: wp.array(dtype=wp.int32),
+):
+    """Thesis normal: average of the area-weighted triangle normals of the LMN (edge vectors from u)."""
+    i = wp.tid()
+    n = wp.vec3(0.0)
+    for r in range(ring_offsets[i], ring_offsets[i + 1]):
+        t = ring_triangles[r]
+        a = triangles[3 * t]
+        b = triangles[3 * t + 1]
+        c = triangles[3 * t + 2]
+        e1 = (particle_X[b] - particle_X[a]) + (particle_u[b] - particle_u[a])
+        e2 = (particle_X[c] - particle_X[a]) + (particle_u[c] - particle_u[a])
+        tn = wp.cross(e1, e2)
+        if tn[2] < 0.0:
+            tn = -tn
+        n += tn
+    normal_out[i] = wp.normalize(n)
+    normal_ok_out[i] = 1
+
+
+@wp.kernel
+def bond_force_kernel(
+    # Model:
+    bond_i: wp.array(dtype=wp.int32),
+    bond_j: wp.array(dtype=wp.int32),
+    bond_rest: wp.array(dtype=wp.vec3),
+    bond_rest_length: wp.array(dtype=float),
+    bond_k: wp.array(dtype=float),
+    bond_c: wp.array(dtype=float),
+    particle_bend_k: wp.array(dtype=float),
+    particle_bend_c: wp.array(dtype=float),
+    thickness: float,
+    youngs_modulus: float,
+    tensile_limit: float,
+    flexural_limit: float,
+    breakable: int,
+    friction: float,
+    dt: float,
+    time: float,
+    # State in:
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+    normal: wp.array(dtype=wp.vec3),
+    normal_ok: wp.array(dtype=wp.int32),
+    # State in/out:
+    bond_state: wp.array(dtype=wp.int32),
+    bond_slip: wp.array(dtype=wp.vec3),
+    bond_break_time: wp.array(dtype=float),
+    # Out:
+    particle_f: wp.array(dtype=wp.vec3),
+):
+    """Default model: axial + two tangent-plane springs per intact bond; friction for broken ones."""
+    b = wp.tid()
+    state = bond_state[b]
+    if state == RELEASED:
+        return
+    i = bond_i[b]
+    j = bond_j[b]
+    d = bond_vector(bond_rest[b], particle_u[i], particle_u[j])
+    dv = particle_v[j] - particle_v[i]
+    L0 = bond_rest_length[b]
+    length = wp.length(d)
+    e = d / wp.max(length, 1.0e-12)
+    k = bond_k[b]
+
+    if state == INTACT:
+        # Out-of-plane deviations of j from i's tangent plane and of i from j's.
+        a_i = normal[i]
+        a_j = normal[j]
+        w_ij = wp.dot(d, a_i) * float(normal_ok[i])
+        w_ji = -wp.dot(d, a_j) * float(normal_ok[j])
+        if breakable != 0:
+            index = fibre_strain_index(
+                length - L0, wp.max(wp.abs(w_ij), wp.abs(w_ji)), L0, thickness, youngs_modulus,
+                tensile_limit, flexural_limit,
+            )
+            if index >= 1.0:
+                state = BROKEN
+                bond_state[b] = BROKEN
+                bond_break_time[b] = time
+        if state == INTACT:
+            f_i = axial_force(d, dv, L0, k, bond_c[b], 0)
+            if normal_ok[i] != 0:
+                f_b = particle_bend_k[i] * w_ij + particle_bend_c[i] * wp.dot(dv, a_i)
+                f_i += f_b * a_i
+            if normal_ok[j] != 0:
+                # Stencil of j: deviation of i is w_ji, relative velocity of i w.r.t. j is -dv.
+                f_b = particle_bend_k[j] * w_ji - particle_bend_c[j] * wp.dot(dv, a_j)
+                f_i -= f_b * a_j
+            wp.atomic_add(particle_f, i, f_i)
+            wp.atomic_sub(particle_f, j, f_i)
+            return
+
+    # Broken: compression-only contact with friction; released once pulled apart by more than h.
+    if length > L0 + thickness:
+        bond_state[b] = RELEASED
+        bond_slip[b] = wp.vec3(0.0)
+        return
+    if length >= L0:
+        bond_slip[b] = wp.vec3(0.0)
+        return
+    f_n = axial_force(d, dv, L0, k, bond_c[b], 1)
+    # Coulomb cap from the spring part of the normal force (the dashpot does not press the faces).
+    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, friction * k * (L0 - length))
+    bond_slip[b] = slip
+    f_i = f_n + 0.8 * k * slip
+    wp.atomic_add(particle_f, i, f_i)
+    wp.atomic_sub(particle_f, j, f_i)
+
+
+@wp.kernel
+def thesis_bond_force_kernel(
+    # Model:
+    bond_i: wp.array(dtype=wp.int32),
+    bond_j: wp.array(dtype=wp.int32),
+    bond_rest: wp.array(dtype=wp.vec3),
+    bond_rest_length: wp.array(dtype=float),
+    bond_k: wp.array(dtype=float),
+    bond_c: wp.array(dtype=float),
+    shear_k: float,
+    delta0: float,
+    thickness: float,
+    breakable: int,
+    friction: float,
+    dt: float,
+    time: float,
+    # State in:
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+    normal: wp.array(dtype=wp.vec3),
+    # State in/out:
+    bond_state: wp.array(dtype=wp.int32),
+    bond_slip: wp.array(dtype=wp.vec3),
+    bond_break_time: wp.array(dtype=float),
+    # Out:
+    particle_f: wp.array(dtype=wp.vec3),
+):
+    """Thesis RMIB (eqs. 1-3): u = u_j - u_i split by the mean LMN normal; |u| > delta0 breaks."""
+    b = wp.tid()
+    state = bond_state[b]
+    if state == RELEASED:
+        return
+    i = bond_i[b]
+    j = bond_j[b]
+    u = particle_u[j] - particle_u[i]
+    d = bond_rest[b] + u
+    dv = particle_v[j] - particle_v[i]
+    L0 = bond_rest_length[b]
+    length = wp.length(d)
+    e = d / wp.max(length, 1.0e-12)
+    k = bond_k[b]
+    if state == INTACT:
+        if breakable != 0 and wp.length(u) > delta0:
+            state = BROKEN
+            bond_state[b] = BROKEN
+            bond_break_time[b] = time
+        if state == INTACT:
+            a = wp.normalize(normal[i] + normal[j])
+            u_s = wp.dot(u, a) * a
+            f_i = k * (u - u_s) + shear_k * u_s + bond_c[b] * wp.dot(dv, e) * e
+            wp.atomic_add(particle_f, i, f_i)
+            wp.atomic_sub(particle_f, j, f_i)
+            return
+    if length > L0 + thickness:
+        bond_state[b] = RELEASED
+        bond_slip[b] = wp.vec3(0.0)
+        return
+    if length >= L0:
+        bond_slip[b] = wp.vec3(0.0)
+        return
+    f_n = axial_force(d, dv, L0, k, bond_c[b], 1)
+    # Coulomb cap from the spring part of the normal force (the dashpot does not press the faces).
+    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, friction * k * (L0 - length))
+    bond_slip[b] = slip
+    f_i = f_n + 0.8 * k * slip
+    wp.atomic_add(particle_f, i, f_i)
+    wp.atomic_sub(particle_f, j, f_i)
+
+
+# ----------------------------------------------------------------------------------------------
+# Launchers
+
+
+def eval_normals(model: Model, state: State) -> None:
+    if model.particle_count == 0:
+        return
+    if model.bond_model == MODEL_THESIS:
+        wp.launch(
+            triangle_normal_kernel, dim=model.particle_count, device=model.device,
+            inputs=[model.particle_X_device, model.triangles, model.ring_offsets, model.ring_triangles,
+                    state.particle_u],
+            outputs=[state.particle_normal, state.particle_normal_ok],
+        )
+        return
+    wp.launch(
+        lmn_normal_kernel, dim=model.particle_count, device=model.device,
+        inputs=[model.bond_rest, model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, model.bond_i,
+                state.particle_u, state.bond_state],
+        outputs=[state.particle_normal, state.particle_normal_ok],
+    )
+
+
+def eval_bond_forces(model: Model, state: State, dt: float) -> None:
+    """Accumulate static-bond forces into state.particle_f (which the caller zeroes)."""
+    if model.bond_count == 0:
+        return
+    if model.bond_model == MODEL_THESIS:
+        wp.launch(
+            thesis_bond_force_kernel, dim=model.bond_count, device=model.device,
+            inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
+                    model.thesis_shear_k, model.thesis_delta0, model.thickness, int(model.breakable),
+                    model.friction_ice_ice, dt, state.time,
+                    state.particle_u, state.particle_v, state.particle_normal,
+                    state.bond_state, state.bond_slip, state.bond_break_time],
+            outputs=[state.particle_f],
+        )
+        return
+    wp.launch(
+        bond_force_kernel, dim=model.bond_count, device=model.device,
+        inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
+                model.particle_bend_k, model.particle_bend_c, model.thickness, model.youngs_modulus,
+                model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
+                int(model.breakable), model.friction_ice_ice, dt, state.time,
+                state.particle_u, state.particle_v, state.particle_normal, state.particle_normal_ok,
+                state.bond_state, state.bond_slip, state.bond_break_time],
+        outputs=[state.particle_f],
+    )

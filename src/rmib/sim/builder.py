@@ -1,0 +1,208 @@
+"""Case + sheet mesh -> Model and initial State (host side, runs once)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..config import Case, CaseError, Region
+from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_outline
+from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State
+
+
+def choose_device(requested: str | None = None) -> str:
+    """'cuda' when present and nothing was asked for, else 'cpu'; a clear error for an absent device."""
+    wp.init()
+    if requested in (None, "", "auto"):
+        return "cuda:0" if wp.is_cuda_available() else "cpu"
+    if requested.startswith("cuda") and not wp.is_cuda_available():
+        raise CaseError(f"device = '{requested}': no CUDA device is present here; use 'cpu'")
+    if requested != "cpu" and not requested.startswith("cuda"):
+        raise CaseError(f"device = '{requested}': allowed 'cpu', 'cuda' or 'cuda:N'")
+    return "cuda:0" if requested == "cuda" else requested
+
+
+def case_outline(case: Case) -> Outline:
+    m = case.mesh
+    if m.polygon is not None:
+        return Outline(np.asarray(m.polygon, float), tuple(np.asarray(h, float) for h in m.holes))
+    return rectangle_outline(m.width, m.height, m.origin)
+
+
+def mesh_case(case: Case) -> SheetMesh:
+    m = case.mesh
+    refine = []
+    for r in m.refine:
+        if r.kind == "band":
+            refine.append(RefineRegion(kind="band", spacing=r.spacing, p0=r.p0, p1=r.p1, half_width=r.half_width))
+        else:
+            refine.append(RefineRegion(kind="disk", spacing=r.spacing, center=r.center, radius=r.radius))
+    try:
+        return generate_mesh(case_outline(case), m.spacing, refine=refine, lloyd_iterations=m.lloyd_iterations,
+                             min_angle=m.min_angle)
+    except ValueError as exc:  # MeshError and friends: bad outline
+        raise CaseError(f"mesh: {exc}") from None
+
+
+def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndarray:
+    """Boolean mask of the particles inside a region (box, disk or bounding-box edge)."""
+    x, y = points[:, 0], points[:, 1]
+    if region.shape == "box":
+        return (x >= region.min[0]) & (x <= region.max[0]) & (y >= region.min[1]) & (y <= region.max[1])
+    if region.shape == "disk":
+        return (x - region.center[0]) ** 2 + (y - region.center[1]) ** 2 <= region.radius**2
+    depth = region.depth if region.depth > 0 else 0.5 * spacing
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return {
+        "left": x <= lo[0] + depth, "right": x >= hi[0] - depth,
+        "bottom": y <= lo[1] + depth, "top": y >= hi[1] - depth,
+    }[region.side]
+
+
+def _thesis_stiffness(case: Case, mesh: SheetMesh, L0: np.ndarray) -> tuple[float, float]:
+    """Thesis eqs. (1)-(3): alpha = sum l^2 / V with V = floe area x h."""
+    E, nu, h = case.ice.youngs_modulus, case.ice.poisson_ratio, case.ice.thickness
+    alpha = float(np.sum(L0**2) / (mesh.particle_area.sum() * h))
+    k_n = 3.0 * E / (alpha * (1.0 - 2.0 * nu))
+    k_s = 3.0 * (1.0 - 4.0 * nu) * E / (alpha * (1.0 + nu) * (1.0 - 2.0 * nu))
+    if k_s <= 0.0:
+        raise CaseError(
+            f"bond.model = 'thesis' with ice.poisson_ratio = {nu}: eq. (2) gives a shear stiffness "
+            f"k_s = {k_s:.3g} N/m <= 0 (unstable) for nu >= 1/4; use nu < 0.25 or bond.model = 'calibrated'"
+        )
+    return k_n, k_s
+
+
+def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
+    """All fixed arrays of a run. Calibration factors are computed on this mesh (cached)."""
+    from ..calibration import Material, axial_stiffness, bending_stiffness, calibrate
+
+    ice, water, bond = case.ice, case.water, case.bond
+    h, E = ice.thickness, ice.youngs_modulus
+    n, nb = mesh.node_count, mesh.bond_count
+    area = mesh.particle_area.astype(np.float64)
+    mass = ice.density * h * area
+    bi, bj = mesh.bonds[:, 0], mesh.bonds[:, 1]
+
+    # Flat sheet at its hydrostatic draft (or at z = 0 dry).
+    z0 = water.level - ice.density / water.density * h + 0.5 * h if water.enabled else 0.0
+    X = np.zeros((n, 3))
+    X[:, :2] = mesh.points
+    X[:, 2] = z0
+    rest = X[bj] - X[bi]
+    L0 = np.linalg.norm(rest, axis=1)
+
+    material = Material(youngs_modulus=E, poisson_ratio=ice.poisson_ratio, thickness=h,
+                        tensile_strength=ice.tensile_strength, flexural_strength=ice.flexural_strength)
+    info: dict = {"mesh": mesh.stats().as_dict()}
+    factors = {"stiffness_factor": 1.0, "bending_factor": 1.0, "tensile_factor": 1.0, "flexural_factor": 1.0}
+    thesis = bond.model == "thesis"
+    if not thesis and bond.calibrate:
+        cal = calibrate(mesh, material)
+        info["calibration"] = cal.as_dict()
+        factors = {k: getattr(cal, k) for k in factors}
+    for k in factors:
+        if getattr(bond, k) is not None:
+            factors[k] = getattr(bond, k)
+    info["factors"] = factors
+
+    m_pair = mass[bi] * mass[bj] / (mass[bi] + mass[bj])
+    bend_k = np.zeros(n)
+    shear_k, delta0 = 0.0, 1.0
+    if thesis:
+        k_n, shear_k = _thesis_stiffness(case, mesh, L0)
+        k_b = np.full(nb, k_n)
+        delta0 = bond.thesis_delta0 or ice.tensile_strength * float(L0.mean()) / E
+        info["thesis"] = {"k_n": k_n, "k_s": shear_k, "delta0": delta0}
+    else:
+        k_b = factors["stiffness_factor"] * axial_stiffness(mesh, material)
+        bend_k = factors["bending_factor"] * bending_stiffness(mesh, material)
+    c_b = 2.0 * bond.damping_ratio * np.sqrt(m_pair * k_b)
+    bend_c = 2.0 * bond.bending_damping_ratio * np.sqrt(mass * bend_k)
+    heave_c = 2.0 * water.heave_damping_ratio * np.sqrt(mass * water.density * case.run.gravity * area)
+
+    # Prescribed velocities: later holds override earlier ones on shared particles.
+    fix = np.zeros(n, np.int32)
+    fix_v = np.zeros((n, 3))
+    fix_ramp = np.zeros(n)
+    for hold in case.hold:
+        sel = select_region(hold, mesh.points, case.mesh.spacing)
+        if not sel.any():
+            raise CaseError(f"hold: region {hold.model_dump(exclude_defaults=True)} selects no particle")
+        bits = sum({"x": 1, "y": 2, "z": 4}[c] for c in set(hold.fix))
+        fix[sel] |= bits
+        fix_v[sel] = hold.velocity
+        fix_ramp[sel] = hold.ramp_time
+
+    groups = max(len(case.load), 1)
+    load_group = np.full(n, -1, np.int32)
+    load_share = np.zeros(n)
+    load_force = np.zeros((groups, 3))
+    load_ramp = np.zeros(groups)
+    load_rate = np.zeros((groups, 3))
+    for g, load in enumerate(case.load):
+        sel = select_region(load, mesh.points, case.mesh.spacing)
+        if not sel.any():
+            raise CaseError(f"load: region {load.model_dump(exclude_defaults=True)} selects no particle")
+        load_group[sel] = g
+        load_share[sel] = area[sel] / area[sel].sum()
+        load_force[g] = load.force
+        load_ramp[g] = load.ramp_time
+        if load.rate is not None:
+            load_ramp[g], load_rate[g] = -1.0, load.rate
+
+    f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
+    i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
+    v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
+
+    model = Model(
+        device=device, particle_count=n, bond_count=nb, particle_X=X,
+        particle_z0=f32(X[:, 2]), particle_mass=f32(mass),
+        particle_inv_inertia=f32(1.0 / (case.run.mass_scale * mass)), particle_area=f32(area),
+        particle_bend_k=f32(bend_k), particle_bend_c=f32(bend_c),
+        neighbor_offsets=i32(mesh.neighbor_offsets), neighbor_index=i32(mesh.neighbor_index),
+        neighbor_bond=i32(mesh.neighbor_bond), ring_offsets=i32(mesh.ring_offsets),
+        ring_triangles=i32(mesh.ring_triangles), triangles=i32(mesh.triangles.reshape(-1)),
+        bond_i=i32(bi), bond_j=i32(bj), bond_rest=v3(rest), bond_rest_length=f32(L0), bond_k=f32(k_b),
+        bond_c=f32(c_b), particle_fix=i32(fix), particle_fix_velocity=v3(fix_v), particle_fix_ramp=f32(fix_ramp),
+        particle_load_share=f32(load_share), particle_load_group=i32(load_group), load_force=v3(load_force),
+        load_ramp=f32(load_ramp), load_rate=v3(load_rate),
+        bond_model=MODEL_THESIS if thesis else MODEL_CALIBRATED, thickness=h, youngs_modulus=E,
+        tensile_strength=ice.tensile_strength, flexural_strength=ice.flexural_strength,
+        tensile_factor=factors["tensile_factor"], flexural_factor=factors["flexural_factor"],
+        thesis_shear_k=shear_k, thesis_delta0=delta0, breakable=bond.breakable,
+        friction_ice_ice=case.contact.ice_ice_friction, gravity=case.run.gravity,
+        viscous_damping=case.run.viscous_damping,
+        water_enabled=water.enabled, water_density=water.density, water_level=water.level,
+        drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, heave_damping=heave_c,
+        particle_heave_c=f32(heave_c), info=info,
+    )
+    # Host-side stiffness facts used by the time-step bound (kept out of the device arrays).
+    model.host = {"mass": mass, "area": area, "k_b": k_b, "bend_k": bend_k, "L0": L0, "mesh": mesh,
+                  "shear_k": shear_k, "fix": fix}
+    model.particle_X_device = v3(X)  # thesis normals only: triangle edges are small differences
+    return model
+
+
+def initial_state(model: Model) -> State:
+    n, nb, dev = model.particle_count, model.bond_count, model.device
+    zeros3 = lambda k: wp.zeros(k, dtype=wp.vec3, device=dev)  # noqa: E731
+    normal = np.zeros((n, 3), np.float32)
+    normal[:, 2] = 1.0
+    return State(
+        particle_u=zeros3(n), particle_v=zeros3(n), particle_f=zeros3(n),
+        particle_normal=wp.array(normal, dtype=wp.vec3, device=dev),
+        particle_normal_ok=wp.zeros(n, dtype=wp.int32, device=dev),
+        bond_state=wp.zeros(nb, dtype=wp.int32, device=dev), bond_slip=zeros3(nb),
+        bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
+    )
+
+
+def gravity_draft(case: Case) -> float:
+    """Hydrostatic draft (rho_i / rho_w) h [m]."""
+    return case.ice.density / case.water.density * case.ice.thickness
+
+
+__all__ = ["build_model", "initial_state", "mesh_case", "select_region", "choose_device", "gravity_draft", "math"]

@@ -1,0 +1,142 @@
+"""Model (fixed for a run) and State (changes every step), split by lifetime.
+
+Every array lives on the simulation device; shapes use n = particle_count, b = bond_count.
+Bond integrity lives in State because it changes during the run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+BOND_INTACT = 0
+BOND_BROKEN = 1  # record kept: compression + friction
+BOND_RELEASED = 2  # record deleted
+
+MODEL_CALIBRATED = 0
+MODEL_THESIS = 1
+
+
+@dataclass
+class Model:
+    device: str
+    particle_count: int
+    bond_count: int
+
+    # Host copies (float64) that never go to the device.
+    particle_X: np.ndarray
+    "Reference positions [m], shape (n, 3), float64 (host only: bond math uses rest vectors)."
+
+    particle_z0: wp.array
+    "Reference height of each particle [m], shape (n,), float32 (the sheet is flat: z is small)."
+    particle_mass: wp.array
+    "Particle mass m_i = rho_i h A_i [kg], shape (n,)."
+    particle_inv_inertia: wp.array
+    "1 / (mass_scale * m_i) [1/kg], shape (n,); 0 for nothing (all particles move)."
+    particle_area: wp.array
+    "Particle area A_i [m^2], shape (n,)."
+    particle_bend_k: wp.array
+    "Bending (tangent-plane) spring k_s,i [N/m], shape (n,)."
+    particle_bend_c: wp.array
+    "Bending dashpot c_s,i [N s/m], shape (n,)."
+
+    neighbor_offsets: wp.array
+    "CSR offsets over each particle's bonded neighbours, shape (n+1,)."
+    neighbor_index: wp.array
+    "Neighbour particle id per CSR entry, shape (2b,)."
+    neighbor_bond: wp.array
+    "Bond id per CSR entry, shape (2b,)."
+    ring_offsets: wp.array
+    "CSR offsets over each particle's LMN triangles (thesis normals), shape (n+1,)."
+    ring_triangles: wp.array
+    "Triangle ids of each LMN, shape (3t,)."
+    triangles: wp.array
+    "Triangle vertex ids, shape (t, 3) flattened to (3t,)."
+
+    bond_i: wp.array
+    "First particle of each bond, shape (b,)."
+    bond_j: wp.array
+    "Second particle of each bond, shape (b,)."
+    bond_rest: wp.array
+    "Rest vector R_b = X_j - X_i [m], shape (b,) vec3."
+    bond_rest_length: wp.array
+    "Rest length L0 [m], shape (b,)."
+    bond_k: wp.array
+    "Axial stiffness k_b (calibrated) or k_n (thesis) [N/m], shape (b,)."
+    bond_c: wp.array
+    "Axial dashpot c_b [N s/m], shape (b,)."
+
+    # Held particles and external loads.
+    particle_fix: wp.array
+    "Bit mask of prescribed velocity components (1=x, 2=y, 4=z), shape (n,)."
+    particle_fix_velocity: wp.array
+    "Prescribed velocity at full ramp [m/s], shape (n,) vec3."
+    particle_fix_ramp: wp.array
+    "Ramp time of the prescribed velocity [s], shape (n,)."
+    particle_load_share: wp.array
+    "Share of its load group's force carried by the particle [-], shape (n,)."
+    particle_load_group: wp.array
+    "Load group id or -1, shape (n,)."
+    load_force: wp.array
+    "Full force of each load group [N], shape (groups,) vec3."
+    load_ramp: wp.array
+    "Ramp time of each load group [s], shape (groups,)."
+    load_rate: wp.array
+    "Growth rate of each load group [N/s] (used when ramp < 0), shape (groups,) vec3."
+
+    # Scalars (SI units).
+    bond_model: int = MODEL_CALIBRATED
+    thickness: float = 0.3
+    youngs_modulus: float = 1e9
+    tensile_strength: float = 5e5
+    flexural_strength: float = 5e5
+    tensile_factor: float = 1.0
+    flexural_factor: float = 1.0
+    thesis_shear_k: float = 0.0
+    thesis_delta0: float = 1.0
+    breakable: bool = True
+    friction_ice_ice: float = 0.05
+    gravity: float = 9.81
+    viscous_damping: float = 0.0
+    water_enabled: bool = True
+    water_density: float = 1025.0
+    water_level: float = 0.0
+    drag_vertical: float = 1.0
+    drag_skin: float = 0.0055
+    heave_damping: np.ndarray | None = None
+    "Heave dashpot c_h per particle [N s/m] (host copy); the device copy is particle_heave_c."
+    particle_heave_c: wp.array | None = None
+    info: dict = field(default_factory=dict)
+    "Setup facts for the summary: calibration factors, mesh statistics, critical time step."
+
+
+@dataclass
+class State:
+    particle_u: wp.array
+    "Displacement from the reference position [m], shape (n,) vec3."
+    particle_v: wp.array
+    "Velocity [m/s], shape (n,) vec3 (half-step velocity of the leapfrog)."
+    particle_f: wp.array
+    "Total force of the last evaluation [N], shape (n,) vec3."
+    particle_normal: wp.array
+    "LMN normal a_i [-], shape (n,) vec3."
+    particle_normal_ok: wp.array
+    "1 where particle i has a bending spring this step, shape (n,)."
+    bond_state: wp.array
+    "0 intact, 1 broken (compression + friction), 2 released, shape (b,)."
+    bond_slip: wp.array
+    "Tangential spring of a broken bond [m], shape (b,) vec3."
+    bond_break_time: wp.array
+    "Simulated time at which the bond broke [s] (-1 intact), shape (b,)."
+    time: float = 0.0
+    step: int = 0
+
+    def clone(self) -> "State":
+        return State(**{k: (wp.clone(v) if isinstance(v, wp.array) else v) for k, v in self.__dict__.items()})
+
+    def numpy(self) -> dict:
+        out = {k: v.numpy() for k, v in self.__dict__.items() if isinstance(v, wp.array)}
+        out["time"], out["step"] = self.time, self.step
+        return out

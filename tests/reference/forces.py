@@ -1,0 +1,582 @@
+"""Numpy reference oracles for the force laws of ``docs/model.md``.
+
+Independent, deliberately plain float64 implementations (explicit loops over bonds / particles) that the
+Warp kernels in ``src/rmib/forces/`` are compared against. Nothing here imports ``rmib``.
+
+Conventions (all arrays are plain numpy; inputs are converted to float64 / int64 internally)
+--------------------------------------------------------------------------------------------
+n particles, b bonds, nnz = 2 b neighbour-CSR entries.
+
+u, v        displacement [m] and velocity [m/s] of the particles, shape (n, 3). x = X + u.
+rest_vec    R_b = X_j - X_i for bond b = (bond_i[b], bond_j[b]) [m], shape (b, 3). L0 = |R_b|.
+bond_i/j    particle indices of each bond, shape (b,).
+state       bond state, shape (b,): 0 = intact, 1 = broken (contact in compression), 2 = released.
+d_b         current bond vector R_b + (u_j - u_i) (never absolute positions), L = |d_b|, e = d_b / L.
+
+Per-bond parameters (k_b, c_b, mu, ...) may be scalars or arrays of shape (b,); per-particle
+parameters (k_s, c_s, mass, area, h, ...) scalars or arrays of shape (n,).
+
+Neighbour CSR (one row per particle, over ALL initial bonds whatever their state; the functions
+filter on ``state == 0`` themselves):
+    nbr_offsets (n+1,)  row i is entries nbr_offsets[i] : nbr_offsets[i+1]
+    nbr_index   (nnz,)  the neighbour particle j of entry e
+    nbr_bond    (nnz,)  the bond id b joining i and j
+    nbr_sign    (nnz,)  +1 if bond b is stored as (i -> j), i.e. bond_i[b] == i; -1 if stored (j -> i)
+  so for entry e of row i:  d_ij = x_j - x_i = nbr_sign[e] * (rest_vec[b] + u[bond_j[b]] - u[bond_i[b]]).
+``build_neighbour_csr`` builds these (entries within a row in increasing bond id order).
+
+Triangle ring CSR (thesis normals): tri_offsets (n+1,), tri_index (sum of ring sizes,) = ids of the
+triangles (rows of ``triangles``) incident to particle i.  ``build_vertex_triangle_csr`` builds it.
+
+Force sign convention: every function returns the force ON each particle, shape (n, 3), summed over
+all contributions (forces from bond b are added to F[i] and F[j] with F_j = -F_i).
+
+Splitting of the bond force between functions (so that nothing is counted twice):
+  * ``axial_forces``    : normal (along e) part of intact (state 0) AND broken (state 1) bonds.
+  * ``friction_forces`` : broken bonds only; tangential friction, plus the broken-bond normal part
+                          when ``include_normal=True`` (default, as briefed). The full calibrated
+                          model is therefore either
+                              axial(all) + friction(include_normal=False) + bending + environment, or
+                              axial(state 0 only) + friction(include_normal=True) + bending + environment.
+  * ``thesis_forces``   : intact bonds only; broken bonds of the thesis model use axial/friction with
+                          k_b = k_n.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "INTACT",
+    "BROKEN",
+    "RELEASED",
+    "COLLINEAR_TOL",
+    "build_neighbour_csr",
+    "build_vertex_triangle_csr",
+    "bond_vectors",
+    "axial_stiffness",
+    "axial_damping",
+    "plate_rigidity",
+    "bending_stiffness",
+    "bending_damping",
+    "thesis_stiffness",
+    "thesis_delta0_default",
+    "axial_forces",
+    "axial_energy",
+    "lmn_normals",
+    "bending_forces",
+    "bending_energy",
+    "failure_mask",
+    "friction_forces",
+    "release_mask",
+    "thesis_normals",
+    "thesis_forces",
+    "thesis_failure_mask",
+    "environment_forces",
+]
+
+INTACT, BROKEN, RELEASED = 0, 1, 2
+COLLINEAR_TOL = 1e-6  # middle eigenvalue of C_i below this x largest -> no bending spring
+
+
+# ----------------------------------------------------------------------------------------------
+# small helpers
+# ----------------------------------------------------------------------------------------------
+def _f64(a) -> np.ndarray:
+    return np.asarray(a, dtype=np.float64)
+
+
+def _per(value, count: int) -> np.ndarray:
+    """Broadcast a scalar or (count,) parameter to a float64 array of shape (count,)."""
+    out = np.broadcast_to(_f64(value), (count,))
+    return np.array(out, dtype=np.float64)
+
+
+def _vec3(a) -> np.ndarray:
+    """(n,2) or (n,3) -> float64 (n,3) (z = 0 padded)."""
+    a = _f64(a)
+    if a.ndim == 2 and a.shape[1] == 2:
+        a = np.concatenate([a, np.zeros((a.shape[0], 1))], axis=1)
+    return a
+
+
+def bond_vectors(u, rest_vec, bond_i, bond_j) -> np.ndarray:
+    """Current bond vectors d_b = R_b + (u_j - u_i) [m], shape (b, 3)."""
+    u = _f64(u)
+    rest_vec = _f64(rest_vec)
+    bond_i = np.asarray(bond_i, dtype=np.int64)
+    bond_j = np.asarray(bond_j, dtype=np.int64)
+    return rest_vec + (u[bond_j] - u[bond_i])
+
+
+def build_neighbour_csr(bond_i, bond_j, n: int):
+    """Neighbour CSR of the bond graph (see module docstring).
+
+    Returns (nbr_offsets (n+1,), nbr_index (2b,), nbr_bond (2b,), nbr_sign (2b,)), all int64.
+    Row i lists every bond touching i in increasing bond id order.
+    """
+    bond_i = np.asarray(bond_i, dtype=np.int64)
+    bond_j = np.asarray(bond_j, dtype=np.int64)
+    rows = [[] for _ in range(n)]
+    for b in range(bond_i.shape[0]):
+        i, j = int(bond_i[b]), int(bond_j[b])
+        rows[i].append((j, b, +1))
+        rows[j].append((i, b, -1))
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    index, bond, sign = [], [], []
+    for i in range(n):
+        for j, b, s in rows[i]:
+            index.append(j)
+            bond.append(b)
+            sign.append(s)
+        offsets[i + 1] = len(index)
+    return (
+        offsets,
+        np.asarray(index, dtype=np.int64),
+        np.asarray(bond, dtype=np.int64),
+        np.asarray(sign, dtype=np.int64),
+    )
+
+
+def build_vertex_triangle_csr(triangles, n: int):
+    """Ring CSR: for each particle the ids of the triangles that contain it (increasing order).
+
+    Returns (tri_offsets (n+1,), tri_index (3 t,)), int64.
+    """
+    triangles = np.asarray(triangles, dtype=np.int64)
+    rows = [[] for _ in range(n)]
+    for t in range(triangles.shape[0]):
+        for k in range(3):
+            rows[int(triangles[t, k])].append(t)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    index = []
+    for i in range(n):
+        index.extend(rows[i])
+        offsets[i + 1] = len(index)
+    return offsets, np.asarray(index, dtype=np.int64)
+
+
+# ----------------------------------------------------------------------------------------------
+# stiffness / damping parameters (setup-time formulas of docs/model.md)
+# ----------------------------------------------------------------------------------------------
+def axial_stiffness(E, h, tri_area_sum, L0, c_E=1.0) -> np.ndarray:
+    """k_b = c_E E h (A_T1 + A_T2) / L0^2 [N/m]; tri_area_sum = A_T1 (+ A_T2), shape (b,)."""
+    return c_E * _f64(E) * _f64(h) * _f64(tri_area_sum) / _f64(L0) ** 2
+
+
+def axial_damping(k_b, m_i, m_j, zeta_b) -> np.ndarray:
+    """c_b = 2 zeta_b sqrt(m_ij k_b), m_ij = m_i m_j / (m_i + m_j) [N s/m]."""
+    m_i, m_j = _f64(m_i), _f64(m_j)
+    m_ij = m_i * m_j / (m_i + m_j)
+    return 2.0 * _f64(zeta_b) * np.sqrt(m_ij * _f64(k_b))
+
+
+def plate_rigidity(E, h, nu) -> float:
+    """D = E h^3 / (12 (1 - nu^2)) [N m]."""
+    return E * h**3 / (12.0 * (1.0 - nu**2))
+
+
+def bending_stiffness(E, h, nu, area, rest_vec, nbr_offsets, nbr_bond, c_B=1.0) -> np.ndarray:
+    """k_s,i = c_B (32/3) D A_i / sum_j L0_ij^4 over ALL initial neighbours [N/m], shape (n,).
+
+    h may be a scalar or per particle; a particle without neighbours gets 0.
+    """
+    rest_vec = _f64(rest_vec)
+    n = len(nbr_offsets) - 1
+    area = _per(area, n)
+    h = _per(h, n)
+    L0 = np.linalg.norm(rest_vec, axis=1)
+    k_s = np.zeros(n)
+    for i in range(n):
+        s4 = 0.0
+        for e in range(nbr_offsets[i], nbr_offsets[i + 1]):
+            s4 += L0[nbr_bond[e]] ** 4
+        if s4 > 0.0:
+            D = plate_rigidity(E, h[i], nu)
+            k_s[i] = c_B * (32.0 / 3.0) * D * area[i] / s4
+    return k_s
+
+
+def bending_damping(k_s, mass, zeta_s) -> np.ndarray:
+    """c_s,i = 2 zeta_s sqrt(m_i k_s,i) [N s/m]."""
+    return 2.0 * _f64(zeta_s) * np.sqrt(_f64(mass) * _f64(k_s))
+
+
+def thesis_stiffness(E, nu, L0, V):
+    """Konovalov eqs. (2): alpha = sum_b L0_b^2 / V;
+    k_n = 3E / (alpha (1 - 2 nu)),  k_s = 3 (1 - 4 nu) E / (alpha (1 + nu)(1 - 2 nu)).
+    Raises ValueError for nu > 1/4 (k_s < 0) or nu >= 1/2."""
+    if nu > 0.25:
+        raise ValueError(f"thesis model: nu = {nu} > 1/4 gives k_s < 0 (eq. 2)")
+    alpha = float(np.sum(_f64(L0) ** 2)) / V
+    k_n = 3.0 * E / (alpha * (1.0 - 2.0 * nu))
+    k_s = 3.0 * (1.0 - 4.0 * nu) * E / (alpha * (1.0 + nu) * (1.0 - 2.0 * nu))
+    return k_n, k_s
+
+
+def thesis_delta0_default(sigma_t, L0, E) -> float:
+    """delta0 = sigma_t mean(L0) / E [m]."""
+    return sigma_t * float(np.mean(_f64(L0))) / E
+
+
+# ----------------------------------------------------------------------------------------------
+# axial spring + dashpot
+# ----------------------------------------------------------------------------------------------
+def axial_forces(u, v, rest_vec, bond_i, bond_j, k_b, c_b, state) -> np.ndarray:
+    """Normal (along e) bond forces, shape (n, 3).
+
+    state 0 (intact): F_i = k_b (L - L0) e + c_b ((v_j - v_i).e) e
+    state 1 (broken): F_i = k_b min(L - L0, 0) e + [L < L0] c_b ((v_j - v_i).e) e
+                      (spring and dashpot only while in compression, L < L0)
+    state 2 (released): nothing.      F_j = -F_i in every case.
+    """
+    u, v = _f64(u), _f64(v)
+    rest_vec = _f64(rest_vec)
+    nb = rest_vec.shape[0]
+    k_b, c_b = _per(k_b, nb), _per(c_b, nb)
+    state = np.asarray(state)
+    F = np.zeros_like(u)
+    for b in range(nb):
+        if state[b] == RELEASED:
+            continue
+        i, j = int(bond_i[b]), int(bond_j[b])
+        d = rest_vec[b] + (u[j] - u[i])
+        L = np.linalg.norm(d)
+        L0 = np.linalg.norm(rest_vec[b])
+        e = d / L
+        vn = np.dot(v[j] - v[i], e)
+        if state[b] == INTACT:
+            f = k_b[b] * (L - L0) * e + c_b[b] * vn * e
+        elif state[b] == BROKEN:
+            if L < L0:
+                f = k_b[b] * (L - L0) * e + c_b[b] * vn * e
+            else:
+                f = np.zeros(3)
+        else:
+            raise ValueError(f"bond {b}: unknown state {state[b]}")
+        F[i] += f
+        F[j] -= f
+    return F
+
+
+def axial_energy(u, rest_vec, bond_i, bond_j, k_b, state) -> float:
+    """Elastic energy of the axial springs: sum over intact bonds of 1/2 k_b (L - L0)^2 plus, over
+    broken bonds, 1/2 k_b min(L - L0, 0)^2 [J]. Its negative gradient is the undamped axial_forces."""
+    rest_vec = _f64(rest_vec)
+    nb = rest_vec.shape[0]
+    k_b = _per(k_b, nb)
+    d = bond_vectors(u, rest_vec, bond_i, bond_j)
+    E = 0.0
+    for b in range(nb):
+        L = np.linalg.norm(d[b])
+        L0 = np.linalg.norm(rest_vec[b])
+        if state[b] == INTACT:
+            E += 0.5 * k_b[b] * (L - L0) ** 2
+        elif state[b] == BROKEN:
+            E += 0.5 * k_b[b] * min(L - L0, 0.0) ** 2
+    return E
+
+
+# ----------------------------------------------------------------------------------------------
+# LMN tangent-plane (bending) spring
+# ----------------------------------------------------------------------------------------------
+def _d_entry(u, rest_vec, bond_i, bond_j, nbr_bond, nbr_sign, e) -> np.ndarray:
+    """d_ij = x_j - x_i for CSR entry e."""
+    b = int(nbr_bond[e])
+    return nbr_sign[e] * (rest_vec[b] + (u[int(bond_j[b])] - u[int(bond_i[b])]))
+
+
+def lmn_normals(u, rest_vec, bond_i, bond_j, state, nbr_offsets, nbr_index, nbr_bond, nbr_sign):
+    """LMN normals a_i, shape (n, 3), and validity, shape (n,) bool.
+
+    C_i = sum over intact neighbours j of d_ij d_ij^T; a_i = unit eigenvector of its smallest eigenvalue.
+    valid[i] is False (a_i = 0) if i has < 2 intact neighbours or the middle eigenvalue of C_i is below
+    COLLINEAR_TOL x its largest. The sign is free in the model; here it is fixed to a_z >= 0 (ties: the
+    first non-zero component positive) only to make outputs reproducible - compare up to sign.
+    """
+    u = _f64(u)
+    rest_vec = _f64(rest_vec)
+    n = u.shape[0]
+    a = np.zeros((n, 3))
+    valid = np.zeros(n, dtype=bool)
+    for i in range(n):
+        C = np.zeros((3, 3))
+        count = 0
+        for e in range(nbr_offsets[i], nbr_offsets[i + 1]):
+            if state[nbr_bond[e]] != INTACT:
+                continue
+            d = _d_entry(u, rest_vec, bond_i, bond_j, nbr_bond, nbr_sign, e)
+            C += np.outer(d, d)
+            count += 1
+        if count < 2:
+            continue
+        lam, vec = np.linalg.eigh(C)  # ascending eigenvalues
+        if lam[1] < COLLINEAR_TOL * lam[2]:
+            continue
+        ai = vec[:, 0] / np.linalg.norm(vec[:, 0])
+        for k in (2, 0, 1):
+            if ai[k] != 0.0:
+                if ai[k] < 0.0:
+                    ai = -ai
+                break
+        a[i] = ai
+        valid[i] = True
+    return a, valid
+
+
+def bending_forces(u, v, rest_vec, bond_i, bond_j, state, nbr_offsets, nbr_index, nbr_bond, nbr_sign, k_s, c_s):
+    """Tangent-plane spring + dashpot forces, shape (n, 3), and w_ij per CSR entry, shape (nnz,).
+
+    For every valid particle i and every intact neighbour j (CSR entry e):
+        w_ij = d_ij . a_i
+        f    = k_s,i w_ij a_i + c_s,i ((v_j - v_i) . a_i) a_i
+        F_i += f,  F_j -= f
+    w[e] = 0 for non-intact entries and for particles without a valid normal. (w is sign-dependent
+    with a_i; compare |w| or fix the sign convention of a.)
+    """
+    u, v = _f64(u), _f64(v)
+    rest_vec = _f64(rest_vec)
+    n = u.shape[0]
+    k_s, c_s = _per(k_s, n), _per(c_s, n)
+    a, valid = lmn_normals(u, rest_vec, bond_i, bond_j, state, nbr_offsets, nbr_index, nbr_bond, nbr_sign)
+    F = np.zeros_like(u)
+    w = np.zeros(len(nbr_bond))
+    for i in range(n):
+        if not valid[i]:
+            continue
+        ai = a[i]
+        for e in range(nbr_offsets[i], nbr_offsets[i + 1]):
+            if state[nbr_bond[e]] != INTACT:
+                continue
+            j = int(nbr_index[e])
+            d = _d_entry(u, rest_vec, bond_i, bond_j, nbr_bond, nbr_sign, e)
+            w[e] = np.dot(d, ai)
+            f = k_s[i] * w[e] * ai + c_s[i] * np.dot(v[j] - v[i], ai) * ai
+            F[i] += f
+            F[j] -= f
+    return F, w
+
+
+def bending_energy(u, rest_vec, bond_i, bond_j, state, nbr_offsets, nbr_index, nbr_bond, nbr_sign, k_s) -> float:
+    """E = 1/2 sum_i k_s,i sum_j w_ij^2 over valid particles and intact neighbours [J]."""
+    u = _f64(u)
+    n = u.shape[0]
+    k_s = _per(k_s, n)
+    zeros = np.zeros_like(u)
+    _, w = bending_forces(u, zeros, rest_vec, bond_i, bond_j, state, nbr_offsets, nbr_index, nbr_bond, nbr_sign,
+                          k_s, 0.0)
+    E = 0.0
+    for i in range(n):
+        for e in range(nbr_offsets[i], nbr_offsets[i + 1]):
+            E += 0.5 * k_s[i] * w[e] ** 2
+    return E
+
+
+# ----------------------------------------------------------------------------------------------
+# failure of intact bonds (calibrated model)
+# ----------------------------------------------------------------------------------------------
+def failure_mask(u, rest_vec, bond_i, bond_j, state, a, valid, E, h, sigma_t, sigma_f, c_T, c_F) -> np.ndarray:
+    """Bonds that break this step, shape (b,) bool (only intact bonds can be True).
+
+    a, valid: the LMN normals of the current configuration (``lmn_normals``); any sign.
+        eps_a = (L - L0) / L0                          (signed: compression lowers the measure)
+        w_ij  = d_b . a_i,  w_ji = -d_b . a_j          (i = bond_i, j = bond_j; invalid normal -> w = 0)
+        eps_f = h max(|w_ij|, |w_ji|) / L0^2
+        break if  E eps_a / (c_T sigma_t) + E eps_f / (c_F sigma_f) >= 1
+    E, h, sigma_t, sigma_f, c_T, c_F: scalars or per bond (b,).
+    """
+    u = _f64(u)
+    rest_vec = _f64(rest_vec)
+    a = _f64(a)
+    nb = rest_vec.shape[0]
+    E, h = _per(E, nb), _per(h, nb)
+    sigma_t, sigma_f = _per(sigma_t, nb), _per(sigma_f, nb)
+    c_T, c_F = _per(c_T, nb), _per(c_F, nb)
+    brk = np.zeros(nb, dtype=bool)
+    for b in range(nb):
+        if state[b] != INTACT:
+            continue
+        i, j = int(bond_i[b]), int(bond_j[b])
+        d = rest_vec[b] + (u[j] - u[i])
+        L = np.linalg.norm(d)
+        L0 = np.linalg.norm(rest_vec[b])
+        eps_a = (L - L0) / L0
+        w_ij = np.dot(d, a[i]) if valid[i] else 0.0
+        w_ji = -np.dot(d, a[j]) if valid[j] else 0.0
+        eps_f = h[b] * max(abs(w_ij), abs(w_ji)) / L0**2
+        measure = E[b] * eps_a / (c_T[b] * sigma_t[b]) + E[b] * eps_f / (c_F[b] * sigma_f[b])
+        brk[b] = measure >= 1.0
+    return brk
+
+
+# ----------------------------------------------------------------------------------------------
+# broken bonds: compression + friction, release
+# ----------------------------------------------------------------------------------------------
+def friction_forces(u, v, rest_vec, bond_i, bond_j, k_b, c_b, mu, s, dt, state, include_normal=True):
+    """Broken-bond (state 1) contact forces, shape (n, 3), and the new tangential spring s_new, (b, 3).
+
+    For each broken bond, with dv = v_j - v_i:
+      L >= L0: no force, s_new = 0.
+      L <  L0: F_n = k_b (L - L0) (< 0)
+               normal   f_n = F_n e + c_b (dv.e) e                      (only if include_normal)
+               s <- s - (s.e) e + v_t dt,  v_t = dv - (dv.e) e
+               F_t = k_t s, k_t = 0.8 k_b; if |F_t| > mu |F_n|: F_t <- F_t mu |F_n| / |F_t|, s <- F_t / k_t
+               F_i += f_n + F_t,  F_j -= f_n + F_t
+    Bonds in other states: no force, s_new = s (unchanged copy).
+    The Coulomb cap uses the spring normal force |F_n| only (not the dashpot).
+    """
+    u, v = _f64(u), _f64(v)
+    rest_vec = _f64(rest_vec)
+    nb = rest_vec.shape[0]
+    k_b, c_b, mu = _per(k_b, nb), _per(c_b, nb), _per(mu, nb)
+    s_new = np.array(_f64(s), dtype=np.float64, copy=True).reshape(nb, 3)
+    F = np.zeros_like(u)
+    for b in range(nb):
+        if state[b] != BROKEN:
+            continue
+        i, j = int(bond_i[b]), int(bond_j[b])
+        d = rest_vec[b] + (u[j] - u[i])
+        L = np.linalg.norm(d)
+        L0 = np.linalg.norm(rest_vec[b])
+        if L >= L0:
+            s_new[b] = 0.0
+            continue
+        e = d / L
+        dv = v[j] - v[i]
+        Fn = k_b[b] * (L - L0)
+        f = np.zeros(3)
+        if include_normal:
+            f += Fn * e + c_b[b] * np.dot(dv, e) * e
+        v_t = dv - np.dot(dv, e) * e
+        sb = s_new[b] - np.dot(s_new[b], e) * e + v_t * dt
+        k_t = 0.8 * k_b[b]
+        Ft = k_t * sb
+        cap = mu[b] * abs(Fn)
+        Ft_norm = np.linalg.norm(Ft)
+        if Ft_norm > cap:
+            Ft = Ft * (cap / Ft_norm)
+            sb = Ft / k_t if k_t > 0.0 else np.zeros(3)
+        s_new[b] = sb
+        f += Ft
+        F[i] += f
+        F[j] -= f
+    return F, s_new
+
+
+def release_mask(u, rest_vec, bond_i, bond_j, state, h) -> np.ndarray:
+    """Broken bonds to release (state 1 -> 2): L > L0 + h, shape (b,) bool. h: scalar or (b,)."""
+    rest_vec = _f64(rest_vec)
+    nb = rest_vec.shape[0]
+    h = _per(h, nb)
+    d = bond_vectors(u, rest_vec, bond_i, bond_j)
+    L = np.linalg.norm(d, axis=1)
+    L0 = np.linalg.norm(rest_vec, axis=1)
+    return (np.asarray(state) == BROKEN) & (L > L0 + h)
+
+
+# ----------------------------------------------------------------------------------------------
+# thesis model (Konovalov RMIB)
+# ----------------------------------------------------------------------------------------------
+def thesis_normals(u, points_ref, triangles, tri_offsets, tri_index) -> np.ndarray:
+    """Thesis LMN normals a_i, shape (n, 3).
+
+    For each triangle T = (p0, p1, p2) of i's ring (current positions x = X + u):
+        n_T = 1/2 (x1 - x0) x (x2 - x0)   (length = area: area weighting), flipped so n_T,z >= 0
+    a_i = sum_T n_T / |sum_T n_T|  (a_i = 0 if the ring is empty or the sum vanishes).
+    points_ref: reference positions X, (n, 2) or (n, 3).
+    """
+    x = _vec3(points_ref) + _f64(u)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    n = x.shape[0]
+    a = np.zeros((n, 3))
+    for i in range(n):
+        acc = np.zeros(3)
+        for k in range(tri_offsets[i], tri_offsets[i + 1]):
+            p0, p1, p2 = triangles[int(tri_index[k])]
+            nt = 0.5 * np.cross(x[p1] - x[p0], x[p2] - x[p0])
+            if nt[2] < 0.0:
+                nt = -nt
+            acc += nt
+        norm = np.linalg.norm(acc)
+        if norm > 0.0:
+            a[i] = acc / norm
+    return a
+
+
+def thesis_forces(u, v, rest_vec, bond_i, bond_j, a, k_n, k_s, c_b, state) -> np.ndarray:
+    """Thesis-model intact-bond forces, shape (n, 3). Broken/released bonds: nothing here.
+
+    For each intact bond (i, j):  abar = normalise(a_i + a_j)  (abar = 0 if a_i + a_j = 0)
+        du = u_j - u_i,  u_s = (du . abar) abar,  u_n = du - u_s
+        F_i = k_n u_n + k_s u_s + c_b ((v_j - v_i) . e) e,   e = d / |d|, d = R + du
+        F_j = -F_i
+    k_n, k_s, c_b: scalars or (b,).
+    """
+    u, v = _f64(u), _f64(v)
+    rest_vec = _f64(rest_vec)
+    a = _f64(a)
+    nb = rest_vec.shape[0]
+    k_n, k_s, c_b = _per(k_n, nb), _per(k_s, nb), _per(c_b, nb)
+    F = np.zeros_like(u)
+    for b in range(nb):
+        if state[b] != INTACT:
+            continue
+        i, j = int(bond_i[b]), int(bond_j[b])
+        s = a[i] + a[j]
+        sn = np.linalg.norm(s)
+        abar = s / sn if sn > 0.0 else np.zeros(3)
+        du = u[j] - u[i]
+        u_s = np.dot(du, abar) * abar
+        u_n = du - u_s
+        d = rest_vec[b] + du
+        e = d / np.linalg.norm(d)
+        f = k_n[b] * u_n + k_s[b] * u_s + c_b[b] * np.dot(v[j] - v[i], e) * e
+        F[i] += f
+        F[j] -= f
+    return F
+
+
+def thesis_failure_mask(u, bond_i, bond_j, delta0, state) -> np.ndarray:
+    """Intact bonds with |u_j - u_i| > delta0 (strict), shape (b,) bool. delta0: scalar or (b,)."""
+    u = _f64(u)
+    bond_i = np.asarray(bond_i, dtype=np.int64)
+    bond_j = np.asarray(bond_j, dtype=np.int64)
+    delta0 = _per(delta0, bond_i.shape[0])
+    du = np.linalg.norm(u[bond_j] - u[bond_i], axis=1)
+    return (np.asarray(state) == INTACT) & (du > delta0)
+
+
+# ----------------------------------------------------------------------------------------------
+# environment
+# ----------------------------------------------------------------------------------------------
+def environment_forces(z, v, mass, area, h, rho_w, g, z_w, C_dz, C_w, zeta_h) -> np.ndarray:
+    """Per-particle environment forces, shape (n, 3).
+
+    z: current height of the particle centre (X_z + u_z) [m], shape (n,); z_w: water level [m].
+        gravity   F_z  = -m g                         (true mass)
+        buoyancy  z_bot = z - h/2, V_sub = A clamp(z_w - z_bot, 0, h), F_z += rho_w g V_sub
+        while V_sub > 0:
+          vertical drag   F_z += -1/2 rho_w C_dz A |v_z| v_z
+          heave dashpot   F_z += -c_h v_z,  c_h = 2 zeta_h sqrt(m rho_w g A)
+          skin drag       F_xy = -rho_w C_w A |v_h| v_h,  v_h = (v_x, v_y), |v_h| its Euclidean norm
+    mass, area, h: scalars or (n,).
+    """
+    z = _f64(z).reshape(-1)
+    v = _f64(v)
+    n = z.shape[0]
+    mass, area, h = _per(mass, n), _per(area, n), _per(h, n)
+    F = np.zeros((n, 3))
+    for p in range(n):
+        fz = -mass[p] * g
+        z_bot = z[p] - 0.5 * h[p]
+        V_sub = area[p] * min(max(z_w - z_bot, 0.0), h[p])
+        fz += rho_w * g * V_sub
+        if V_sub > 0.0:
+            vz = v[p, 2]
+            fz += -0.5 * rho_w * C_dz * area[p] * abs(vz) * vz
+            c_h = 2.0 * zeta_h * np.sqrt(mass[p] * rho_w * g * area[p])
+            fz += -c_h * vz
+            vh = v[p, :2]
+            F[p, :2] = -rho_w * C_w * area[p] * np.linalg.norm(vh) * vh
+        F[p, 2] = fz
+    return F
