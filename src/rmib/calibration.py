@@ -248,18 +248,24 @@ def _spd_factor(A: sp.spmatrix):
                      options=dict(SymmetricMode=True))
 
 
-def _solve_dirichlet(K: sp.csr_matrix, fixed: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Solve K u = 0 on free dofs with u[fixed] = values (nfixed, m); returns u (ndof, m)."""
+def _solve_dirichlet(K: sp.csr_matrix, fixed: np.ndarray, values: np.ndarray, factor=None):
+    """Solve K u = 0 on free dofs with u[fixed] = values (nfixed, m); returns (u (ndof, m), factor).
+
+    factor = (lu, s): a factor of K_ff / s from an earlier call on the same mesh with a matrix that
+    differs only by the scalar s (the re-run with c_E, c_B applied), so it is not recomputed.
+    """
     free = ~fixed
     Kc = K.tocsc()
-    K_ff = Kc[free][:, free]
     K_fc = Kc[free][:, fixed]
     rhs = -(K_fc @ values)
     u = np.zeros((K.shape[0], values.shape[1]))
     u[fixed] = values
     if free.any():
-        u[free] = _spd_factor(K_ff).solve(rhs)
-    return u
+        if factor is None:
+            factor = (_spd_factor(Kc[free][:, free]), 1.0)
+        lu, s = factor
+        u[free] = lu.solve(rhs) / s
+    return u, factor
 
 
 def _graph_hops(mesh, sources: np.ndarray, max_hops: int) -> np.ndarray:
@@ -302,7 +308,7 @@ def _fit_gradient(X: np.ndarray, u: np.ndarray) -> np.ndarray:
     return coef[1:].T
 
 
-def _measure_inplane(mesh, k_b, win, centre):
+def _measure_inplane(mesh, k_b, win, centre, factor=None):
     """Three affine boundary fields -> window strain E (3,3), membrane stress S (3,3) [N/m] (Voigt,
     columns = cases xx, yy, shear) and bond strains (b, 3)."""
     pts = np.asarray(mesh.points, dtype=np.float64) - centre
@@ -317,7 +323,8 @@ def _measure_inplane(mesh, k_b, win, centre):
     fixed = np.repeat(bnd, 2)
     vals = np.stack([(pts[bnd] @ G.T).ravel() for G in grads], axis=1)
     K = inplane_stiffness_matrix(mesh, k_b)
-    U = _solve_dirichlet(K, fixed, vals).reshape(n, 2, 3)
+    U, factor = _solve_dirichlet(K, fixed, vals, factor)
+    U = U.reshape(n, 2, 3)
 
     du = U[bonds[:, 1]] - U[bonds[:, 0]]  # (b, 2, 3)
     bond_strain = np.einsum("ba,bac->bc", e, du) / length[:, None]  # (b, 3)
@@ -335,7 +342,7 @@ def _measure_inplane(mesh, k_b, win, centre):
     for c in range(3):
         G = _fit_gradient(Xw, U[win][:, :, c])
         E[:, c] = [G[0, 0], G[1, 1], G[0, 1] + G[1, 0]]
-    return E, S, bond_strain
+    return E, S, bond_strain, factor
 
 
 def _isotropic_membrane(E: np.ndarray, S: np.ndarray) -> tuple[float, float, float]:
@@ -364,7 +371,7 @@ def _uniaxial_concentration(E, S, bond_strain, bond_win) -> tuple[float, float]:
     return worst, p99
 
 
-def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre):
+def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre, factor=None):
     """Three quadratic boundary fields -> window curvatures Kc (3,3) (Voigt kxx, kyy, 2kxy; columns =
     cases), cross energy densities W (3,3) [N m / m^2 per curvature^2] and half-edge w (e, 3) [m]."""
     pts = np.asarray(mesh.points, dtype=np.float64) - centre
@@ -375,7 +382,7 @@ def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre):
     x, y = pts[:, 0], pts[:, 1]
     Z = np.stack([0.5 * x * x, 0.5 * y * y, x * y], axis=1)
     K = bending_stiffness_matrix(mesh, k_s, _op=op)
-    z = _solve_dirichlet(K, fixed, Z[fixed])
+    z, factor = _solve_dirichlet(K, fixed, Z[fixed], factor)
 
     w = op.B @ z  # (e, 3)
     ks_e = np.asarray(k_s)[op.owner]
@@ -387,7 +394,7 @@ def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre):
     A = np.column_stack([np.ones(len(Xw)), Xw, 0.5 * Xw[:, 0] ** 2, Xw[:, 0] * Xw[:, 1], 0.5 * Xw[:, 1] ** 2])
     coef, *_ = np.linalg.lstsq(A, z[win], rcond=None)
     Kc = np.stack([coef[3], coef[5], 2.0 * coef[4]])  # (kxx, kyy, 2 kxy) per case
-    return Kc, W, w
+    return Kc, W, w, factor
 
 
 def _plate_matrix(nu: float) -> np.ndarray:
@@ -424,28 +431,37 @@ def _flexural_concentration(Kc, w, op, win, h) -> tuple[float, float]:
     return worst, p99
 
 
-def _measure(mesh, material: Material, c_e: float, c_b: float, op=None):
-    """One full measurement with factors c_E, c_B; returns a dict of raw numbers."""
+def _measure(mesh, material: Material, c_e: float, c_b: float, reuse=None):
+    """One full measurement with factors c_E, c_B; returns a dict of raw numbers.
+
+    reuse: the dict of a measurement with c_E = c_B = 1 on the same mesh. Its bending operator
+    and LU factors are reused (a matrix scaled by c has the factor scaled by c), which halves the
+    cost of the check re-run; the stiffnesses, right-hand sides and measurements are all redone.
+    """
     _, length = _bond_vectors(mesh)
     l_mean = float(length.mean())
     win = _window(mesh, l_mean)
     centre = np.asarray(mesh.points)[win].mean(axis=0)
     h = material.thickness
     bonds = np.asarray(mesh.bonds, dtype=np.int64)
+    f_in = f_bend = None
+    if reuse is not None:
+        f_in = (reuse["factor_inplane"][0], c_e)
+        f_bend = (reuse["factor_bending"][0], c_b)
 
     k_b = c_e * axial_stiffness(mesh, material)
-    E, S, bond_strain = _measure_inplane(mesh, k_b, win, centre)
+    E, S, bond_strain, f_in = _measure_inplane(mesh, k_b, win, centre, f_in)
     eh, nu, _ = _isotropic_membrane(E, S)
     bond_win = win[bonds[:, 0]] & win[bonds[:, 1]]
     c_t, c_t99 = _uniaxial_concentration(E, S, bond_strain, bond_win)
 
-    op = _bending_operator(mesh) if op is None else op
+    op = _bending_operator(mesh) if reuse is None else reuse["op"]
     k_s = c_b * bending_stiffness(mesh, material)
-    Kc, W, w = _measure_bending(mesh, op, k_s, win, centre)
+    Kc, W, w, f_bend = _measure_bending(mesh, op, k_s, win, centre, f_bend)
     d, nu_b = _fit_rigidity(Kc, W, material.poisson_ratio)
     c_f, c_f99 = _flexural_concentration(Kc, w, op, win, h)
     return dict(E=eh / h, nu=nu, D=d, nu_b=nu_b, c_T=c_t, c_T99=c_t99, c_F=c_f, c_F99=c_f99,
-                window=int(win.sum()), l_mean=l_mean, op=op)
+                window=int(win.sum()), l_mean=l_mean, op=op, factor_inplane=f_in, factor_bending=f_bend)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -514,7 +530,7 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
     raw = _measure(mesh, material, 1.0, 1.0)
     c_e = material.youngs_modulus / raw["E"]
     c_b = material.flexural_rigidity / raw["D"]
-    fixed = _measure(mesh, material, c_e, c_b, op=raw["op"])
+    fixed = _measure(mesh, material, c_e, c_b, reuse=raw)
     cal = Calibration(
         stiffness_factor=float(c_e),
         bending_factor=float(c_b),

@@ -11,7 +11,7 @@ import typer
 
 from .config import CaseError, load_case, preset_names
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="rmib: bonded-DEM sea ice simulator.")
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="rmib: bonded-DEM sea ice simulator.")
 
 
 def _fail(message: str, code: int = 2) -> None:

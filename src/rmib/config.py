@@ -107,8 +107,8 @@ class Bond(_Section):
     "'calibrated' (plane-stress axial + LMN bending, fibre-strain failure) or 'thesis' (eqs. 1-3, |u| > delta0)."
     damping_ratio: NonNegative = 0.05
     "Axial bond dashpot damping ratio zeta_b [-]."
-    bending_damping_ratio: NonNegative = 0.05
-    "Bending dashpot damping ratio zeta_s [-]."
+    bending_damping_ratio: NonNegative = 0.0
+    "Bending dashpot damping ratio zeta_s [-]. Off by default: it acts on (v_j - v_i).a_i, which also damps rigid rotation."
     calibrate: bool = True
     "Compute the calibration factors on the actual mesh (cached). False: all factors 1."
     stiffness_factor: Positive | None = None

@@ -121,9 +121,10 @@ def lmn_normal_kernel(
         b = neighbor_bond[e]
         if bond_state[b] == INTACT:
             j = neighbor_index[e]
-            d = bond_vector(bond_rest[b], particle_u[i], particle_u[j])
+            rest = bond_rest[b]
             if bond_i[b] != i:
-                d = -d
+                rest = -rest
+            d = bond_vector(rest, particle_u[i], particle_u[j])
             C += wp.outer(d, d)
             count += 1
     normal_out[i] = wp.vec3(0.0, 0.0, 1.0)

@@ -14,6 +14,7 @@ from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State
 
 def choose_device(requested: str | None = None) -> str:
     """'cuda' when present and nothing was asked for, else 'cpu'; a clear error for an absent device."""
+    wp.config.quiet = True
     wp.init()
     if requested in (None, "", "auto"):
         return "cuda:0" if wp.is_cuda_available() else "cpu"

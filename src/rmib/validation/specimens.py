@@ -1,0 +1,276 @@
+"""Validation specimens T1-T5 (physics.md §1.3, §2.3, §3.4) run with the real dynamic code.
+
+Each test builds a case from the base material (so `--set ice.*` / `mesh.spacing` overrides reach it),
+drives the simulation quasi-statically with damping, and returns records
+{name, measured, expected, unit, rel_tol, passed}. Expected values are computed from the material.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, special
+
+from ..config import apply_overrides, build_case
+from ..simulation import Simulation
+
+
+def record(name: str, measured: float, expected: float, unit: str, rel_tol: float, low: float | None = None,
+           high: float | None = None) -> dict:
+    """A validation record; passes if |measured/expected - 1| <= rel_tol (or within [low, high] x expected)."""
+    ratio = measured / expected if expected else math.inf
+    if low is not None:
+        passed = low <= ratio <= high
+    else:
+        passed = abs(ratio - 1.0) <= rel_tol
+    return {"name": name, "measured": float(measured), "expected": float(expected), "unit": unit,
+            "rel_tol": float(rel_tol), "passed": bool(passed and np.isfinite(measured))}
+
+
+@dataclass(frozen=True)
+class Specimen:
+    """Base material and mesh spacing of a validation run (overrides applied)."""
+
+    base: dict
+    quick: bool
+    device: str | None
+
+    @property
+    def ice(self) -> dict:
+        return self.base.get("ice", {})
+
+    def material(self):
+        case = build_case(self.base)
+        return case.ice, case.water
+
+    def simulation(self, spec: dict) -> Simulation:
+        """Specimen-specific keys on top of the base material; the user's overrides win for ice/mesh spacing."""
+        data = apply_overrides(spec, {})
+        for section in ("ice", "water", "bond"):
+            data.setdefault(section, {}).update(self.base.get(section, {}))
+        if "spacing" in self.base.get("mesh", {}):
+            data["mesh"]["spacing"] = self.base["mesh"]["spacing"] * spec["mesh"].get("spacing_scale", 1.0)
+        data["mesh"].pop("spacing_scale", None)
+        data["run"].setdefault("duration", 1.0)
+        return Simulation(build_case(data, spec.get("name", "specimen")), device=self.device)
+
+
+def _spacing(sp: Specimen, default: float) -> float:
+    return sp.base.get("mesh", {}).get("spacing", default)
+
+
+def _mid(values: np.ndarray) -> np.ndarray:
+    lo, hi = values.min(), values.max()
+    return (values > lo + (hi - lo) / 3) & (values < hi - (hi - lo) / 3)
+
+
+# ----------------------------------------------------------------------------------------------
+# T1 uniaxial tension
+
+
+def t1_tension(sp: Specimen) -> list[dict]:
+    ice, _ = sp.material()
+    W, H = (40.0, 20.0) if sp.quick else (60.0, 30.0)
+    l = _spacing(sp, 1.0 if sp.quick else 0.82)
+    strain = 1.0e-4
+    pull_time = 0.4 if sp.quick else 0.6
+    v_pull = strain * W / pull_time
+    sim = sp.simulation({
+        "name": "T1", "water": {"enabled": False},
+        "mesh": {"width": W, "height": H, "spacing": l},
+        "bond": {"breakable": False, "damping_ratio": 0.5, "bending_damping_ratio": 0.0},
+        "hold": [{"shape": "edge", "side": "left", "fix": ["x", "z"]},
+                 {"shape": "edge", "side": "right", "fix": ["x", "z"], "velocity": [v_pull, 0.0, 0.0]},
+                 {"shape": "box", "min": [-1e-9, -1e-9], "max": [0.51 * l, 0.51 * l], "fix": ["x", "y", "z"]}],
+        "run": {"gravity": 0.0, "dt_safety": 0.5},
+    })
+    pts = sim.mesh.points
+    right = pts[:, 0] >= pts[:, 0].max() - 0.5 * l
+    sim.advance(pull_time)
+    sim.model.particle_fix_velocity.zero_()
+    sim.advance(pull_time)
+    f = sim.forces()
+    eps = sim.displacements[right, 0].mean() / W
+    E_eff = -f[right, 0].sum() / (H * ice.thickness * eps)
+    u = sim.displacements
+    sel = _mid(pts[:, 0]) & _mid(pts[:, 1])
+    slope = np.polyfit(pts[sel, 1], u[sel, 1], 1)[0]
+    nu_eff = -slope / eps
+    return [record("T1.youngs_modulus", E_eff, ice.youngs_modulus, "Pa", 0.02),
+            record("T1.poisson_ratio", nu_eff, 0.33, "-", 0.01 / 0.33)]
+
+
+# ----------------------------------------------------------------------------------------------
+# T2 floating point load (Hertz)
+
+
+def kei_deflection(r: np.ndarray, load_r: np.ndarray, load_f: np.ndarray, D: float, rho_g: float) -> np.ndarray:
+    """Superposed point-load deflections on an infinite floating plate, w = P l^2/(2 pi D) (-kei(r/l))."""
+    l_c = (D / rho_g) ** 0.25
+    dist = np.linalg.norm(r[:, None, :] - load_r[None, :, :], axis=2)
+    return (load_f[None, :] * l_c**2 / (2 * math.pi * D) * -special.kei(dist / l_c)).sum(axis=1)
+
+
+def t2_floating_load(sp: Specimen) -> list[dict]:
+    ice, water = sp.material()
+    D = ice.youngs_modulus * ice.thickness**3 / (12 * (1 - ice.poisson_ratio**2))
+    rho_g = water.density * 9.81
+    l_c = (D / rho_g) ** 0.25
+    half = 6.0 * l_c if sp.quick else 8.75 * l_c
+    l = _spacing(sp, 1.0)
+    P = 1.0e4
+    sim = sp.simulation({
+        "name": "T2", "water": {"heave_damping_ratio": 1.0, "vertical_drag": 0.0, "skin_drag": 0.0},
+        "mesh": {"width": 2 * half, "height": 2 * half, "origin": [-half, -half], "spacing": l},
+        "bond": {"breakable": False, "damping_ratio": 0.3, "bending_damping_ratio": 0.0},
+        "load": [{"shape": "disk", "center": [0, 0], "radius": 2.0, "force": [0, 0, -P], "ramp_time": 0.5}],
+        "run": {"dt_safety": 0.5},
+    })
+    sim.advance(2.5 if sp.quick else 3.0)
+    pts = sim.mesh.points
+    w = -sim.displacements[:, 2]
+    loaded = (pts**2).sum(axis=1) <= 4.0
+    area = sim.mesh.particle_area
+    load_f = P * area[loaded] / area[loaded].sum()
+    r = np.linalg.norm(pts, axis=1)
+    fit = (r >= 3.0) & (r <= min(16.0, half - 2 * l_c))
+
+    def misfit(logD):
+        return np.sum((kei_deflection(pts[fit], pts[loaded], load_f, math.exp(logD), rho_g) - w[fit]) ** 2)
+
+    res = optimize.minimize_scalar(misfit, bounds=(math.log(D / 3), math.log(3 * D)), method="bounded")
+    D_eff = math.exp(res.x)
+    w0 = w[np.argmin(r)]
+    w0_ref = kei_deflection(pts[[np.argmin(r)]], pts[loaded], load_f, D, rho_g)[0]
+    return [record("T2.flexural_rigidity", D_eff, D, "N m", 0.04),
+            record("T2.center_deflection", w0, w0_ref, "m", 0.05)]
+
+
+# ----------------------------------------------------------------------------------------------
+# T3 dry cantilever and T5 cantilever to failure
+
+
+def _cantilever(sp: Specimen, load: dict, breakable: bool, root_stress_probe: bool = False) -> Simulation:
+    l = _spacing(sp, 0.5)
+    return sp.simulation({
+        "name": "cantilever", "water": {"enabled": False},
+        "mesh": {"width": 10.0 + 2 * l, "height": 2.0, "origin": [-2 * l, 0.0], "spacing": l},
+        "bond": {"breakable": breakable, "damping_ratio": 0.3, "bending_damping_ratio": 0.0},
+        "hold": [{"shape": "box", "min": [-1e9, -1e9], "max": [1e-6, 1e9]}],
+        "load": [{"shape": "box", "min": [10.0 - 0.51 * l, -1e9], "max": [1e9, 1e9], **load}],
+        "run": {"gravity": 0.0, "dt_safety": 0.5, "viscous_damping": 3.0},
+    })
+
+
+def t3_cantilever(sp: Specimen) -> list[dict]:
+    ice, _ = sp.material()
+    P, L, b, h = 1.0e3, 10.0, 2.0, ice.thickness
+    sim = _cantilever(sp, {"force": [0, 0, -P], "ramp_time": 1.0}, breakable=False)
+    sim.advance(6.0 if sp.quick else 8.0)
+    tip = sim.mesh.points[:, 0] >= L - 0.51 * _spacing(sp, 0.5)
+    delta = -sim.displacements[tip, 2].mean()
+    beam = 4 * P * L**3 / (ice.youngs_modulus * h**3 * b)
+    # physics.md §2.3: beam theory 74.1 mm; 74-85 mm accepted (one-sided free-edge softening).
+    return [record("T3.tip_deflection", delta, beam, "m", 0.15, low=0.98, high=1.15)]
+
+
+def t5_cantilever_failure(sp: Specimen) -> list[dict]:
+    ice, _ = sp.material()
+    L, b, h = 10.0, 2.0, ice.thickness
+    P_f = ice.flexural_strength * b * h**2 / (6 * L)
+    ramp_s = 5.0 if sp.quick else 8.0
+    sim = _cantilever(sp, {"rate": [0, 0, -P_f / ramp_s]}, breakable=True)
+    while sim.broken_bond_count == 0 and sim.state.time < 2 * ramp_s:
+        sim.advance(0.05, check_every=500)
+    bt = sim.state.bond_break_time.numpy()
+    first = bt[bt >= 0].min() if (bt >= 0).any() else math.inf
+    broken = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
+    mid_x = sim.mesh.points[sim.mesh.bonds[broken]].mean(axis=1)[:, 0] if len(broken) else np.array([np.inf])
+    root = float(np.max(mid_x))
+    l = _spacing(sp, 0.5)
+    return [record("T5.failure_load", first * P_f / ramp_s, P_f, "N", 0.10),
+            record("T5.crack_distance_from_root", root, 0.0 + 1.5 * l, "m", 0.0, low=-1e9, high=1.0)]
+
+
+# ----------------------------------------------------------------------------------------------
+# T3b free heave
+
+
+def t3b_heave(sp: Specimen) -> list[dict]:
+    ice, water = sp.material()
+    draft = ice.density / water.density * ice.thickness
+    period = 2 * math.pi / math.sqrt(water.density * 9.81 / (ice.density * ice.thickness))
+    base = {
+        "name": "T3b", "mesh": {"width": 10.0, "height": 10.0, "spacing": 2.0, "lloyd_iterations": 5},
+        "bond": {"breakable": False},
+    }
+    # Undamped heave from a 2 cm lift: period from the upward zero crossings of z - z_eq.
+    sim = sp.simulation({**base, "water": {"heave_damping_ratio": 0.0, "vertical_drag": 0.0, "skin_drag": 0.0},
+                         "bond": {"breakable": False, "damping_ratio": 0.0, "bending_damping_ratio": 0.0},
+                         "run": {}})
+    u = sim.state.particle_u.numpy()
+    u[:, 2] += 0.02
+    sim.state.particle_u.assign(u)
+    ts, zs = [], []
+    steps = max(1, int(0.002 / sim.dt))
+    while sim.state.time < 4 * period:
+        sim.step(steps)
+        ts.append(sim.state.time)
+        zs.append(sim.displacements[:, 2].mean())
+    ts, zs = np.array(ts), np.array(zs)
+    up = np.flatnonzero((zs[:-1] < 0) & (zs[1:] >= 0))
+    cross = ts[up] + (ts[up + 1] - ts[up]) * (-zs[up]) / (zs[up + 1] - zs[up])
+    T = float(np.mean(np.diff(cross))) if len(cross) >= 2 else math.inf
+    # Damped drop from the water line: settles at the hydrostatic draft.
+    sim = sp.simulation({**base, "water": {"heave_damping_ratio": 0.5}, "run": {}})
+    u = sim.state.particle_u.numpy()
+    u[:, 2] += draft  # bottom starts at the water line
+    sim.state.particle_u.assign(u)
+    sim.advance(6 * period)
+    z = sim.positions[:, 2]
+    measured_draft = float(np.mean(water.level - (z - 0.5 * ice.thickness)))
+    return [record("T3b.draft", measured_draft, draft, "m", 0.01),
+            record("T3b.heave_period", T, period, "s", 0.05)]
+
+
+# ----------------------------------------------------------------------------------------------
+# T4 tension bar to failure
+
+
+def t4_tension_bar(sp: Specimen) -> list[dict]:
+    ice, _ = sp.material()
+    W, H = 20.0, 5.0
+    l = _spacing(sp, 0.5)
+    strain_rate = 1.0e-3
+    sim = sp.simulation({
+        "name": "T4", "water": {"enabled": False},
+        "mesh": {"width": W, "height": H, "spacing": l},
+        "bond": {"damping_ratio": 0.5, "bending_damping_ratio": 0.0},
+        "hold": [{"shape": "edge", "side": "left", "fix": ["x", "z"]},
+                 {"shape": "edge", "side": "right", "fix": ["x", "z"], "velocity": [strain_rate * W, 0, 0],
+                  "ramp_time": 0.05},
+                 {"shape": "box", "min": [-1e-9, -1e-9], "max": [0.51 * l, 0.51 * l], "fix": ["x", "y", "z"]}],
+        "run": {"gravity": 0.0, "dt_safety": 0.5},
+    })
+    right = sim.mesh.points[:, 0] >= sim.mesh.points[:, 0].max() - 0.5 * l
+    f_max = 0.0
+    limit = 3 * ice.tensile_strength / ice.youngs_modulus / strain_rate
+    while sim.state.time < limit:
+        sim.step(max(1, int(0.002 / sim.dt)))
+        f_max = max(f_max, -float(sim.state.particle_f.numpy()[right, 0].sum()))
+        if sim.broken_bond_count > 0.5 * H / l and -sim.state.particle_f.numpy()[right, 0].sum() < 0.2 * f_max:
+            break
+    sigma = f_max / (H * ice.thickness)
+    return [record("T4.tensile_strength", sigma, ice.tensile_strength, "Pa", 0.10)]
+
+
+TESTS = {
+    "T1": t1_tension,
+    "T2": t2_floating_load,
+    "T3": t3_cantilever,
+    "T3b": t3b_heave,
+    "T4": t4_tension_bar,
+    "T5": t5_cantilever_failure,
+}

@@ -1,0 +1,306 @@
+"""Physics checks of the linear stiffness/strength calibration (physics.md sections 1 and 2).
+
+Meshes: 60 x 30 m at 0.82 m (the physics.md section 1.2 set-up) as a regular lattice, a Triangle
+q30 CDT with 30 Lloyd iterations and the raw q30 CDT. E = 1 GPa, h = 0.3 m.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.optimize import minimize_scalar
+from scipy.special import kei
+
+from rmib import calibration as cal_mod
+from rmib.calibration import (
+    Calibration,
+    Material,
+    axial_stiffness,
+    bending_stiffness,
+    bending_stiffness_matrix,
+    calibrate,
+    floating_plate_deflection,
+    inplane_stiffness_matrix,
+)
+from rmib.mesh import generate_mesh, rectangle_outline, regular_triangular_lattice
+
+E, H = 1e9, 0.3
+ICE = Material(youngs_modulus=E, poisson_ratio=0.33, thickness=H, tensile_strength=0.5e6, flexural_strength=0.5e6)
+ICE3 = Material(youngs_modulus=E, poisson_ratio=1.0 / 3.0, thickness=H, tensile_strength=0.5e6,
+                flexural_strength=0.5e6)
+W, HT, SPACING = 60.0, 30.0, 0.82
+
+
+@pytest.fixture(scope="module")
+def lattice():
+    return regular_triangular_lattice(W, HT, SPACING)
+
+
+@pytest.fixture(scope="module")
+def lloyd():
+    return generate_mesh(rectangle_outline(W, HT), SPACING, lloyd_iterations=30)
+
+
+@pytest.fixture(scope="module")
+def raw_q30():
+    return generate_mesh(rectangle_outline(W, HT), SPACING, lloyd_iterations=0)
+
+
+def _cal(mesh, material=ICE):
+    return calibrate(mesh, material, use_cache=False)
+
+
+def _interior_window(mesh, margin):
+    """Nodes farther than `margin` [m] from the rectangle's edges."""
+    x, y = mesh.points.T
+    x0, y0 = mesh.points.min(axis=0)
+    x1, y1 = mesh.points.max(axis=0)
+    return (x > x0 + margin) & (x < x1 - margin) & (y > y0 + margin) & (y < y1 - margin)
+
+
+def _window_energy_density(mesh, material, z, win):
+    """Bending energy per area [N m / m^2] of the LMN springs of the window nodes for the field z,
+    from the public matrix with k_s set to 0 outside the window (no private helpers)."""
+    k_s = bending_stiffness(mesh, material) * win
+    K = bending_stiffness_matrix(mesh, k_s)
+    return 0.5 * z @ (K @ z) / mesh.particle_area[win].sum()
+
+
+# ---------------------------------------------------------------------------------------------
+# Stiffness rules and matrices
+
+
+def test_lattice_axial_stiffness_is_sqrt3_over_2_Eh(lattice):
+    # Area-local rule on an equilateral lattice: E h (2 * sqrt(3)/4 L^2) / L^2 = (sqrt(3)/2) E h.
+    k = axial_stiffness(lattice, ICE3)
+    interior = ~lattice.bond_is_boundary
+    np.testing.assert_allclose(k[interior], np.sqrt(3) / 2 * E * H, rtol=1e-12)
+    np.testing.assert_allclose(k[~interior], np.sqrt(3) / 4 * E * H, rtol=1e-12)  # one triangle
+    assert np.sqrt(3) / 2 * E * H == pytest.approx(2.60e8, rel=1e-3)  # physics.md 1.1
+
+
+def test_lattice_bending_stiffness_value(lattice):
+    # physics.md 2.1: regular lattice k_s = 8 D / (3 sqrt(3) l^2) for an interior node.
+    k_s = bending_stiffness(lattice, ICE)
+    inner = ~lattice.node_is_boundary
+    np.testing.assert_allclose(k_s[inner], 8 * ICE.flexural_rigidity / (3 * np.sqrt(3) * SPACING**2), rtol=1e-9)
+
+
+def test_inplane_matrix_rigid_modes_and_symmetry(lloyd):
+    K = inplane_stiffness_matrix(lloyd, axial_stiffness(lloyd, ICE))
+    assert abs(K - K.T).max() <= 1e-9 * abs(K).max()
+    x, y = (lloyd.points - lloyd.points.mean(axis=0)).T
+    for u in (np.stack([np.ones_like(x), 0 * x], 1), np.stack([0 * x, np.ones_like(x)], 1),
+              np.stack([-y, x], 1)):  # translations and the infinitesimal rotation
+        u = u.ravel()
+        assert np.abs(K @ u).max() <= 1e-11 * abs(K).max() * np.abs(u).max()
+
+
+def test_bending_rigid_tilt_has_zero_energy(raw_q30):
+    K = bending_stiffness_matrix(raw_q30, bending_stiffness(raw_q30, ICE))
+    assert abs(K - K.T).max() <= 1e-10 * abs(K).max()
+    x, y = (raw_q30.points - raw_q30.points.mean(axis=0)).T
+    Kabs = abs(K)
+    r2 = x**2 + y**2
+    op = cal_mod._bending_operator(raw_q30)
+    k_e = bending_stiffness(raw_q30, ICE)[op.owner]
+
+    def energy(z):
+        return 0.5 * np.sum(k_e * (op.B @ z) ** 2)
+
+    for z in (0.3 * x - 0.7 * y + 2.0, x, y):
+        # (a) relative to the sum of absolute terms: measures cancellation, scale-free
+        assert abs(z @ (K @ z)) / (np.abs(z) @ (Kabs @ np.abs(z))) < 1e-12
+        # (b) E = 1/2 sum_i k_s,i |w_i|^2 from the deviations w = B z themselves (z^T K z loses
+        # ~1e-5 of a paraboloid's energy to cancellation), relative to a same-amplitude paraboloid
+        zp = np.abs(z).max() * r2 / r2.max()
+        assert energy(z) / energy(zp) < 1e-12
+
+
+def test_bending_paraboloid_energy_on_lattice(lattice):
+    # z = kappa (x^2 + y^2)/2 on the lattice, unrelaxed: continuum W = D kappa^2 (1 + nu).
+    # The lattice has bending Poisson ratio 1/3, so for nu = 0.33 it is off by 0.25 % only.
+    kappa = 1e-3
+    x, y = (lattice.points - lattice.points.mean(axis=0)).T
+    z = 0.5 * kappa * (x**2 + y**2)
+    win = _interior_window(lattice, 2 * SPACING)
+    w_lat = _window_energy_density(lattice, ICE, z, win)
+    w_cont = ICE.flexural_rigidity * kappa**2 * (1 + ICE.poisson_ratio)
+    assert w_lat / w_cont == pytest.approx(1.0, abs=0.02)
+
+
+# ---------------------------------------------------------------------------------------------
+# Calibration on the three mesh types (physics.md 1.2 table and 2.1)
+
+
+def test_regular_lattice_calibration(lattice):
+    c = _cal(lattice, ICE3)
+    # physics.md: 0.996 / 0.335 from a finite free-edge tension test; the interior window of the
+    # lattice is exactly affine, so we get 1 and 1/3 (to rounding).
+    assert c.youngs_modulus_raw / E == pytest.approx(1.0, abs=0.01)
+    assert c.poisson_ratio_raw == pytest.approx(1 / 3, abs=0.01)
+    # physics.md 2.1: D_eff/D = 0.99 (floating plate); exact quadratic is an equilibrium here.
+    assert c.flexural_rigidity_raw / ICE3.flexural_rigidity == pytest.approx(0.99, abs=0.03)
+    assert c.bending_poisson_ratio_raw == pytest.approx(1 / 3, abs=0.01)
+    assert c.tensile_factor == pytest.approx(1.0, abs=0.03)
+    assert c.flexural_factor == pytest.approx(1.0, abs=0.03)
+
+
+def test_lloyd_mesh_calibration(lloyd):
+    c = _cal(lloyd)
+    assert 0.95 <= c.youngs_modulus_raw / E <= 1.02  # physics.md: 0.987
+    assert 0.32 <= c.poisson_ratio_raw <= 0.35  # physics.md: 0.338
+    # physics.md 2.1: 0.96 (floating plate, Lloyd); we measure 0.949 with imposed curvature.
+    assert 0.92 <= c.flexural_rigidity_raw / ICE.flexural_rigidity <= 0.99
+    # physics.md 3.2: max/affine bond strain under uniaxial stress 1.15 (Lloyd), p99 1.05-1.10
+    assert 1.05 <= c.tensile_factor <= 1.3
+    assert 1.0 <= c.tensile_factor_p99 <= 1.12
+    assert c.flexural_factor >= 1.0
+
+
+def test_raw_q30_calibration(raw_q30):
+    c = _cal(raw_q30)
+    assert 0.88 <= c.youngs_modulus_raw / E <= 0.96  # physics.md: 0.925
+    assert 0.32 <= c.poisson_ratio_raw <= 0.36  # physics.md: 0.339
+    # physics.md: 0.78 (floating-plate fit) and 0.85-0.88 (imposed curvature). The imposed-curvature
+    # numbers there are UNRELAXED energies (see the next test: we reproduce 0.85 without relaxing);
+    # the relaxed solve measured here gives 0.785, in line with the floating-plate 0.78 (0.76-0.79
+    # over l_c). Band 0.74-0.84: +-0.05 around both relaxed values, and it excludes the unrelaxed 0.85.
+    assert 0.74 <= c.flexural_rigidity_raw / ICE.flexural_rigidity <= 0.84
+    assert c.tensile_factor > 1.1  # physics.md 3.2: 1.28
+    assert c.flexural_factor > c.flexural_factor_p99 >= 1.0
+
+
+def test_raw_q30_unrelaxed_curvature_energy_matches_physics_md(raw_q30):
+    # Imposed quadratic fields evaluated without relaxation: physics.md reports 0.88/0.85/0.86
+    # (cylindrical / spherical / twist, LSQ normal) for its q30 CDT.
+    D, nu = ICE.flexural_rigidity, ICE.poisson_ratio
+    x, y = (raw_q30.points - raw_q30.points.mean(axis=0)).T
+    win = _interior_window(raw_q30, 3 * SPACING)
+    cases = {  # field, continuum W for kappa = 1
+        "cylindrical": (0.5 * x**2, 0.5 * D),
+        "spherical": (0.5 * (x**2 + y**2), D * (1 + nu)),
+        "twist": (x * y, D * (1 - nu)),
+    }
+    for name, (z, w_cont) in cases.items():
+        ratio = _window_energy_density(raw_q30, ICE, z, win) / w_cont
+        assert 0.80 <= ratio <= 0.90, name
+
+
+def test_factors_applied_hit_targets(lloyd, raw_q30):
+    for mesh in (lloyd, raw_q30):
+        c = _cal(mesh)
+        assert c.stiffness_factor == pytest.approx(E / c.youngs_modulus_raw, rel=1e-12)
+        assert c.bending_factor == pytest.approx(ICE.flexural_rigidity / c.flexural_rigidity_raw, rel=1e-12)
+        assert c.youngs_modulus == pytest.approx(E, rel=1e-6)
+        assert c.flexural_rigidity == pytest.approx(ICE.flexural_rigidity, rel=1e-6)
+        # A uniform scale cannot move nu: the corrected nu is the mesh's own (0.335-0.345 vs 0.33).
+        assert c.poisson_ratio == pytest.approx(c.poisson_ratio_raw, abs=1e-9)
+        assert c.poisson_ratio == pytest.approx(ICE.poisson_ratio, abs=0.015)
+
+
+def test_free_edge_tension_test_agrees_with_window_measurement(lloyd):
+    # physics.md T1, independent of the window/virial method: u_x = 0 on the left edge,
+    # u_x = eps W on the right edge, u_y free, one corner pinned; E_eff = F_x / (H h eps).
+    c = _cal(lloyd)
+    eps = 1e-4
+    x, y = lloyd.points.T
+    left, right = x < 1e-6, x > W - 1e-6
+    k = c.stiffness_factor * axial_stiffness(lloyd, ICE)
+    K = inplane_stiffness_matrix(lloyd, k).tocsr()
+    n = len(x)
+    fixed = np.zeros(2 * n, dtype=bool)
+    fixed[2 * np.flatnonzero(left | right)] = True
+    corner = np.flatnonzero(left)[np.argmin(y[left])]
+    fixed[2 * corner + 1] = True
+    u = np.zeros(2 * n)
+    u[2 * np.flatnonzero(right)] = eps * W
+    free = ~fixed
+    u[free] = spla.spsolve(K[free][:, free].tocsc(), -K[free][:, fixed] @ u[fixed])
+    f = K @ u
+    e_eff = f[2 * np.flatnonzero(right)].sum() / (HT * H * eps)
+    mid = (x > W / 3) & (x < 2 * W / 3)
+    nu_eff = -np.polyfit(y[mid], u[2 * np.flatnonzero(mid) + 1], 1)[0] / eps
+    assert e_eff / E == pytest.approx(1.0, abs=0.02)  # physics.md T1: 1.00 +- 0.02 GPa
+    assert nu_eff == pytest.approx(0.33, abs=0.015)
+
+
+@pytest.mark.parametrize("size,spacing", [((10.0, 2.0), 0.25), ((20.0, 5.0), 0.5)])
+def test_calibrates_strip_and_bar(size, spacing):
+    mesh = generate_mesh(rectangle_outline(*size), spacing, lloyd_iterations=20)
+    c = _cal(mesh)
+    assert 0.93 <= c.youngs_modulus_raw / E <= 1.03
+    assert 0.88 <= c.flexural_rigidity_raw / ICE.flexural_rigidity <= 1.02
+    assert c.youngs_modulus == pytest.approx(E, rel=1e-6)
+    assert c.flexural_rigidity == pytest.approx(ICE.flexural_rigidity, rel=1e-6)
+    assert c.tensile_factor >= 1.0 and c.flexural_factor >= 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Cache
+
+
+def test_cache_roundtrip_and_hit(lloyd, tmp_path, monkeypatch):
+    c1 = calibrate(lloyd, ICE, cache_dir=tmp_path)
+    files = list(tmp_path.glob("*.json"))
+    assert len(files) == 1 and not list(tmp_path.glob("*.tmp"))
+    payload = json.loads(files[0].read_text())
+    assert payload["version"] == cal_mod.CALIBRATION_VERSION
+
+    def boom(*args, **kwargs):
+        raise AssertionError("cache miss: _measure was called")
+
+    monkeypatch.setattr(cal_mod, "_measure", boom)
+    c2 = calibrate(lloyd, ICE, cache_dir=tmp_path)
+    assert c2 == c1
+    assert Calibration.from_dict(c1.as_dict()) == c1
+    # another material is another key -> miss
+    with pytest.raises(AssertionError, match="cache miss"):
+        calibrate(lloyd, ICE3, cache_dir=tmp_path)
+    # default folder from the environment
+    monkeypatch.setenv("RMIB_CACHE_DIR", str(tmp_path / "env"))
+    with pytest.raises(AssertionError, match="cache miss"):
+        calibrate(lloyd, ICE)
+
+
+def test_corrupt_cache_entry_is_recomputed(lattice, tmp_path):
+    key = cal_mod.calibration_key(lattice, ICE)
+    (tmp_path / f"{key}.json").write_text("{not json")
+    c = calibrate(lattice, ICE, cache_dir=tmp_path)
+    assert json.loads((tmp_path / f"{key}.json").read_text())["calibration"] == c.as_dict()
+
+
+# ---------------------------------------------------------------------------------------------
+# T2: floating point load (physics.md 2.3)
+
+
+def test_floating_plate_kei_fit():
+    rho_w, g, P = 1025.0, 9.81, 10e3
+    mesh = generate_mesh(rectangle_outline(70.0, 70.0, origin=(-35.0, -35.0)), 1.0, lloyd_iterations=20)
+    c = _cal(mesh)
+    r_node = np.hypot(*mesh.points.T)
+    loaded = r_node < 2.0
+    z = floating_plate_deflection(mesh, ICE, rho_w, g, loaded, P, c)
+    w = -z  # downward deflection [m]
+    # kei superposition over the loaded nodes with the same area-weighted split
+    p_k = P * mesh.particle_area[loaded] / mesh.particle_area[loaded].sum()
+    fit = (r_node >= 3.0) & (r_node <= 16.0)
+    dist = np.linalg.norm(mesh.points[fit, None, :] - mesh.points[None, loaded, :], axis=2)
+
+    def model(d):
+        lc = (d / (rho_w * g)) ** 0.25
+        return (p_k * lc**2 / (2 * np.pi * d) * -kei(dist / lc)).sum(axis=1)
+
+    res = minimize_scalar(lambda d: np.sum((model(d) - w[fit]) ** 2), bounds=(1e6, 5e6), method="bounded")
+    D = ICE.flexural_rigidity
+    assert res.x / D == pytest.approx(1.0, abs=0.04)  # physics.md T2: D_eff = 2.53e6 +- 4 %
+    # profile within 3 % of the target-D kei superposition (relative to the centre deflection)
+    assert np.abs(model(D) - w[fit]).max() / w.max() < 0.03
+    assert w.max() == pytest.approx(7.15e-3, abs=0.15e-3)  # physics.md: 7.1-7.2 mm for the patch
+    # uncalibrated raw-factor plate is softer (D_eff < D)
+    w_raw = -floating_plate_deflection(mesh, ICE, rho_w, g, loaded, P, None)
+    assert w_raw.max() > w.max()
