@@ -10,7 +10,6 @@ import json
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import minimize_scalar
 from scipy.special import kei

@@ -24,7 +24,6 @@ import hashlib
 import json
 import os
 import tempfile
-import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 

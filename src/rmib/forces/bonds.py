@@ -10,6 +10,9 @@ import warp as wp
 
 from ..sim.model import BOND_BROKEN, BOND_INTACT, BOND_RELEASED, MODEL_THESIS, Model, State
 
+# Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
+wp.set_module_options({"enable_backward": False, "fast_math": True})
+
 INTACT = wp.constant(BOND_INTACT)
 BROKEN = wp.constant(BOND_BROKEN)
 RELEASED = wp.constant(BOND_RELEASED)
@@ -26,11 +29,17 @@ def bond_vector(rest: wp.vec3, u_i: wp.vec3, u_j: wp.vec3):
 
 
 @wp.func
-def axial_force(d: wp.vec3, dv: wp.vec3, rest_length: float, k: float, c: float, compression_only: int):
-    """Force on particle i of an axial spring-dashpot along the bond (F_j = -F_i)."""
-    length = wp.length(d)
-    e = d / wp.max(length, 1.0e-12)
-    stretch = length - rest_length
+def bond_stretch(rest: wp.vec3, du: wp.vec3, length: float, rest_length: float):
+    """L - L0 without cancellation: (|R + du|^2 - |R|^2) / (L + L0) = (2 R.du + du.du) / (L + L0).
+
+    Subtracting two float32 lengths near 1 m resolves only ~1e-7 m; this form resolves a 1e-6 strain
+    to ~1e-4 relative (tests/test_numerics.py)."""
+    return (2.0 * wp.dot(rest, du) + wp.dot(du, du)) / (length + rest_length)
+
+
+@wp.func
+def axial_force(e: wp.vec3, dv: wp.vec3, stretch: float, k: float, c: float, compression_only: int):
+    """Force on particle i of an axial spring-dashpot along the unit bond direction e (F_j = -F_i)."""
     if compression_only != 0 and stretch >= 0.0:
         return wp.vec3(0.0)
     return (k * stretch + c * wp.dot(dv, e)) * e
@@ -40,37 +49,32 @@ def axial_force(d: wp.vec3, dv: wp.vec3, rest_length: float, k: float, c: float,
 def smallest_eigenvector(C: wp.mat33):
     """Unit eigenvector of the smallest eigenvalue of a symmetric PSD 3x3 matrix, oriented +z.
 
-    Closed form (trigonometric eigenvalues, then the largest cross product of two rows of C - lambda I):
-    ~20x cheaper than Jacobi sweeps, and accurate here because the smallest eigenvalue of a bond stencil
-    is well separated from the two in-plane ones. Returns (normal, ratio), ratio = middle / largest
-    eigenvalue (near 0: collinear stencil)."""
-    q = (C[0, 0] + C[1, 1] + C[2, 2]) / 3.0
-    p1 = C[0, 1] * C[0, 1] + C[0, 2] * C[0, 2] + C[1, 2] * C[1, 2]
-    p2 = (C[0, 0] - q) * (C[0, 0] - q) + (C[1, 1] - q) * (C[1, 1] - q) + (C[2, 2] - q) * (C[2, 2] - q) + 2.0 * p1
-    p = wp.sqrt(p2 / 6.0)
-    if p <= 1.0e-30:
-        return wp.vec3(0.0, 0.0, 1.0), 0.0
-    B = (C - q * wp.identity(n=3, dtype=float)) / p
-    r = wp.clamp(0.5 * wp.determinant(B), -1.0, 1.0)
-    phi = wp.acos(r) / 3.0
-    hi = q + 2.0 * p * wp.cos(phi)
-    lo = q + 2.0 * p * wp.cos(phi + 2.0943951023931953)
-    mid = 3.0 * q - hi - lo
-    M = C - lo * wp.identity(n=3, dtype=float)
-    r0 = wp.vec3(M[0, 0], M[0, 1], M[0, 2])
-    r1 = wp.vec3(M[1, 0], M[1, 1], M[1, 2])
-    r2 = wp.vec3(M[2, 0], M[2, 1], M[2, 2])
-    c01 = wp.cross(r0, r1)
-    c02 = wp.cross(r0, r2)
-    c12 = wp.cross(r1, r2)
-    a = c01
-    if wp.length_sq(c02) > wp.length_sq(a):
-        a = c02
-    if wp.length_sq(c12) > wp.length_sq(a):
-        a = c12
+    The adjugate adj(C) = sum_k (prod_{m!=k} lambda_m) q_k q_k^T is dominated by the smallest-eigenvalue
+    direction when that eigenvalue is well separated (a bond stencil: lambda_min ~ sum w^2 << sum l^2).
+    Its largest row, refined by one power step, gives the eigenvector with a contamination of
+    (lambda_min / lambda_mid)^2, with no transcendental functions (5x cheaper than the trigonometric
+    closed form on the CPU). Returns (normal, ratio); ratio = I2 / tr^2 ~ lambda_mid / lambda_max
+    (near 0: collinear stencil)."""
+    c0 = wp.vec3(C[0, 0], C[1, 0], C[2, 0])
+    c1 = wp.vec3(C[0, 1], C[1, 1], C[2, 1])
+    c2 = wp.vec3(C[0, 2], C[1, 2], C[2, 2])
+    r0 = wp.cross(c1, c2)
+    r1 = wp.cross(c2, c0)
+    r2 = wp.cross(c0, c1)
+    a = r0
+    if wp.length_sq(r1) > wp.length_sq(a):
+        a = r1
+    if wp.length_sq(r2) > wp.length_sq(a):
+        a = r2
+    a = wp.vec3(wp.dot(r0, a), wp.dot(r1, a), wp.dot(r2, a))
+    trace = C[0, 0] + C[1, 1] + C[2, 2]
+    invariant2 = r0[0] + r1[1] + r2[2]
     if a[2] < 0.0:
         a = -a
-    return wp.normalize(a), mid / wp.max(hi, 1.0e-30)
+    norm = wp.length(a)
+    if norm <= 0.0:
+        return wp.vec3(0.0, 0.0, 1.0), 0.0
+    return a / norm, invariant2 / wp.max(trace * trace, 1.0e-30)
 
 
 @wp.func
@@ -101,11 +105,10 @@ def friction_update(slip: wp.vec3, dv: wp.vec3, e: wp.vec3, dt: float, k_t: floa
 @wp.kernel
 def lmn_normal_kernel(
     # Model:
-    bond_rest: wp.array(dtype=wp.vec3),
+    neighbor_rest: wp.array(dtype=wp.vec3),
     neighbor_offsets: wp.array(dtype=wp.int32),
     neighbor_index: wp.array(dtype=wp.int32),
     neighbor_bond: wp.array(dtype=wp.int32),
-    bond_i: wp.array(dtype=wp.int32),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     bond_state: wp.array(dtype=wp.int32),
@@ -120,11 +123,7 @@ def lmn_normal_kernel(
     for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
         b = neighbor_bond[e]
         if bond_state[b] == INTACT:
-            j = neighbor_index[e]
-            rest = bond_rest[b]
-            if bond_i[b] != i:
-                rest = -rest
-            d = bond_vector(rest, particle_u[i], particle_u[j])
+            d = bond_vector(neighbor_rest[e], particle_u[i], particle_u[neighbor_index[e]])
             C += wp.outer(d, d)
             count += 1
     normal_out[i] = wp.vec3(0.0, 0.0, 1.0)
@@ -205,10 +204,13 @@ def bond_force_kernel(
         return
     i = bond_i[b]
     j = bond_j[b]
-    d = bond_vector(bond_rest[b], particle_u[i], particle_u[j])
+    rest = bond_rest[b]
+    du = particle_u[j] - particle_u[i]
+    d = rest + du
     dv = particle_v[j] - particle_v[i]
     L0 = bond_rest_length[b]
     length = wp.length(d)
+    stretch = bond_stretch(rest, du, length, L0)
     e = d / wp.max(length, 1.0e-12)
     k = bond_k[b]
 
@@ -220,7 +222,7 @@ def bond_force_kernel(
         w_ji = -wp.dot(d, a_j) * float(normal_ok[j])
         if breakable != 0:
             index = fibre_strain_index(
-                length - L0, wp.max(wp.abs(w_ij), wp.abs(w_ji)), L0, thickness, youngs_modulus,
+                stretch, wp.max(wp.abs(w_ij), wp.abs(w_ji)), L0, thickness, youngs_modulus,
                 tensile_limit, flexural_limit,
             )
             if index >= 1.0:
@@ -228,7 +230,7 @@ def bond_force_kernel(
                 bond_state[b] = BROKEN
                 bond_break_time[b] = time
         if state == INTACT:
-            f_i = axial_force(d, dv, L0, k, bond_c[b], 0)
+            f_i = axial_force(e, dv, stretch, k, bond_c[b], 0)
             if normal_ok[i] != 0:
                 f_b = particle_bend_k[i] * w_ij + particle_bend_c[i] * wp.dot(dv, a_i)
                 f_i += f_b * a_i
@@ -241,16 +243,16 @@ def bond_force_kernel(
             return
 
     # Broken: compression-only contact with friction; released once pulled apart by more than h.
-    if length > L0 + thickness:
+    if stretch > thickness:
         bond_state[b] = RELEASED
         bond_slip[b] = wp.vec3(0.0)
         return
-    if length >= L0:
+    if stretch >= 0.0:
         bond_slip[b] = wp.vec3(0.0)
         return
-    f_n = axial_force(d, dv, L0, k, bond_c[b], 1)
+    f_n = axial_force(e, dv, stretch, k, bond_c[b], 1)
     # Coulomb cap from the spring part of the normal force (the dashpot does not press the faces).
-    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, friction * k * (L0 - length))
+    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, -friction * k * stretch)
     bond_slip[b] = slip
     f_i = f_n + 0.8 * k * slip
     wp.atomic_add(particle_f, i, f_i)
@@ -296,6 +298,7 @@ def thesis_bond_force_kernel(
     dv = particle_v[j] - particle_v[i]
     L0 = bond_rest_length[b]
     length = wp.length(d)
+    stretch = bond_stretch(bond_rest[b], u, length, L0)
     e = d / wp.max(length, 1.0e-12)
     k = bond_k[b]
     if state == INTACT:
@@ -310,16 +313,16 @@ def thesis_bond_force_kernel(
             wp.atomic_add(particle_f, i, f_i)
             wp.atomic_sub(particle_f, j, f_i)
             return
-    if length > L0 + thickness:
+    if stretch > thickness:
         bond_state[b] = RELEASED
         bond_slip[b] = wp.vec3(0.0)
         return
-    if length >= L0:
+    if stretch >= 0.0:
         bond_slip[b] = wp.vec3(0.0)
         return
-    f_n = axial_force(d, dv, L0, k, bond_c[b], 1)
+    f_n = axial_force(e, dv, stretch, k, bond_c[b], 1)
     # Coulomb cap from the spring part of the normal force (the dashpot does not press the faces).
-    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, friction * k * (L0 - length))
+    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, -friction * k * stretch)
     bond_slip[b] = slip
     f_i = f_n + 0.8 * k * slip
     wp.atomic_add(particle_f, i, f_i)
@@ -343,7 +346,7 @@ def eval_normals(model: Model, state: State) -> None:
         return
     wp.launch(
         lmn_normal_kernel, dim=model.particle_count, device=model.device,
-        inputs=[model.bond_rest, model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, model.bond_i,
+        inputs=[model.neighbor_rest, model.neighbor_offsets, model.neighbor_index, model.neighbor_bond,
                 state.particle_u, state.bond_state],
         outputs=[state.particle_normal, state.particle_normal_ok],
     )

@@ -6,6 +6,9 @@ import warp as wp
 
 from ..sim.model import Model, State
 
+# Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
+wp.set_module_options({"enable_backward": False, "fast_math": True})
+
 
 @wp.func
 def submerged_depth(z: float, thickness: float, water_level: float):

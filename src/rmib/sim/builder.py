@@ -104,6 +104,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         cal = calibrate(mesh, material)
         info["calibration"] = cal.as_dict()
         factors = {k: getattr(cal, k) for k in factors}
+        # Strength factors: the 99th percentile of the bond-strain concentration, not its maximum, which is one
+        # extreme stencil and grows with mesh size (docs/validation.md).
+        factors["tensile_factor"], factors["flexural_factor"] = cal.tensile_factor_p99, cal.flexural_factor_p99
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)
@@ -164,7 +167,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         particle_inv_inertia=f32(1.0 / (case.run.mass_scale * mass)), particle_area=f32(area),
         particle_bend_k=f32(bend_k), particle_bend_c=f32(bend_c),
         neighbor_offsets=i32(mesh.neighbor_offsets), neighbor_index=i32(mesh.neighbor_index),
-        neighbor_bond=i32(mesh.neighbor_bond), ring_offsets=i32(mesh.ring_offsets),
+        neighbor_bond=i32(mesh.neighbor_bond), neighbor_rest=v3(X[mesh.neighbor_index] - X[_csr_rows(mesh)]),
+        ring_offsets=i32(mesh.ring_offsets),
         ring_triangles=i32(mesh.ring_triangles), triangles=i32(mesh.triangles.reshape(-1)),
         bond_i=i32(bi), bond_j=i32(bj), bond_rest=v3(rest), bond_rest_length=f32(L0), bond_k=f32(k_b),
         bond_c=f32(c_b), particle_fix=i32(fix), particle_fix_velocity=v3(fix_v), particle_fix_ramp=f32(fix_ramp),
@@ -185,6 +189,11 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
                   "shear_k": shear_k, "fix": fix}
     model.particle_X_device = v3(X)  # thesis normals only: triangle edges are small differences
     return model
+
+
+def _csr_rows(mesh: SheetMesh) -> np.ndarray:
+    """Owning particle of each CSR neighbour entry."""
+    return np.repeat(np.arange(mesh.node_count), np.diff(mesh.neighbor_offsets))
 
 
 def initial_state(model: Model) -> State:

@@ -48,6 +48,8 @@ class Model:
     "Neighbour particle id per CSR entry, shape (2b,)."
     neighbor_bond: wp.array
     "Bond id per CSR entry, shape (2b,)."
+    neighbor_rest: wp.array
+    "Rest vector X_j - X_i of each CSR entry [m], shape (2b,) vec3 (contiguous for the normal kernel)."
     ring_offsets: wp.array
     "CSR offsets over each particle's LMN triangles (thesis normals), shape (n+1,)."
     ring_triangles: wp.array

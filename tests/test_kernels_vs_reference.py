@@ -1,0 +1,577 @@
+"""Warp force kernels (src/rmib/forces/) against the float64 numpy oracles (tests/reference/forces.py).
+
+Every law of docs/model.md is evaluated on a small real mesh (8 x 6 m, spacing 1 m, ~70 particles) on
+every Warp device present (fixture `device`, tests/conftest.py), one term at a time: zero
+``state.particle_f``, call ``eval_normals`` / ``eval_bond_forces`` / ``eval_environment_forces``, compare.
+
+Inputs of the reference are exactly the float32 values the kernels see (u, v, rest vectors, k_b, c_b,
+k_s, c_s, ... read back from the device and widened to float64), so the comparison measures only the
+float32 arithmetic of the kernels.
+
+Tolerances (float32 kernels vs float64 oracle), ``assert_forces_close``:
+  * element-wise  |F_warp - F_ref| <= ATOL_FRAC * max|F_ref|   with ATOL_FRAC = 1e-4
+  * relative L2   ||F_warp - F_ref|| / ||F_ref|| < REL_L2      with REL_L2 = 1e-4
+Measured on CPU: ~1e-7 for every law (~5e-6 with a 0.7 rad rigid rotation on top, where |u| ~ 1 m and
+the float32 rounding of u enters the bond stretch). The float32 floor is the cancellation in L - L0
+(eps32 ~ 1.2e-7 of L0 ~ 1 m, i.e. ~1e-7 / eps_a relative on a bond at strain eps_a), so the intact-bond
+tests use strains ~ 2e-3 with failure switched off (bond.breakable=false); the failure tests use
+strains near the failure strain sigma_t / E = 5e-4. Slip vectors: ``assert_slip_close``.
+Failure sets: bonds whose failure index is within 1e-3 of 1 (1e-4 of delta0 for the thesis model) may
+go either way; all others must match exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+
+from rmib.forces.bonds import eval_bond_forces, eval_normals
+from rmib.forces.environment import eval_environment_forces
+from rmib.simulation import Simulation
+
+try:  # works whether or not tests/ is a package
+    from tests.reference import forces as ref
+except ImportError:  # pragma: no cover
+    from reference import forces as ref
+
+ATOL_FRAC = 1e-4
+REL_L2 = 1e-4
+
+BASE = [
+    "mesh.width=8", "mesh.height=6", "mesh.origin=[0,0]", "mesh.refine=[]", "mesh.spacing=1.0",
+    "bond.calibrate=false", "water.enabled=false", "run.gravity=0", "load=[]",
+    "bond.damping_ratio=0.1", "bond.bending_damping_ratio=0.1",
+]
+DT = 1.0e-4
+
+
+# ----------------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------------
+def make_sim(device, *extra):
+    return Simulation("default", device=device, overrides=BASE + list(extra))
+
+
+class Host:
+    """Float64 host copies of everything a reference function needs (the kernels' own float32 values)."""
+
+    def __init__(self, sim):
+        m = sim.model
+        self.sim, self.model, self.state = sim, m, sim.state
+        self.n, self.nb = m.particle_count, m.bond_count
+        self.X = m.particle_X.astype(np.float64)
+        self.bi = m.bond_i.numpy().astype(np.int64)
+        self.bj = m.bond_j.numpy().astype(np.int64)
+        self.rest = m.bond_rest.numpy().astype(np.float64)
+        self.k_b = m.bond_k.numpy().astype(np.float64)
+        self.c_b = m.bond_c.numpy().astype(np.float64)
+        self.k_s = m.particle_bend_k.numpy().astype(np.float64)
+        self.c_s = m.particle_bend_c.numpy().astype(np.float64)
+        self.mass = m.particle_mass.numpy().astype(np.float64)
+        self.area = m.particle_area.numpy().astype(np.float64)
+        self.csr = ref.build_neighbour_csr(self.bi, self.bj, self.n)
+        self.tri = m.triangles.numpy().reshape(-1, 3).astype(np.int64)
+        self.ring = ref.build_vertex_triangle_csr(self.tri, self.n)
+
+    # --- state setters (float32 on the device; the host keeps the rounded float64 values) ------
+    def set(self, u=None, v=None, bond_state=None, slip=None, time=None):
+        st = self.state
+        if u is not None:
+            st.particle_u.assign(np.asarray(u, np.float32))
+        if v is not None:
+            st.particle_v.assign(np.asarray(v, np.float32))
+        if bond_state is not None:
+            st.bond_state.assign(np.asarray(bond_state, np.int32))
+        if slip is not None:
+            st.bond_slip.assign(np.asarray(slip, np.float32))
+        if time is not None:
+            st.time = float(time)
+
+    @property
+    def u(self):
+        return self.state.particle_u.numpy().astype(np.float64)
+
+    @property
+    def v(self):
+        return self.state.particle_v.numpy().astype(np.float64)
+
+    @property
+    def bond_state(self):
+        return self.state.bond_state.numpy().astype(np.int64)
+
+    def bond_forces(self, dt=DT):
+        """Zeroed particle_f, then normals + static-bond forces; returns float64 (n, 3)."""
+        self.state.particle_f.zero_()
+        eval_normals(self.model, self.state)
+        eval_bond_forces(self.model, self.state, dt)
+        return self.state.particle_f.numpy().astype(np.float64)
+
+    def normals(self):
+        eval_normals(self.model, self.state)
+        a = self.state.particle_normal.numpy().astype(np.float64)
+        ok = self.state.particle_normal_ok.numpy().astype(bool)
+        return a, ok
+
+    # --- reference pieces -----------------------------------------------------------------------
+    def ref_lmn(self, u, state):
+        return ref.lmn_normals(u, self.rest, self.bi, self.bj, state, *self.csr)
+
+    def ref_axial(self, u, v, state):
+        return ref.axial_forces(u, v, self.rest, self.bi, self.bj, self.k_b, self.c_b, state)
+
+    def ref_bending(self, u, v, state):
+        F, _ = ref.bending_forces(u, v, self.rest, self.bi, self.bj, state, *self.csr, self.k_s, self.c_s)
+        return F
+
+
+def bending_with_normals(h: Host, u, v, state, a, valid):
+    """ref.bending_forces, but with the normals given (those of the state before this call's failures).
+
+    The kernel computes the normals (eval_normals) from the bond states at the start of the call, then
+    breaks bonds and skips the bending springs of the bonds that broke: the stencils shrink but the
+    normals are not recomputed. Same formula as ref.bending_forces, entry by entry.
+    """
+    F = np.zeros_like(u)
+    offsets, index, bond, sign = h.csr
+    for i in range(h.n):
+        if not valid[i]:
+            continue
+        for e in range(offsets[i], offsets[i + 1]):
+            b = bond[e]
+            if state[b] != ref.INTACT:
+                continue
+            j = index[e]
+            d = sign[e] * (h.rest[b] + u[h.bj[b]] - u[h.bi[b]])
+            f = h.k_s[i] * np.dot(d, a[i]) * a[i] + h.c_s[i] * np.dot(v[j] - v[i], a[i]) * a[i]
+            F[i] += f
+            F[j] -= f
+    return F
+
+
+def assert_forces_close(got, want, what, rel_l2=REL_L2, atol_frac=ATOL_FRAC):
+    got, want = np.asarray(got, np.float64), np.asarray(want, np.float64)
+    assert got.shape == want.shape
+    scale = float(np.abs(want).max())
+    assert scale > 0.0, f"{what}: reference force is identically zero (test does not exercise the law)"
+    err = np.abs(got - want)
+    worst = np.unravel_index(np.argmax(err), err.shape)
+    assert err.max() <= atol_frac * scale, (
+        f"{what}: max |F_warp - F_ref| = {err.max():.4g} N at {worst} (F_warp {got[worst]:.6g}, "
+        f"F_ref {want[worst]:.6g}) > {atol_frac:g} x max|F_ref| = {atol_frac * scale:.4g} N"
+    )
+    rel = float(np.linalg.norm(got - want) / np.linalg.norm(want))
+    assert rel < rel_l2, f"{what}: relative L2 error {rel:.3g} >= {rel_l2:g}"
+
+
+def assert_slip_close(s_got, s_want, closed, mu, L0):
+    """Slip update: 1e-4 of the largest slip, plus, for Coulomb-capped contacts (s = mu (L0 - L) / 0.8
+    along the slip), the float32 floor of the gap L0 - L (4 eps32 L0) times mu / 0.8."""
+    s_got, s_want = np.asarray(s_got, np.float64), np.asarray(s_want, np.float64)
+    scale = np.abs(s_want[closed]).max()
+    floor = 1e-4 * scale + mu / 0.8 * 4 * np.finfo(np.float32).eps * L0
+    err = np.linalg.norm(s_got - s_want, axis=1)
+    bad = np.flatnonzero(err > floor)
+    assert bad.size == 0, f"slip mismatch on bonds {bad}: got {s_got[bad]}, want {s_want[bad]}"
+
+
+def random_fields(h: Host, seed, strain=2e-3, w=1e-3, speed=0.1, rotation=None):
+    """Displacement with a random affine in-plane strain + per-particle jitter (both ~ strain), an
+    out-of-plane field w (smooth bowl + jitter, ~ w metres), optionally a rigid rotation about the
+    centroid on top; random velocities ~ speed (plus the rigid rotation rate when rotating)."""
+    rng = np.random.default_rng(seed)
+    X = h.X
+    c = X.mean(axis=0)
+    Y = X - c
+    G = rng.uniform(-strain, strain, (2, 2))
+    u = np.zeros((h.n, 3))
+    u[:, :2] = Y[:, :2] @ G.T + rng.uniform(-strain, strain, (h.n, 2)) * 1.0
+    r2 = (Y[:, :2] ** 2).sum(axis=1)
+    u[:, 2] = w * (0.3 * r2 / r2.max() + rng.uniform(-1.0, 1.0, h.n))
+    v = rng.uniform(-speed, speed, (h.n, 3))
+    if rotation is not None:
+        axis = np.asarray(rotation[0], float)
+        axis = axis / np.linalg.norm(axis)
+        ang = float(rotation[1])
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        R = np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+        x_def = Y + u
+        u = x_def @ R.T - Y  # x = c + R (Y + u_def)
+        v = v @ R.T + np.cross(0.5 * axis, x_def @ R.T)  # plus a rigid spin of 0.5 rad/s
+    return u, v
+
+
+# ----------------------------------------------------------------------------------------------
+# setup-time parameters
+# ----------------------------------------------------------------------------------------------
+def test_setup_parameters_match_reference(device):
+    sim = make_sim(device)
+    h = Host(sim)
+    ice, bond = sim.case.ice, sim.case.bond
+    mesh = sim.mesh
+    L0 = np.linalg.norm(h.X[h.bj] - h.X[h.bi], axis=1)
+    k_b = ref.axial_stiffness(ice.youngs_modulus, ice.thickness, mesh.bond_triangle_area, L0)
+    np.testing.assert_allclose(h.k_b, k_b, rtol=1e-6)
+    np.testing.assert_allclose(h.c_b, ref.axial_damping(k_b, h.mass[h.bi], h.mass[h.bj], bond.damping_ratio),
+                               rtol=1e-6)
+    offsets, _, nbr_bond, _ = h.csr
+    k_s = ref.bending_stiffness(ice.youngs_modulus, ice.thickness, ice.poisson_ratio, mesh.particle_area,
+                                h.X[h.bj] - h.X[h.bi], offsets, nbr_bond)
+    np.testing.assert_allclose(h.k_s, k_s, rtol=1e-6)
+    np.testing.assert_allclose(h.c_s, ref.bending_damping(k_s, h.mass, bond.bending_damping_ratio), rtol=1e-6)
+    np.testing.assert_allclose(sim.model.bond_rest_length.numpy(), L0, rtol=1e-6)
+
+
+# ----------------------------------------------------------------------------------------------
+# normals
+# ----------------------------------------------------------------------------------------------
+def _collinear_boundary_particle(h: Host):
+    """A particle on the y = 0 edge (not a corner) and the bonds to its two y = 0 neighbours."""
+    y = h.X[:, 1]
+    offsets, index, bond, _ = h.csr
+    for p in range(h.n):
+        if abs(y[p]) > 1e-9 or h.X[p, 0] < 0.5 or h.X[p, 0] > 7.5:
+            continue
+        edge = [bond[e] for e in range(offsets[p], offsets[p + 1]) if abs(y[index[e]]) < 1e-9]
+        if len(edge) == 2:
+            return p, edge
+    raise AssertionError("no particle on the y = 0 edge with two edge neighbours")
+
+
+@pytest.mark.parametrize("rotate", [False, True], ids=["flat", "rotated"])
+def test_lmn_normals(device, rotate):
+    h = Host(make_sim(device))
+    u, v = random_fields(h, seed=1, rotation=((1.0, 2.0, 0.5), 0.4) if rotate else None)
+    state = np.zeros(h.nb, np.int64)
+    offsets, index, bond, _ = h.csr
+    # particle with a single intact bond -> no normal
+    p1 = int(np.argmax(np.diff(offsets)))
+    for e in range(offsets[p1] + 1, offsets[p1 + 1]):
+        state[bond[e]] = ref.BROKEN
+    # particle whose two remaining intact neighbours are collinear -> no normal (free hinge)
+    p2, keep = _collinear_boundary_particle(h)
+    for e in range(offsets[p2], offsets[p2 + 1]):
+        if bond[e] not in keep:
+            state[bond[e]] = ref.RELEASED
+    if not rotate:  # keep the three particles exactly on the straight edge (collinear to round-off)
+        for b in keep:
+            u[h.bi[b], 2] = u[h.bj[b], 2] = 0.0
+            u[h.bi[b], 1] = u[h.bj[b], 1] = 0.0
+    h.set(u=u, v=v, bond_state=state)
+    a, ok = h.normals()
+    a_ref, ok_ref = h.ref_lmn(h.u, h.bond_state)
+    assert not ok_ref[p1]
+    if not rotate:
+        assert not ok_ref[p2]
+    np.testing.assert_array_equal(ok, ok_ref)
+    np.testing.assert_allclose(np.linalg.norm(a[ok], axis=1), 1.0, atol=1e-6)
+    cos = np.abs(np.einsum("ij,ij->i", a[ok], a_ref[ok]))  # the sign of a_i is free
+    assert cos.min() > 1.0 - 1e-6, f"worst normal angle {np.degrees(np.arccos(min(cos.min(), 1.0))):.3g} deg"
+
+
+# ----------------------------------------------------------------------------------------------
+# intact bonds: axial + bending with both dashpots
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("rotate", [False, True], ids=["flat", "rotated"])
+def test_intact_axial_and_bending(device, rotate):
+    h = Host(make_sim(device, "bond.breakable=false"))
+    u, v = random_fields(h, seed=2, w=1e-2, rotation=((0.3, -1.0, 0.8), 0.7) if rotate else None)
+    h.set(u=u, v=v)
+    F = h.bond_forces()
+    u, v, state = h.u, h.v, h.bond_state
+    assert (state == ref.INTACT).all()
+    F_ax = h.ref_axial(u, v, state)
+    F_be = h.ref_bending(u, v, state)
+    assert np.abs(F_be).max() > 0.05 * np.abs(F_ax).max()  # both laws matter in the comparison
+    assert_forces_close(F, F_ax + F_be, "intact axial + bending")
+    # one law at a time: no bending (k_s = c_s = 0) -> the axial law alone
+    zero = wp.zeros_like(h.model.particle_bend_k)
+    h.model.particle_bend_k, h.model.particle_bend_c = zero, zero
+    assert_forces_close(h.bond_forces(), F_ax, "intact axial")
+    # no axial spring, only its dashpot
+    h.model.bond_k = wp.zeros_like(h.model.bond_k)
+    assert_forces_close(h.bond_forces(), ref.axial_forces(u, v, h.rest, h.bi, h.bj, 0.0, h.c_b, state),
+                        "intact axial dashpot")
+
+
+def test_bending_alone(device):
+    h = Host(make_sim(device, "bond.breakable=false"))
+    u, v = random_fields(h, seed=3)
+    h.set(u=u, v=v)
+    h.model.bond_k = wp.zeros_like(h.model.bond_k)
+    h.model.bond_c = wp.zeros_like(h.model.bond_c)
+    F = h.bond_forces()
+    assert_forces_close(F, h.ref_bending(h.u, h.v, h.bond_state), "bending spring + dashpot")
+    # the test helper used by the failure tests agrees with the oracle when nothing breaks
+    a, ok = h.ref_lmn(h.u, h.bond_state)
+    np.testing.assert_allclose(bending_with_normals(h, h.u, h.v, h.bond_state, a, ok),
+                               h.ref_bending(h.u, h.v, h.bond_state), rtol=1e-12, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------------------------
+# failure (calibrated model): criterion, state, break time, and the broken law in the same call
+# ----------------------------------------------------------------------------------------------
+def test_failure(device):
+    sim = make_sim(device)
+    h = Host(sim)
+    ice, m = sim.case.ice, sim.model
+    rng = np.random.default_rng(4)
+    # uniform stretch at ~0.8 of the failure strain sigma_t / E = 5e-4, plus jitter and w
+    eps_f = ice.tensile_strength / ice.youngs_modulus
+    u, v = random_fields(h, seed=4, strain=0.25 * eps_f, w=1.5e-4)
+    u[:, :2] += 0.8 * eps_f * (h.X[:, :2] - h.X[:, :2].mean(axis=0))
+    state0 = np.zeros(h.nb, np.int64)
+    state0[rng.choice(h.nb, 6, replace=False)] = ref.BROKEN  # already broken: never re-broken
+    t = 0.123
+    h.set(u=u, v=v, bond_state=state0, time=t)
+    h.state.bond_break_time.assign(np.full(h.nb, -1.0, np.float32))
+    F = h.bond_forces()
+    u, v = h.u, h.v
+    a, ok = h.ref_lmn(u, state0)
+    args = (u, h.rest, h.bi, h.bj, state0, a, ok, ice.youngs_modulus, ice.thickness,
+            ice.tensile_strength, ice.flexural_strength)
+    c_T, c_F = m.tensile_factor, m.flexural_factor
+    margin = 1e-3  # bonds whose failure index is within 0.1 % of 1 may go either way in float32
+    sure = ref.failure_mask(*args, c_T * (1 + margin), c_F * (1 + margin))
+    maybe = ref.failure_mask(*args, c_T * (1 - margin), c_F * (1 - margin))
+    new_state = h.bond_state
+    broke = (state0 == ref.INTACT) & (new_state == ref.BROKEN)
+    assert 5 <= sure.sum() <= 0.8 * (state0 == 0).sum(), f"{sure.sum()} of {h.nb} bonds break: adjust strains"
+    assert not (broke & ~maybe).any(), f"kernel broke bonds below the criterion: {np.flatnonzero(broke & ~maybe)}"
+    assert not (sure & ~broke).any(), f"kernel missed bonds above the criterion: {np.flatnonzero(sure & ~broke)}"
+    assert (new_state[state0 == ref.BROKEN] == ref.BROKEN).all()
+    bt = h.state.bond_break_time.numpy()
+    np.testing.assert_array_equal(bt[broke], np.float32(t))
+    np.testing.assert_array_equal(bt[~broke], -1.0)
+    # forces of this call: the bonds that broke already use the broken law; bending uses the normals
+    # computed before the failures (stencils without the broken bonds)
+    slip0 = np.zeros((h.nb, 3))
+    F_ref = (h.ref_axial(u, v, np.where(new_state == ref.INTACT, ref.INTACT, ref.RELEASED))
+             + ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, m.friction_ice_ice, slip0, DT,
+                                   new_state)[0]
+             + bending_with_normals(h, u, v, new_state, a, ok))
+    assert_forces_close(F, F_ref, "forces in the call that breaks bonds")
+    # the next call (normals now without the broken bonds) is the plain reference
+    sim.model.breakable = False
+    h.state.bond_slip.zero_()
+    F2 = h.bond_forces()
+    st = h.bond_state
+    F2_ref = (h.ref_axial(u, v, np.where(st == ref.INTACT, ref.INTACT, ref.RELEASED))
+              + ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, m.friction_ice_ice, slip0, DT, st)[0]
+              + h.ref_bending(u, v, st))
+    assert_forces_close(F2, F2_ref, "forces after the failures")
+
+
+# ----------------------------------------------------------------------------------------------
+# broken bonds: compression + Coulomb friction + slip update; release
+# ----------------------------------------------------------------------------------------------
+def test_broken_compression_friction(device):
+    sim = make_sim(device, "bond.breakable=false", "contact.ice_ice_friction=0.3")
+    h = Host(sim)
+    mu = sim.model.friction_ice_ice
+    rng = np.random.default_rng(5)
+    # in-plane compression of ~ 2e-3 (most broken bonds closed, some still open by the jitter)
+    u, v = random_fields(h, seed=5, strain=1e-3)
+    u[:, :2] -= 5e-4 * (h.X[:, :2] - h.X[:, :2].mean(axis=0))
+    state = np.zeros(h.nb, np.int64)
+    broken = rng.choice(h.nb, h.nb // 2, replace=False)
+    state[broken] = ref.BROKEN
+    # previous slip: random 3D (with a normal part to be projected out), from 0.01x to 3x the cap
+    L0 = np.linalg.norm(h.rest, axis=1)
+    d = h.rest + u[h.bj] - u[h.bi]
+    gap = np.maximum(L0 - np.linalg.norm(d, axis=1), 0.0)
+    s_cap = mu * gap / 0.8
+    dirs = rng.normal(size=(h.nb, 3))
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    slip = dirs * (s_cap * np.exp(rng.uniform(np.log(0.01), np.log(3.0), h.nb)))[:, None]
+    slip[state != ref.BROKEN] = 0.0
+    dt = 2e-4
+    h.set(u=u, v=v, bond_state=state, slip=slip)
+    slip = h.state.bond_slip.numpy().astype(np.float64)
+    F = h.bond_forces(dt)
+    u, v = h.u, h.v
+    F_fr, s_new = ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, mu, slip, dt, state)
+    # which broken bonds are closed / open and capped: the test must exercise every branch
+    closed = (state == ref.BROKEN) & (np.linalg.norm(h.rest + u[h.bj] - u[h.bi], axis=1) < L0)
+    opened = (state == ref.BROKEN) & ~closed
+    Ft = 0.8 * h.k_b[:, None] * s_new
+    capped = closed & np.isclose(np.linalg.norm(Ft, axis=1), mu * h.k_b * (L0 - np.linalg.norm(
+        h.rest + u[h.bj] - u[h.bi], axis=1)), rtol=1e-9)
+    assert closed.sum() >= 10 and opened.sum() >= 3 and capped.sum() >= 5 and (closed & ~capped).sum() >= 5, (
+        closed.sum(), opened.sum(), capped.sum())
+    np.testing.assert_array_equal(h.bond_state, state)
+    F_ref = h.ref_axial(u, v, np.where(state == ref.INTACT, ref.INTACT, ref.RELEASED)) + F_fr \
+        + h.ref_bending(u, v, state)
+    assert_forces_close(F, F_ref, "intact + broken (compression + friction)")
+    # the slip update (incl. the reset of open contacts and the cap s <- F_t / k_t)
+    s_got = h.state.bond_slip.numpy().astype(np.float64)
+    assert_slip_close(s_got, s_new, closed, mu, L0)
+    np.testing.assert_array_equal(s_got[opened], 0.0)
+    # friction alone: no intact bonds, no dashpot, no bending -> the friction oracle alone
+    h.model.bond_c = wp.zeros_like(h.model.bond_c)
+    h.set(slip=slip, bond_state=np.where(state == ref.BROKEN, ref.BROKEN, ref.RELEASED))
+    F_only = h.bond_forces(dt)
+    F_fr0, _ = ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, 0.0, mu, slip, dt, h.bond_state)
+    assert_forces_close(F_only, F_fr0, "broken-bond spring + friction")
+    # tangential part only: subtract the normal spring (friction_forces(include_normal=False))
+    F_t, _ = ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, 0.0, mu, slip, dt, h.bond_state,
+                                 include_normal=False)
+    F_n = ref.axial_forces(u, v, h.rest, h.bi, h.bj, h.k_b, 0.0, h.bond_state)
+    np.testing.assert_allclose(F_t + F_n, F_fr0, rtol=1e-9, atol=1e-6)
+
+
+def test_release(device):
+    sim = make_sim(device, "bond.breakable=false")
+    h = Host(sim)
+    u, v = random_fields(h, seed=6, strain=1e-4, w=1e-4)
+    offsets, index, bond, _ = h.csr
+    # pull one interior particle 0.5 m along +x with all its bonds broken: the bonds pointing away
+    # open by more than h = 0.3 m (released), the others close (compression + friction) or open a little
+    p = int(np.argmin(np.linalg.norm(h.X[:, :2] - h.X[:, :2].mean(axis=0), axis=1)))
+    u[p] += (0.5, 0.05, 0.0)
+    state = np.zeros(h.nb, np.int64)
+    own = bond[offsets[p]:offsets[p + 1]]
+    state[own] = ref.BROKEN
+    slip = np.zeros((h.nb, 3))
+    slip[own] = 1e-3
+    h.set(u=u, v=v, bond_state=state, slip=slip)
+    F = h.bond_forces()
+    u, v = h.u, h.v
+    rel = ref.release_mask(u, h.rest, h.bi, h.bj, state, sim.model.thickness)
+    assert 1 <= rel.sum() < len(own)
+    new_state = h.bond_state
+    np.testing.assert_array_equal(new_state, np.where(rel, ref.RELEASED, state))
+    s_got = h.state.bond_slip.numpy()
+    np.testing.assert_array_equal(s_got[rel], 0.0)
+    F_fr, s_new = ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, sim.model.friction_ice_ice,
+                                      slip, DT, new_state)
+    F_ref = h.ref_axial(u, v, np.where(new_state == ref.INTACT, ref.INTACT, ref.RELEASED)) + F_fr \
+        + h.ref_bending(u, v, new_state)
+    assert_forces_close(F, F_ref, "forces with released bonds")
+    # a released record stays released and exerts nothing, even when pushed back into compression
+    u2 = u.copy()
+    u2[p] = u[p] - (1.0, 0.1, 0.0)
+    h.set(u=u2, bond_state=np.full(h.nb, ref.RELEASED))
+    h.state.particle_f.zero_()
+    eval_bond_forces(h.model, h.state, DT)
+    np.testing.assert_array_equal(h.state.particle_f.numpy(), 0.0)
+    assert (h.bond_state == ref.RELEASED).all()
+
+
+# ----------------------------------------------------------------------------------------------
+# thesis model
+# ----------------------------------------------------------------------------------------------
+THESIS = ["bond.model=thesis", "ice.poisson_ratio=0.2"]
+
+
+@pytest.mark.parametrize("rotate", [False, True], ids=["flat", "rotated"])
+def test_thesis_normals_and_forces(device, rotate):
+    sim = make_sim(device, *THESIS, "bond.breakable=false")
+    h = Host(sim)
+    info = sim.model.info["thesis"]
+    L0 = np.linalg.norm(h.X[h.bj] - h.X[h.bi], axis=1)
+    k_n, k_s = ref.thesis_stiffness(sim.case.ice.youngs_modulus, 0.2, L0,
+                                    sim.mesh.particle_area.sum() * sim.case.ice.thickness)
+    np.testing.assert_allclose([info["k_n"], info["k_s"]], [k_n, k_s], rtol=1e-9)
+    np.testing.assert_allclose(info["delta0"], ref.thesis_delta0_default(sim.case.ice.tensile_strength, L0,
+                                                                         sim.case.ice.youngs_modulus), rtol=1e-9)
+    np.testing.assert_allclose(h.k_b, k_n, rtol=1e-6)
+    u, v = random_fields(h, seed=7, rotation=((1.0, 0.2, 0.3), 0.3) if rotate else None)
+    h.set(u=u, v=v)
+    a, _ = h.normals()
+    u, v = h.u, h.v
+    a_ref = ref.thesis_normals(u, h.X, h.tri, *h.ring)
+    cos = np.einsum("ij,ij->i", a, a_ref)
+    assert cos.min() > 1.0 - 1e-6, f"worst thesis normal angle {np.degrees(np.arccos(min(cos.min(), 1))):.3g} deg"
+    F = h.bond_forces()
+    F_ref = ref.thesis_forces(u, v, h.rest, h.bi, h.bj, a_ref, k_n, sim.model.thesis_shear_k, h.c_b, h.bond_state)
+    assert_forces_close(F, F_ref, "thesis intact bonds")
+
+
+def test_thesis_failure_and_broken(device):
+    sim = make_sim(device, *THESIS, "bond.thesis_delta0=2e-3")
+    h = Host(sim)
+    m = sim.model
+    delta0 = m.info["thesis"]["delta0"]
+    assert delta0 == pytest.approx(2e-3)
+    u, v = random_fields(h, seed=8, strain=1e-3, w=1e-3)
+    u[:, :2] -= 1e-3 * (h.X[:, :2] - h.X[:, :2].mean(axis=0))  # closes most bonds that break
+    rng = np.random.default_rng(8)
+    state0 = np.zeros(h.nb, np.int64)
+    state0[rng.choice(h.nb, 8, replace=False)] = ref.BROKEN
+    slip = rng.normal(scale=1e-6, size=(h.nb, 3)) * (state0 == ref.BROKEN)[:, None]
+    t = 1.5
+    h.set(u=u, v=v, bond_state=state0, slip=slip, time=t)
+    slip = h.state.bond_slip.numpy().astype(np.float64)
+    F = h.bond_forces()
+    u, v = h.u, h.v
+    du = np.linalg.norm(u[h.bj] - u[h.bi], axis=1)
+    sure = ref.thesis_failure_mask(u, h.bi, h.bj, delta0 * (1 + 1e-4), state0)
+    maybe = ref.thesis_failure_mask(u, h.bi, h.bj, delta0 * (1 - 1e-4), state0)
+    new_state = h.bond_state
+    broke = (state0 == ref.INTACT) & (new_state == ref.BROKEN)
+    assert sure.sum() >= 5 and (~maybe & (state0 == 0)).sum() >= 5, (sure.sum(), du.max())
+    assert not (broke & ~maybe).any() and not (sure & ~broke).any()
+    bt = h.state.bond_break_time.numpy()
+    np.testing.assert_array_equal(bt[broke], np.float32(t))
+    np.testing.assert_array_equal(bt[~broke], -1.0)
+    a_ref = ref.thesis_normals(u, h.X, h.tri, *h.ring)
+    F_fr, s_new = ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, m.friction_ice_ice, slip, DT,
+                                      new_state)
+    F_ref = ref.thesis_forces(u, v, h.rest, h.bi, h.bj, a_ref, h.k_b, m.thesis_shear_k,
+                              h.c_b, new_state) + F_fr
+    assert_forces_close(F, F_ref, "thesis: intact + newly/previously broken bonds")
+    closed = (new_state == ref.BROKEN) & (np.linalg.norm(h.rest + u[h.bj] - u[h.bi], axis=1)
+                                          < np.linalg.norm(h.rest, axis=1))
+    assert closed.sum() >= 3
+    s_got = h.state.bond_slip.numpy().astype(np.float64)
+    assert_slip_close(s_got, s_new, closed, m.friction_ice_ice, np.linalg.norm(h.rest, axis=1))
+
+
+# ----------------------------------------------------------------------------------------------
+# environment
+# ----------------------------------------------------------------------------------------------
+def test_environment(device):
+    sim = make_sim(device, "water.enabled=true", "run.gravity=9.81", "water.level=0.05",
+                   "water.skin_drag=0.02", "water.vertical_drag=1.2", "water.heave_damping_ratio=0.3")
+    h = Host(sim)
+    m, case = sim.model, sim.case
+    hh = m.thickness
+    rng = np.random.default_rng(9)
+    z0 = m.particle_z0.numpy().astype(np.float64)
+    # centre heights from well above the water (V_sub = 0) to fully submerged (V_sub = A h)
+    z_target = np.linspace(case.water.level - 1.2 * hh, case.water.level + 1.2 * hh, h.n)
+    rng.shuffle(z_target)
+    u = np.zeros((h.n, 3))
+    u[:, :2] = rng.uniform(-1e-3, 1e-3, (h.n, 2))
+    u[:, 2] = z_target - z0
+    v = rng.uniform(-0.5, 0.5, (h.n, 3))
+    h.set(u=u, v=v, time=0.7)
+    h.state.particle_f.zero_()
+    eval_environment_forces(m, h.state)
+    F = h.state.particle_f.numpy().astype(np.float64)
+    u, v = h.u, h.v
+    z = z0.astype(np.float32).astype(np.float64) + u[:, 2]
+    depth = np.clip(case.water.level - (z - 0.5 * hh), 0.0, hh)
+    assert (depth == 0).sum() >= 5 and (depth == hh).sum() >= 5 and ((depth > 0) & (depth < hh)).sum() >= 5
+    F_ref = ref.environment_forces(z, v, h.mass, h.area, hh, case.water.density, case.run.gravity,
+                                   case.water.level, case.water.vertical_drag, case.water.skin_drag,
+                                   case.water.heave_damping_ratio)
+    assert_forces_close(F, F_ref, "environment")
+    # the heave dashpot coefficient on the device is the reference one
+    np.testing.assert_allclose(
+        m.particle_heave_c.numpy(),
+        2 * case.water.heave_damping_ratio * np.sqrt(h.mass * case.water.density * case.run.gravity * h.area),
+        rtol=1e-6)
+    # accumulates into particle_f (does not overwrite)
+    eval_environment_forces(m, h.state)
+    assert_forces_close(h.state.particle_f.numpy(), 2 * F_ref, "environment accumulated twice")
+    # dry sheet: gravity only
+    dry = make_sim(device, "run.gravity=9.81")
+    hd = Host(dry)
+    hd.set(u=u, v=v)
+    eval_environment_forces(dry.model, dry.state)
+    F_dry = dry.state.particle_f.numpy().astype(np.float64)
+    want = np.zeros((hd.n, 3))
+    want[:, 2] = -hd.mass * 9.81
+    assert_forces_close(F_dry, want, "dry sheet: gravity")
