@@ -104,9 +104,10 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         cal = calibrate(mesh, material)
         info["calibration"] = cal.as_dict()
         factors = {k: getattr(cal, k) for k in factors}
-        # Strength factors: the 99th percentile of the bond-strain concentration, not its maximum, which is one
-        # extreme stencil and grows with mesh size (docs/validation.md).
-        factors["tensile_factor"], factors["flexural_factor"] = cal.tensile_factor_p99, cal.flexural_factor_p99
+        # Flexural strength factor: the 99th percentile of the bending strain concentration, not its maximum,
+        # which is one extreme stencil and grows with mesh size (docs/design.md). Tension keeps the maximum:
+        # a uniform tensile field fails at its weakest bond (T4).
+        factors["flexural_factor"] = cal.flexural_factor_p99
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)

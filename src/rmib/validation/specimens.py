@@ -72,7 +72,7 @@ def _mid(values: np.ndarray) -> np.ndarray:
 
 def t1_tension(sp: Specimen) -> list[dict]:
     ice, _ = sp.material()
-    W, H = (40.0, 20.0) if sp.quick else (60.0, 30.0)
+    W, H = 60.0, 30.0  # smaller sheets scatter nu by +-0.015 (edge-dominated)
     l = _spacing(sp, 0.82)
     strain = 1.0e-4
     pull_time = 0.4 if sp.quick else 0.6

@@ -1,0 +1,82 @@
+"""CLI contract: outputs of `rmib run`, `rmib mesh`, one-line errors with exit code 2, instability exit 3."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import pytest
+
+TINY = ["--set", "mesh.width=8", "--set", "mesh.height=6", "--set", "mesh.origin=[0,0]", "--set", "mesh.refine=[]",
+        "--set", "mesh.spacing=1.0", "--set", "run.duration=0.05", "--set", "run.output_interval=0.02"]
+
+
+def rmib(*args, check_code=None):
+    proc = subprocess.run([sys.executable, "-m", "rmib.cli", *args], capture_output=True, text=True, timeout=600)
+    if check_code is not None:
+        assert proc.returncode == check_code, (proc.returncode, proc.stdout, proc.stderr)
+    return proc
+
+
+def test_run_writes_outputs(tmp_path):
+    out = tmp_path / "run"
+    rmib("run", "--out", str(out), "--no-progress", *TINY, check_code=0)
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("particle_count", "bond_count", "steps", "dt", "wall_s", "broken_bond_count"):
+        assert key in s
+    assert s["status"] == "completed" and s["steps"] > 0 and s["particle_count"] > 10
+    frames = ET.parse(out / "particles.pvd").getroot().findall(".//DataSet")
+    assert len(frames) >= 3
+    assert (out / frames[-1].get("file")).exists()
+    assert (out / "history.csv").read_text().startswith("time,")
+
+
+def test_thesis_model_runs(tmp_path):
+    out = tmp_path / "thesis"
+    rmib("run", "--out", str(out), "--no-progress", *TINY, "--set", "bond.model=thesis", "--set",
+         "ice.poisson_ratio=0.2", check_code=0)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["bond_model"] == "thesis" and s["thesis"]["k_s"] > 0
+
+
+def test_mesh_command_prints_stats():
+    proc = rmib("mesh", *TINY[:10], check_code=0)
+    assert "nodes" in proc.stdout and "min angle" in proc.stdout
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--set", "ice.thickness=-0.3"], ["ice.thickness", "-0.3", "greater than 0"]),
+    (["--set", "ice.thicknes=0.3"], ["ice.thicknes", "unknown key"]),
+    (["--set", "run.dt=fast"], ["run.dt", "fast"]),
+    (["--set", "bond.model=magic"], ["bond.model", "magic", "calibrated"]),
+    (["--set", "mesh.polygon=[[0,0],[10,10],[10,0],[0,10]]"], ["mesh", "intersect"]),
+    (["--set", "bond.model=thesis"], ["poisson_ratio", "0.33", "0.25"]),
+    (["no_such_case"], ["no_such_case", "presets"]),
+])
+def test_bad_input_one_line_exit_2(args, words, tmp_path):
+    proc = rmib("run", "--out", str(tmp_path / "x"), "--no-progress", *args, check_code=2)
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for w in words:
+        assert w.lower() in lines[0].lower(), (w, lines[0])
+
+
+def test_unstable_run_stops_with_cause_and_keeps_outputs(tmp_path):
+    out = tmp_path / "unstable"
+    proc = rmib("run", "--out", str(out), "--no-progress", *TINY[:10], "--set", "run.dt=0.01",
+                "--set", "run.duration=2", "--set", "run.output_interval=0.05", check_code=3)
+    assert "time step" in proc.stderr and "critical" in proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "unstable"
+    assert (out / "particles.pvd").exists()
+
+
+def test_validate_quick_json(tmp_path):
+    path = tmp_path / "v.json"
+    rmib("validate", "--quick", "--only", "T1", "--json", str(path), check_code=0)
+    records = json.loads(path.read_text())
+    assert {r["name"] for r in records} == {"T1.youngs_modulus", "T1.poisson_ratio"}
+    assert set(records[0]) == {"name", "measured", "expected", "unit", "rel_tol", "passed"}
