@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import warp as wp
 
-wp.config.quiet = True
+import rmib  # noqa: F401,E402  (sets Warp's log level)
 
 # Every Warp device the kernels are checked on: always the CPU, plus the first GPU when present.
 devices = ["cpu"] + (["cuda:0"] if wp.is_cuda_available() else [])

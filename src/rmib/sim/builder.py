@@ -12,10 +12,59 @@ from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_ou
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State
 
 
+def flush_denormals() -> bool:
+    """Set flush-to-zero + denormals-are-zero (MXCSR) on this thread, where Warp runs its CPU kernels.
+
+    A sheet at rest has displacements of ~1e-20 m whose products are float32 denormals, which are
+    ~50x slower on x86; flushing them to zero changes no result above 1e-38. x86-64 glibc only."""
+    import ctypes
+    import platform
+
+    if platform.machine() not in ("x86_64", "AMD64") or platform.system() != "Linux":
+        return False
+    try:
+        libm = ctypes.CDLL("libm.so.6")
+        env = (ctypes.c_ubyte * 32)()  # glibc fenv_t on x86-64: 28 bytes of x87 state, then mxcsr
+        if libm.fegetenv(env) != 0:
+            return False
+        mxcsr = int.from_bytes(bytes(env[28:32]), "little") | 0x8040
+        env[28:32] = (ctypes.c_ubyte * 4)(*mxcsr.to_bytes(4, "little"))
+        return libm.fesetenv(env) == 0
+    except OSError:
+        return False
+
+
+def init_warp() -> None:
+    """Initialise Warp quietly. Without a CUDA driver its native init prints a GPU warning on stderr,
+    which on a CPU-only machine is noise on every command; it is silenced only in that case."""
+    import ctypes
+    import os
+    import sys
+
+    wp.config.quiet = True
+    try:
+        ctypes.CDLL("libcuda.so.1")
+        has_driver = True
+    except OSError:
+        has_driver = False
+    if has_driver:
+        wp.init()
+    else:
+        sys.stderr.flush()
+        saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 2)
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            os.close(devnull)
+    flush_denormals()
+
+
 def choose_device(requested: str | None = None) -> str:
     """'cuda' when present and nothing was asked for, else 'cpu'; a clear error for an absent device."""
-    wp.config.quiet = True
-    wp.init()
+    init_warp()
     if requested in (None, "", "auto"):
         return "cuda:0" if wp.is_cuda_available() else "cpu"
     if requested.startswith("cuda") and not wp.is_cuda_available():

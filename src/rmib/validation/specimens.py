@@ -75,7 +75,7 @@ def t1_tension(sp: Specimen) -> list[dict]:
     W, H = 60.0, 30.0  # smaller sheets scatter nu by +-0.015 (edge-dominated)
     l = _spacing(sp, 0.82)
     strain = 1.0e-4
-    pull_time = 0.4 if sp.quick else 0.6
+    pull_time = 0.6
     v_pull = strain * W / pull_time
     sim = sp.simulation({
         "name": "T1", "water": {"enabled": False},
