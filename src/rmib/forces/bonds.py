@@ -98,6 +98,28 @@ def friction_update(slip: wp.vec3, dv: wp.vec3, e: wp.vec3, dt: float, k_t: floa
     return s
 
 
+@wp.func
+def broken_bond_force(
+    b: int, e: wp.vec3, dv: wp.vec3, stretch: float, k: float, c: float, thickness: float, friction: float,
+    dt: float, bond_state: wp.array(dtype=wp.int32), bond_slip: wp.array(dtype=wp.vec3),
+):
+    """Broken bond: compression-only contact with Coulomb friction; released once pulled apart by > h.
+
+    Returns the force on particle i and updates the bond's state and tangential spring."""
+    if stretch > thickness:
+        bond_state[b] = RELEASED
+        bond_slip[b] = wp.vec3(0.0)
+        return wp.vec3(0.0)
+    if stretch >= 0.0:
+        bond_slip[b] = wp.vec3(0.0)
+        return wp.vec3(0.0)
+    f_n = axial_force(e, dv, stretch, k, c, 1)
+    # Coulomb cap from the spring part of the normal force (the dashpot does not press the faces).
+    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, -friction * k * stretch)
+    bond_slip[b] = slip
+    return f_n + 0.8 * k * slip
+
+
 # ----------------------------------------------------------------------------------------------
 # Kernels
 
@@ -242,19 +264,7 @@ def bond_force_kernel(
             wp.atomic_sub(particle_f, j, f_i)
             return
 
-    # Broken: compression-only contact with friction; released once pulled apart by more than h.
-    if stretch > thickness:
-        bond_state[b] = RELEASED
-        bond_slip[b] = wp.vec3(0.0)
-        return
-    if stretch >= 0.0:
-        bond_slip[b] = wp.vec3(0.0)
-        return
-    f_n = axial_force(e, dv, stretch, k, bond_c[b], 1)
-    # Coulomb cap from the spring part of the normal force (the dashpot does not press the faces).
-    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, -friction * k * stretch)
-    bond_slip[b] = slip
-    f_i = f_n + 0.8 * k * slip
+    f_i = broken_bond_force(b, e, dv, stretch, k, bond_c[b], thickness, friction, dt, bond_state, bond_slip)
     wp.atomic_add(particle_f, i, f_i)
     wp.atomic_sub(particle_f, j, f_i)
 
@@ -313,18 +323,7 @@ def thesis_bond_force_kernel(
             wp.atomic_add(particle_f, i, f_i)
             wp.atomic_sub(particle_f, j, f_i)
             return
-    if stretch > thickness:
-        bond_state[b] = RELEASED
-        bond_slip[b] = wp.vec3(0.0)
-        return
-    if stretch >= 0.0:
-        bond_slip[b] = wp.vec3(0.0)
-        return
-    f_n = axial_force(e, dv, stretch, k, bond_c[b], 1)
-    # Coulomb cap from the spring part of the normal force (the dashpot does not press the faces).
-    slip = friction_update(bond_slip[b], dv, e, dt, 0.8 * k, -friction * k * stretch)
-    bond_slip[b] = slip
-    f_i = f_n + 0.8 * k * slip
+    f_i = broken_bond_force(b, e, dv, stretch, k, bond_c[b], thickness, friction, dt, bond_state, bond_slip)
     wp.atomic_add(particle_f, i, f_i)
     wp.atomic_sub(particle_f, j, f_i)
 

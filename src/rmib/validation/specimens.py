@@ -92,12 +92,12 @@ def t1_tension(sp: Specimen) -> list[dict]:
     sim.model.particle_fix_velocity.zero_()
     sim.advance(pull_time)
     f = sim.forces()
-    eps = sim.displacements[right, 0].mean() / W
-    E_eff = -f[right, 0].sum() / (H * ice.thickness * eps)
     u = sim.displacements
+    # Extensometer on the middle third (as in a lab test): strains away from the loaded edge rows.
     sel = _mid(pts[:, 0]) & _mid(pts[:, 1])
-    slope = np.polyfit(pts[sel, 1], u[sel, 1], 1)[0]
-    nu_eff = -slope / eps
+    eps = np.polyfit(pts[sel, 0], u[sel, 0], 1)[0]
+    E_eff = -f[right, 0].sum() / (H * ice.thickness * eps)
+    nu_eff = -np.polyfit(pts[sel, 1], u[sel, 1], 1)[0] / eps
     return [record("T1.youngs_modulus", E_eff, ice.youngs_modulus, "Pa", 0.02),
             record("T1.poisson_ratio", nu_eff, 0.33, "-", 0.01 / 0.33)]
 
