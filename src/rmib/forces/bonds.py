@@ -148,7 +148,8 @@ def lmn_normal_kernel(
             d = bond_vector(neighbor_rest[e], particle_u[i], particle_u[neighbor_index[e]])
             C += wp.outer(d, d)
             count += 1
-    normal_out[i] = wp.vec3(0.0, 0.0, 1.0)
+    # A free hinge gets a zero normal: its w and bending forces then vanish without a flag read per bond.
+    normal_out[i] = wp.vec3(0.0)
     normal_ok_out[i] = 0
     if count >= 2:
         a, ratio = smallest_eigenvector(C)
@@ -199,6 +200,7 @@ def bond_force_kernel(
     bond_c: wp.array(dtype=float),
     particle_bend_k: wp.array(dtype=float),
     particle_bend_c: wp.array(dtype=float),
+    bending_damped: int,
     thickness: float,
     youngs_modulus: float,
     tensile_limit: float,
@@ -211,7 +213,6 @@ def bond_force_kernel(
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     normal: wp.array(dtype=wp.vec3),
-    normal_ok: wp.array(dtype=wp.int32),
     # State in/out:
     bond_state: wp.array(dtype=wp.int32),
     bond_slip: wp.array(dtype=wp.vec3),
@@ -240,8 +241,8 @@ def bond_force_kernel(
         # Out-of-plane deviations of j from i's tangent plane and of i from j's.
         a_i = normal[i]
         a_j = normal[j]
-        w_ij = wp.dot(d, a_i) * float(normal_ok[i])
-        w_ji = -wp.dot(d, a_j) * float(normal_ok[j])
+        w_ij = wp.dot(d, a_i)
+        w_ji = -wp.dot(d, a_j)
         if breakable != 0:
             index = fibre_strain_index(
                 stretch, wp.max(wp.abs(w_ij), wp.abs(w_ji)), L0, thickness, youngs_modulus,
@@ -253,13 +254,13 @@ def bond_force_kernel(
                 bond_break_time[b] = time
         if state == INTACT:
             f_i = axial_force(e, dv, stretch, k, bond_c[b], 0)
-            if normal_ok[i] != 0:
-                f_b = particle_bend_k[i] * w_ij + particle_bend_c[i] * wp.dot(dv, a_i)
-                f_i += f_b * a_i
-            if normal_ok[j] != 0:
-                # Stencil of j: deviation of i is w_ji, relative velocity of i w.r.t. j is -dv.
-                f_b = particle_bend_k[j] * w_ji - particle_bend_c[j] * wp.dot(dv, a_j)
-                f_i -= f_b * a_j
+            # Stencil of j: deviation of i is w_ji, relative velocity of i w.r.t. j is -dv.
+            f_bi = particle_bend_k[i] * w_ij
+            f_bj = particle_bend_k[j] * w_ji
+            if bending_damped != 0:
+                f_bi += particle_bend_c[i] * wp.dot(dv, a_i)
+                f_bj -= particle_bend_c[j] * wp.dot(dv, a_j)
+            f_i += f_bi * a_i - f_bj * a_j
             wp.atomic_add(particle_f, i, f_i)
             wp.atomic_sub(particle_f, j, f_i)
             return
@@ -369,10 +370,11 @@ def eval_bond_forces(model: Model, state: State, dt: float) -> None:
     wp.launch(
         bond_force_kernel, dim=model.bond_count, device=model.device,
         inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
-                model.particle_bend_k, model.particle_bend_c, model.thickness, model.youngs_modulus,
+                model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.thickness,
+                model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
                 int(model.breakable), model.friction_ice_ice, dt, state.time,
-                state.particle_u, state.particle_v, state.particle_normal, state.particle_normal_ok,
+                state.particle_u, state.particle_v, state.particle_normal,
                 state.bond_state, state.bond_slip, state.bond_break_time],
         outputs=[state.particle_f],
     )

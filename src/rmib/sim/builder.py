@@ -227,7 +227,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         bond_model=MODEL_THESIS if thesis else MODEL_CALIBRATED, thickness=h, youngs_modulus=E,
         tensile_strength=ice.tensile_strength, flexural_strength=ice.flexural_strength,
         tensile_factor=factors["tensile_factor"], flexural_factor=factors["flexural_factor"],
-        thesis_shear_k=shear_k, thesis_delta0=delta0, breakable=bond.breakable,
+        thesis_shear_k=shear_k, thesis_delta0=delta0, breakable=bond.breakable, bending_damped=bool(np.any(bend_c > 0)),
         friction_ice_ice=case.contact.ice_ice_friction, gravity=case.run.gravity,
         viscous_damping=case.run.viscous_damping,
         water_enabled=water.enabled, water_density=water.density, water_level=water.level,

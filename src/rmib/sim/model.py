@@ -99,6 +99,8 @@ class Model:
     thesis_shear_k: float = 0.0
     thesis_delta0: float = 1.0
     breakable: bool = True
+    bending_damped: bool = False
+    "Any bending dashpot present (else the kernel skips reading it)."
     friction_ice_ice: float = 0.05
     gravity: float = 9.81
     viscous_damping: float = 0.0
@@ -123,7 +125,7 @@ class State:
     particle_f: wp.array
     "Total force of the last evaluation [N], shape (n,) vec3."
     particle_normal: wp.array
-    "LMN normal a_i [-], shape (n,) vec3."
+    "LMN normal a_i [-], shape (n,) vec3; zero where the particle has no bending spring."
     particle_normal_ok: wp.array
     "1 where particle i has a bending spring this step, shape (n,)."
     bond_state: wp.array
