@@ -154,4 +154,4 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
     return summary
 
 
-__all__ = ["run_case", "Recorder", "write_text_atomic"]
+__all__ = ["run_case", "Recorder"]

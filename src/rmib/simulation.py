@@ -144,11 +144,10 @@ class Simulation:
         axial = 0.5 * float(np.sum(m.host["k_b"][active] * stretch[active] ** 2))
         bending = 0.0
         if m.bond_model != MODEL_THESIS:
-            a = self.state.particle_normal.numpy().astype(np.float64)
-            ok = self.state.particle_normal_ok.numpy().astype(bool)
+            a = self.state.particle_normal.numpy().astype(np.float64)  # zero where no bending spring
             intact = state == BOND_INTACT
-            w_ij = np.einsum("ij,ij->i", d, a[bi]) * ok[bi]
-            w_ji = np.einsum("ij,ij->i", d, a[bj]) * ok[bj]
+            w_ij = np.einsum("ij,ij->i", d, a[bi])
+            w_ji = np.einsum("ij,ij->i", d, a[bj])
             ks = m.host["bend_k"]
             bending = 0.5 * float(np.sum((ks[bi] * w_ij**2 + ks[bj] * w_ji**2)[intact]))
         z = self.positions[:, 2]

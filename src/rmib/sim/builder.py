@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import warp as wp
 
@@ -260,9 +258,4 @@ def initial_state(model: Model) -> State:
     )
 
 
-def gravity_draft(case: Case) -> float:
-    """Hydrostatic draft (rho_i / rho_w) h [m]."""
-    return case.ice.density / case.water.density * case.ice.thickness
-
-
-__all__ = ["build_model", "initial_state", "mesh_case", "select_region", "choose_device", "gravity_draft", "math"]
+__all__ = ["build_model", "initial_state", "mesh_case", "select_region", "choose_device"]

@@ -51,8 +51,7 @@ class Specimen:
         for section in ("ice", "water", "bond"):
             data.setdefault(section, {}).update(self.base.get(section, {}))
         if "spacing" in self.base.get("mesh", {}):
-            data["mesh"]["spacing"] = self.base["mesh"]["spacing"] * spec["mesh"].get("spacing_scale", 1.0)
-        data["mesh"].pop("spacing_scale", None)
+            data["mesh"]["spacing"] = self.base["mesh"]["spacing"]
         data["run"].setdefault("duration", 1.0)
         return Simulation(build_case(data, spec.get("name", "specimen")), device=self.device)
 
@@ -152,7 +151,7 @@ def t2_floating_load(sp: Specimen) -> list[dict]:
 # T3 dry cantilever and T5 cantilever to failure
 
 
-def _cantilever(sp: Specimen, load: dict, breakable: bool, root_stress_probe: bool = False) -> Simulation:
+def _cantilever(sp: Specimen, load: dict, breakable: bool) -> Simulation:
     l = _spacing(sp, 0.5)
     return sp.simulation({
         "name": "cantilever", "water": {"enabled": False},
