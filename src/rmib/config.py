@@ -127,7 +127,68 @@ class Bond(_Section):
 
 class Contact(_Section):
     ice_ice_friction: NonNegative = 0.05
-    "Ice-ice Coulomb friction coefficient mu_ii [-] (broken bonds)."
+    "Ice-ice Coulomb friction coefficient mu_ii [-] (broken bonds and general ice-ice contact)."
+    ice_structure_friction: NonNegative = 0.25
+    "Ice-structure Coulomb friction coefficient mu_is [-]."
+    restitution: Annotated[float, Field(gt=0, le=1)] = 0.2
+    "Normal coefficient of restitution e of every contact [-] (sets the dashpot ratio)."
+    law: Literal["linear", "hertz"] = "linear"
+    "Ice-structure normal law: 'linear' (k_n = pi/4 E* h) or 'hertz' (rounded rim, R = h/2, against the surface)."
+    detection: Literal["grid", "brute", "delaunay", "none"] = "grid"
+    "Ice-ice contact-candidate search: 'grid' (hash grid + skin), 'brute' (all pairs, tests), 'delaunay' (thesis' dynamic bonds), 'none'."
+    skin: Positive | None = None
+    "Candidate search skin [m]: pairs within r_i + r_j + skin are candidates; default h/2 (at most h keeps released bonds safe)."
+    crushing_pressure: Positive | Literal["iso", "off"] = "iso"
+    "Cap on ice-structure contact pressure over a particle's edge area h x 2 r_p [Pa]; 'iso' = ISO 19906 p_G from h and the structure width; 'off' = elastic."
+    crushing_cr: Positive = 2.8e6
+    "ISO 19906 ice-strength coefficient C_R [Pa] for crushing_pressure = 'iso' (2.8 MPa Arctic, 1.8 MPa Baltic)."
+
+
+class Structure(_Section):
+    """A rigid structure with prescribed motion: an analytic sphere or a finite inclined plane."""
+
+    kind: Literal["sphere", "plane"] = "sphere"
+    "'sphere' (centre, radius) or 'plane' (a finite rectangle: slope, width, lengths along the slope)."
+    name: str | None = None
+    "Label in loads and summaries (default: the kind, numbered when repeated)."
+    center: Vec2 = (0.0, 0.0)
+    "Initial horizontal position [m]: the sphere centre, or the plane's waterline midpoint."
+    center_z: float | None = None
+    "Sphere centre height [m]; default: the lowest point 0.5 m below the water line (water.level + radius - 0.5)."
+    radius: Positive = 25.0
+    "Sphere radius R [m]."
+    heading_deg: float = 0.0
+    "Direction of motion in the horizontal plane [deg from +x]; the plane faces this way."
+    velocity: float | Vec3 = 0.5
+    "Speed along the heading [m/s], or a velocity vector [m/s]."
+    path: list[tuple[float, float, float, float]] | None = None
+    "Time table of positions [[t, x, y, z], ...] [s, m] (linear in between, held after the end); replaces velocity."
+    ramp_time: NonNegative = 0.0
+    "The velocity ramps linearly from 0 over this time [s] (velocity motion only)."
+    slope_deg: Annotated[float, Field(gt=0, le=90)] = 45.0
+    "Plane slope from horizontal [deg] (90 = vertical wall); its normal points forward and up."
+    width: Positive = 20.0
+    "Plane width across the heading [m]."
+    length_below: NonNegative = 4.0
+    "Plane length along the slope below the water line [m]."
+    length_above: Positive = 6.0
+    "Plane length along the slope above the water line [m]."
+    youngs_modulus: Positive = 20.0e9
+    "Structure Young's modulus E_s [Pa] (enters the effective contact modulus E*)."
+    poisson_ratio: Annotated[float, Field(gt=-1.0, lt=0.5)] = 0.3
+    "Structure Poisson ratio [-]."
+    friction: NonNegative | None = None
+    "Ice-structure friction for this structure [-] (default contact.ice_structure_friction)."
+    moment_reference: Vec3 | None = None
+    "Point about which moments are taken [m], moving with the structure (default: its initial reference point)."
+
+    @model_validator(mode="after")
+    def _path_sorted(self) -> "Structure":
+        if self.path is not None:
+            times = [p[0] for p in self.path]
+            if len(times) < 1 or any(b <= a for a, b in zip(times, times[1:])):
+                raise ValueError(f"structure.path: times {times} must be strictly increasing")
+        return self
 
 
 class Region(_Section):
@@ -177,6 +238,8 @@ class Run(_Section):
     "Fraction of the critical time step used by dt='auto' [-]."
     output_interval: Positive = 0.5
     "Simulated time between output frames [s]."
+    load_interval: Positive = 0.05
+    "Simulated time between rows of loads.csv [s]; each row is the structure load averaged over the interval."
     mass_scale: Annotated[float, Field(ge=1)] = 1.0
     "Inertia scaling for quasi-static relaxation only (1 = true dynamics) [-]."
     viscous_damping: NonNegative = 0.0
@@ -195,9 +258,16 @@ class Case(_Section):
     mesh: Mesh = Mesh()
     bond: Bond = Bond()
     contact: Contact = Contact()
+    structure: list[Structure] = []
+    "Rigid structures ([structure] for one, [[structure]] for several)."
     hold: list[Hold] = []
     load: list[Load] = []
     run: Run = Run()
+
+    @field_validator("structure", mode="before")
+    @classmethod
+    def _one_structure(cls, value):
+        return [value] if isinstance(value, dict) else value
 
     @model_validator(mode="after")
     def _outline_given(self) -> "Case":
@@ -245,15 +315,32 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def apply_overrides(data: dict, overrides: list[str] | dict | None) -> dict:
+    """Set dotted keys. A list section ([[structure]]) is reached as 'structure.1.x', or 'structure.x' when it
+    has one item."""
     data = copy.deepcopy(data)
     items = overrides.items() if isinstance(overrides, dict) else [parse_override(o) for o in overrides or []]
     for key, value in items:
         parts = key.split(".")
-        node = data
-        for p in parts[:-1]:
+        node, k = data, 0
+        while k < len(parts) - 1:
+            p = parts[k]
             node = node.setdefault(p, {})
+            if isinstance(node, list):
+                if parts[k + 1].isdigit():
+                    k += 1
+                    index = int(parts[k])
+                    if index >= len(node):
+                        raise CaseError(f"--set {key}: '{p}' has {len(node)} item(s), no item {index}")
+                elif len(node) == 1:
+                    index = 0
+                else:
+                    raise CaseError(f"--set {key}: '{p}' has {len(node)} items; name one, e.g. {p}.0.{parts[-1]}")
+                if k == len(parts) - 1:
+                    raise CaseError(f"--set {key}: give a key inside the list item")
+                node = node[index]
             if not isinstance(node, dict):
                 raise CaseError(f"--set {key}: '{p}' is not a section")
+            k += 1
         node[parts[-1]] = value
     return data
 

@@ -205,6 +205,11 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         if load.rate is not None:
             load_ramp[g], load_rate[g] = -1.0, load.rate
 
+    # Sphero-disk contact radius: half the mean bond length, so a broken bond and a general contact
+    # start pushing at the same distance (physics.md §5.1).
+    degree = np.maximum(np.bincount(mesh.bonds.ravel(), minlength=n), 1)
+    contact_radius = 0.5 * (np.bincount(bi, L0, n) + np.bincount(bj, L0, n)) / degree
+
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
     v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
@@ -231,11 +236,12 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         water_enabled=water.enabled, water_density=water.density, water_level=water.level,
         drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, heave_damping=heave_c,
         particle_heave_c=f32(heave_c), info=info,
+        particle_contact_radius=f32(contact_radius), contact_radius_max=float(contact_radius.max()) if n else 0.0,
     )
     # Host-side stiffness facts used by the time-step bound (kept out of the device arrays).
     model.host = {"mass": mass, "area": area, "k_b": k_b, "bend_k": bend_k, "L0": L0, "mesh": mesh,
-                  "shear_k": shear_k, "fix": fix}
-    model.particle_X_device = v3(X)  # thesis normals only: triangle edges are small differences
+                  "shear_k": shear_k, "fix": fix, "contact_radius": contact_radius}
+    model.particle_X_device = v3(X)  # thesis normals and contact positions (float32 is enough there)
     return model
 
 
@@ -255,6 +261,7 @@ def initial_state(model: Model) -> State:
         particle_normal_ok=wp.zeros(n, dtype=wp.int32, device=dev),
         bond_state=wp.zeros(nb, dtype=wp.int32, device=dev), bond_slip=zeros3(nb),
         bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
+        particle_active=wp.full(n, 1, dtype=wp.int32, device=dev),
     )
 
 

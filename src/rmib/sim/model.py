@@ -112,6 +112,10 @@ class Model:
     heave_damping: np.ndarray | None = None
     "Heave dashpot c_h per particle [N s/m] (host copy); the device copy is particle_heave_c."
     particle_heave_c: wp.array | None = None
+    particle_contact_radius: wp.array | None = None
+    "Contact radius r_p of each particle's sphero-disk (half its mean bond length) [m], shape (n,)."
+    contact_radius_max: float = 0.0
+    "Largest r_p [m] (sets the candidate search reach)."
     info: dict = field(default_factory=dict)
     "Setup facts for the summary: calibration factors, mesh statistics, critical time step."
 
@@ -134,6 +138,8 @@ class State:
     "Tangential spring of a broken bond [m], shape (b,) vec3."
     bond_break_time: wp.array
     "Simulated time at which the bond broke [s] (-1 intact), shape (b,)."
+    particle_active: wp.array | None = None
+    "1 for ice, 0 for a particle crushed away against a structure (frozen, no bonds, no contact), shape (n,)."
     time: float = 0.0
     step: int = 0
 

@@ -1,0 +1,356 @@
+"""Ice-ice contact candidates: the fixed-capacity device buffers and the finders that fill them.
+
+The contact kernel only ever sees `ContactCandidates` (pairs i < j without an intact bond, plus a
+tangential spring per pair). A finder fills the buffers and says, from one device flag, when they go
+stale. Three finders sit behind one interface, selected by `contact.detection`:
+
+- `BruteForceFinder` ("brute"): all pairs on the host, O(n^2); the reference for tests.
+- `HashGridFinder` ("grid"): a uniform hash grid on the device with a skin (Verlet list).
+- `DelaunayFinder` ("delaunay", rmib.dynamic.delaunay): the thesis' dynamic bonds.
+
+A pair is a candidate when |x_j - x_i| < r_i + r_j + skin (r = particle contact radius). Pairs joined by
+an intact static bond are left out; pairs whose bond is broken but not yet released carry that bond's id
+so the contact kernel can skip them until the bond record is deleted (the broken-bond law handles them).
+Correctness of the skin: a bond is released only once pulled apart by h, so with skin <= h a released
+pair cannot come back into contact before some particle has moved skin/2 and forced a rebuild.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import warp as wp
+
+from ..sim.model import BOND_INTACT, BOND_RELEASED, Model, State
+
+wp.set_module_options({"enable_backward": False, "fast_math": True})
+
+INTACT = wp.constant(BOND_INTACT)
+RELEASED = wp.constant(BOND_RELEASED)
+
+
+@dataclass
+class ContactCandidates:
+    """Device buffers of the candidate pairs; `count`/`overflow` are one-element device arrays."""
+
+    capacity: int
+    pair_i: wp.array
+    "First particle of each pair, shape (capacity,) int32."
+    pair_j: wp.array
+    "Second particle (j > i), shape (capacity,) int32."
+    pair_bond: wp.array
+    "Static bond joining the pair (broken, not yet released) or -1, shape (capacity,) int32."
+    pair_slip: wp.array
+    "Tangential contact spring [m], shape (capacity,) vec3; survives rebuilds for persisting pairs."
+    count: wp.array
+    "Number of valid pairs, shape (1,) int32 (device-side counter)."
+    overflow: wp.array
+    "1 when a device build ran out of capacity, shape (1,) int32."
+    build_u: wp.array
+    "Displacements at the last build [m], shape (n,) vec3 (the skin check)."
+    stale: wp.array
+    "Set to 1 by the staleness check, shape (1,) int32: the one flag the run loop reads."
+    stats: dict = field(default_factory=lambda: {"rebuild_count": 0, "rebuild_wall_s": 0.0, "bytes_moved": 0,
+                                                 "check_count": 0, "max_count": 0})
+
+    @property
+    def device(self) -> str:
+        return str(self.pair_i.device)
+
+    def pair_count(self) -> int:
+        return int(self.count.numpy()[0])
+
+    def pairs(self) -> np.ndarray:
+        """Valid pairs as a host (m, 2) int array."""
+        m = self.pair_count()
+        return np.stack([self.pair_i.numpy()[:m], self.pair_j.numpy()[:m]], axis=1)
+
+
+def allocate_candidates(particle_count: int, capacity: int, device: str) -> ContactCandidates:
+    capacity = max(int(capacity), 16)
+    return ContactCandidates(
+        capacity=capacity,
+        pair_i=wp.zeros(capacity, dtype=wp.int32, device=device),
+        pair_j=wp.zeros(capacity, dtype=wp.int32, device=device),
+        pair_bond=wp.full(capacity, -1, dtype=wp.int32, device=device),
+        pair_slip=wp.zeros(capacity, dtype=wp.vec3, device=device),
+        count=wp.zeros(1, dtype=wp.int32, device=device),
+        overflow=wp.zeros(1, dtype=wp.int32, device=device),
+        build_u=wp.zeros(particle_count, dtype=wp.vec3, device=device),
+        stale=wp.zeros(1, dtype=wp.int32, device=device),
+    )
+
+
+def pair_bond_ids(model: Model, pairs: np.ndarray, bond_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drop pairs joined by an intact bond; return (kept pairs, bond id or -1 of each)."""
+    bonds = model.host["mesh"].bonds
+    n = np.int64(model.particle_count)
+    key_b = np.minimum(bonds[:, 0], bonds[:, 1]).astype(np.int64) * n + np.maximum(bonds[:, 0], bonds[:, 1])
+    order = np.argsort(key_b)
+    key_sorted = key_b[order]
+    key_p = pairs[:, 0].astype(np.int64) * n + pairs[:, 1]
+    pos = np.clip(np.searchsorted(key_sorted, key_p), 0, max(len(key_sorted) - 1, 0))
+    hit = (key_sorted[pos] == key_p) if len(key_sorted) else np.zeros(len(key_p), bool)
+    bond = np.where(hit, order[pos] if len(order) else -1, -1)
+    state = np.where(bond >= 0, bond_state[np.maximum(bond, 0)], BOND_RELEASED)
+    keep = state != BOND_INTACT
+    bond = np.where(state == BOND_RELEASED, -1, bond)
+    return pairs[keep], bond[keep].astype(np.int32)
+
+
+def store_pairs(cand: ContactCandidates, pairs: np.ndarray, pair_bond: np.ndarray, particle_count: int) -> ContactCandidates:
+    """Upload host-found pairs (sorted, i < j), keeping the tangential spring of pairs that persist.
+
+    Grows the buffers when needed (a new ContactCandidates is returned in that case)."""
+    m = len(pairs)
+    old_m = cand.pair_count()
+    old_keys = cand.pair_i.numpy()[:old_m].astype(np.int64) * particle_count + cand.pair_j.numpy()[:old_m]
+    old_slip = cand.pair_slip.numpy()[:old_m]
+    if m > cand.capacity:
+        grown = allocate_candidates(particle_count, int(1.5 * m) + 16, cand.device)
+        grown.stats = cand.stats
+        wp.copy(grown.build_u, cand.build_u)
+        cand = grown
+    keys = pairs[:, 0].astype(np.int64) * particle_count + pairs[:, 1]
+    slip = np.zeros((m, 3), np.float32)
+    if old_m and m:
+        order = np.argsort(old_keys)
+        pos = np.clip(np.searchsorted(old_keys[order], keys), 0, old_m - 1)
+        hit = old_keys[order][pos] == keys
+        slip[hit] = old_slip[order][pos][hit]
+    dev = cand.device
+    for dst, src in ((cand.pair_i, pairs[:, 0]), (cand.pair_j, pairs[:, 1]), (cand.pair_bond, pair_bond)):
+        if m:
+            wp.copy(dst, wp.array(np.asarray(src, np.int32), dtype=wp.int32, device=dev), count=m)
+    if m:
+        wp.copy(cand.pair_slip, wp.array(slip, dtype=wp.vec3, device=dev), count=m)
+    cand.count.assign(np.array([m], np.int32))
+    cand.overflow.zero_()
+    cand.stats["bytes_moved"] += int(m * (3 * 4 + 12) + old_m * (2 * 4 + 12))
+    cand.stats["max_count"] = max(cand.stats["max_count"], m)
+    return cand
+
+
+# ----------------------------------------------------------------------------------------------
+# Kernels shared by the finders
+
+
+@wp.kernel
+def current_positions_kernel(
+    particle_X: wp.array(dtype=wp.vec3), particle_u: wp.array(dtype=wp.vec3), x_out: wp.array(dtype=wp.vec3)
+):
+    i = wp.tid()
+    x_out[i] = particle_X[i] + particle_u[i]
+
+
+@wp.kernel
+def moved_beyond_kernel(
+    particle_u: wp.array(dtype=wp.vec3),
+    build_u: wp.array(dtype=wp.vec3),
+    particle_active: wp.array(dtype=wp.int32),
+    limit_sq: float,
+    stale_out: wp.array(dtype=wp.int32),
+):
+    """Flag when any particle moved more than half the skin since the last build."""
+    i = wp.tid()
+    if particle_active[i] != 0:
+        d = particle_u[i] - build_u[i]
+        if wp.dot(d, d) > limit_sq:
+            stale_out[0] = 1
+
+
+@wp.kernel
+def grid_pairs_kernel(
+    grid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    radius: wp.array(dtype=float),
+    particle_active: wp.array(dtype=wp.int32),
+    neighbor_offsets: wp.array(dtype=wp.int32),
+    neighbor_index: wp.array(dtype=wp.int32),
+    neighbor_bond: wp.array(dtype=wp.int32),
+    bond_state: wp.array(dtype=wp.int32),
+    query_radius: float,
+    skin: float,
+    capacity: int,
+    # Out:
+    pair_i: wp.array(dtype=wp.int32),
+    pair_j: wp.array(dtype=wp.int32),
+    pair_bond: wp.array(dtype=wp.int32),
+    count: wp.array(dtype=wp.int32),
+    overflow: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    if particle_active[i] == 0:
+        return
+    xi = x[i]
+    query = wp.hash_grid_query(grid, xi, query_radius)
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if j > i and particle_active[j] != 0:
+            reach = radius[i] + radius[j] + skin
+            if wp.length_sq(x[j] - xi) < reach * reach:
+                bond = int(-1)
+                for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
+                    if neighbor_index[e] == j:
+                        bond = neighbor_bond[e]
+                keep = int(1)
+                if bond >= 0:
+                    s = bond_state[bond]
+                    if s == INTACT:
+                        keep = 0
+                    elif s == RELEASED:
+                        bond = -1
+                if keep != 0:
+                    k = wp.atomic_add(count, 0, 1)
+                    if k < capacity:
+                        pair_i[k] = i
+                        pair_j[k] = j
+                        pair_bond[k] = bond
+                    else:
+                        overflow[0] = 1
+
+
+# ----------------------------------------------------------------------------------------------
+# Finders
+
+
+class CandidateFinder(Protocol):
+    """Fills ContactCandidates and tells when they are stale (one device flag per check)."""
+
+    name: str
+
+    def build(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
+        """Full rebuild at the current state; may return grown buffers. Resets the staleness reference."""
+
+    def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
+        """Cheap device check: must the candidates be rebuilt before the next step?"""
+
+
+class SkinFinder:
+    """Base of the Verlet-list finders: stale once any particle moved more than half the skin."""
+
+    name = "skin"
+
+    def __init__(self, skin: float):
+        self.skin = float(skin)
+
+    def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
+        cand.stale.zero_()
+        wp.launch(moved_beyond_kernel, dim=model.particle_count, device=model.device,
+                  inputs=[state.particle_u, cand.build_u, state.particle_active, (0.5 * self.skin) ** 2],
+                  outputs=[cand.stale])
+        cand.stats["check_count"] += 1
+        return bool(cand.stale.numpy()[0])
+
+    def _mark_built(self, state: State, cand: ContactCandidates, wall_s: float) -> None:
+        wp.copy(cand.build_u, state.particle_u)
+        cand.stats["rebuild_count"] += 1
+        cand.stats["rebuild_wall_s"] += wall_s
+
+
+def host_positions(model: Model, state: State) -> np.ndarray:
+    return model.particle_X + state.particle_u.numpy().astype(np.float64)
+
+
+class BruteForceFinder(SkinFinder):
+    """All pairs within reach, on the host in blocks (O(n^2)): the reference the other finders are tested on."""
+
+    name = "brute"
+
+    def build(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
+        import time
+
+        t0 = time.perf_counter()
+        x = host_positions(model, state)
+        r = model.host["contact_radius"]
+        active = state.particle_active.numpy() != 0
+        pairs = all_pairs_within(x, r, self.skin, active)
+        pairs, bond = pair_bond_ids(model, pairs, state.bond_state.numpy())
+        cand = store_pairs(cand, pairs, bond, model.particle_count)
+        self._mark_built(state, cand, time.perf_counter() - t0)
+        return cand
+
+
+def all_pairs_within(x: np.ndarray, r: np.ndarray, skin: float, active: np.ndarray | None = None,
+                     block: int = 1024) -> np.ndarray:
+    """Pairs i < j with |x_j - x_i| < r_i + r_j + skin, by brute force, sorted (host, float64)."""
+    n = len(x)
+    out = []
+    for a in range(0, n, block):
+        xa = x[a:a + block]
+        d2 = ((xa[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
+        reach = r[a:a + block, None] + r[None, :] + skin
+        ii, jj = np.nonzero(d2 < reach**2)
+        ii = ii + a
+        keep = jj > ii
+        out.append(np.stack([ii[keep], jj[keep]], axis=1))
+    pairs = np.concatenate(out) if out else np.zeros((0, 2), np.int64)
+    if active is not None and len(pairs):
+        pairs = pairs[active[pairs[:, 0]] & active[pairs[:, 1]]]
+    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+    return pairs[order].astype(np.int64)
+
+
+class HashGridFinder(SkinFinder):
+    """Device search on a uniform hash grid (cells = the largest reach). The found pairs are sorted on the
+    host, so the force accumulation order, hence a CPU run, is deterministic and restarts exactly."""
+
+    name = "grid"
+
+    def __init__(self, skin: float):
+        super().__init__(skin)
+        self.grid = None
+
+    def build(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
+        import time
+
+        t0 = time.perf_counter()
+        dev, n = model.device, model.particle_count
+        if self.grid is None:
+            self.grid = wp.HashGrid(128, 128, 8, device=dev)
+            self.x = wp.zeros(n, dtype=wp.vec3, device=dev)
+            self.found = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.overflow = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.scratch_capacity = cand.capacity
+        wp.launch(current_positions_kernel, dim=n, device=dev, inputs=[model.particle_X_device, state.particle_u],
+                  outputs=[self.x])
+        reach = 2.0 * model.contact_radius_max + self.skin
+        self.grid.build(self.x, reach)
+        while True:
+            self.found.zero_()
+            self.overflow.zero_()
+            scratch = [wp.empty(self.scratch_capacity, dtype=wp.int32, device=dev) for _ in range(3)]
+            wp.launch(grid_pairs_kernel, dim=n, device=dev,
+                      inputs=[self.grid.id, self.x, model.particle_contact_radius, state.particle_active,
+                              model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, state.bond_state,
+                              reach, self.skin, self.scratch_capacity],
+                      outputs=[*scratch, self.found, self.overflow])
+            m = int(self.found.numpy()[0])
+            if m <= self.scratch_capacity:
+                break
+            self.scratch_capacity = int(1.5 * m) + 16
+        pi, pj, pb = (a.numpy()[:m] for a in scratch)
+        order = np.lexsort((pj, pi))
+        cand = store_pairs(cand, np.stack([pi[order], pj[order]], axis=1), pb[order], n)
+        self._mark_built(state, cand, time.perf_counter() - t0)
+        return cand
+
+
+def make_finder(detection: str, skin: float) -> CandidateFinder | None:
+    if detection == "none":
+        return None
+    if detection == "brute":
+        return BruteForceFinder(skin)
+    if detection == "grid":
+        return HashGridFinder(skin)
+    if detection == "delaunay":
+        from .delaunay import DelaunayFinder
+
+        return DelaunayFinder(skin)
+    raise ValueError(f"contact.detection = '{detection}': allowed 'grid', 'brute', 'delaunay', 'none'")
+
+
+__all__ = ["ContactCandidates", "CandidateFinder", "BruteForceFinder", "HashGridFinder", "SkinFinder",
+           "allocate_candidates", "all_pairs_within", "make_finder", "pair_bond_ids", "store_pairs"]
