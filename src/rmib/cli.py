@@ -26,12 +26,13 @@ def run(
     device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default: CUDA if present)."),
     set_: list[str] = typer.Option([], "--set", help="Override a case key, e.g. --set ice.thickness=0.5."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    quick: bool = typer.Option(False, "--quick", help="The case's short, coarse variant (demos, CI)."),
 ):
-    """Run a case and write summary.json, history.csv and particles.pvd into OUT."""
+    """Run a case and write summary.json, history.csv, loads.csv and particles.pvd into OUT."""
     from .runner import run_case
 
     try:
-        c = load_case(case, set_)
+        c = load_case(case, set_, quick=quick)
         summary = run_case(c, out, device=device, progress=not no_progress)
     except CaseError as exc:
         _fail(str(exc))
@@ -46,12 +47,13 @@ def run(
 def mesh(
     case: Optional[str] = typer.Argument(None, help="Preset name or TOML path."),
     set_: list[str] = typer.Option([], "--set", help="Override a case key."),
+    quick: bool = typer.Option(False, "--quick", help="The case's short, coarse variant."),
 ):
     """Mesh a case only and print the mesh statistics."""
     from .sim.builder import mesh_case
 
     try:
-        m = mesh_case(load_case(case, set_))
+        m = mesh_case(load_case(case, set_, quick=quick))
     except CaseError as exc:
         _fail(str(exc))
     typer.echo(m.stats().format())

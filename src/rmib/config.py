@@ -130,7 +130,7 @@ class Contact(_Section):
     "Ice-ice Coulomb friction coefficient mu_ii [-] (broken bonds and general ice-ice contact)."
     ice_structure_friction: NonNegative = 0.25
     "Ice-structure Coulomb friction coefficient mu_is [-]."
-    restitution: Annotated[float, Field(gt=0, le=1)] = 0.2
+    restitution: Annotated[float, Field(ge=0.01, le=1)] = 0.2
     "Normal coefficient of restitution e of every contact [-] (sets the dashpot ratio)."
     law: Literal["linear", "hertz"] = "linear"
     "Ice-structure normal law: 'linear' (k_n = pi/4 E* h) or 'hertz' (rounded rim, R = h/2, against the surface)."
@@ -368,9 +368,20 @@ def build_case(data: dict, name: str = "case") -> Case:
         raise CaseError(_format_error(exc)) from None
 
 
-def load_case(source: str | Path | None = None, overrides: list[str] | dict | None = None) -> Case:
-    """Load a preset name or TOML path (None: the default case) and apply KEY=VALUE overrides."""
+def load_case(source: str | Path | None = None, overrides: list[str] | dict | None = None, quick: bool = False) -> Case:
+    """Load a preset name or TOML path (None: the default case) and apply KEY=VALUE overrides.
+
+    quick=True first applies the case's own `[quick]` table of dotted overrides (a short, coarse variant
+    for demos and CI); a case without one gets an error."""
     data, name = _read_toml(source or "default")
+    quick_table = data.pop("quick", None)
+    if quick:
+        if not quick_table:
+            raise CaseError(f"case '{source or 'default'}' has no [quick] variant; run it without --quick")
+        if not isinstance(quick_table, dict):
+            raise CaseError(f"case '{source}': [quick] must be a table of dotted keys, e.g. \"mesh.spacing\" = 2.0")
+        data = apply_overrides(data, quick_table)
+        name = f"{name}-quick"
     return build_case(apply_overrides(data, overrides), name)
 
 

@@ -16,14 +16,27 @@ import numpy as np
 from .config import Case, case_to_dict
 from .io import PvdWriter, write_json_atomic, write_text_atomic
 from .sim.model import BOND_INTACT
+from .sim.structures import host_position
 from .simulation import InstabilityError, Simulation
 
 HISTORY_FIELDS = ["time", "step", "broken_bond_count", "kinetic_energy", "elastic_energy", "load_fx", "load_fy",
                   "load_fz", "max_deflection", "wall_s"]
 
 
+LOAD_COMPONENTS = ["fx", "fy", "fz", "mx", "my", "mz"]
+DYNAMIC_FIELDS = ["time", "dynamic_count", "in_range_count", "contact_count", "static_bond_count", "rebuild_count"]
+
+
+def _csv_text(fields: list[str], rows: list[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
 class Recorder:
-    """Writes frames (VTU/PVD), history.csv and summary.json into one run directory."""
+    """Writes frames (VTU/PVD), history.csv, loads.csv, dynamic.csv and summary.json into one run directory."""
 
     def __init__(self, out_dir: Path, sim: Simulation):
         self.out_dir = Path(out_dir)
@@ -31,7 +44,125 @@ class Recorder:
         self.sim = sim
         self.pvd = PvdWriter(self.out_dir, "particles")
         self.rows: list[dict] = []
+        self.load_rows: list[list[dict]] = [[] for _ in sim.structure_names]
+        self.dynamic_rows: list[dict] = []
+        self.crack_geometry = None
         write_json_atomic(self.out_dir / "case.json", case_to_dict(sim.case))
+
+    # --- structure loads ------------------------------------------------------------------------
+
+    def loads(self, steps: int) -> None:
+        """One loads.csv row per structure: the load averaged over the last `steps` steps."""
+        sim = self.sim
+        if not sim.structure_names or steps <= 0:
+            return
+        sums, peak = sim.take_load_sums()
+        positions = sim.structure_positions()
+        for k, rows in enumerate(self.load_rows):
+            row = {"time": sim.state.time}
+            row.update({c: sums[k, q] / steps for q, c in enumerate(LOAD_COMPONENTS)})
+            row.update({f"{c}_step_peak": peak[k, q] for q, c in enumerate(LOAD_COMPONENTS[:3])})
+            row.update({"x": positions[k, 0], "y": positions[k, 1], "z": positions[k, 2]})
+            rows.append(row)
+
+    def _load_files(self) -> list[tuple[str, Path]]:
+        names = self.sim.structure_names
+        if len(names) == 1:
+            return [(names[0], self.out_dir / "loads.csv")]
+        return [(name, self.out_dir / f"loads-{name}.csv") for name in names]
+
+    def write_loads(self) -> None:
+        fields = ["time", *LOAD_COMPONENTS, "fx_step_peak", "fy_step_peak", "fz_step_peak", "x", "y", "z"]
+        for (_, path), rows in zip(self._load_files(), self.load_rows):
+            write_text_atomic(path, _csv_text(fields, rows))
+
+    def load_summary(self) -> dict:
+        """Per structure: mean (from first contact on) and peak (largest |interval mean|, signed) of each component."""
+        out = {}
+        for name, rows in zip(self.sim.structure_names, self.load_rows):
+            if not rows:
+                continue
+            data = np.array([[r[c] for c in LOAD_COMPONENTS] for r in rows])
+            t = np.array([r["time"] for r in rows])
+            touching = np.nonzero(np.abs(data[:, :3]).sum(axis=1) > 0)[0]
+            start = touching[0] if len(touching) else len(rows)
+            stats = {"contact_start_time": float(t[start]) if len(touching) else None,
+                     "load_interval": self.sim.case.run.load_interval}
+            for q, c in enumerate(LOAD_COMPONENTS):
+                col = data[start:, q]
+                stats[f"{c}_mean"] = float(col.mean()) if len(col) else 0.0
+                stats[f"{c}_peak"] = float(data[np.argmax(np.abs(data[:, q])), q])
+                stats[f"{c}_std"] = float(col.std()) if len(col) else 0.0
+            step_peak = np.array([[r[f"{c}_step_peak"] for c in LOAD_COMPONENTS[:3]] for r in rows]).max(axis=0)
+            stats.update({f"{c}_step_peak": float(v) for c, v in zip(LOAD_COMPONENTS[:3], step_peak)})
+            out[name] = stats
+        return out
+
+    # --- contact candidates ---------------------------------------------------------------------
+
+    def dynamic(self) -> None:
+        sim = self.sim
+        if sim.candidates is None:
+            return
+        pairs = sim.contact_pairs()
+        x = sim.positions
+        r = sim.model.host["contact_radius"]
+        dist = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1) if len(pairs) else np.zeros(0)
+        reach = r[pairs[:, 0]] + r[pairs[:, 1]] if len(pairs) else np.zeros(0)
+        self.dynamic_rows.append({
+            "time": sim.state.time, "dynamic_count": len(pairs),
+            "in_range_count": int(np.count_nonzero(dist < reach + sim.skin)),
+            "contact_count": int(np.count_nonzero(dist < reach)),
+            "static_bond_count": sim.model.bond_count, "rebuild_count": sim.candidates.stats["rebuild_count"],
+        })
+        write_text_atomic(self.out_dir / "dynamic.csv", _csv_text(DYNAMIC_FIELDS, self.dynamic_rows))
+
+    def dynamic_summary(self, wall_s: float) -> dict:
+        sim = self.sim
+        if sim.candidates is None:
+            return {"contact_detection": "none"}
+        st = sim.candidates.stats
+        counts = [r["dynamic_count"] for r in self.dynamic_rows] or [0]
+        return {
+            "contact_detection": sim.case.contact.detection,
+            "contact_skin": sim.skin,
+            "dynamic_bond_max": int(max(max(counts), st["max_count"])),
+            "dynamic_bond_max_fraction": max(max(counts), st["max_count"]) / max(sim.model.bond_count, 1),
+            "contact_count_max": int(max((r["contact_count"] for r in self.dynamic_rows), default=0)),
+            "rebuild_count": int(st["rebuild_count"]),
+            "rebuild_wall_s": float(st["rebuild_wall_s"]),
+            "rebuild_wall_fraction": float(st["rebuild_wall_s"]) / wall_s if wall_s > 0 else None,
+            "rebuild_bytes_moved": int(st["bytes_moved"]),
+            "candidate_checks": int(st["check_count"]),
+        }
+
+    # --- cracks ---------------------------------------------------------------------------------
+
+    def crack_summary(self) -> dict:
+        from .analysis.cracks import analyse_cracks, analyse_pieces, crack_geometry
+        from .sim.structures import plane_frame
+
+        sim = self.sim
+        if self.crack_geometry is None:
+            self.crack_geometry = crack_geometry(sim.mesh)
+        state, bt = sim.bond_states, sim.state.bond_break_time.numpy()
+        front = None
+        structures = sim.case.structure
+        if structures:
+            s0 = structures[0]
+            if s0.kind == "plane":
+                front = plane_frame(s0)[2][:2]
+
+            def centre(t):
+                return np.array([[*host_position(sim.structures, 0, ti)[:2]] for ti in np.atleast_1d(t)])
+        else:
+            centres = [np.asarray(ld.center, float) for ld in sim.case.load] or [np.zeros(2)]
+
+            def centre(t):
+                return np.tile(centres[0], (len(np.atleast_1d(t)), 1))
+        cracks = analyse_cracks(sim.mesh, state, bt, centre, front, self.crack_geometry)
+        pieces = analyse_pieces(sim.mesh, state, sim.model.host["area"], sim.active)
+        return {"cracks": cracks, "pieces": pieces}
 
     def frame(self, wall_s: float) -> None:
         sim = self.sim
@@ -41,7 +172,7 @@ class Recorder:
         self.pvd.write_frame(
             sim.state.time, sim.positions,
             {"displacement": u, "velocity": sim.velocities, "damage": damage,
-             "normal": sim.state.particle_normal.numpy()},
+             "normal": sim.state.particle_normal.numpy(), "active": sim.active},
             sim.mesh.bonds, {"bond_state": state, "break_time": sim.state.bond_break_time.numpy()},
         )
         load = _applied_load(sim)
@@ -58,9 +189,13 @@ class Recorder:
         writer.writerows(self.rows)
         write_text_atomic(self.out_dir / "history.csv", buf.getvalue())
 
-    def summary(self, wall_s: float, status: str, message: str = "") -> dict:
+    def summary(self, wall_s: float, status: str, message: str = "", final: bool = False) -> dict:
         sim = self.sim
         out = sim.summary()
+        out["structures"] = self.load_summary()
+        out.update(self.dynamic_summary(wall_s))
+        if final or status != "running":
+            out.update(self.crack_summary())
         out.update({
             "status": status, "message": message, "wall_s": wall_s,
             "steps_per_s": sim.state.step / wall_s if wall_s > 0 else None,
@@ -126,30 +261,36 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
     sim.model.info["setup_s"] = setup_s
 
     total_steps = int(round(case.run.duration / sim.dt))
-    frame_steps = max(1, int(round(case.run.output_interval / sim.dt)))
-    check_steps = min(frame_steps, 1000)
+    # Chunks of one load interval; frames fall on a whole number of chunks.
+    load_steps = max(1, int(round(case.run.load_interval / sim.dt)))
+    frame_steps = load_steps * max(1, int(round(case.run.output_interval / (load_steps * sim.dt))))
     status, message = "completed", ""
     t_run = time.perf_counter()
     rec.frame(0.0)
+    rec.dynamic()
     with Progress(TextColumn("t = {task.fields[t]:.3f} s"), BarColumn(), TextColumn("{task.fields[rate]:.0f} steps/s"),
                   TimeRemainingColumn(), console=console, disable=not progress) as bar:
         task = bar.add_task("run", total=total_steps, t=0.0, rate=0.0)
         try:
             while sim.state.step < total_steps:
-                chunk = min(check_steps, total_steps - sim.state.step)
+                chunk = min(load_steps, total_steps - sim.state.step)
                 sim.step(chunk)
                 sim.check_stable()
+                rec.loads(chunk)
                 wall = time.perf_counter() - t_run
                 bar.update(task, completed=sim.state.step, t=sim.state.time, rate=sim.state.step / max(wall, 1e-9))
                 if sim.state.step % frame_steps == 0 or sim.state.step == total_steps:
                     rec.frame(wall)
+                    rec.dynamic()
+                    rec.write_loads()
                     rec.summary(wall, "running")
         except InstabilityError as exc:
             status, message = "unstable", str(exc)
         except KeyboardInterrupt:
             status, message = "interrupted", "stopped by the user"
     wall = time.perf_counter() - t_run
-    summary = rec.summary(wall, status, message)
+    rec.write_loads()
+    summary = rec.summary(wall, status, message, final=True)
     rec.pvd.close()
     return summary
 

@@ -11,6 +11,8 @@ import warp as wp
 from .config import Case, load_case
 from .sim.builder import build_model, choose_device, initial_state, mesh_case
 from .sim.model import BOND_BROKEN, BOND_INTACT, MODEL_THESIS
+from .dynamic.candidates import allocate_candidates, make_finder
+from .sim.structures import host_position
 from .solvers import explicit
 from .solvers.timestep import critical_time_step
 
@@ -47,8 +49,19 @@ class Simulation:
         self.mesh = mesh if mesh is not None else mesh_case(case)
         self.model = build_model(case, self.mesh, self.device)
         self.state = initial_state(self.model)
+        self.structures = self.model.structures
+        self.skin = case.contact.skin if case.contact.skin is not None else 0.5 * case.ice.thickness
+        self.finder = make_finder(case.contact.detection, self.skin)
+        self.candidates = None
+        if self.finder is not None:
+            self.candidates = allocate_candidates(self.model.particle_count, 2 * self.model.particle_count + 64,
+                                                  self.device)
+            self.candidates = self.finder.build(self.model, self.state, self.candidates)
+        contact_k = (self.model.ice_contact_k if self.finder is not None else 0.0) + (
+            float(self.structures.host["contact_k"].max()) if self.structures.count else 0.0)
         zeta = max(case.bond.damping_ratio, case.bond.bending_damping_ratio)
-        self.dt_bound = critical_time_step(self.model, case.run.mass_scale, zeta)
+        self.dt_bound = critical_time_step(self.model, case.run.mass_scale, zeta, contact_k,
+                                           self.model.contact_damping_ratio)
         if case.run.dt == "auto":
             self.dt = case.run.dt_safety * self.dt_bound.critical
         else:
@@ -64,9 +77,24 @@ class Simulation:
 
     # --- stepping -------------------------------------------------------------------------------
 
+    # Steps between staleness checks of the contact candidates: a particle moving at 0.5 m/s over 10
+    # steps of 1e-4 s travels 0.5 mm, far inside the half skin.
+    CANDIDATE_CHECK_STEPS = 10
+
     def step(self, count: int = 1) -> None:
         for _ in range(count):
-            explicit.step(self.model, self.state, self.dt)
+            if self.finder is not None and self.state.step % self.CANDIDATE_CHECK_STEPS == 0:
+                self.update_candidates()
+            explicit.step(self.model, self.state, self.dt, self.candidates)
+
+    def update_candidates(self, force: bool = False) -> bool:
+        """Rebuild the contact candidates when the finder says they are stale; True if rebuilt."""
+        if self.finder is None:
+            return False
+        if force or self.finder.is_stale(self.model, self.state, self.candidates):
+            self.candidates = self.finder.build(self.model, self.state, self.candidates)
+            return True
+        return False
 
     def advance(self, duration: float, check_every: int = 2000) -> None:
         """Step for `duration` simulated seconds, checking stability every `check_every` steps."""
@@ -113,9 +141,83 @@ class Simulation:
         return int(np.count_nonzero(self.bond_states != BOND_INTACT))
 
     def forces(self) -> np.ndarray:
-        """Total force at the current state [N], (n, 3); does not advance time."""
-        explicit.compute_forces(self.model, self.state, 0.0)
+        """Total force at the current state [N], (n, 3); does not advance time (contact springs do not slide).
+
+        The structures' per-step loads are restored afterwards, so a recorder's sums are not disturbed."""
+        saved = [wp.clone(a) for a in (self.state.structure_f, self.state.structure_m)]
+        explicit.compute_forces(self.model, self.state, 0.0, self.candidates)
+        wp.copy(self.state.structure_f, saved[0])
+        wp.copy(self.state.structure_m, saved[1])
         return self.state.particle_f.numpy().astype(np.float64)
+
+    # --- structures -----------------------------------------------------------------------------
+
+    @property
+    def structure_names(self) -> list[str]:
+        return list(self.structures.names)
+
+    def structure_positions(self) -> np.ndarray:
+        """Reference-point position of each structure at the current time [m], (s, 3)."""
+        return np.array([host_position(self.structures, k, self.state.time) for k in range(self.structures.count)])
+
+    def structure_loads(self) -> np.ndarray:
+        """Ice load of the last step on each structure: (s, 6) = fx, fy, fz [N], mx, my, mz [N m]."""
+        count = self.structures.count
+        f = self.state.structure_f.numpy()[:count].astype(np.float64)
+        m = self.state.structure_m.numpy()[:count].astype(np.float64)
+        return np.hstack([f, m])
+
+    def take_load_sums(self) -> tuple[np.ndarray, np.ndarray]:
+        """(sum over steps of the (s, 6) loads, peak |component| of the forces (s, 3)) since the last call."""
+        count = self.structures.count
+        sums = np.hstack([self.state.structure_f_sum.numpy()[:count], self.state.structure_m_sum.numpy()[:count]])
+        peak = self.state.structure_f_peak.numpy()[:count].astype(np.float64)
+        for a in (self.state.structure_f_sum, self.state.structure_m_sum, self.state.structure_f_peak):
+            a.zero_()
+        return sums.astype(np.float64), peak
+
+    @property
+    def active(self) -> np.ndarray:
+        """1 for ice, 0 for particles crushed away, (n,)."""
+        return self.state.particle_active.numpy()
+
+    def contact_pairs(self) -> np.ndarray:
+        """Current ice-ice contact candidates (m, 2)."""
+        if self.candidates is None:
+            return np.zeros((0, 2), np.int64)
+        return self.candidates.pairs()
+
+    # --- restart --------------------------------------------------------------------------------
+
+    def extra_state(self) -> dict:
+        """State outside `State` that a checkpoint must hold to restart exactly: the contact candidates."""
+        if self.candidates is None:
+            return {}
+        c = self.candidates
+        m = c.pair_count()
+        return {"candidates/pair_i": c.pair_i.numpy()[:m], "candidates/pair_j": c.pair_j.numpy()[:m],
+                "candidates/pair_bond": c.pair_bond.numpy()[:m], "candidates/pair_slip": c.pair_slip.numpy()[:m],
+                "candidates/build_u": c.build_u.numpy(),
+                "candidates/stats": np.array([c.stats["rebuild_count"], c.stats["check_count"],
+                                              c.stats["bytes_moved"], c.stats["max_count"]], np.int64)}
+
+    def restore_extra_state(self, data: dict) -> None:
+        if self.candidates is None or "candidates/pair_i" not in data:
+            return
+        m = len(data["candidates/pair_i"])
+        c = allocate_candidates(self.model.particle_count, max(m, self.candidates.capacity), self.device)
+        for name in ("pair_i", "pair_j", "pair_bond", "pair_slip"):
+            src = np.asarray(data[f"candidates/{name}"])
+            if m:
+                wp.copy(getattr(c, name), wp.array(src, dtype=getattr(c, name).dtype, device=self.device), count=m)
+        c.count.assign(np.array([m], np.int32))
+        c.build_u.assign(np.asarray(data["candidates/build_u"], np.float32))
+        st = np.asarray(data["candidates/stats"])
+        c.stats.update(rebuild_count=int(st[0]), check_count=int(st[1]), bytes_moved=int(st[2]), max_count=int(st[3]))
+        c.stats["rebuild_wall_s"] = self.candidates.stats.get("rebuild_wall_s", 0.0)
+        self.candidates = c
+        if hasattr(self.finder, "restore"):
+            self.finder.restore(self.model, self.state, c)
 
     def region_force(self, mask: np.ndarray) -> np.ndarray:
         """Sum of the forces of the last evaluation on a set of particles [N] (reaction = minus this)."""

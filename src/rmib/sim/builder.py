@@ -8,6 +8,53 @@ import warp as wp
 from ..config import Case, CaseError, Region
 from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_outline
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State
+from .structures import build_structures
+
+
+def linear_restitution(zeta: float) -> float:
+    """Restitution of a linear spring-dashpot contact whose force never pulls (clamped at zero).
+
+    The contact ends when k x + c x' reaches 0, before the overlap does (Schwager & Poeschel 2007), so
+    e is higher than the unclamped exp(-zeta pi / sqrt(1 - zeta^2)). Unit frequency; zeta > 1 allowed."""
+    from scipy.optimize import brentq
+
+    if zeta <= 0.0:
+        return 1.0
+    if zeta < 1.0:
+        wd = np.sqrt(1.0 - zeta**2)
+
+        def motion(t):  # overlap and its rate for x(0) = 0, x'(0) = 1
+            decay = np.exp(-zeta * t)
+            return decay * np.sin(wd * t) / wd, decay * (np.cos(wd * t) - zeta / wd * np.sin(wd * t))
+
+        end = np.pi / wd
+    else:
+        root = np.sqrt(max(zeta**2 - 1.0, 1e-18))
+        r1, r2 = -zeta + root, -zeta - root
+
+        def motion(t):
+            e1, e2 = np.exp(r1 * t), np.exp(r2 * t)
+            return (e1 - e2) / (r1 - r2), (r1 * e1 - r2 * e2) / (r1 - r2)
+
+        end = 20.0 / abs(r1)
+
+    def force(t):
+        x, xdot = motion(t)
+        return x + 2.0 * zeta * xdot
+
+    return float(-motion(brentq(force, 1e-12, end))[1])
+
+
+def restitution_damping_ratio(e: float) -> float:
+    """Dashpot ratio zeta that gives restitution e with the no-pull (clamped) linear contact law.
+
+    physics.md §5.2 quotes the unclamped -ln e / sqrt(pi^2 + ln^2 e); with the clamp that zeta bounces
+    higher (e = 0.2 -> 0.32), so zeta is found by inverting linear_restitution."""
+    from scipy.optimize import brentq
+
+    if e >= 1.0:
+        return 0.0
+    return float(brentq(lambda z: linear_restitution(z) - e, 1e-6, 50.0, xtol=1e-10))
 
 
 def flush_denormals() -> bool:
@@ -237,11 +284,16 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, heave_damping=heave_c,
         particle_heave_c=f32(heave_c), info=info,
         particle_contact_radius=f32(contact_radius), contact_radius_max=float(contact_radius.max()) if n else 0.0,
+        ice_contact_k=0.25 * np.pi * E / (2.0 * (1.0 - ice.poisson_ratio**2)) * h,
+        contact_damping_ratio=restitution_damping_ratio(case.contact.restitution),
+        contact_law=0 if case.contact.law == "linear" else 1,
     )
     # Host-side stiffness facts used by the time-step bound (kept out of the device arrays).
     model.host = {"mass": mass, "area": area, "k_b": k_b, "bend_k": bend_k, "L0": L0, "mesh": mesh,
                   "shear_k": shear_k, "fix": fix, "contact_radius": contact_radius}
     model.particle_X_device = v3(X)  # thesis normals and contact positions (float32 is enough there)
+    model.structures = build_structures(case, device)
+    info["structures"] = model.structures.host["facts"]
     return model
 
 
@@ -262,7 +314,19 @@ def initial_state(model: Model) -> State:
         bond_state=wp.zeros(nb, dtype=wp.int32, device=dev), bond_slip=zeros3(nb),
         bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
         particle_active=wp.full(n, 1, dtype=wp.int32, device=dev),
+        **structure_state(model),
     )
+
+
+def structure_state(model: Model) -> dict:
+    """Per-step arrays of the structures and their contacts (one row when there is no structure)."""
+    count = model.structures.count if model.structures is not None else 0
+    rows, dev = max(count, 1), model.device
+    z3 = lambda k: wp.zeros(k, dtype=wp.vec3, device=dev)  # noqa: E731
+    return {"structure_x": z3(rows), "structure_v": z3(rows), "structure_f": z3(rows), "structure_m": z3(rows),
+            "structure_f_sum": z3(rows), "structure_m_sum": z3(rows), "structure_f_peak": z3(rows),
+            "structure_contact_slip": z3(model.particle_count * count),
+            "structure_contact_crush": wp.zeros(model.particle_count * count, dtype=float, device=dev)}
 
 
 __all__ = ["build_model", "initial_state", "mesh_case", "select_region", "choose_device"]

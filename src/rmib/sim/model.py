@@ -116,6 +116,14 @@ class Model:
     "Contact radius r_p of each particle's sphero-disk (half its mean bond length) [m], shape (n,)."
     contact_radius_max: float = 0.0
     "Largest r_p [m] (sets the candidate search reach)."
+    ice_contact_k: float = 0.0
+    "Ice-ice contact normal stiffness k_n = pi/4 E/(2(1-nu^2)) h [N/m]."
+    contact_damping_ratio: float = 0.0
+    "Contact dashpot ratio zeta from the restitution e: -ln e / sqrt(pi^2 + ln^2 e) [-]."
+    contact_law: int = 0
+    "Ice-structure normal law: 0 linear, 1 Hertz."
+    structures: object = None
+    "Rigid structures (rmib.sim.structures.StructureModel): geometry and prescribed motion."
     info: dict = field(default_factory=dict)
     "Setup facts for the summary: calibration factors, mesh statistics, critical time step."
 
@@ -140,6 +148,24 @@ class State:
     "Simulated time at which the bond broke [s] (-1 intact), shape (b,)."
     particle_active: wp.array | None = None
     "1 for ice, 0 for a particle crushed away against a structure (frozen, no bonds, no contact), shape (n,)."
+    structure_x: wp.array | None = None
+    "Reference-point position of each structure [m], shape (s,) vec3."
+    structure_v: wp.array | None = None
+    "Velocity of each structure [m/s], shape (s,) vec3."
+    structure_f: wp.array | None = None
+    "Ice load on each structure this step [N], shape (s,) vec3."
+    structure_m: wp.array | None = None
+    "Moment of the ice load about each structure's moment reference [N m], shape (s,) vec3."
+    structure_f_sum: wp.array | None = None
+    "Sum of structure_f over the steps since the recorder last read it [N], shape (s,) vec3."
+    structure_m_sum: wp.array | None = None
+    "Sum of structure_m over the same steps [N m], shape (s,) vec3."
+    structure_f_peak: wp.array | None = None
+    "Largest |component| of the per-step load since the last read [N], shape (s,) vec3."
+    structure_contact_slip: wp.array | None = None
+    "Tangential spring of each (particle, structure) contact [m], shape (n*s,) vec3."
+    structure_contact_crush: wp.array | None = None
+    "Crushed depth of each (particle, structure) contact [m], shape (n*s,)."
     time: float = 0.0
     step: int = 0
 

@@ -1,24 +1,35 @@
-"""The explicit step: the list of physics terms, then the integrator."""
+"""The explicit step: the list of physics terms, then the integrator.
+
+Candidate rebuilds (contact search) are a separate, explicit call outside the step (Simulation.step)."""
 
 from __future__ import annotations
 
+from ..dynamic.candidates import ContactCandidates
 from ..forces.bonds import eval_bond_forces, eval_normals
+from ..forces.contacts import eval_ice_contact_forces
 from ..forces.environment import eval_environment_forces
+from ..forces.structures import accumulate_structure_loads, eval_structure_forces, update_structures
 from ..sim.model import Model, State
 from .integrate import integrate
 
 
-def compute_forces(model: Model, state: State, dt: float) -> None:
+def compute_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
     """Total force on every particle at the current displacement into state.particle_f."""
     state.particle_f.zero_()
     eval_normals(model, state)
     eval_bond_forces(model, state, dt)
+    eval_ice_contact_forces(model, state, candidates, dt)
+    if model.structures is not None and model.structures.count:
+        update_structures(model.structures, state)
+        eval_structure_forces(model, model.structures, state, dt, model.contact_law, model.contact_damping_ratio)
     eval_environment_forces(model, state)
 
 
-def step(model: Model, state: State, dt: float) -> None:
+def step(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
     """Advance one time step in place (the leapfrog needs one force evaluation per step)."""
-    compute_forces(model, state, dt)
+    compute_forces(model, state, dt, candidates)
+    if model.structures is not None:
+        accumulate_structure_loads(model.structures, state)
     integrate(model, state, dt)
     state.time += dt
     state.step += 1

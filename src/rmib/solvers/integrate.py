@@ -25,11 +25,15 @@ def integrate_kernel(
     velocity_decay: float,
     # State in:
     particle_f: wp.array(dtype=wp.vec3),
+    particle_active: wp.array(dtype=wp.int32),
     # State in/out:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
+    if particle_active[i] == 0:  # crushed away: frozen where it was removed
+        particle_v[i] = wp.vec3(0.0)
+        return
     v = (particle_v[i] + dt * particle_inv_inertia[i] * particle_f[i]) * velocity_decay
     fix = particle_fix[i]
     if fix != 0:
@@ -51,6 +55,6 @@ def integrate(model: Model, state: State, dt: float) -> None:
     wp.launch(
         integrate_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp,
-                dt, state.time, math.exp(-model.viscous_damping * dt), state.particle_f],
+                dt, state.time, math.exp(-model.viscous_damping * dt), state.particle_f, state.particle_active],
         outputs=[state.particle_u, state.particle_v],
     )

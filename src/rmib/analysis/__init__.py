@@ -1,0 +1,1 @@
+"""Post-processing of runs: crack patterns, broken pieces."""

@@ -1,0 +1,300 @@
+"""Ice-structure contact: sphero-disk particles against analytic spheres and finite planes.
+
+Each particle is a flat core disk (centre x_i, normal a_i, radius r' = r_p - h/2) swept by a sphere of
+radius h/2 (physics.md §5.1), so the rim is rounded and the sheet keeps its thickness. Normal law: linear
+k_n = pi/4 E* h or Hertz on the rim; dashpot from the restitution; incremental tangential spring
+(k_t = 0.8 k_n) with a Coulomb cap; a contact-pressure cap p_c over the particle's edge area h x 2 r_p
+models crushing (elastic-perfectly plastic: the excess indentation is stored as crushed depth). A particle
+crushed through its whole size is removed (bonds released, frozen, no more contact).
+Forces on the structure (minus the sum over particles) and moments about its reference point are
+accumulated per step.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..sim.model import BOND_RELEASED, Model, State
+from ..sim.structures import PLANE, SPHERE, StructureModel
+
+wp.set_module_options({"enable_backward": False, "fast_math": True})
+
+SPHERE_KIND = wp.constant(SPHERE)
+PLANE_KIND = wp.constant(PLANE)
+RELEASED = wp.constant(BOND_RELEASED)
+LAW_LINEAR = 0
+LAW_HERTZ = 1
+
+
+@wp.func
+def disk_normal(a: wp.vec3):
+    """The particle's plane normal; a free hinge (zero LMN normal) lies flat."""
+    if wp.length_sq(a) < 0.25:
+        return wp.vec3(0.0, 0.0, 1.0)
+    return a
+
+
+@wp.func
+def sphere_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, centre: wp.vec3, radius: float):
+    """Gap g [m], unit normal n (structure -> particle) and contact point of a sphero-disk vs a sphere."""
+    v = centre - x
+    vp = v - wp.dot(v, a) * a
+    lp = wp.length(vp)
+    p = x
+    if lp > 0.0:
+        p = x + vp * (wp.min(lp, core_radius) / lp)
+    diff = p - centre
+    dist = wp.length(diff)
+    n = wp.vec3(0.0, 0.0, -1.0)
+    if dist > 0.0:
+        n = diff / dist
+    return dist - radius - half_h, n, p - half_h * n
+
+
+@wp.func
+def plane_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, origin: wp.vec3, normal: wp.vec3):
+    """Gap g [m] and contact point of a sphero-disk vs the plane through origin with unit normal."""
+    dn = wp.dot(normal, a)
+    toward = normal - dn * a  # in-disk direction of the plane normal
+    lt = wp.length(toward)
+    low = x
+    if lt > 1.0e-9:
+        low = x - toward * (core_radius / lt)
+    s = wp.dot(normal, low - origin)
+    return s - half_h, low - half_h * normal
+
+
+@wp.func
+def path_state(k: int, time: float, offsets: wp.array(dtype=wp.int32), times: wp.array(dtype=float),
+               positions: wp.array(dtype=wp.vec3), extrapolate: int, ramp_time: float):
+    """Reference-point position and velocity of structure k at `time` (see sim/structures.py)."""
+    lo = offsets[k]
+    hi = offsets[k + 1]
+    if extrapolate != 0:
+        v = (positions[lo + 1] - positions[lo]) / (times[lo + 1] - times[lo])
+        if ramp_time > 0.0 and time < ramp_time:
+            return positions[lo] + v * (0.5 * time * time / ramp_time), v * (time / ramp_time)
+        return positions[lo] + v * (time - 0.5 * ramp_time), v
+    if time <= times[lo]:
+        return positions[lo], wp.vec3(0.0)
+    if time >= times[hi - 1]:
+        return positions[hi - 1], wp.vec3(0.0)
+    p = positions[lo]
+    v = wp.vec3(0.0)
+    for q in range(lo, hi - 1):
+        if time >= times[q] and time < times[q + 1]:
+            v = (positions[q + 1] - positions[q]) / (times[q + 1] - times[q])
+            p = positions[q] + v * (time - times[q])
+    return p, v
+
+
+@wp.kernel
+def structure_motion_kernel(
+    path_offsets: wp.array(dtype=wp.int32),
+    path_time: wp.array(dtype=float),
+    path_position: wp.array(dtype=wp.vec3),
+    path_extrapolate: wp.array(dtype=wp.int32),
+    ramp_time: wp.array(dtype=float),
+    time: float,
+    # Out:
+    structure_x: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+):
+    k = wp.tid()
+    p, v = path_state(k, time, path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
+    structure_x[k] = p
+    structure_v[k] = v
+    structure_f[k] = wp.vec3(0.0)
+    structure_m[k] = wp.vec3(0.0)
+
+
+@wp.func
+def normal_contact_force(overlap: float, crushed: float, k_lin: float, k_hertz: float, law: int, cap: float):
+    """Elastic normal force [N] for an indentation, tangent stiffness [N/m] and the updated crushed depth.
+
+    Elastic-perfectly plastic: once the force would pass the cap, the excess indentation is crushed."""
+    delta = overlap - crushed
+    if delta <= 0.0:
+        return 0.0, k_lin, crushed
+    force = k_lin * delta
+    k_tan = k_lin
+    if law == 1:
+        root = wp.sqrt(delta)
+        force = k_hertz * delta * root
+        k_tan = 1.5 * k_hertz * root
+    if cap > 0.0 and force > cap:
+        if law == 1:
+            crushed = overlap - wp.pow(cap / k_hertz, 2.0 / 3.0)
+        else:
+            crushed = overlap - cap / k_lin
+        force = cap
+    return force, k_tan, crushed
+
+
+@wp.kernel
+def structure_contact_kernel(
+    # Model:
+    particle_X: wp.array(dtype=wp.vec3),
+    particle_mass: wp.array(dtype=float),
+    particle_contact_radius: wp.array(dtype=float),
+    neighbor_offsets: wp.array(dtype=wp.int32),
+    neighbor_bond: wp.array(dtype=wp.int32),
+    thickness: float,
+    structure_count: int,
+    kind: wp.array(dtype=wp.int32),
+    radius: wp.array(dtype=float),
+    plane_normal: wp.array(dtype=wp.vec3),
+    plane_up: wp.array(dtype=wp.vec3),
+    plane_across: wp.array(dtype=wp.vec3),
+    plane_extent: wp.array(dtype=wp.vec3),
+    moment_offset: wp.array(dtype=wp.vec3),
+    contact_k: wp.array(dtype=float),
+    hertz_k: wp.array(dtype=float),
+    friction: wp.array(dtype=float),
+    crush_pressure: wp.array(dtype=float),
+    law: int,
+    damping_ratio: float,
+    dt: float,
+    time: float,
+    # State in:
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+    particle_normal: wp.array(dtype=wp.vec3),
+    structure_x: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    # State in/out:
+    particle_active: wp.array(dtype=wp.int32),
+    contact_slip: wp.array(dtype=wp.vec3),
+    contact_crush: wp.array(dtype=float),
+    bond_state: wp.array(dtype=wp.int32),
+    bond_break_time: wp.array(dtype=float),
+    # Out:
+    particle_f: wp.array(dtype=wp.vec3),
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    if particle_active[i] == 0:
+        return
+    x = particle_X[i] + particle_u[i]
+    a = disk_normal(particle_normal[i])
+    r_p = particle_contact_radius[i]
+    half_h = 0.5 * thickness
+    core = wp.max(r_p - half_h, 0.0)
+    for k in range(structure_count):
+        slot = i * structure_count + k
+        centre = structure_x[k]
+        g = float(1.0)
+        n = wp.vec3(0.0, 0.0, 1.0)
+        c = x
+        if kind[k] == SPHERE_KIND:
+            g, n, c = sphere_gap(x, a, core, half_h, centre, radius[k])
+        else:
+            n = plane_normal[k]
+            g, c = plane_gap(x, a, core, half_h, centre, n)
+            q = c - centre
+            along = wp.dot(q, plane_up[k])
+            ext = plane_extent[k]
+            # Finite plane; a particle far behind the face (passed its edge) is not in contact.
+            if along < -ext[0] or along > ext[1] or wp.abs(wp.dot(q, plane_across[k])) > ext[2]:
+                g = 1.0
+            if g < -(2.0 * r_p + thickness):
+                g = 1.0
+        if g >= 0.0:
+            contact_slip[slot] = wp.vec3(0.0)
+            continue
+        cap = crush_pressure[k] * thickness * 2.0 * r_p
+        force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], contact_k[k], hertz_k[k], law, cap)
+        contact_crush[slot] = crushed
+        if crushed > r_p + half_h:
+            # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching).
+            particle_active[i] = 0
+            for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
+                b = neighbor_bond[e]
+                if bond_state[b] != RELEASED:
+                    bond_state[b] = RELEASED
+                    if bond_break_time[b] < 0.0:
+                        bond_break_time[b] = time
+            return
+        if force <= 0.0:
+            contact_slip[slot] = wp.vec3(0.0)
+            continue
+        rel_v = particle_v[i] - structure_v[k]
+        c_n = 2.0 * damping_ratio * wp.sqrt(particle_mass[i] * k_tan)
+        f_n = force - c_n * wp.dot(rel_v, n)
+        if cap > 0.0:
+            f_n = wp.min(f_n, cap)
+        f_n = wp.max(f_n, 0.0)
+        # Tangential spring on the sliding of the particle over the surface, capped at mu * F_n.
+        k_t = 0.8 * k_tan
+        s = contact_slip[slot]
+        s = s - wp.dot(s, n) * n + (rel_v - wp.dot(rel_v, n) * n) * dt
+        # Cap on the total normal force: a cap on the spring part alone lets a rattling particle
+        # (dashpot pulling the force down while it lifts off) hold on a slope steeper than atan(mu).
+        limit = friction[k] * f_n
+        ft = k_t * wp.length(s)
+        if ft > limit:
+            s = s * (limit / ft)
+        contact_slip[slot] = s
+        f = f_n * n - k_t * s
+        wp.atomic_add(particle_f, i, f)
+        wp.atomic_sub(structure_f, k, f)
+        wp.atomic_sub(structure_m, k, wp.cross(c - (centre + moment_offset[k]), f))
+
+
+@wp.kernel
+def accumulate_kernel(
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+    f_sum: wp.array(dtype=wp.vec3),
+    m_sum: wp.array(dtype=wp.vec3),
+    f_max: wp.array(dtype=wp.vec3),
+):
+    k = wp.tid()
+    f = structure_f[k]
+    f_sum[k] = f_sum[k] + f
+    m_sum[k] = m_sum[k] + structure_m[k]
+    # Peak of the per-step load magnitude per component (the recorder also keeps interval means).
+    f_max[k] = wp.vec3(wp.max(f_max[k][0], wp.abs(f[0])), wp.max(f_max[k][1], wp.abs(f[1])),
+                       wp.max(f_max[k][2], wp.abs(f[2])))
+
+
+def update_structures(structures: StructureModel, state: State) -> None:
+    """Move the structures to state.time and zero their per-step loads."""
+    if structures.count == 0:
+        return
+    wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
+              inputs=[structures.path_offsets, structures.path_time, structures.path_position,
+                      structures.path_extrapolate, structures.ramp_time, state.time],
+              outputs=[state.structure_x, state.structure_v, state.structure_f, state.structure_m])
+
+
+def eval_structure_forces(model: Model, structures: StructureModel, state: State, dt: float, law: int,
+                          damping_ratio: float) -> None:
+    if structures.count == 0 or model.particle_count == 0:
+        return
+    s = structures
+    wp.launch(
+        structure_contact_kernel, dim=model.particle_count, device=model.device,
+        inputs=[model.particle_X_device, model.particle_mass, model.particle_contact_radius, model.neighbor_offsets,
+                model.neighbor_bond, model.thickness, s.count, s.kind, s.radius, s.plane_normal, s.plane_up,
+                s.plane_across, s.plane_extent, s.moment_offset, s.contact_k, s.hertz_k, s.friction,
+                s.crush_pressure, law, damping_ratio, dt, state.time,
+                state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
+                state.particle_active, state.structure_contact_slip, state.structure_contact_crush,
+                state.bond_state, state.bond_break_time],
+        outputs=[state.particle_f, state.structure_f, state.structure_m],
+    )
+
+
+def accumulate_structure_loads(structures: StructureModel, state: State) -> None:
+    if structures.count == 0:
+        return
+    wp.launch(accumulate_kernel, dim=structures.count, device=state.particle_u.device,
+              inputs=[state.structure_f, state.structure_m],
+              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak])
+
+
+__all__ = ["update_structures", "eval_structure_forces", "accumulate_structure_loads", "LAW_LINEAR", "LAW_HERTZ"]

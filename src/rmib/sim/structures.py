@@ -1,0 +1,213 @@
+"""Rigid structures: case -> fixed geometry and prescribed motion on the device (host side, runs once).
+
+A structure is an analytic sphere or a finite inclined plane. Its motion is a time table of positions of
+its reference point (the sphere centre; the plane's waterline midpoint), linear in between and held after
+the end; a constant velocity is the two-point table that is extrapolated (`path_extrapolate`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from ..config import Case, Structure
+
+SPHERE = 0
+PLANE = 1
+
+
+@dataclass
+class StructureModel:
+    count: int
+    names: list[str]
+    kind: wp.array
+    "0 sphere, 1 plane, shape (s,) int32."
+    radius: wp.array
+    "Sphere radius R [m], shape (s,)."
+    plane_normal: wp.array
+    "Plane unit normal n (forward and up) [-], shape (s,) vec3."
+    plane_up: wp.array
+    "Unit vector up the slope t1 [-], shape (s,) vec3."
+    plane_across: wp.array
+    "Unit vector across the plane t2 [-], shape (s,) vec3."
+    plane_extent: wp.array
+    "(length_below, length_above, half_width) [m], shape (s,) vec3."
+    path_offsets: wp.array
+    "CSR offsets into the motion table, shape (s+1,) int32."
+    path_time: wp.array
+    "Table times [s], shape (p,)."
+    path_position: wp.array
+    "Reference-point positions [m], shape (p,) vec3."
+    path_extrapolate: wp.array
+    "1: constant velocity (extrapolate the last segment), 0: hold the last position, shape (s,) int32."
+    ramp_time: wp.array
+    "Velocity ramp time [s] (constant-velocity motion), shape (s,)."
+    moment_offset: wp.array
+    "Moment reference point relative to the reference point [m], shape (s,) vec3."
+    contact_k: wp.array
+    "Linear normal stiffness k_n = pi/4 E* h [N/m], shape (s,)."
+    hertz_k: wp.array
+    "Hertz factor 4/3 E* sqrt(R_eff) [N/m^1.5] (law = 'hertz'), shape (s,)."
+    friction: wp.array
+    "Ice-structure friction mu [-], shape (s,)."
+    crush_pressure: wp.array
+    "Contact pressure cap p_c [Pa] (<= 0: elastic), shape (s,)."
+    # Host facts
+    host: dict = field(default_factory=dict)
+
+
+def effective_modulus(E1: float, nu1: float, E2: float, nu2: float) -> float:
+    """E* = [(1 - nu1^2)/E1 + (1 - nu2^2)/E2]^-1 [Pa]."""
+    return 1.0 / ((1.0 - nu1**2) / E1 + (1.0 - nu2**2) / E2)
+
+
+def iso_crushing_pressure(h: float, width: float, c_r: float = 2.8e6) -> float:
+    """ISO 19906 (A.8.2.4.3) global crushing pressure p_G = C_R [(h/h1)^n (w/h)^m + f_AR] [Pa].
+
+    h1 = 1 m, m = -0.16, n = -0.5 + h/5 for h < 1 m (-0.30 above), f_AR = e^(-w/3h) sqrt(1 + 5h/w)."""
+    n = -0.5 + h / 5.0 if h < 1.0 else -0.3
+    f_ar = math.exp(-width / (3.0 * h)) * math.sqrt(1.0 + 5.0 * h / width)
+    return c_r * ((h / 1.0) ** n * (width / h) ** -0.16 + f_ar)
+
+
+def heading(s: Structure) -> np.ndarray:
+    a = math.radians(s.heading_deg)
+    return np.array([math.cos(a), math.sin(a), 0.0])
+
+
+def reference_point(s: Structure, water_level: float) -> np.ndarray:
+    if s.kind == "sphere":
+        z = s.center_z if s.center_z is not None else water_level + s.radius - 0.5
+        return np.array([s.center[0], s.center[1], z])
+    return np.array([s.center[0], s.center[1], water_level])
+
+
+def waterline_width(s: Structure, water_level: float) -> float:
+    """Width of the structure at the water line [m] (the crushing width)."""
+    if s.kind == "plane":
+        return s.width
+    dz = reference_point(s, water_level)[2] - water_level
+    return 2.0 * math.sqrt(max(s.radius**2 - dz**2, 0.0))
+
+
+def motion_table(s: Structure, water_level: float, duration: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """(times, positions, extrapolate) of the reference point."""
+    if s.path is not None:
+        table = np.asarray(s.path, float)
+        return table[:, 0], table[:, 1:4], 0
+    v = np.asarray(s.velocity, float) if not isinstance(s.velocity, (int, float)) else s.velocity * heading(s)
+    p0 = reference_point(s, water_level)
+    return np.array([0.0, 1.0]), np.stack([p0, p0 + v]), 1
+
+
+def structure_names(structures: list[Structure]) -> list[str]:
+    names, seen = [], {}
+    for s in structures:
+        base = s.name or s.kind
+        seen[base] = seen.get(base, 0) + 1
+        names.append(base)
+    count = {}
+    out = []
+    for base in names:
+        if seen[base] > 1:
+            count[base] = count.get(base, 0) + 1
+            out.append(f"{base}{count[base]}")
+        else:
+            out.append(base)
+    if len(set(out)) != len(out):
+        raise ValueError(f"structure names {out} are not unique")
+    return out
+
+
+def plane_frame(s: Structure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(normal, up-slope, across) of a plane facing its heading d: n = d sin a + z cos a."""
+    d = heading(s)
+    a = math.radians(s.slope_deg)
+    z = np.array([0.0, 0.0, 1.0])
+    normal = d * math.sin(a) + z * math.cos(a)
+    up = -d * math.cos(a) + z * math.sin(a)
+    across = np.cross(normal, up)
+    return normal, up, across
+
+
+def build_structures(case: Case, device: str) -> StructureModel:
+    ice, structures = case.ice, case.structure
+    names = structure_names(structures)
+    count = len(structures)
+    rows = max(count, 1)
+    kind = np.zeros(rows, np.int32)
+    radius = np.zeros(rows)
+    normal, up, across, extent = (np.zeros((rows, 3)) for _ in range(4))
+    offsets, times, positions = [0], [], []
+    extrapolate = np.zeros(rows, np.int32)
+    ramp = np.zeros(rows)
+    moment_offset = np.zeros((rows, 3))
+    k_lin, k_hertz, mu, p_c = (np.zeros(rows) for _ in range(4))
+    facts = []
+    h = ice.thickness
+    for k, s in enumerate(structures):
+        kind[k] = SPHERE if s.kind == "sphere" else PLANE
+        radius[k] = s.radius
+        if s.kind == "plane":
+            normal[k], up[k], across[k] = plane_frame(s)
+            extent[k] = (s.length_below, s.length_above, 0.5 * s.width)
+        t, p, ext = motion_table(s, case.water.level, case.run.duration)
+        times.extend(t)
+        positions.extend(p)
+        offsets.append(len(times))
+        extrapolate[k] = ext
+        ramp[k] = s.ramp_time if ext else 0.0
+        ref0 = p[0]
+        if s.moment_reference is not None:
+            moment_offset[k] = np.asarray(s.moment_reference) - ref0
+        e_star = effective_modulus(ice.youngs_modulus, ice.poisson_ratio, s.youngs_modulus, s.poisson_ratio)
+        k_lin[k] = 0.25 * math.pi * e_star * h
+        r_eff = 1.0 / (2.0 / h + (1.0 / s.radius if s.kind == "sphere" else 0.0))
+        k_hertz[k] = 4.0 / 3.0 * e_star * math.sqrt(r_eff)
+        mu[k] = s.friction if s.friction is not None else case.contact.ice_structure_friction
+        width = waterline_width(s, case.water.level)
+        cp = case.contact.crushing_pressure
+        if cp == "off":
+            p_c[k] = 0.0
+        elif cp == "iso":
+            p_c[k] = iso_crushing_pressure(h, max(width, h), case.contact.crushing_cr)
+        else:
+            p_c[k] = float(cp)
+        facts.append({"name": names[k], "kind": s.kind, "effective_modulus": e_star, "contact_k": k_lin[k],
+                      "waterline_width": width, "crushing_pressure": p_c[k], "friction": mu[k],
+                      "reference_point": ref0.tolist()})
+    if not times:
+        times, positions, offsets = [0.0], [np.zeros(3)], [0, 1]
+
+    f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
+    i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
+    v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
+    return StructureModel(
+        count=count, names=names, kind=i32(kind), radius=f32(radius), plane_normal=v3(normal), plane_up=v3(up),
+        plane_across=v3(across), plane_extent=v3(extent), path_offsets=i32(offsets), path_time=f32(times),
+        path_position=v3(np.asarray(positions)), path_extrapolate=i32(extrapolate), ramp_time=f32(ramp),
+        moment_offset=v3(moment_offset), contact_k=f32(k_lin), hertz_k=f32(k_hertz), friction=f32(mu),
+        crush_pressure=f32(p_c),
+        host={"facts": facts, "times": np.asarray(times), "positions": np.asarray(positions),
+              "offsets": np.asarray(offsets), "extrapolate": extrapolate, "ramp": ramp, "contact_k": k_lin},
+    )
+
+
+def host_position(structures: StructureModel, k: int, t: float) -> np.ndarray:
+    """Reference-point position of structure k at time t [m] (the same rule as the device kernel)."""
+    h = structures.host
+    lo, hi = h["offsets"][k], h["offsets"][k + 1]
+    times, pos = h["times"][lo:hi], h["positions"][lo:hi]
+    if h["extrapolate"][k]:
+        v = (pos[1] - pos[0]) / (times[1] - times[0])
+        T = h["ramp"][k]
+        travelled = t - 0.5 * T if t >= T else (0.5 * t * t / T if T > 0 else t)
+        return pos[0] + v * travelled
+    return np.array([np.interp(t, times, pos[:, c]) for c in range(3)])
+
+
+__all__ = ["StructureModel", "build_structures", "host_position", "iso_crushing_pressure", "effective_modulus",
+           "SPHERE", "PLANE"]

@@ -1,0 +1,125 @@
+"""Float64 numpy oracles of the contact laws (src/rmib/forces/structures.py, contacts.py; docs/model.md §Contact).
+
+Written from physics.md §5 independently of the kernels: one particle at a time, plain loops.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def disk_normal(a):
+    a = np.asarray(a, float)
+    return np.array([0.0, 0.0, 1.0]) if a @ a < 0.25 else a
+
+
+def sphere_gap(x, a, core, half_h, centre, radius):
+    """Sphero-disk vs sphere: closest core-disk point to the centre, then sphere distances."""
+    v = centre - x
+    vp = v - (v @ a) * a
+    lp = np.linalg.norm(vp)
+    p = x + vp * (min(lp, core) / lp) if lp > 0 else x.copy()
+    diff = p - centre
+    dist = np.linalg.norm(diff)
+    n = diff / dist
+    return dist - radius - half_h, n, p - half_h * n
+
+
+def plane_gap(x, a, core, half_h, origin, normal):
+    """Sphero-disk vs plane: the core-disk point lowest along the normal, minus the rim."""
+    dn = normal @ a
+    toward = normal - dn * a
+    lt = np.linalg.norm(toward)
+    low = x - toward * (core / lt) if lt > 1e-9 else x.copy()
+    s = normal @ (low - origin)
+    return s - half_h, low - half_h * normal
+
+
+def normal_force(overlap, crushed, k_lin, k_hertz, hertz, cap):
+    """Elastic-perfectly plastic normal force: (force, tangent stiffness, new crushed depth)."""
+    delta = overlap - crushed
+    if delta <= 0:
+        return 0.0, k_lin, crushed
+    if hertz:
+        force, k_tan = k_hertz * delta**1.5, 1.5 * k_hertz * np.sqrt(delta)
+    else:
+        force, k_tan = k_lin * delta, k_lin
+    if cap > 0 and force > cap:
+        crushed = overlap - ((cap / k_hertz) ** (2 / 3) if hertz else cap / k_lin)
+        force = cap
+    return force, k_tan, crushed
+
+
+def structure_contact(x, v, a, mass, r_p, h, struct, slip, crushed, dt, zeta, hertz=False):
+    """Force on one particle from one structure, and the new (slip, crushed); None force when apart.
+
+    struct: dict with kind ('sphere'|'plane'), centre, velocity, radius | normal, up, across, extent
+    (length_below, length_above, half_width), k_lin, k_hertz, mu, p_c, moment_offset."""
+    a = disk_normal(a)
+    half_h = 0.5 * h
+    core = max(r_p - half_h, 0.0)
+    centre = struct["centre"]
+    if struct["kind"] == "sphere":
+        g, n, c = sphere_gap(x, a, core, half_h, centre, struct["radius"])
+    else:
+        n = struct["normal"]
+        g, c = plane_gap(x, a, core, half_h, centre, n)
+        q = c - centre
+        lb, la, hw = struct["extent"]
+        if not (-lb <= q @ struct["up"] <= la) or abs(q @ struct["across"]) > hw or g < -(2 * r_p + h):
+            g = 1.0
+    if g >= 0:
+        return None, np.zeros(3), crushed, None
+    cap = struct["p_c"] * h * 2 * r_p
+    force, k_tan, crushed = normal_force(-g, crushed, struct["k_lin"], struct["k_hertz"], hertz, cap)
+    if crushed > r_p + half_h:  # crushed through: removed from the ice
+        return "removed", np.zeros(3), crushed, None
+    if force <= 0:
+        return None, np.zeros(3), crushed, None
+    rel_v = v - struct["velocity"]
+    c_n = 2 * zeta * np.sqrt(mass * k_tan)
+    f_n = force - c_n * (rel_v @ n)
+    if cap > 0:
+        f_n = min(f_n, cap)
+    f_n = max(f_n, 0.0)
+    k_t = 0.8 * k_tan
+    s = slip - (slip @ n) * n + (rel_v - (rel_v @ n) * n) * dt
+    ft = k_t * np.linalg.norm(s)
+    if ft > struct["mu"] * f_n:
+        s = s * (struct["mu"] * f_n / ft)
+    return f_n * n - k_t * s, s, crushed, c
+
+
+def disk_pair_gap(dx, a_i, a_j, core_i, core_j, h):
+    a = (a_i + a_j) / np.linalg.norm(a_i + a_j)
+    s = dx @ a
+    inplane = dx - s * a
+    d = np.linalg.norm(inplane)
+    q = max(d - core_i - core_j, 0.0)
+    dist = np.hypot(q, s)
+    if dist > 1e-9:
+        n = (inplane * (q / d) + s * a) / dist if d > 1e-9 else a * np.sign(s)
+    else:
+        n = inplane / d if d > 1e-9 else a
+    return dist - h, n
+
+
+def ice_contact(dx, dv, a_i, a_j, r_i, r_j, m_i, m_j, h, k, zeta, mu, slip, dt):
+    """Force on particle i of an ice-ice contact (j gets minus it) and the new slip; None when apart."""
+    core_i, core_j = max(r_i - h / 2, 0.0), max(r_j - h / 2, 0.0)
+    g, n = disk_pair_gap(dx, disk_normal(a_i), disk_normal(a_j), core_i, core_j, h)
+    if g >= 0:
+        return None, np.zeros(3)
+    c_n = 2 * zeta * np.sqrt(m_i * m_j / (m_i + m_j) * k)
+    f_n = max(-k * g - c_n * (dv @ n), 0.0)
+    s = slip - (slip @ n) * n + (dv - (dv @ n) * n) * dt
+    cap = -mu * k * g
+    if 0.8 * k * np.linalg.norm(s) > cap:
+        s = s * (cap / (0.8 * k * np.linalg.norm(s)))
+    return -f_n * n + 0.8 * k * s, s
+
+
+def iso_crushing_pressure(h, w, c_r=2.8e6):
+    """ISO 19906 p_G = C_R [(h/h1)^n (w/h)^m + f_AR], h1 = 1 m, m = -0.16, n = -0.5 + h/5 (h < 1 m)."""
+    n = -0.5 + h / 5 if h < 1 else -0.3
+    return c_r * (h**n * (w / h) ** -0.16 + np.exp(-w / (3 * h)) * np.sqrt(1 + 5 * h / w))

@@ -1,0 +1,420 @@
+"""Contact: kernels against the numpy oracles (tests/reference/contacts.py), and the physics tests
+T6 (restitution on a plane and a sphere; sliding on a tilted plane iff tan(theta) > mu) and T7
+(pieces pushed together with a vertical offset raft instead of locking), physics.md §5.3.
+
+Tolerances: kernels vs float64 oracle 1e-4 of the largest force (float32 arithmetic); restitution
++-0.03 absolute (the contact lasts ~20 steps; the leapfrog samples it); sliding acceleration 2 %.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+from rmib.config import CaseError, load_case
+from rmib.dynamic.candidates import BruteForceFinder, HashGridFinder, allocate_candidates
+from rmib.forces.contacts import eval_ice_contact_forces
+from rmib.forces.structures import LAW_HERTZ, LAW_LINEAR, eval_structure_forces, update_structures
+from rmib.sim.builder import restitution_damping_ratio
+from rmib.sim.model import BOND_BROKEN, BOND_RELEASED
+from rmib.sim.structures import host_position, iso_crushing_pressure
+from rmib.simulation import Simulation
+
+try:
+    from tests.reference import contacts as ref
+except ImportError:  # pragma: no cover
+    from reference import contacts as ref
+
+DRY = ["water.enabled=false", "run.gravity=0", "load=[]", "mesh.refine=[]", "bond.calibrate=false",
+       "mesh.lloyd_iterations=3"]
+
+
+def free_particles(device, extra=(), width=6.0, height=4.0, spacing=1.0):
+    """A small sheet whose bonds are all released: independent sphero-disk particles."""
+    sim = Simulation("default", device=device, overrides=[
+        *DRY, f"mesh.width={width}", f"mesh.height={height}", "mesh.origin=[0,0]", f"mesh.spacing={spacing}",
+        "contact.detection=none", *extra])
+    sim.state.bond_state.assign(np.full(sim.model.bond_count, BOND_RELEASED, np.int32))
+    sim.state.particle_normal.zero_()
+    return sim
+
+
+def set_state(sim, u=None, v=None):
+    if u is not None:
+        sim.state.particle_u.assign(np.asarray(u, np.float32))
+    if v is not None:
+        sim.state.particle_v.assign(np.asarray(v, np.float32))
+
+
+def struct_dict(sim, k=0):
+    s = sim.structures
+    get = lambda a: a.numpy()[k].astype(np.float64)  # noqa: E731
+    return {"kind": "sphere" if int(s.kind.numpy()[k]) == 0 else "plane",
+            "centre": sim.state.structure_x.numpy()[k].astype(np.float64),
+            "velocity": sim.state.structure_v.numpy()[k].astype(np.float64),
+            "radius": float(get(s.radius)), "normal": get(s.plane_normal), "up": get(s.plane_up),
+            "across": get(s.plane_across), "extent": get(s.plane_extent), "k_lin": float(get(s.contact_k)),
+            "k_hertz": float(get(s.hertz_k)), "mu": float(get(s.friction)), "p_c": float(get(s.crush_pressure)),
+            "moment_offset": get(s.moment_offset)}
+
+
+def structure_forces(sim, law=LAW_LINEAR):
+    sim.state.particle_f.zero_()
+    update_structures(sim.structures, sim.state)
+    eval_structure_forces(sim.model, sim.structures, sim.state, sim.dt, law, sim.model.contact_damping_ratio)
+    return sim.state.particle_f.numpy().astype(np.float64)
+
+
+SPHERE = ["structure.kind='sphere'", "structure.radius=10.0", "structure.center=[3.0,2.0]", "structure.center_z=9.9",
+          "structure.velocity=[0.0,0.0,-0.2]"]
+PLANE = ["structure.kind='plane'", "structure.center=[3.0,2.0]", "structure.slope_deg=30", "structure.width=3.0",
+         "structure.length_below=1.5", "structure.length_above=1.5", "structure.velocity=0.3"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Kernels vs the numpy oracle
+
+
+@pytest.mark.parametrize("geometry,law", [(SPHERE, LAW_LINEAR), (SPHERE, LAW_HERTZ), (PLANE, LAW_LINEAR)])
+def test_structure_contact_matches_reference(device, geometry, law):
+    sim = free_particles(device, [*geometry, "contact.crushing_pressure=4e5"])
+    n = sim.model.particle_count
+    rng = np.random.default_rng(3)
+    x0 = sim.model.particle_X
+    # Put the particles around the structure surface with overlaps up to 5 cm and tilted normals.
+    update_structures(sim.structures, sim.state)
+    st = struct_dict(sim)
+    u = np.zeros((n, 3))
+    if st["kind"] == "sphere":
+        u[:, 2] = rng.uniform(-0.1, 0.1, n)
+    else:
+        u[:, 2] = rng.uniform(-0.3, 0.3, n)
+        u[:, 1] = rng.uniform(-0.5, 0.5, n)
+    v = rng.normal(0, 0.3, (n, 3))
+    a = rng.normal(0, 0.15, (n, 3)) + [0, 0, 1]
+    a /= np.linalg.norm(a, axis=1)[:, None]
+    a[:3] = 0.0  # free hinges lie flat
+    slip0 = rng.normal(0, 1e-4, (n, 3))
+    crush0 = np.where(rng.random(n) < 0.3, rng.uniform(0, 0.02, n), 0.0)
+    set_state(sim, u, v)
+    sim.state.particle_normal.assign(a.astype(np.float32))
+    sim.state.structure_contact_slip.assign(slip0.astype(np.float32))
+    sim.state.structure_contact_crush.assign(crush0.astype(np.float32))
+    f = structure_forces(sim, law)
+    uu = sim.state.particle_u.numpy().astype(np.float64)
+    vv = sim.state.particle_v.numpy().astype(np.float64)
+    aa = sim.state.particle_normal.numpy().astype(np.float64)
+    X = sim.model.particle_X_device.numpy().astype(np.float64)
+    r = sim.model.particle_contact_radius.numpy().astype(np.float64)
+    mass = sim.model.particle_mass.numpy().astype(np.float64)
+    s0 = slip0.astype(np.float32).astype(np.float64)
+    c0 = crush0.astype(np.float32).astype(np.float64)
+    want = np.zeros((n, 3))
+    total_f, total_m = np.zeros(3), np.zeros(3)
+    contacts = 0
+    removed = np.zeros(n, bool)
+    for i in range(n):
+        fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], r[i], sim.model.thickness, st, s0[i],
+                                            c0[i], sim.dt, sim.model.contact_damping_ratio, hertz=law == LAW_HERTZ)
+        if isinstance(fi, str):
+            removed[i] = True
+        elif fi is not None:
+            contacts += 1
+            want[i] = fi
+            total_f -= fi
+            total_m += np.cross(c - (st["centre"] + st["moment_offset"]), -fi)
+    assert contacts >= 5, "the set-up must put several particles in contact"
+    np.testing.assert_array_equal(sim.active == 0, removed)
+    scale = np.abs(want).max()
+    np.testing.assert_allclose(f, want, atol=1e-4 * scale)
+    got_f = sim.state.structure_f.numpy()[0].astype(np.float64)
+    got_m = sim.state.structure_m.numpy()[0].astype(np.float64)
+    np.testing.assert_allclose(got_f, total_f, atol=1e-4 * np.abs(total_f).max())
+    np.testing.assert_allclose(got_m, total_m, atol=1e-4 * np.abs(total_m).max() + 1e-3)
+
+
+def test_ice_contact_matches_reference(device):
+    sim = free_particles(device, ["contact.detection=brute"], spacing=0.8)
+    n = sim.model.particle_count
+    rng = np.random.default_rng(5)
+    # Squeeze the sheet by 25 % in x and shake it vertically: edge-on, offset and stacked contacts.
+    X = sim.model.particle_X
+    u = np.zeros((n, 3))
+    u[:, 0] = -0.25 * (X[:, 0] - X[:, 0].mean())
+    u[:, 2] = rng.uniform(-0.15, 0.15, n)
+    v = rng.normal(0, 0.2, (n, 3))
+    set_state(sim, u, v)
+    sim.update_candidates(force=True)
+    cand = sim.candidates
+    m = cand.pair_count()
+    assert m > 20
+    slip0 = rng.normal(0, 1e-4, (m, 3)).astype(np.float32)
+    cand.pair_slip.assign(np.vstack([slip0, np.zeros((cand.capacity - m, 3), np.float32)]))
+    sim.state.particle_f.zero_()
+    eval_ice_contact_forces(sim.model, sim.state, cand, sim.dt)
+    f = sim.state.particle_f.numpy().astype(np.float64)
+    uu = sim.state.particle_u.numpy().astype(np.float64)
+    vv = sim.state.particle_v.numpy().astype(np.float64)
+    Xd = sim.model.particle_X_device.numpy().astype(np.float64)
+    r = sim.model.particle_contact_radius.numpy().astype(np.float64)
+    mass = sim.model.particle_mass.numpy().astype(np.float64)
+    want = np.zeros((n, 3))
+    touching = 0
+    for p, (i, j) in enumerate(cand.pairs()):
+        dx = (Xd[j] - Xd[i]) + (uu[j] - uu[i])
+        fi, _ = ref.ice_contact(dx, vv[j] - vv[i], np.zeros(3), np.zeros(3), r[i], r[j], mass[i], mass[j],
+                                sim.model.thickness, sim.model.ice_contact_k, sim.model.contact_damping_ratio,
+                                sim.model.friction_ice_ice, slip0[p].astype(np.float64), sim.dt)
+        if fi is not None:
+            touching += 1
+            want[i] += fi
+            want[j] -= fi
+    assert touching > 10
+    np.testing.assert_allclose(f, want, atol=1e-4 * np.abs(want).max())
+
+
+def test_iso_crushing_pressure():
+    # ISO 19906 p_G for h = 0.3 m: 2.72 MPa at w = 10 m and 2.42 MPa at w = 20 m with C_R = 2.8 MPa.
+    for w in (10.0, 20.0, 50.0):
+        assert iso_crushing_pressure(0.3, w) == pytest.approx(ref.iso_crushing_pressure(0.3, w), rel=1e-12)
+    assert 2.3e6 < iso_crushing_pressure(0.3, 20.0) < 2.8e6
+    assert iso_crushing_pressure(0.3, 50.0) < iso_crushing_pressure(0.3, 10.0)
+
+
+def test_crushing_caps_the_contact_pressure(device):
+    # A vertical wall driven 10 cm into free particles: every particle's force is capped at p_c h 2 r_p.
+    p_c = 1.0e6
+    sim = free_particles(device, ["structure.kind='plane'", "structure.slope_deg=90", "structure.center=[0.9,2.0]",
+                                  "structure.heading_deg=0", "structure.velocity=0", "structure.width=10",
+                                  f"contact.crushing_pressure={p_c}"])
+    f = structure_forces(sim)
+    r = sim.model.host["contact_radius"]
+    cap = p_c * sim.model.thickness * 2.0 * r
+    touching = np.abs(f[:, 0]) > 0
+    assert touching.sum() >= 3
+    assert np.all(np.abs(f[touching, 0]) <= cap[touching] * (1 + 1e-5))
+    capped = np.isclose(np.abs(f[:, 0]), cap, rtol=1e-5)
+    assert capped.sum() >= 1
+    assert np.all(sim.state.structure_contact_crush.numpy()[capped] > 0)
+
+
+# ----------------------------------------------------------------------------------------------
+# T6: restitution and sliding
+
+
+def _bounce(sim, v0=1.0, axis=2):
+    """Restitution of the particles that hit: |v_out.n| / |v_in.n| after the contact ends."""
+    v = np.zeros((sim.model.particle_count, 3))
+    v[:, axis] = -v0
+    set_state(sim, v=v)
+    for _ in range(400):
+        sim.step(5)
+        if np.all(sim.velocities[:, axis] > 0) and np.all(np.abs(sim.structure_loads()[0, :3]) == 0):
+            break
+    return sim.velocities[:, axis] / v0
+
+
+@pytest.mark.parametrize("e", [0.2, 0.5])
+def test_t6_restitution_on_plane(device, e):
+    # Free particles 1 mm above a horizontal plane, falling at 1 m/s.
+    sim = free_particles(device, ["structure.kind='plane'", "structure.slope_deg=0.001", "structure.center=[3,2]",
+                                  "structure.velocity=0", "structure.width=20", "structure.length_above=20",
+                                  "structure.length_below=20", "structure.heading_deg=0",
+                                  "structure.friction=0", f"contact.restitution={e}"])
+    u = np.zeros((sim.model.particle_count, 3))
+    u[:, 2] = 0.5 * sim.model.thickness + 1e-3  # rim bottom 1 mm above the plane through z = 0
+    set_state(sim, u)
+    ratio = _bounce(sim)
+    assert np.allclose(ratio, e, atol=0.03), ratio
+
+
+def test_t6_restitution_on_sphere(device):
+    e = 0.3
+    sim = free_particles(device, ["structure.kind='sphere'", "structure.radius=2.0", "structure.center=[3.0,2.0]",
+                                  "structure.center_z=-2.0", "structure.velocity=0", "structure.friction=0",
+                                  f"contact.restitution={e}"])
+    # Keep the particle above the sphere top: it falls onto the pole along the normal.
+    X = sim.model.particle_X
+    top = int(np.argmin(np.hypot(X[:, 0] - 3.0, X[:, 1] - 2.0)))
+    u = np.zeros((sim.model.particle_count, 3))
+    u[:, 2] = 5.0
+    u[top, 0:2] = [3.0 - X[top, 0], 2.0 - X[top, 1]]
+    u[top, 2] = 0.5 * sim.model.thickness + 1e-3
+    set_state(sim, u)
+    v = np.zeros((sim.model.particle_count, 3))
+    v[top, 2] = -1.0
+    set_state(sim, v=v)
+    for _ in range(400):
+        sim.step(5)
+        if sim.velocities[top, 2] > 0 and not np.any(sim.structure_loads()[0, :3]):
+            break
+    assert sim.velocities[top, 2] == pytest.approx(e, abs=0.03)
+
+
+def test_restitution_damping_ratio():
+    """The dashpot ratio for a set restitution, checked by integrating the no-pull contact law directly.
+
+    physics.md §5.2's unclamped ratios (0.59 / 0.36 / 0.22 for e = 0.1 / 0.3 / 0.5) bounce higher once the
+    force may not pull; the clamped law needs larger ratios."""
+    for e, unclamped in ((0.1, 0.59), (0.3, 0.36), (0.5, 0.22)):
+        zeta = restitution_damping_ratio(e)
+        assert zeta > unclamped
+        # Unit mass and stiffness, unit approach speed, tiny steps of the exact damped oscillator.
+        x, v, dt = 0.0, 1.0, 1e-5
+        while True:
+            a = -(x + 2 * zeta * v)
+            if a >= 0 and x > 0:  # the force would pull: contact over
+                break
+            v += a * dt
+            x += v * dt
+        assert -v == pytest.approx(e, abs=2e-3)
+
+
+@pytest.mark.parametrize("theta,slides", [(10.0, False), (20.0, True)])
+def test_t6_sliding_iff_tan_theta_above_mu(device, theta, slides):
+    mu, g = 0.25, 9.81
+    sim = free_particles(device, ["structure.kind='plane'", f"structure.slope_deg={theta}", "structure.center=[3,2]",
+                                  "structure.velocity=0", "structure.width=30", "structure.length_above=30",
+                                  "structure.length_below=30", "structure.heading_deg=0", f"structure.friction={mu}",
+                                  "run.gravity=9.81", "contact.restitution=0.1"])
+    n = sim.model.particle_count
+    normal, up = sim.structures.plane_normal.numpy()[0].astype(float), sim.structures.plane_up.numpy()[0].astype(float)
+    X = sim.model.particle_X
+    # Particles resting on the plane: lowest rim point on the surface, a small static overlap.
+    x0 = np.array([3.0, 2.0, 0.0])
+    r = sim.model.host["contact_radius"]
+    core = r - 0.5 * sim.model.thickness
+    u = np.zeros((n, 3))
+    mass = sim.model.host["mass"]
+    k_n = sim.structures.host["contact_k"][0]
+    for i in range(n):
+        z = x0[2] + (-(normal[0] * (X[i, 0] - x0[0]) + normal[1] * (X[i, 1] - x0[1]))) / normal[2]
+        # Lift so the disk's lowest rim point sits on the plane (disk flat: its low point is down the slope),
+        # less the static overlap m g cos(theta) / k_n.
+        lift = (core[i] * math.sin(math.radians(theta)) + 0.5 * sim.model.thickness) / math.cos(math.radians(theta))
+        u[i, 2] = z + lift - mass[i] * g * math.cos(math.radians(theta)) / k_n / normal[2]
+    set_state(sim, u)
+    sim.advance(0.3)
+    v0 = sim.velocities @ up
+    sim.advance(0.5)
+    a_meas = (sim.velocities @ up - v0) / 0.5
+    expect = -g * (math.sin(math.radians(theta)) - mu * math.cos(math.radians(theta)))
+    if slides:
+        assert np.allclose(a_meas, expect, rtol=0.02), (a_meas.mean(), expect)
+    else:
+        assert np.all(np.abs(sim.velocities) < 1e-3)
+
+
+# ----------------------------------------------------------------------------------------------
+# T7: rafting
+
+
+def test_t7_offset_pieces_raft_instead_of_locking(device):
+    """Two floating pieces (one sheet cut along x = 5 m) pushed together with the left piece h/2 higher:
+    the rim contact tilts the normal and the left piece rides up onto the right one instead of stopping."""
+    h = 0.3
+    sim = Simulation("default", device=device, overrides=[
+        "load=[]", "mesh.refine=[]", "bond.calibrate=false", "mesh.lloyd_iterations=3",
+        "mesh.width=10", "mesh.height=3", "mesh.origin=[0,0]", "mesh.spacing=0.5", "contact.detection=grid",
+        "bond.breakable=false", "contact.ice_ice_friction=0.05",
+        "hold=[{shape='edge', side='left', fix=['x','y'], velocity=[0.5,0,0]}, "
+        "{shape='edge', side='right', fix=['x','y']}]"])
+    X = sim.model.particle_X
+    left = X[:, 0] < 5.0
+    bonds = sim.mesh.bonds
+    cut = left[bonds[:, 0]] != left[bonds[:, 1]]
+    state = sim.state.bond_state.numpy()
+    state[cut] = BOND_RELEASED
+    sim.state.bond_state.assign(state)
+    # A 5 cm gap (rim to rim) and the left piece lifted by h/2.
+    u = np.zeros((sim.model.particle_count, 3))
+    u[left, 0] = -0.05 - (5.0 - X[left, 0].max())
+    u[left, 2] = 0.5 * h
+    set_state(sim, u)
+    sim.update_candidates(force=True)
+    edge0 = X[~left, 0].min()
+    sim.advance(4.0)  # 2 m of push
+    x = sim.positions
+    over = left & (x[:, 0] > edge0 + 0.5)
+    assert over.sum() >= 3, "the left piece must pass over the right piece's edge"
+    below = ~left & (x[:, 0] < x[left, 0].max() - 0.3)
+    assert x[over, 2].mean() > x[below, 2].mean() + 0.7 * h, "the overlapping part rides on top"
+    assert x[~left, 0].min() < edge0 + 0.2, "the right piece is not pushed away: it is over-ridden"
+
+
+# ----------------------------------------------------------------------------------------------
+# Candidate finders, structure motion, configuration
+
+
+def test_grid_finder_matches_brute_force(device):
+    sim = free_particles(device, spacing=0.7, width=8.0, height=5.0)
+    n = sim.model.particle_count
+    rng = np.random.default_rng(11)
+    state = rng.choice([0, BOND_BROKEN, BOND_RELEASED], sim.model.bond_count, p=[0.5, 0.2, 0.3]).astype(np.int32)
+    sim.state.bond_state.assign(state)
+    set_state(sim, rng.normal(0, 0.1, (n, 3)))
+    results = []
+    for finder in (BruteForceFinder(0.15), HashGridFinder(0.15)):
+        cand = finder.build(sim.model, sim.state, allocate_candidates(n, 8, device))
+        results.append((cand.pairs(), cand.pair_bond.numpy()[:cand.pair_count()]))
+    assert len(results[0][0]) > 50
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    np.testing.assert_array_equal(results[0][1], results[1][1])
+    # Intact bonds are never candidates; broken ones carry their bond id.
+    pb = results[0][1]
+    assert np.all(state[pb[pb >= 0]] == BOND_BROKEN)
+
+
+def test_rebuild_keeps_tangential_springs_of_persisting_pairs(device):
+    sim = free_particles(device, ["contact.detection=grid"], spacing=0.7)
+    n = sim.model.particle_count
+    sim.update_candidates(force=True)
+    cand = sim.candidates
+    m = cand.pair_count()
+    slip = np.random.default_rng(2).normal(0, 1e-3, (cand.capacity, 3)).astype(np.float32)
+    cand.pair_slip.assign(slip)
+    before = {tuple(p): slip[k] for k, p in enumerate(cand.pairs())}
+    u = sim.state.particle_u.numpy()
+    u[: n // 2, 0] += 0.3  # move half the particles: some pairs go, some stay, some appear
+    sim.state.particle_u.assign(u)
+    assert sim.finder.is_stale(sim.model, sim.state, cand)
+    sim.update_candidates(force=True)
+    after = sim.candidates
+    kept = 0
+    for k, p in enumerate(after.pairs()):
+        s = after.pair_slip.numpy()[k]
+        if tuple(p) in before:
+            np.testing.assert_array_equal(s, before[tuple(p)])
+            kept += 1
+        else:
+            assert not np.any(s)
+    assert 0 < kept < m + 1
+
+
+def test_structure_motion_device_matches_host(device):
+    for extra in (["structure.velocity=[0.5,0.1,0]", "structure.ramp_time=2.0"],
+                  ["structure.path=[[0,0,0,1],[1,1,0,1],[3,1,2,0]]"]):
+        sim = free_particles(device, ["structure.kind='sphere'", "structure.radius=1", *extra])
+        for t in (0.0, 0.7, 1.5, 2.5, 4.0):
+            sim.state.time = t
+            update_structures(sim.structures, sim.state)
+            np.testing.assert_allclose(sim.state.structure_x.numpy()[0], host_position(sim.structures, 0, t),
+                                       atol=1e-5)
+    # Ramp: position 0.5 a t^2 before the ramp ends, v (t - T/2) after.
+    sim = free_particles(device, ["structure.velocity=[1,0,0]", "structure.ramp_time=2.0", "structure.center=[0,0]"])
+    assert host_position(sim.structures, 0, 1.0)[0] == pytest.approx(0.25)
+    assert host_position(sim.structures, 0, 3.0)[0] == pytest.approx(2.0)
+
+
+def test_structure_overrides_and_errors():
+    case = load_case("inclined_plane", ["structure.slope_deg=30", "structure.width=12"])
+    assert case.structure[0].slope_deg == 30 and case.structure[0].width == 12
+    with pytest.raises(CaseError, match="structure.0.slope_deg"):
+        load_case("inclined_plane", ["structure.slope_deg=120"])
+    with pytest.raises(CaseError, match="strictly increasing"):
+        load_case("sphere_bow", ["structure.path=[[0,0,0,0],[0,1,0,0]]"])
+    with pytest.raises(CaseError, match="no \\[quick\\] variant"):
+        load_case("default", quick=True)
