@@ -261,9 +261,8 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
     sim.model.info["setup_s"] = setup_s
 
     total_steps = int(round(case.run.duration / sim.dt))
-    # Chunks of one load interval; frames fall on a whole number of chunks.
     load_steps = max(1, int(round(case.run.load_interval / sim.dt)))
-    frame_steps = load_steps * max(1, int(round(case.run.output_interval / (load_steps * sim.dt))))
+    frame_steps = max(1, int(round(case.run.output_interval / sim.dt)))
     status, message = "completed", ""
     t_run = time.perf_counter()
     rec.frame(0.0)
@@ -272,11 +271,16 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
                   TimeRemainingColumn(), console=console, disable=not progress) as bar:
         task = bar.add_task("run", total=total_steps, t=0.0, rate=0.0)
         try:
+            last_load = 0
             while sim.state.step < total_steps:
-                chunk = min(load_steps, total_steps - sim.state.step)
+                # Step to the next load row or frame, whichever comes first.
+                now = sim.state.step
+                chunk = min(load_steps - now % load_steps, frame_steps - now % frame_steps, total_steps - now)
                 sim.step(chunk)
                 sim.check_stable()
-                rec.loads(chunk)
+                if sim.state.step % load_steps == 0 or sim.state.step == total_steps:
+                    rec.loads(sim.state.step - last_load)
+                    last_load = sim.state.step
                 wall = time.perf_counter() - t_run
                 bar.update(task, completed=sim.state.step, t=sim.state.time, rate=sim.state.step / max(wall, 1e-9))
                 if sim.state.step % frame_steps == 0 or sim.state.step == total_steps:

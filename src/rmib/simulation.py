@@ -108,11 +108,14 @@ class Simulation:
 
     def check_stable(self) -> None:
         v = self.state.particle_v.numpy()
-        speed = float(np.sqrt((v.astype(np.float64) ** 2).sum(axis=1)).max()) if len(v) else 0.0
+        speeds = np.sqrt((v.astype(np.float64) ** 2).sum(axis=1)) if len(v) else np.zeros(1)
+        worst = int(np.argmax(np.where(np.isfinite(speeds), speeds, np.inf)))
+        speed = float(speeds[worst])
         if not np.isfinite(speed) or speed > self._max_speed:
+            where = self.model.particle_X[worst, :2] if len(v) else np.zeros(2)
             raise InstabilityError(
                 f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): max particle speed "
-                f"{speed:.3g} m/s. Likely cause: time step dt = {self.dt:.3g} s too large for the bond stiffness "
+                f"{speed:.3g} m/s (particle {worst} at x = {where[0]:.2f}, y = {where[1]:.2f} m). Likely cause: time step dt = {self.dt:.3g} s too large for the bond stiffness "
                 f"(critical {self.dt_bound.critical:.3g} s); use run.dt = 'auto', lower run.dt_safety, "
                 f"or check ice.youngs_modulus / mesh.spacing"
             )

@@ -1,12 +1,13 @@
 """Crack patterns and broken pieces from the bond states (host, numpy/scipy; runs at output time).
 
 A crack is a connected set of broken bonds, two broken bonds being connected when they are edges of one
-triangle (the crack runs through it). Each broken bond contributes the dual segment across it (between
-the centroids of its two triangles, or centroid to bond midpoint on the floe edge); the crack runs along
-that segment, perpendicular to the bond. A segment is *radial* when it points within 45 deg of the
-direction from the contact (the structure's position when the bond broke), else *circumferential*; for a
-plane, circumferential means parallel to the plane's front. A crack takes the kind of the larger share of
-its length. Pieces are the connected components of intact bonds among particles still in the ice.
+triangle (the crack runs through it). The crack path is traced as in marching triangles: inside a
+triangle with two broken edges it runs between their midpoints; with three (a branch point) or one (a
+crack tip) it runs from each broken edge's midpoint to the centroid. A path segment is *radial* when it
+points within 45 deg of the direction from the contact (the structure's position when the bond broke),
+else *circumferential*; for a plane, circumferential means parallel to the plane's front. A crack takes
+the kind of the larger share of its length. Pieces are the connected components of intact bonds among
+particles still in the ice.
 """
 
 from __future__ import annotations
@@ -23,18 +24,14 @@ from ..sim.model import BOND_INTACT
 
 @dataclass(frozen=True)
 class CrackGeometry:
-    """Per-bond crack segment geometry of a mesh (computed once)."""
+    """Mesh facts the crack tracer needs (computed once per mesh)."""
 
-    bond_triangles: np.ndarray
-    "Up to two triangles per bond, -1 where absent, (b, 2)."
-    segment_a: np.ndarray
-    "Segment start (first triangle centroid) [m], (b, 2)."
-    segment_b: np.ndarray
-    "Segment end (second centroid, or the bond midpoint on the floe edge) [m], (b, 2)."
-
-    @property
-    def segment_length(self) -> np.ndarray:
-        return np.linalg.norm(self.segment_b - self.segment_a, axis=1)
+    triangle_bonds: np.ndarray
+    "Bond id of each triangle edge, (t, 3)."
+    bond_midpoint: np.ndarray
+    "Bond midpoints [m], (b, 2)."
+    centroid: np.ndarray
+    "Triangle centroids [m], (t, 2)."
 
 
 def crack_geometry(mesh: SheetMesh) -> CrackGeometry:
@@ -44,21 +41,36 @@ def crack_geometry(mesh: SheetMesh) -> CrackGeometry:
     bonds = mesh.bonds
     key_b = np.minimum(bonds[:, 0], bonds[:, 1]).astype(np.int64) * n + np.maximum(bonds[:, 0], bonds[:, 1])
     order = np.argsort(key_b)
-    edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    key_e = np.minimum(edges[:, 0], edges[:, 1]).astype(np.int64) * n + np.maximum(edges[:, 0], edges[:, 1])
-    bond_of_edge = order[np.searchsorted(key_b[order], key_e)]
-    tri_of_edge = np.tile(np.arange(len(tri)), 3)
-    bt = np.full((len(bonds), 2), -1, np.int64)
-    by_bond = np.argsort(bond_of_edge, kind="stable")  # each bond has one or two triangles
-    sb = bond_of_edge[by_bond]
-    start = np.r_[True, sb[1:] != sb[:-1]]
-    bt[sb[start], 0] = tri_of_edge[by_bond[start]]
-    bt[sb[~start], 1] = tri_of_edge[by_bond[~start]]
-    centroid = pts[tri].mean(axis=1)
-    mid = 0.5 * (pts[bonds[:, 0]] + pts[bonds[:, 1]])
-    a = centroid[bt[:, 0]]
-    b = np.where(bt[:, 1:2] >= 0, centroid[np.maximum(bt[:, 1], 0)], mid)
-    return CrackGeometry(bt, a, b)
+    tb = np.empty((len(tri), 3), np.int64)
+    for c, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):
+        key = np.minimum(tri[:, a], tri[:, b]).astype(np.int64) * n + np.maximum(tri[:, a], tri[:, b])
+        tb[:, c] = order[np.searchsorted(key_b[order], key)]
+    return CrackGeometry(tb, 0.5 * (pts[bonds[:, 0]] + pts[bonds[:, 1]]), pts[tri].mean(axis=1))
+
+
+def crack_segments(geom: CrackGeometry, broken: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Crack path segments (start, end) [m], each with one broken bond it belongs to, (k, 2), (k, 2), (k,)."""
+    hit = broken[geom.triangle_bonds]
+    count = hit.sum(axis=1)
+    starts, ends, owner = [], [], []
+    two = np.nonzero(count == 2)[0]
+    if len(two):
+        cols = np.argsort(~hit[two], axis=1, kind="stable")[:, :2]  # the two broken edges
+        b0 = geom.triangle_bonds[two, cols[:, 0]]
+        b1 = geom.triangle_bonds[two, cols[:, 1]]
+        starts.append(geom.bond_midpoint[b0])
+        ends.append(geom.bond_midpoint[b1])
+        owner.append(b0)
+    other = np.nonzero((count == 1) | (count == 3))[0]
+    if len(other):
+        t, c = np.nonzero(hit[other])
+        b = geom.triangle_bonds[other[t], c]
+        starts.append(geom.bond_midpoint[b])
+        ends.append(geom.centroid[other[t]])
+        owner.append(b)
+    if not starts:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int64)
+    return np.concatenate(starts), np.concatenate(ends), np.concatenate(owner)
 
 
 def _crack_components(geom: CrackGeometry, broken: np.ndarray) -> tuple[int, np.ndarray]:
@@ -67,19 +79,17 @@ def _crack_components(geom: CrackGeometry, broken: np.ndarray) -> tuple[int, np.
     labels = np.full(len(broken), -1, np.int64)
     if len(ids) == 0:
         return 0, labels
-    # Bipartite graph broken bond -- triangle; components of it are cracks.
-    tri = geom.bond_triangles[ids]
-    rows = np.repeat(np.arange(len(ids)), 2)
-    cols = tri.ravel()
-    keep = cols >= 0
-    t_count = int(geom.bond_triangles.max()) + 1
-    m = len(ids)
-    g = sp.coo_matrix((np.ones(keep.sum()), (rows[keep], m + cols[keep])), shape=(m + t_count, m + t_count))
-    count, lab = connected_components(g, directed=False)
-    # Relabel to consecutive ids over the bonds only.
-    uniq, inv = np.unique(lab[:m], return_inverse=True)
+    # Bipartite graph broken bond -- triangle; its components are the cracks.
+    t, c = np.nonzero(broken[geom.triangle_bonds])
+    b = geom.triangle_bonds[t, c]
+    local = np.full(len(broken), -1, np.int64)
+    local[ids] = np.arange(len(ids))
+    m, nt = len(ids), len(geom.triangle_bonds)
+    g = sp.coo_matrix((np.ones(len(b)), (local[b], m + t)), shape=(m + nt, m + nt))
+    _, lab = connected_components(g, directed=False)
+    _, inv = np.unique(lab[:m], return_inverse=True)
     labels[ids] = inv
-    return len(uniq), labels
+    return int(inv.max()) + 1, labels
 
 
 def analyse_cracks(
@@ -97,33 +107,33 @@ def analyse_cracks(
     geom = geometry or crack_geometry(mesh)
     broken = bond_state != BOND_INTACT
     count, labels = _crack_components(geom, broken)
-    ids = np.nonzero(broken)[0]
     out = {"crack_count": 0, "radial_count": 0, "circumferential_count": 0, "radial_length": 0.0,
            "circumferential_length": 0.0, "first_radial_time": None, "first_circumferential_time": None,
-           "broken_bond_count": int(len(ids)), "cracks": []}
+           "broken_bond_count": int(broken.sum()), "isolated_broken_bonds": 0, "cracks": []}
     if count == 0:
         return out
-    seg = geom.segment_b[ids] - geom.segment_a[ids]
+    a, b, owner = crack_segments(geom, broken)
+    seg = b - a
     length = np.linalg.norm(seg, axis=1)
     direction = seg / np.maximum(length, 1e-12)[:, None]
-    mid = 0.5 * (geom.segment_a[ids] + geom.segment_b[ids])
-    t = np.where(break_time[ids] >= 0, break_time[ids], 0.0)
+    mid = 0.5 * (a + b)
+    t = np.where(break_time[owner] >= 0, break_time[owner], 0.0)
     if front_direction is not None:
         f = np.asarray(front_direction, float)[:2]
-        f = f / np.linalg.norm(f)
-        circ = np.abs(direction @ f) >= np.cos(np.pi / 4)
+        circ = np.abs(direction @ (f / np.linalg.norm(f))) >= np.cos(np.pi / 4)
     else:
         r = mid - np.asarray(contact_xy(t), float).reshape(-1, 2)
         r = r / np.maximum(np.linalg.norm(r, axis=1), 1e-12)[:, None]
         circ = np.abs(np.einsum("ij,ij->i", direction, r)) < np.cos(np.pi / 4)
-    lab = labels[ids]
+    lab = labels[owner]
     circ_len = np.bincount(lab, length * circ, count)
     total_len = np.bincount(lab, length, count)
+    ids = np.nonzero(broken)[0]
     first = np.full(count, np.inf)
-    np.minimum.at(first, lab, t)
+    np.minimum.at(first, labels[ids], np.where(break_time[ids] >= 0, break_time[ids], 0.0))
     cx = np.bincount(lab, mid[:, 0] * length, count) / np.maximum(total_len, 1e-12)
     cy = np.bincount(lab, mid[:, 1] * length, count) / np.maximum(total_len, 1e-12)
-    bonds_in = np.bincount(lab, minlength=count)
+    bonds_in = np.bincount(labels[ids], minlength=count)
     cracks = []
     for k in np.argsort(first):
         kind = "circumferential" if circ_len[k] > 0.5 * total_len[k] else "radial"
@@ -172,4 +182,4 @@ def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, ac
     }
 
 
-__all__ = ["analyse_cracks", "analyse_pieces", "crack_geometry", "CrackGeometry"]
+__all__ = ["analyse_cracks", "analyse_pieces", "crack_geometry", "crack_segments", "CrackGeometry"]

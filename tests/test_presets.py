@@ -1,0 +1,57 @@
+"""The shipped presets run by name: every quick variant runs end to end through the CLI (CI size).
+
+Checks are on what a user relies on: the run completes, loads.csv and summary.json carry the structure
+loads (mean and peak of each component), the ice is actually loaded (the structure pushes: force along
+its heading and, on sloping faces, upward on the structure... downward on the ice), cracks are
+classified, and the dynamic-bond statistics are written."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from rmib.cli import app
+from rmib.config import load_case, preset_names
+
+STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane"]
+
+
+def test_presets_listed_and_valid():
+    names = preset_names()
+    for p in ["default", *STRUCTURE_PRESETS]:
+        assert p in names
+        load_case(p)
+    for p in STRUCTURE_PRESETS:
+        full, quick = load_case(p), load_case(p, quick=True)
+        assert full.mesh.width == 150.0 and full.mesh.height == 300.0 and full.run.duration == 70.0
+        assert quick.run.duration < full.run.duration and quick.name == f"{p}-quick"
+    deep = load_case("sphere_bow_deep").structure[0]
+    shallow = load_case("sphere_bow").structure[0]
+    assert shallow.center_z == pytest.approx(shallow.radius - 0.5) and deep.center_z == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("preset", STRUCTURE_PRESETS)
+def test_quick_preset_runs(tmp_path, preset):
+    out = tmp_path / preset
+    result = CliRunner().invoke(app, ["run", preset, "--quick", "--out", str(out), "--no-progress", "--device", "cpu"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    name = summary["structure_names"][0] if "structure_names" in summary else next(iter(summary["structures"]))
+    loads = summary["structures"][name]
+    for c in ("fx", "fy", "fz", "mx", "my", "mz"):
+        assert f"{c}_mean" in loads and f"{c}_peak" in loads
+    # Moving +y into the ice: the ice pushes the structure back (-y).
+    assert loads["fy_mean"] < 0 and loads["fy_peak"] < 0
+    with open(out / "loads.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {"time", "fx", "fy", "fz", "mx", "my", "mz"} <= set(rows[0])
+    fy = np.array([float(r["fy"]) for r in rows])
+    assert len(rows) >= 10 and np.count_nonzero(fy) > len(rows) // 3
+    assert summary["cracks"]["broken_bond_count"] > 0
+    assert "dynamic_bond_max_fraction" in summary and summary["rebuild_count"] >= 1
+    assert (out / "dynamic.csv").exists() and (out / "particles.pvd").exists()
