@@ -1,7 +1,7 @@
 """Crack patterns and broken pieces from the bond states (host, numpy/scipy; runs at output time).
 
-A crack is a connected set of broken bonds, two broken bonds being connected when they are edges of one
-triangle (the crack runs through it). The crack path is traced as in marching triangles: inside a
+A crack is a chain of broken bonds between branch points: two broken bonds are connected when they are
+the two broken edges of one triangle (the crack runs through it). The crack path is traced as in marching triangles: inside a
 triangle with two broken edges it runs between their midpoints; with three (a branch point) or one (a
 crack tip) it runs from each broken edge's midpoint to the centroid. A path segment is *radial* when it
 points within 45 deg of the direction from the contact (the structure's position when the bond broke),
@@ -79,8 +79,10 @@ def _crack_components(geom: CrackGeometry, broken: np.ndarray) -> tuple[int, np.
     labels = np.full(len(broken), -1, np.int64)
     if len(ids) == 0:
         return 0, labels
-    # Bipartite graph broken bond -- triangle; its components are the cracks.
-    t, c = np.nonzero(broken[geom.triangle_bonds])
+    # Bipartite graph broken bond -- triangle through which the crack runs on (two broken edges); a
+    # branch point (three) or tip (one) does not join, so a network splits into its branches.
+    hit = broken[geom.triangle_bonds]
+    t, c = np.nonzero(hit & (hit.sum(axis=1) == 2)[:, None])
     b = geom.triangle_bonds[t, c]
     local = np.full(len(broken), -1, np.int64)
     local[ids] = np.arange(len(ids))
@@ -109,7 +111,7 @@ def analyse_cracks(
     count, labels = _crack_components(geom, broken)
     out = {"crack_count": 0, "radial_count": 0, "circumferential_count": 0, "radial_length": 0.0,
            "circumferential_length": 0.0, "first_radial_time": None, "first_circumferential_time": None,
-           "broken_bond_count": int(broken.sum()), "isolated_broken_bonds": 0, "cracks": []}
+           "broken_bond_count": int(broken.sum()), "single_bond_branches": 0, "cracks": []}
     if count == 0:
         return out
     a, b, owner = crack_segments(geom, broken)
@@ -139,10 +141,10 @@ def analyse_cracks(
         kind = "circumferential" if circ_len[k] > 0.5 * total_len[k] else "radial"
         cracks.append({"kind": kind, "time": float(first[k]), "length": float(total_len[k]),
                        "bonds": int(bonds_in[k]), "centroid": [float(cx[k]), float(cy[k])]})
-    # Single broken bonds (a flaw, not a crack) are counted but not classified.
+    # One-bond branches (flaws, tips, stubs between branch points) are counted but not classified.
     real = [c for c in cracks if c["bonds"] >= 2]
     out["crack_count"] = len(real)
-    out["isolated_broken_bonds"] = len(cracks) - len(real)
+    out["single_bond_branches"] = len(cracks) - len(real)
     for kind in ("radial", "circumferential"):
         sel = [c for c in real if c["kind"] == kind]
         out[f"{kind}_count"] = len(sel)
