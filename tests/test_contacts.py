@@ -99,6 +99,8 @@ def test_structure_contact_matches_reference(device, geometry, law):
     a[:3] = 0.0  # free hinges lie flat
     slip0 = rng.normal(0, 1e-4, (n, 3))
     crush0 = np.where(rng.random(n) < 0.3, rng.uniform(0, 0.02, n), 0.0)
+    fresh = rng.random(n) < 0.4  # not in contact last step: a deep first touch is ignored
+    slip0[fresh], crush0[fresh] = 0.0, 0.0
     set_state(sim, u, v)
     sim.state.particle_normal.assign(a.astype(np.float32))
     sim.state.structure_contact_slip.assign(slip0.astype(np.float32))
@@ -185,12 +187,13 @@ def test_iso_crushing_pressure():
 
 
 def test_crushing_caps_the_contact_pressure(device):
-    # A vertical wall driven 10 cm into free particles: every particle's force is capped at p_c h 2 r_p.
+    # A vertical wall driven 10 cm into held particles: every particle's force is capped at p_c h 2 r_p.
     p_c = 1.0e6
-    sim = free_particles(device, ["structure.kind='plane'", "structure.slope_deg=90", "structure.center=[0.9,2.0]",
-                                  "structure.heading_deg=0", "structure.velocity=0", "structure.width=10",
-                                  f"contact.crushing_pressure={p_c}"])
-    f = structure_forces(sim)
+    sim = free_particles(device, ["structure.kind='plane'", "structure.slope_deg=90", "structure.center=[-0.6,2.0]",
+                                  "structure.heading_deg=0", "structure.velocity=1.0", "structure.width=10",
+                                  f"contact.crushing_pressure={p_c}", "hold=[{shape='box', fix=['x']}]"])
+    sim.advance(0.2)
+    f = sim.state.particle_f.numpy().astype(np.float64)
     r = sim.model.host["contact_radius"]
     cap = p_c * sim.model.thickness * 2.0 * r
     touching = np.abs(f[:, 0]) > 0

@@ -9,8 +9,8 @@ import numpy as np
 
 
 def disk_normal(a):
-    a = np.asarray(a, float)
-    return np.array([0.0, 0.0, 1.0]) if a @ a < 0.25 else a
+    """Contact disks are horizontal whatever the LMN normal (docs/structures.md)."""
+    return np.array([0.0, 0.0, 1.0])
 
 
 def sphere_gap(x, a, core, half_h, centre, radius):
@@ -70,6 +70,8 @@ def structure_contact(x, v, a, mass, r_p, h, struct, slip, crushed, dt, zeta, he
             g = 1.0
     if g >= 0:
         return None, np.zeros(3), crushed, None
+    if -g > half_h and crushed == 0 and not np.any(slip):  # came round an edge: no contact
+        return None, slip, crushed, None
     cap = struct["p_c"] * h * 2 * r_p
     force, k_tan, crushed = normal_force(-g, crushed, struct["k_lin"], struct["k_hertz"], hertz, cap)
     if crushed > r_p + half_h:  # crushed through: removed from the ice

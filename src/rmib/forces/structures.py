@@ -28,10 +28,14 @@ LAW_HERTZ = 1
 
 @wp.func
 def disk_normal(a: wp.vec3):
-    """The particle's plane normal; a free hinge (zero LMN normal) lies flat."""
-    if wp.length_sq(a) < 0.25:
-        return wp.vec3(0.0, 0.0, 1.0)
-    return a
+    """The orientation of a particle's contact disk: horizontal, whatever its LMN normal a.
+
+    With the LMN normal the gap jumps whenever a bond breaks (the normal changes with the stencil, or
+    vanishes on a free hinge): a jump of up to r' in overlap at full contact stiffness pumps energy into
+    the contact, which made rubble on the inclined plane blow up. A horizontal disk makes every contact
+    force the gradient of a potential of the positions alone. Tilted pieces are approximated (their rim
+    point, not their face, touches a slope)."""
+    return wp.vec3(0.0, 0.0, 1.0)
 
 
 @wp.func
@@ -204,6 +208,10 @@ def structure_contact_kernel(
                 g = 1.0
         if g >= 0.0:
             contact_slip[slot] = wp.vec3(0.0)
+            continue
+        if -g > half_h and contact_crush[slot] == 0.0 and wp.length_sq(contact_slip[slot]) == 0.0:
+            # A first touch deeper than h/2 is a particle that came round the edge of a finite face
+            # (from the side or behind), not one the face ran into: no contact.
             continue
         cap = crush_pressure[k] * thickness * 2.0 * r_p
         force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], contact_k[k], hertz_k[k], law, cap)
