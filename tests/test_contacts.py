@@ -169,13 +169,23 @@ def test_ice_contact_matches_reference(device):
         dx = (Xd[j] - Xd[i]) + (uu[j] - uu[i])
         fi, _ = ref.ice_contact(dx, vv[j] - vv[i], np.zeros(3), np.zeros(3), r[i], r[j], mass[i], mass[j],
                                 sim.model.thickness, sim.model.ice_contact_k, sim.model.contact_damping_ratio,
-                                sim.model.friction_ice_ice, slip0[p].astype(np.float64), sim.dt)
+                                sim.model.friction_ice_ice, slip0[p].astype(np.float64), sim.dt, Xd[j] - Xd[i])
         if fi is not None:
             touching += 1
             want[i] += fi
             want[j] -= fi
     assert touching > 10
     np.testing.assert_allclose(f, want, atol=1e-4 * np.abs(want).max())
+
+
+def test_thick_sheet_at_rest_carries_no_contact_force(device):
+    # h = 0.5 m on a 0.3 m mesh: the rims of second neighbours overlap at rest; they must not push.
+    sim = free_particles(device, ["ice.thickness=0.5", "contact.detection=brute"], spacing=0.3, width=3.0, height=2.0)
+    sim.update_candidates(force=True)
+    assert sim.candidates.pair_count() > 0
+    sim.state.particle_f.zero_()
+    eval_ice_contact_forces(sim.model, sim.state, sim.candidates, sim.dt)
+    assert not np.any(sim.state.particle_f.numpy())
 
 
 def test_iso_crushing_pressure():

@@ -106,10 +106,14 @@ def disk_pair_gap(dx, a_i, a_j, core_i, core_j, h):
     return dist - h, n
 
 
-def ice_contact(dx, dv, a_i, a_j, r_i, r_j, m_i, m_j, h, k, zeta, mu, slip, dt):
-    """Force on particle i of an ice-ice contact (j gets minus it) and the new slip; None when apart."""
+def ice_contact(dx, dv, a_i, a_j, r_i, r_j, m_i, m_j, h, k, zeta, mu, slip, dt, dx_rest=None):
+    """Force on particle i of an ice-ice contact (j gets minus it) and the new slip; None when apart.
+
+    dx_rest: X_j - X_i; a pair overlapping there counts its overlap from the reference overlap."""
     core_i, core_j = max(r_i - h / 2, 0.0), max(r_j - h / 2, 0.0)
     g, n = disk_pair_gap(dx, disk_normal(a_i), disk_normal(a_j), core_i, core_j, h)
+    if dx_rest is not None:
+        g -= min(disk_pair_gap(dx_rest, disk_normal(a_i), disk_normal(a_j), core_i, core_j, h)[0], 0.0)
     if g >= 0:
         return None, np.zeros(3)
     c_n = 2 * zeta * np.sqrt(m_i * m_j / (m_i + m_j) * k)

@@ -7,7 +7,8 @@ g = sqrt(q^2 + s^2) - h and the normal runs along the closest-point vector (q d_
 contact is in-plane; a vertical offset tilts the normal so one piece rides over the other (rafting);
 stacked pieces (q = 0) push along a.
 Law: linear k_n = pi/4 E* h with E* = E / (2 (1 - nu^2)), dashpot from the restitution, incremental
-tangential spring k_t = 0.8 k_n capped at mu_ii k_n delta.
+tangential spring k_t = 0.8 k_n capped at mu_ii k_n delta. A pair whose disks already overlap at the
+reference positions (h > L) counts its overlap from there.
 """
 
 from __future__ import annotations
@@ -84,8 +85,13 @@ def ice_contact_kernel(
     dx = (particle_X[j] - particle_X[i]) + (particle_u[j] - particle_u[i])
     core_i = wp.max(particle_contact_radius[i] - half_h, 0.0)
     core_j = wp.max(particle_contact_radius[j] - half_h, 0.0)
-    g, n = disk_pair_gap(dx, disk_normal(particle_normal[i]), disk_normal(particle_normal[j]), core_i, core_j,
-                         thickness)
+    a_i = disk_normal(particle_normal[i])
+    a_j = disk_normal(particle_normal[j])
+    g, n = disk_pair_gap(dx, a_i, a_j, core_i, core_j, thickness)
+    # A pair that overlaps in the reference sheet (rims wider than the spacing: h > L) pushes only when
+    # closer than it was there, as a broken bond does below L0: an intact sheet carries no contact force.
+    g_rest, n_rest = disk_pair_gap(particle_X[j] - particle_X[i], a_i, a_j, core_i, core_j, thickness)
+    g = g - wp.min(g_rest, 0.0)
     if g >= 0.0:
         pair_slip[p] = wp.vec3(0.0)
         return
