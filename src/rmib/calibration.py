@@ -33,7 +33,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 # Bump whenever the method or its numbers change, so old cache entries are ignored.
-CALIBRATION_VERSION = "1"
+CALIBRATION_VERSION = "4"  # 3: c_F of the smoothed moment-virial bending stress (median stencil)
 
 # Interior window: nodes at least WINDOW_MARGIN mean bond lengths from the nearest boundary node.
 WINDOW_MARGIN = 3.0
@@ -65,10 +65,12 @@ class Calibration:
     stiffness_factor c_E = E_target / E_measured (in-plane, area-local k with c_E = 1) [-]
     bending_factor   c_B = D_target / D_measured (LMN spring with c_B = 1) [-]
     tensile_factor   c_T = max interior bond axial strain / affine strain, uniaxial stress (max of x, y) [-]
-    flexural_factor  c_F = max interior bond fibre strain h|w|/L0^2 / (h/2) kappa, cylindrical bending [-]
+    flexural_factor  c_F = max interior bond bending stress sigma_b / plate stress 6 |M|_max / h^2, cylindrical
+                     bending, with c_B applied (sigma_b: `bending_stress`, the failure measure of the model) [-]
     *_raw: measured with all factors 1; youngs_modulus [Pa], poisson_ratio, flexural_rigidity [N m]:
     re-measured with c_E and c_B applied (a check: they must equal the targets).
     tensile/flexural_factor_p99: the 99th percentile instead of the maximum.
+    flexural_factor_median: median over window particles of their most loaded bond's ratio (the model's c_F).
     bending_poisson_ratio_raw: "bending Poisson ratio" of the lattice from a two-parameter fit (1/3 ideal).
     D_measured is the mean of the three single-mode fits (z = x^2/2, y^2/2, xy) with nu fixed at the
     target nu.
@@ -86,6 +88,7 @@ class Calibration:
     flexural_rigidity: float
     tensile_factor_p99: float = float("nan")
     flexural_factor_p99: float = float("nan")
+    flexural_factor_median: float = float("nan")
     bending_poisson_ratio_raw: float = float("nan")
     window_node_count: int = 0
     mean_bond_length: float = float("nan")
@@ -221,6 +224,42 @@ def _bending_operator(mesh) -> _BendingOperator:
     B = sp.csr_matrix((data, (rows, cols)), shape=(len(e_idx), n))
     length = np.hypot(re[:, 0], re[:, 1])
     return _BendingOperator(B=B, owner=own, neighbor=nbr[e_idx], length=length, active=active)
+
+
+def free_edge_moment_scale(mesh, k_s: np.ndarray, material: Material) -> np.ndarray:
+    """Per-particle factor s_i of the moment virial [-], shape (n,): 1 inside the sheet; on the boundary,
+    s_i = D (1 - nu^2) / M_tt, where M_tt is the virial moment (1/A_i) sum_j k_s,i w_ij (t.r_ij)^2 / 2 of the
+    particle's own one-sided stencil under the free-edge bending mode kappa = t t^T - nu n n^T (t: edge
+    tangent from its boundary bonds, n: edge normal; M_nn = 0 at a free edge) - the exact plate moment there.
+
+    A one-sided stencil cannot see curvature normal to the edge (its tangent plane absorbs it) and reads
+    the moment along the edge 1.3-1.5x too high; this normalises it from the reference geometry alone.
+    k_s: the bending spring [N/m] (with c_B)."""
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    n = len(pts)
+    off = np.asarray(mesh.neighbor_offsets, dtype=np.int64)
+    nbr = np.asarray(mesh.neighbor_index, dtype=np.int64)
+    nb = np.asarray(mesh.neighbor_bond, dtype=np.int64)
+    on_edge = np.asarray(mesh.bond_is_boundary, dtype=bool)
+    area = np.asarray(mesh.particle_area, dtype=np.float64)
+    nu, D = material.poisson_ratio, material.flexural_rigidity
+    scale = np.ones(n)
+    for i in np.flatnonzero(np.asarray(mesh.node_is_boundary, dtype=bool)):
+        r = pts[nbr[off[i]:off[i + 1]]] - pts[i]
+        edge = r[on_edge[nb[off[i]:off[i + 1]]]]
+        XtX = r.T @ r
+        if len(edge) == 0 or len(r) < 2 or np.linalg.det(XtX) <= COLLINEAR_TOL * np.trace(XtX) ** 2:
+            continue
+        edge = edge / np.linalg.norm(edge, axis=1)[:, None]
+        t = np.linalg.eigh(edge.T @ edge)[1][:, 1]
+        nrm = np.array([-t[1], t[0]])
+        kappa = np.outer(t, t) - nu * np.outer(nrm, nrm)
+        z = 0.5 * np.einsum("ja,ab,jb->j", r, kappa, r)
+        w = z - r @ np.linalg.solve(XtX, r.T @ z)  # deviation from the LSQ tangent plane through x_i
+        m_tt = k_s[i] / (2.0 * area[i]) * np.sum(w * (r @ t) ** 2)
+        if m_tt > 0.0:
+            scale[i] = D * (1.0 - nu**2) / m_tt
+    return scale
 
 
 def bending_stiffness_matrix(mesh, k_s: np.ndarray, _op: _BendingOperator | None = None) -> sp.csr_matrix:
@@ -416,18 +455,59 @@ def _fit_rigidity(Kc, W, nu_target) -> tuple[float, float]:
     return d_fixed, float(dnu / d2)
 
 
-def _flexural_concentration(Kc, w, op, win, h) -> tuple[float, float]:
-    """Max / p99 of h|w|/L0^2 over (h/2) kappa_max for the two cylindrical cases."""
-    e_win = win[op.owner] & win[op.neighbor]
-    fibre = h * np.abs(w[e_win]) / op.length[e_win, None] ** 2
-    worst, p99 = 0.0, 0.0
+def bending_stress(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, h: float,
+                   scale: np.ndarray | None = None) -> np.ndarray:
+    """Failure measure of the model (docs/model.md), linearised: per bond sigma_b = max over its ends of
+    |e^T S e| [Pa]. w: half-edge deviations (e,) or (e, c) [m]; returns (b,) or (b, c).
+
+    V_i = (3 s_i k_s,i / h^2) sum_j w_ij r_ij r_ij^T (moment virial, Voigt xx, xy, yy; s_i: `scale`,
+    default 1) and S_i = (V_i + sum_j V_j) / (A_i + sum_j A_j) over i and its bonded neighbours."""
+    w2 = w.reshape(len(op.owner), -1)
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    n = len(pts)
+    r = pts[op.neighbor] - pts[op.owner]
+    ks = np.asarray(k_s, dtype=np.float64) * (1.0 if scale is None else np.asarray(scale, dtype=np.float64))
+    coef = (3.0 * ks[op.owner] / h**2)[:, None] * w2
+    V = np.stack([np.stack([np.bincount(op.owner, coef[:, c] * r[:, a] * r[:, b], minlength=n)
+                            for a, b in ((0, 0), (0, 1), (1, 1))], axis=1) for c in range(w2.shape[1])], axis=2)
+    area = np.asarray(mesh.particle_area, dtype=np.float64)
+    off = np.asarray(mesh.neighbor_offsets, dtype=np.int64)
+    owner = np.repeat(np.arange(n), np.diff(off))
+    nbr = np.asarray(mesh.neighbor_index, dtype=np.int64)
+    Vs = V.copy()
+    np.add.at(Vs, owner, V[nbr])
+    den = area + np.bincount(owner, area[nbr], minlength=n)
+    S = Vs / den[:, None, None]  # (n, 3, c)
+    d, length = _bond_vectors(mesh)
+    e = d / length[:, None]
+    ee = np.stack([e[:, 0] ** 2, 2.0 * e[:, 0] * e[:, 1], e[:, 1] ** 2], axis=1)
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+    s_i = np.abs(np.einsum("bk,bkc->bc", ee, S[bonds[:, 0]]))
+    s_j = np.abs(np.einsum("bk,bkc->bc", ee, S[bonds[:, 1]]))
+    out = np.maximum(s_i, s_j)
+    return out.reshape(-1) if w.ndim == 1 else out
+
+
+def _flexural_concentration(mesh, Kc, sigma_b, win, material: Material) -> tuple[float, float, float]:
+    """Max / p99 of the bond bending stress over the plate's outer-fibre principal stress 6 |M|_max / h^2,
+    M = D [(1 - nu) kappa + nu tr(kappa) I], for the two cylindrical cases (window bonds), and the median
+    over window particles of the ratio of their most loaded bond (the typical stencil's reading)."""
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)
+    b_win = win[bonds[:, 0]] & win[bonds[:, 1]]
+    D, nu, h = material.flexural_rigidity, material.poisson_ratio, material.thickness
+    worst, p99, medians = 0.0, 0.0, []
     for c in (0, 1):
-        kxx, kyy, kxy = Kc[0, c], Kc[1, c], 0.5 * Kc[2, c]
-        kmax = np.max(np.abs(np.linalg.eigvalsh([[kxx, kxy], [kxy, kyy]])))
-        ratio = fibre[:, c] / (0.5 * h * kmax)
-        worst = max(worst, float(ratio.max()))
-        p99 = max(p99, float(np.percentile(ratio, 99)))
-    return worst, p99
+        k = np.array([[Kc[0, c], 0.5 * Kc[2, c]], [0.5 * Kc[2, c], Kc[1, c]]])
+        M = D * ((1.0 - nu) * k + nu * np.trace(k) * np.eye(2))
+        sigma = 6.0 * np.max(np.abs(np.linalg.eigvalsh(M))) / h**2
+        ratio = sigma_b[:, c] / sigma
+        worst = max(worst, float(ratio[b_win].max()))
+        p99 = max(p99, float(np.percentile(ratio[b_win], 99)))
+        node = np.zeros(len(win))
+        np.maximum.at(node, bonds[:, 0], ratio)
+        np.maximum.at(node, bonds[:, 1], ratio)
+        medians.append(float(np.median(node[win])))
+    return worst, p99, float(np.mean(medians))
 
 
 def _measure(mesh, material: Material, c_e: float, c_b: float, reuse=None):
@@ -458,8 +538,9 @@ def _measure(mesh, material: Material, c_e: float, c_b: float, reuse=None):
     k_s = c_b * bending_stiffness(mesh, material)
     Kc, W, w, f_bend = _measure_bending(mesh, op, k_s, win, centre, f_bend)
     d, nu_b = _fit_rigidity(Kc, W, material.poisson_ratio)
-    c_f, c_f99 = _flexural_concentration(Kc, w, op, win, h)
-    return dict(E=eh / h, nu=nu, D=d, nu_b=nu_b, c_T=c_t, c_T99=c_t99, c_F=c_f, c_F99=c_f99,
+    sigma_b = bending_stress(mesh, op, k_s, w, h, free_edge_moment_scale(mesh, k_s, material))
+    c_f, c_f99, c_f50 = _flexural_concentration(mesh, Kc, sigma_b, win, material)
+    return dict(E=eh / h, nu=nu, D=d, nu_b=nu_b, c_T=c_t, c_T99=c_t99, c_F=c_f, c_F99=c_f99, c_F50=c_f50,
                 window=int(win.sum()), l_mean=l_mean, op=op, factor_inplane=f_in, factor_bending=f_bend)
 
 
@@ -534,7 +615,7 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
         stiffness_factor=float(c_e),
         bending_factor=float(c_b),
         tensile_factor=raw["c_T"],
-        flexural_factor=raw["c_F"],
+        flexural_factor=fixed["c_F"],
         youngs_modulus_raw=raw["E"],
         poisson_ratio_raw=raw["nu"],
         flexural_rigidity_raw=raw["D"],
@@ -542,7 +623,8 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
         poisson_ratio=fixed["nu"],
         flexural_rigidity=fixed["D"],
         tensile_factor_p99=raw["c_T99"],
-        flexural_factor_p99=raw["c_F99"],
+        flexural_factor_p99=fixed["c_F99"],
+        flexural_factor_median=fixed["c_F50"],
         bending_poisson_ratio_raw=raw["nu_b"],
         window_node_count=raw["window"],
         mean_bond_length=raw["l_mean"],

@@ -78,13 +78,18 @@ def smallest_eigenvector(C: wp.mat33):
 
 
 @wp.func
-def fibre_strain_index(
-    stretch: float, w_max: float, rest_length: float, thickness: float, E: float, st: float, sf: float
+def failure_index(
+    stretch: float, rest_length: float, e: wp.vec3, stress_i: wp.mat33, stress_j: wp.mat33, E: float, st: float,
+    sf: float,
 ):
-    """Failure index E eps_a / st + E eps_f / sf (>= 1 breaks); st, sf include the mesh factors."""
+    """Failure index E eps_a / st + sigma_b / sf (>= 1 breaks); st, sf include the mesh factors.
+
+    sigma_b = max over the two ends of |e^T S e|: the bending (outer-fibre) stress normal to the bond's
+    crack plane, from the smoothed moment-virial stress S of each end particle (docs/model.md)."""
     eps_a = stretch / rest_length
-    eps_f = thickness * w_max / (rest_length * rest_length)
-    return E * eps_a / st + E * eps_f / sf
+    s_i = wp.abs(wp.dot(e, stress_i * e))
+    s_j = wp.abs(wp.dot(e, stress_j * e))
+    return E * eps_a / st + wp.max(s_i, s_j) / sf
 
 
 @wp.func
@@ -131,14 +136,18 @@ def lmn_normal_kernel(
     neighbor_offsets: wp.array(dtype=wp.int32),
     neighbor_index: wp.array(dtype=wp.int32),
     neighbor_bond: wp.array(dtype=wp.int32),
+    particle_moment_scale: wp.array(dtype=float),
+    compute_moment: int,
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     bond_state: wp.array(dtype=wp.int32),
     # Out:
     normal_out: wp.array(dtype=wp.vec3),
     normal_ok_out: wp.array(dtype=wp.int32),
+    moment_out: wp.array(dtype=wp.mat33),
 ):
-    """Least-squares tangent-plane normal through x_i over intact bonded neighbours."""
+    """Least-squares tangent-plane normal through x_i over intact bonded neighbours and (compute_moment)
+    the moment virial V_i = (3 k_s,i / h^2) sum_j w_ij p_ij p_ij^T, p_ij = d_ij - w_ij a_i [N m = Pa m^2]."""
     i = wp.tid()
     C = wp.mat33(0.0)
     count = int(0)
@@ -156,6 +165,44 @@ def lmn_normal_kernel(
         if ratio > 1.0e-6:
             normal_out[i] = a
             normal_ok_out[i] = 1
+            if compute_moment != 0:
+                V = wp.mat33(0.0)
+                for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
+                    if bond_state[neighbor_bond[e]] == INTACT:
+                        d = bond_vector(neighbor_rest[e], particle_u[i], particle_u[neighbor_index[e]])
+                        w = wp.dot(d, a)
+                        p = d - w * a
+                        V += w * wp.outer(p, p)
+                moment_out[i] = particle_moment_scale[i] * V
+                return
+    if compute_moment != 0:
+        moment_out[i] = wp.mat33(0.0)
+
+
+@wp.kernel
+def stress_smoothing_kernel(
+    # Model:
+    neighbor_offsets: wp.array(dtype=wp.int32),
+    neighbor_index: wp.array(dtype=wp.int32),
+    neighbor_bond: wp.array(dtype=wp.int32),
+    particle_area: wp.array(dtype=float),
+    # State in:
+    bond_state: wp.array(dtype=wp.int32),
+    moment: wp.array(dtype=wp.mat33),
+    # Out:
+    stress_out: wp.array(dtype=wp.mat33),
+):
+    """Bending stress S_i = (V_i + sum_j V_j) / (A_i + sum_j A_j) over i and its intact neighbours [Pa]:
+    the area average of the moment-virial stress V/A over the one-ring (outer fibre, 6 M / h^2)."""
+    i = wp.tid()
+    V = moment[i]
+    area = particle_area[i]
+    for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
+        if bond_state[neighbor_bond[e]] == INTACT:
+            j = neighbor_index[e]
+            V += moment[j]
+            area += particle_area[j]
+    stress_out[i] = V / area
 
 
 @wp.kernel
@@ -213,6 +260,8 @@ def bond_force_kernel(
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     normal: wp.array(dtype=wp.vec3),
+    stress: wp.array(dtype=wp.mat33),
+    particle_fix: wp.array(dtype=wp.int32),
     # State in/out:
     bond_state: wp.array(dtype=wp.int32),
     bond_slip: wp.array(dtype=wp.vec3),
@@ -243,11 +292,10 @@ def bond_force_kernel(
         a_j = normal[j]
         w_ij = wp.dot(d, a_i)
         w_ji = -wp.dot(d, a_j)
-        if breakable != 0:
-            index = fibre_strain_index(
-                stretch, wp.max(wp.abs(w_ij), wp.abs(w_ji)), L0, thickness, youngs_modulus,
-                tensile_limit, flexural_limit,
-            )
+        # A bond between two fully held particles cannot deform: it is part of the clamp, not the body.
+        if breakable != 0 and (particle_fix[i] != 7 or particle_fix[j] != 7):
+            index = failure_index(stretch, L0, e, stress[i], stress[j], youngs_modulus, tensile_limit,
+                                  flexural_limit)
             if index >= 1.0:
                 state = BROKEN
                 bond_state[b] = BROKEN
@@ -344,12 +392,20 @@ def eval_normals(model: Model, state: State) -> None:
             outputs=[state.particle_normal, state.particle_normal_ok],
         )
         return
+    moment = int(model.breakable)
     wp.launch(
         lmn_normal_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.neighbor_rest, model.neighbor_offsets, model.neighbor_index, model.neighbor_bond,
-                state.particle_u, state.bond_state],
-        outputs=[state.particle_normal, state.particle_normal_ok],
+                model.particle_moment_scale, moment, state.particle_u, state.bond_state],
+        outputs=[state.particle_normal, state.particle_normal_ok, state.particle_moment],
     )
+    if moment:
+        wp.launch(
+            stress_smoothing_kernel, dim=model.particle_count, device=model.device,
+            inputs=[model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, model.particle_area,
+                    state.bond_state, state.particle_moment],
+            outputs=[state.particle_stress],
+        )
 
 
 def eval_bond_forces(model: Model, state: State, dt: float) -> None:
@@ -374,7 +430,7 @@ def eval_bond_forces(model: Model, state: State, dt: float) -> None:
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
                 int(model.breakable), model.friction_ice_ice, dt, state.time,
-                state.particle_u, state.particle_v, state.particle_normal,
+                state.particle_u, state.particle_v, state.particle_normal, state.particle_stress, model.particle_fix,
                 state.bond_state, state.bond_slip, state.bond_break_time],
         outputs=[state.particle_f],
     )

@@ -125,7 +125,7 @@ def _thesis_stiffness(case: Case, mesh: SheetMesh, L0: np.ndarray) -> tuple[floa
 
 def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
     """All fixed arrays of a run. Calibration factors are computed on this mesh (cached)."""
-    from ..calibration import Material, axial_stiffness, bending_stiffness, calibrate
+    from ..calibration import Material, axial_stiffness, bending_stiffness, calibrate, free_edge_moment_scale
 
     ice, water, bond = case.ice, case.water, case.bond
     h, E = ice.thickness, ice.youngs_modulus
@@ -151,10 +151,11 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         cal = calibrate(mesh, material)
         info["calibration"] = cal.as_dict()
         factors = {k: getattr(cal, k) for k in factors}
-        # Flexural strength factor: the 99th percentile of the bending strain concentration, not its maximum,
-        # which is one extreme stencil and grows with mesh size (docs/design.md). Tension keeps the maximum:
-        # a uniform tensile field fails at its weakest bond (T4).
-        factors["flexural_factor"] = cal.flexural_factor_p99
+        # Flexural strength factor: the median stencil's reading of the bending stress (calibration), not an
+        # upper percentile: bending failure starts in a local stress peak (clamp, load, breaking distance)
+        # that spans a few stencils, whose stress the typical stencil reads (docs/model.md). Tension keeps
+        # the maximum: a uniform tensile field fails at its weakest bond (T4).
+        factors["flexural_factor"] = cal.flexural_factor_median
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)
@@ -162,6 +163,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
 
     m_pair = mass[bi] * mass[bj] / (mass[bi] + mass[bj])
     bend_k = np.zeros(n)
+    moment_scale = np.zeros(n)
     shear_k, delta0 = 0.0, 1.0
     if thesis:
         k_n, shear_k = _thesis_stiffness(case, mesh, L0)
@@ -171,6 +173,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
     else:
         k_b = factors["stiffness_factor"] * axial_stiffness(mesh, material)
         bend_k = factors["bending_factor"] * bending_stiffness(mesh, material)
+        # Failure stress: moment virial 3 s_i k_s,i / h^2 sum_j w p p^T, s_i normalising free-edge stencils.
+        moment_scale = 3.0 * free_edge_moment_scale(mesh, bend_k, material) * bend_k / h**2
     c_b = 2.0 * bond.damping_ratio * np.sqrt(m_pair * k_b)
     bend_c = 2.0 * bond.bending_damping_ratio * np.sqrt(mass * bend_k)
     heave_c = 2.0 * water.heave_damping_ratio * np.sqrt(mass * water.density * case.run.gravity * area)
@@ -213,7 +217,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         device=device, particle_count=n, bond_count=nb, particle_X=X,
         particle_z0=f32(X[:, 2]), particle_mass=f32(mass),
         particle_inv_inertia=f32(1.0 / (case.run.mass_scale * mass)), particle_area=f32(area),
-        particle_bend_k=f32(bend_k), particle_bend_c=f32(bend_c),
+        particle_bend_k=f32(bend_k), particle_bend_c=f32(bend_c), particle_moment_scale=f32(moment_scale),
         neighbor_offsets=i32(mesh.neighbor_offsets), neighbor_index=i32(mesh.neighbor_index),
         neighbor_bond=i32(mesh.neighbor_bond), neighbor_rest=v3(X[mesh.neighbor_index] - X[_csr_rows(mesh)]),
         ring_offsets=i32(mesh.ring_offsets),
@@ -253,6 +257,8 @@ def initial_state(model: Model) -> State:
         particle_u=zeros3(n), particle_v=zeros3(n), particle_f=zeros3(n),
         particle_normal=wp.array(normal, dtype=wp.vec3, device=dev),
         particle_normal_ok=wp.zeros(n, dtype=wp.int32, device=dev),
+        particle_moment=wp.zeros(n, dtype=wp.mat33, device=dev),
+        particle_stress=wp.zeros(n, dtype=wp.mat33, device=dev),
         bond_state=wp.zeros(nb, dtype=wp.int32, device=dev), bond_slip=zeros3(nb),
         bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
     )

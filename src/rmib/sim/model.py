@@ -41,6 +41,8 @@ class Model:
     "Bending (tangent-plane) spring k_s,i [N/m], shape (n,)."
     particle_bend_c: wp.array
     "Bending dashpot c_s,i [N s/m], shape (n,)."
+    particle_moment_scale: wp.array
+    "3 k_s,i / h^2 [N/m^3]: moment virial V_i = scale * sum_j w_ij p_ij p_ij^T (failure stress), shape (n,)."
 
     neighbor_offsets: wp.array
     "CSR offsets over each particle's bonded neighbours, shape (n+1,)."
@@ -128,6 +130,10 @@ class State:
     "LMN normal a_i [-], shape (n,) vec3; zero where the particle has no bending spring."
     particle_normal_ok: wp.array
     "1 where particle i has a bending spring this step, shape (n,)."
+    particle_moment: wp.array
+    "Moment virial V_i (area x outer-fibre bending stress) [Pa m^2], shape (n,) mat33 (breakable runs only)."
+    particle_stress: wp.array
+    "One-ring area average of V/A: outer-fibre bending stress tensor [Pa], shape (n,) mat33 (breakable only)."
     bond_state: wp.array
     "0 intact, 1 broken (compression + friction), 2 released, shape (b,)."
     bond_slip: wp.array

@@ -176,20 +176,31 @@ def t3_cantilever(sp: Specimen) -> list[dict]:
 
 
 def t5_cantilever_failure(sp: Specimen) -> list[dict]:
+    """Tip-load ramp to the first bond failure. The failure load is the clamp reaction at that instant (the
+    load the beam carries): under a ramp the applied tip load runs ahead of the damped beam's response by
+    rate x lag (~3-5 % here), which is a property of the loading, not of the strength."""
     ice, _ = sp.material()
     L, b, h = 10.0, 2.0, ice.thickness
     P_f = ice.flexural_strength * b * h**2 / (6 * L)
     ramp_s = 5.0 if sp.quick else 8.0
     sim = _cantilever(sp, {"rate": [0, 0, -P_f / ramp_s]}, breakable=True)
+    held = sim.mesh.points[:, 0] <= 1e-6
+    times, reactions = [0.0], [0.0]
     while sim.broken_bond_count == 0 and sim.state.time < 2 * ramp_s:
         sim.advance(0.05, check_every=500)
+        if sim.broken_bond_count == 0:
+            times.append(sim.state.time)
+            reactions.append(-sim.region_force(held)[2])  # internal forces on the clamp point down
     bt = sim.state.bond_break_time.numpy()
     first = bt[bt >= 0].min() if (bt >= 0).any() else math.inf
     broken = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
     mid_x = sim.mesh.points[sim.mesh.bonds[broken]].mean(axis=1)[:, 0] if len(broken) else np.array([np.inf])
     root = float(np.max(mid_x))
     l = _spacing(sp, 0.5)
-    return [record("T5.failure_load", first * P_f / ramp_s, P_f, "N", 0.10),
+    # Reaction at the failure time, extrapolated linearly from the last two samples before it.
+    (t1, t2), (r1, r2) = times[-2:], reactions[-2:]
+    load = r2 + (r2 - r1) * (first - t2) / (t2 - t1) if math.isfinite(first) else math.inf
+    return [record("T5.failure_load", load, P_f, "N", 0.10),
             record("T5.crack_distance_from_root", root, 0.0 + 1.5 * l, "m", 0.0, low=-1e9, high=1.0)]
 
 
