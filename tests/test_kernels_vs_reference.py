@@ -220,6 +220,12 @@ def test_setup_parameters_match_reference(device):
     np.testing.assert_allclose(h.k_s, k_s, rtol=1e-6)
     np.testing.assert_allclose(h.c_s, ref.bending_damping(k_s, h.mass, bond.bending_damping_ratio), rtol=1e-6)
     np.testing.assert_allclose(sim.model.bond_rest_length.numpy(), L0, rtol=1e-6)
+    D = ref.plate_rigidity(ice.youngs_modulus, ice.thickness, ice.poisson_ratio)
+    s = ref.free_edge_moment_scale(h.X, h.rest, mesh.bond_is_boundary, mesh.node_is_boundary, mesh.particle_area,
+                                   offsets, nbr_bond, h.csr[3], k_s, D, ice.poisson_ratio)
+    assert (s[~mesh.node_is_boundary] == 1.0).all() and (s[mesh.node_is_boundary] != 1.0).any()
+    np.testing.assert_allclose(sim.model.particle_moment_scale.numpy(), 3.0 * s * k_s / ice.thickness**2,
+                               rtol=1e-5)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -328,8 +334,14 @@ def test_failure(device):
     F = h.bond_forces()
     u, v = h.u, h.v
     a, ok = h.ref_lmn(u, state0)
-    args = (u, h.rest, h.bi, h.bj, state0, a, ok, ice.youngs_modulus, ice.thickness,
-            ice.tensile_strength, ice.flexural_strength)
+    # bending stress of the state before this call's failures (what the kernel used)
+    S = ref.bending_stress(u, h.rest, h.bi, h.bj, state0, a, ok, *h.csr,
+                           m.particle_moment_scale.numpy().astype(np.float64), h.area)
+    S_kernel = h.state.particle_stress.numpy().astype(np.float64)
+    sign = np.where(np.einsum("nk,nk->n", a, h.state.particle_normal.numpy()) < 0, -1.0, 1.0)
+    assert_forces_close((sign[:, None, None] * S_kernel).reshape(h.n, 9), S.reshape(h.n, 9), "bending stress")
+    fix = m.particle_fix.numpy()
+    args = (u, h.rest, h.bi, h.bj, state0, S, fix, ice.youngs_modulus, ice.tensile_strength, ice.flexural_strength)
     c_T, c_F = m.tensile_factor, m.flexural_factor
     margin = 1e-3  # bonds whose failure index is within 0.1 % of 1 may go either way in float32
     sure = ref.failure_mask(*args, c_T * (1 + margin), c_F * (1 + margin))

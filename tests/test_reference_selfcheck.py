@@ -188,8 +188,10 @@ def test_lmn_invalid_cases():
     u = np.zeros((3, 3))
     a, valid = ref.lmn_normals(u, rest, bi, bj, np.zeros(2, int), *csr)
     assert not valid.any() and np.all(a == 0)
-    # the w=0 convention for missing normals in failure: pure stretch decides
-    brk = ref.failure_mask(u, rest, bi, bj, np.zeros(2, int), a, valid, 1.0, 0.1, 1.0, 1.0, 1.0, 1.0)
+    # missing normals carry no bending stress in failure: pure stretch decides
+    S = ref.bending_stress(u, rest, bi, bj, np.zeros(2, int), a, valid, *csr, 1.0, 1.0)
+    assert not S.any()
+    brk = ref.failure_mask(u, rest, bi, bj, np.zeros(2, int), S, np.zeros(3, int), 1.0, 1.0, 1.0, 1.0, 1.0)
     assert not brk.any()
 
 
@@ -215,24 +217,68 @@ def test_failure_mask_formula(mesh):
     args = _bend_args(mesh)
     u = mesh["u"]
     a, valid = ref.lmn_normals(u, *args)
-    rest, bi, bj = mesh["rest"], mesh["bi"], mesh["bj"]
-    E, h, st, sf, cT, cF = 1e9, 0.3, 0.4e6, 0.6e6, 1.3, 0.9
+    rest, bi, bj, n = mesh["rest"], mesh["bi"], mesh["bj"], mesh["n"]
+    area = 0.5 + mesh["rng"].random(n)
+    scale_m = 1e7 * (1.0 + mesh["rng"].random(n))
+    S = ref.bending_stress(u, *args[:4], a, valid, *args[4:], scale_m, area)
+    E, st, sf, cT, cF = 1e9, 0.4e6, 0.6e6, 1.3, 0.9
     d = rest + u[bj] - u[bi]
     L, L0 = np.linalg.norm(d, axis=1), np.linalg.norm(rest, axis=1)
-    wij = np.einsum("bk,bk->b", d, a[bi]) * valid[bi]
-    wji = -np.einsum("bk,bk->b", d, a[bj]) * valid[bj]
-    meas = E * (L - L0) / L0 / (cT * st) + E * h * np.maximum(abs(wij), abs(wji)) / L0**2 / (cF * sf)
+    e = d / L[:, None]
+    s_b = np.maximum(abs(np.einsum("bk,bkl,bl->b", e, S[bi], e)), abs(np.einsum("bk,bkl,bl->b", e, S[bj], e)))
+    meas = E * (L - L0) / L0 / (cT * st) + s_b / (cF * sf)
     # choose the threshold so that roughly half the bonds break
     scale = np.median(meas)
     state = np.zeros(mesh["nb"], int)
     state[:3] = 1
-    brk = ref.failure_mask(u, rest, bi, bj, state, a, valid, E, h, st * scale, sf * scale, cT, cF)
+    fix = np.zeros(n, int)
+    brk = ref.failure_mask(u, rest, bi, bj, state, S, fix, E, st * scale, sf * scale, cT, cF)
     expect = (meas / scale >= 1.0) & (state == 0)
     np.testing.assert_array_equal(brk, expect)
     assert 0 < brk.sum() < mesh["nb"]
-    # the sign of a is free
-    brk2 = ref.failure_mask(u, rest, bi, bj, state, -a, valid, E, h, st * scale, sf * scale, cT, cF)
-    np.testing.assert_array_equal(brk, brk2)
+    # the sign of a is free: S flips with it, the failure measure does not
+    a2 = a.copy()
+    a2[::2] *= -1.0
+    S2 = ref.bending_stress(u, *args[:4], a2, valid, *args[4:], scale_m, area)
+    np.testing.assert_allclose(S2[::2], -S[::2], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(S2[1::2], S[1::2], rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(brk, ref.failure_mask(u, rest, bi, bj, state, S2, fix, E, st * scale, sf * scale,
+                                                        cT, cF))
+    # bonds between two fully held particles never break; one held end is not enough
+    fix[bi[expect][0]] = 7
+    fix[bj[expect][0]] = 7
+    brk3 = ref.failure_mask(u, rest, bi, bj, state, S, fix, E, st * scale, sf * scale, cT, cF)
+    both = (fix[bi] == 7) & (fix[bj] == 7)
+    assert both.sum() == 1
+    np.testing.assert_array_equal(brk3, expect & ~both)
+
+
+def test_bending_stress_regular_lattice():
+    """Uniform cylindrical bending z = kappa x^2 / 2 of a regular lattice: the interior stress equals the
+    plate's outer-fibre stress 6 M / h^2 with M = D (kappa, nu kappa), nu = 1/3 (the lattice's own nu)."""
+    l, kappa, E, h, nu = 0.8, 1e-3, 1e9, 0.3, 1.0 / 3.0
+    rows = 9
+    pts = np.array([[(c + 0.5 * (r % 2)) * l, r * l * np.sqrt(3) / 2] for r in range(rows) for c in range(rows)])
+    tri = Delaunay(pts).simplices
+    edges = sorted({(min(a, b), max(a, b)) for t in tri for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))})
+    edges = np.array([e for e in edges if abs(np.linalg.norm(pts[e[1]] - pts[e[0]]) - l) < 1e-9])
+    bi, bj = edges[:, 0], edges[:, 1]
+    n = len(pts)
+    X = np.column_stack([pts, np.zeros(n)])
+    rest = X[bj] - X[bi]
+    csr = ref.build_neighbour_csr(bi, bj, n)
+    A = np.sqrt(3) / 2 * l**2  # interior cell
+    k_s = ref.bending_stiffness(E, h, nu, A, rest, csr[0], csr[2])
+    D = ref.plate_rigidity(E, h, nu)
+    u = np.zeros((n, 3))
+    u[:, 2] = 0.5 * kappa * (pts[:, 0] - pts[:, 0].mean()) ** 2
+    state = np.zeros(len(bi), int)
+    a, valid = ref.lmn_normals(u, rest, bi, bj, state, *csr)
+    S = ref.bending_stress(u, rest, bi, bj, state, a, valid, *csr, 3.0 * k_s / h**2, A)
+    centre = np.argmin(np.linalg.norm(pts - pts.mean(axis=0), axis=1))
+    sigma = 6.0 * D * kappa / h**2
+    np.testing.assert_allclose([S[centre, 0, 0], S[centre, 1, 1], S[centre, 0, 1]], [sigma, nu * sigma, 0.0],
+                               rtol=2e-3, atol=2e-3 * sigma)
 
 
 # ----------------------------------------------------------------------------------------------

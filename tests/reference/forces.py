@@ -66,6 +66,8 @@ __all__ = [
     "lmn_normals",
     "bending_forces",
     "bending_energy",
+    "free_edge_moment_scale",
+    "bending_stress",
     "failure_mask",
     "friction_forces",
     "release_mask",
@@ -375,21 +377,103 @@ def bending_energy(u, rest_vec, bond_i, bond_j, state, nbr_offsets, nbr_index, n
 # ----------------------------------------------------------------------------------------------
 # failure of intact bonds (calibrated model)
 # ----------------------------------------------------------------------------------------------
-def failure_mask(u, rest_vec, bond_i, bond_j, state, a, valid, E, h, sigma_t, sigma_f, c_T, c_F) -> np.ndarray:
-    """Bonds that break this step, shape (b,) bool (only intact bonds can be True).
+def free_edge_moment_scale(points, rest_vec, bond_is_boundary, node_is_boundary, area, nbr_offsets, nbr_bond,
+                           nbr_sign, k_s, D, nu) -> np.ndarray:
+    """s_i [-], shape (n,): 1 for interior particles. For a boundary particle with >= 1 boundary bond and
+    a non-degenerate stencil (det(R^T R) > COLLINEAR_TOL tr^2, rows r_ij = X_j - X_i in the plane):
+        t      = principal direction of sum over boundary bonds of e e^T (edge tangent), n = t rotated 90 deg
+        kappa  = t t^T - nu n n^T                         (free-edge bending mode, M_nn = 0)
+        z_j    = 1/2 r_j^T kappa r_j,  g = (R^T R)^-1 R^T z,  w_j = z_j - g . r_j
+        M_tt   = k_s,i / (2 A_i) sum_j w_j (t . r_j)^2
+        s_i    = D (1 - nu^2) / M_tt   (if M_tt > 0)
+    points: reference positions (n, 2 or 3); only x, y are used."""
+    rest_vec = _f64(rest_vec)
+    n = len(nbr_offsets) - 1
+    area, k_s = _per(area, n), _per(k_s, n)
+    s = np.ones(n)
+    for i in range(n):
+        if not node_is_boundary[i]:
+            continue
+        rows, tang = [], np.zeros((2, 2))
+        for e in range(nbr_offsets[i], nbr_offsets[i + 1]):
+            b = int(nbr_bond[e])
+            r = nbr_sign[e] * rest_vec[b, :2]
+            rows.append(r)
+            if bond_is_boundary[b]:
+                u = r / np.linalg.norm(r)
+                tang += np.outer(u, u)
+        R = np.array(rows)
+        if len(R) < 2 or not tang.any():
+            continue
+        RtR = R.T @ R
+        if np.linalg.det(RtR) <= COLLINEAR_TOL * np.trace(RtR) ** 2:
+            continue
+        t = np.linalg.eigh(tang)[1][:, 1]
+        nrm = np.array([-t[1], t[0]])
+        kappa = np.outer(t, t) - nu * np.outer(nrm, nrm)
+        z = np.array([0.5 * r @ kappa @ r for r in R])
+        g = np.linalg.solve(RtR, R.T @ z)
+        m_tt = k_s[i] / (2.0 * area[i]) * sum((zj - g @ r) * (t @ r) ** 2 for zj, r in zip(z, R))
+        if m_tt > 0.0:
+            s[i] = D * (1.0 - nu**2) / m_tt
+    return s
 
-    a, valid: the LMN normals of the current configuration (``lmn_normals``); any sign.
-        eps_a = (L - L0) / L0                          (signed: compression lowers the measure)
-        w_ij  = d_b . a_i,  w_ji = -d_b . a_j          (i = bond_i, j = bond_j; invalid normal -> w = 0)
-        eps_f = h max(|w_ij|, |w_ji|) / L0^2
-        break if  E eps_a / (c_T sigma_t) + E eps_f / (c_F sigma_f) >= 1
-    E, h, sigma_t, sigma_f, c_T, c_F: scalars or per bond (b,).
+
+def bending_stress(u, rest_vec, bond_i, bond_j, state, a, valid, nbr_offsets, nbr_index, nbr_bond, nbr_sign,
+                   moment_scale, area) -> np.ndarray:
+    """Outer-fibre bending stress tensor per particle [Pa], shape (n, 3, 3).
+
+    a, valid: LMN normals (``lmn_normals``; any sign). moment_scale_i = 3 s_i k_s,i / h^2 [N/m^3].
+        V_i = moment_scale_i sum_j w_ij p_ij p_ij^T,  w_ij = d_ij . a_i,  p_ij = d_ij - w_ij a_i
+              (intact neighbours j; V_i = 0 if i has no valid normal)
+        S_i = (V_i + sum_j sgn(a_i . a_j) V_j) / (A_i + sum_j A_j)   (j: intact neighbours of i;
+              V_i flips sign with a_i, so S_i is defined up to the sign of a_i; |e^T S e| is not)
     """
     u = _f64(u)
     rest_vec = _f64(rest_vec)
     a = _f64(a)
+    n = u.shape[0]
+    moment_scale, area = _per(moment_scale, n), _per(area, n)
+    V = np.zeros((n, 3, 3))
+    for i in range(n):
+        if not valid[i]:
+            continue
+        for e in range(nbr_offsets[i], nbr_offsets[i + 1]):
+            if state[nbr_bond[e]] != INTACT:
+                continue
+            d = _d_entry(u, rest_vec, bond_i, bond_j, nbr_bond, nbr_sign, e)
+            w = np.dot(d, a[i])
+            p = d - w * a[i]
+            V[i] += moment_scale[i] * w * np.outer(p, p)
+    S = np.zeros((n, 3, 3))
+    for i in range(n):
+        tot, A = V[i].copy(), area[i]
+        for e in range(nbr_offsets[i], nbr_offsets[i + 1]):
+            if state[nbr_bond[e]] != INTACT:
+                continue
+            j = int(nbr_index[e])
+            tot += (-1.0 if np.dot(a[i], a[j]) < 0.0 else 1.0) * V[j]
+            A += area[j]
+        S[i] = tot / A
+    return S
+
+
+def failure_mask(u, rest_vec, bond_i, bond_j, state, S, fix, E, sigma_t, sigma_f, c_T, c_F) -> np.ndarray:
+    """Bonds that break this step, shape (b,) bool (only intact bonds can be True).
+
+    S: bending stress per particle (``bending_stress``) (n, 3, 3); fix: held-component bit mask (n,)
+    (7 = fully held).
+        eps_a   = (L - L0) / L0                        (signed: compression lowers the measure)
+        sigma_b = max(|e^T S_i e|, |e^T S_j e|),  e = d_b / L
+        break if  E eps_a / (c_T sigma_t) + sigma_b / (c_F sigma_f) >= 1,
+        except bonds between two fully held particles (fix == 7 at both ends), which never break.
+    E, sigma_t, sigma_f, c_T, c_F: scalars or per bond (b,).
+    """
+    u = _f64(u)
+    rest_vec = _f64(rest_vec)
+    S = _f64(S)
     nb = rest_vec.shape[0]
-    E, h = _per(E, nb), _per(h, nb)
+    E = _per(E, nb)
     sigma_t, sigma_f = _per(sigma_t, nb), _per(sigma_f, nb)
     c_T, c_F = _per(c_T, nb), _per(c_F, nb)
     brk = np.zeros(nb, dtype=bool)
@@ -397,14 +481,15 @@ def failure_mask(u, rest_vec, bond_i, bond_j, state, a, valid, E, h, sigma_t, si
         if state[b] != INTACT:
             continue
         i, j = int(bond_i[b]), int(bond_j[b])
+        if fix[i] == 7 and fix[j] == 7:
+            continue
         d = rest_vec[b] + (u[j] - u[i])
         L = np.linalg.norm(d)
         L0 = np.linalg.norm(rest_vec[b])
+        e = d / L
         eps_a = (L - L0) / L0
-        w_ij = np.dot(d, a[i]) if valid[i] else 0.0
-        w_ji = -np.dot(d, a[j]) if valid[j] else 0.0
-        eps_f = h[b] * max(abs(w_ij), abs(w_ji)) / L0**2
-        measure = E[b] * eps_a / (c_T[b] * sigma_t[b]) + E[b] * eps_f / (c_F[b] * sigma_f[b])
+        sigma_b = max(abs(e @ S[i] @ e), abs(e @ S[j] @ e))
+        measure = E[b] * eps_a / (c_T[b] * sigma_t[b]) + sigma_b / (c_F[b] * sigma_f[b])
         brk[b] = measure >= 1.0
     return brk
 

@@ -188,19 +188,25 @@ def stress_smoothing_kernel(
     particle_area: wp.array(dtype=float),
     # State in:
     bond_state: wp.array(dtype=wp.int32),
+    normal: wp.array(dtype=wp.vec3),
     moment: wp.array(dtype=wp.mat33),
     # Out:
     stress_out: wp.array(dtype=wp.mat33),
 ):
-    """Bending stress S_i = (V_i + sum_j V_j) / (A_i + sum_j A_j) over i and its intact neighbours [Pa]:
-    the area average of the moment-virial stress V/A over the one-ring (outer fibre, 6 M / h^2)."""
+    """Bending stress S_i = (V_i + sum_j sgn(a_i.a_j) V_j) / (A_i + sum_j A_j) over i and its intact
+    neighbours [Pa]: the area average of the moment-virial stress V/A over the one-ring (outer fibre,
+    6 M / h^2). V flips sign with a; the sign factor keeps the average consistent for any orientation."""
     i = wp.tid()
     V = moment[i]
+    a_i = normal[i]
     area = particle_area[i]
     for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
         if bond_state[neighbor_bond[e]] == INTACT:
             j = neighbor_index[e]
-            V += moment[j]
+            if wp.dot(a_i, normal[j]) < 0.0:
+                V -= moment[j]
+            else:
+                V += moment[j]
             area += particle_area[j]
     stress_out[i] = V / area
 
@@ -403,7 +409,7 @@ def eval_normals(model: Model, state: State) -> None:
         wp.launch(
             stress_smoothing_kernel, dim=model.particle_count, device=model.device,
             inputs=[model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, model.particle_area,
-                    state.bond_state, state.particle_moment],
+                    state.bond_state, state.particle_normal, state.particle_moment],
             outputs=[state.particle_stress],
         )
 
