@@ -1,4 +1,4 @@
-"""Validation T1-T5 (physics.md §7.3) on the dynamic code, for two parameter sets, on every device.
+"""Validation T1-T5b (physics.md §7.3) on the dynamic code, for two parameter sets, on every device.
 
 Set A: physics.md defaults (h = 0.3 m, E = 1 GPa, specimen default spacings).
 Set B: a thicker, stiffer sheet on another spacing (h = 0.5 m, E = 2 GPa, nu = 0.33).
@@ -15,8 +15,8 @@ from rmib.validation.specimens import TESTS
 SET_A: list[str] = []
 SET_B = ["ice.thickness=0.5", "ice.youngs_modulus=2e9"]
 # Spacing per specimen for set B (T2's plate scales with l_c = 6.9 m, so its spacing does too).
-SPACING_B = {"T1": 0.8, "T2": 1.6, "T3": 0.3, "T3b": 1.5, "T4": 0.4, "T5": 0.3}
-KNOWN_GAPS = {"T5"}  # see docs/validation.md: first failure away from the clamp on a 4-bond-wide strip
+SPACING_B = {"T1": 0.8, "T2": 1.6, "T3": 0.3, "T3b": 1.5, "T4": 0.4, "T5": 0.3, "T5b": 0.2}
+KNOWN_GAPS: set[str] = set()  # tests expected to fail (docs/validation.md, "Known gaps"); none at present
 
 
 def _run(name: str, params: list[str], device: str) -> list[dict]:

@@ -1,4 +1,4 @@
-"""`rmib validate`: the analytic validation tests T1-T5 on the real dynamic code."""
+"""`rmib validate`: the analytic validation tests T1-T5b on the real dynamic code."""
 
 from __future__ import annotations
 

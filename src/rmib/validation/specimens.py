@@ -1,4 +1,4 @@
-"""Validation specimens T1-T5 (physics.md §1.3, §2.3, §3.4) run with the real dynamic code.
+"""Validation specimens T1-T5b (physics.md §1.3, §2.3, §3.4) run with the real dynamic code.
 
 Each test builds a case from the base material (so `--set ice.*` / `mesh.spacing` overrides reach it),
 drives the simulation quasi-statically with damping, and returns records
@@ -184,24 +184,60 @@ def t5_cantilever_failure(sp: Specimen) -> list[dict]:
     P_f = ice.flexural_strength * b * h**2 / (6 * L)
     ramp_s = 5.0 if sp.quick else 8.0
     sim = _cantilever(sp, {"rate": [0, 0, -P_f / ramp_s]}, breakable=True)
-    held = sim.mesh.points[:, 0] <= 1e-6
-    times, reactions = [0.0], [0.0]
-    while sim.broken_bond_count == 0 and sim.state.time < 2 * ramp_s:
-        sim.advance(0.05, check_every=500)
-        if sim.broken_bond_count == 0:
-            times.append(sim.state.time)
-            reactions.append(-sim.region_force(held)[2])  # internal forces on the clamp point down
-    bt = sim.state.bond_break_time.numpy()
-    first = bt[bt >= 0].min() if (bt >= 0).any() else math.inf
-    broken = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
+    load, broken = _first_failure(sim, sim.mesh.points[:, 0] <= 1e-6, 2 * ramp_s)
     mid_x = sim.mesh.points[sim.mesh.bonds[broken]].mean(axis=1)[:, 0] if len(broken) else np.array([np.inf])
     root = float(np.max(mid_x))
     l = _spacing(sp, 0.5)
-    # Reaction at the failure time, extrapolated linearly from the last two samples before it.
-    (t1, t2), (r1, r2) = times[-2:], reactions[-2:]
-    load = r2 + (r2 - r1) * (first - t2) / (t2 - t1) if math.isfinite(first) else math.inf
     return [record("T5.failure_load", load, P_f, "N", 0.10),
             record("T5.crack_distance_from_root", root, 0.0 + 1.5 * l, "m", 0.0, low=-1e9, high=1.0)]
+
+
+def _first_failure(sim: Simulation, held: np.ndarray, limit_s: float) -> tuple[float, np.ndarray]:
+    """Advance until the first bond fails; returns (support reaction at that instant [N], the bonds that broke
+    first). The reaction (minus the z force on the held particles) is extrapolated linearly from the last
+    two samples before the failure time."""
+    times, reactions = [0.0], [0.0]
+    while sim.broken_bond_count == 0 and sim.state.time < limit_s:
+        sim.advance(0.05, check_every=500)
+        if sim.broken_bond_count == 0:
+            times.append(sim.state.time)
+            reactions.append(-sim.region_force(held)[2])
+    bt = sim.state.bond_break_time.numpy()
+    if not (bt >= 0).any():
+        return math.inf, np.zeros(0, dtype=np.int64)
+    first = bt[bt >= 0].min()
+    broken = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
+    if len(times) < 2:
+        return math.nan, broken  # failed within the first sample: no load history to read
+    (t1, t2), (r1, r2) = times[-2:], reactions[-2:]
+    return r2 + (r2 - r1) * (first - t2) / (t2 - t1), broken
+
+
+def t5b_three_point_bending(sp: Specimen) -> list[dict]:
+    """Simply supported strip S = 6 m, b = 1 m (pinned line at x = 0, roller line at x = S), line load at
+    mid-span ramped to failure: sigma_f = 3 P S / (2 b h^2), P_f = 2 sigma_f b h^2 / (3 S) (physics.md §3.4)."""
+    ice, _ = sp.material()
+    S, b, h = 6.0, 1.0, ice.thickness
+    P_f = 2 * ice.flexural_strength * b * h**2 / (3 * S)
+    l = _spacing(sp, 0.25)
+    ramp_s = 4.0 if sp.quick else 8.0
+    sim = sp.simulation({
+        "name": "T5b", "water": {"enabled": False},
+        "mesh": {"width": S, "height": b, "origin": [0.0, 0.0], "spacing": l},
+        "bond": {"breakable": True, "damping_ratio": 0.3, "bending_damping_ratio": 0.0},
+        "hold": [{"shape": "box", "min": [-1e9, -1e9], "max": [1e-6, 1e9]},
+                 {"shape": "box", "min": [S - 1e-6, -1e9], "max": [1e9, 1e9], "fix": ["z"]}],
+        "load": [{"shape": "box", "min": [0.5 * S - 0.51 * l, -1e9], "max": [0.5 * S + 0.51 * l, 1e9],
+                  "rate": [0, 0, -P_f / ramp_s]}],
+        "run": {"gravity": 0.0, "dt_safety": 0.5, "viscous_damping": 3.0},
+    })
+    pts = sim.mesh.points
+    held = (pts[:, 0] <= 1e-6) | (pts[:, 0] >= S - 1e-6)
+    load, broken = _first_failure(sim, held, 2 * ramp_s)
+    mid_x = pts[sim.mesh.bonds[broken]].mean(axis=1)[:, 0] if len(broken) else np.array([np.inf])
+    dist = float(np.max(np.abs(mid_x - 0.5 * S)))
+    return [record("T5b.failure_load", load, P_f, "N", 0.10),
+            record("T5b.crack_distance_from_midspan", dist, 1.5 * l, "m", 0.0, low=-1e9, high=1.0)]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -283,4 +319,5 @@ TESTS = {
     "T3b": t3b_heave,
     "T4": t4_tension_bar,
     "T5": t5_cantilever_failure,
+    "T5b": t5b_three_point_bending,
 }
