@@ -303,3 +303,35 @@ def test_floating_plate_kei_fit():
     # uncalibrated raw-factor plate is softer (D_eff < D)
     w_raw = -floating_plate_deflection(mesh, ICE, rho_w, g, loaded, P, None)
     assert w_raw.max() > w.max()
+
+
+# ---------------------------------------------------------------------------------------------
+# Failure measure: free-edge moment scale and the bending-stress concentration factor
+
+
+def test_free_edge_moment_scale_regular_edge(lattice):
+    """Straight lattice edge (stencil: two edge bonds and two bonds into the sheet): the tangent plane
+    absorbs the normal curvature, only the edge bonds carry w = kappa l^2 / 2, so M_tt = k_s l^4 / (2 A)
+    = (4/3) D and s = D (1 - nu^2) / M_tt = 0.75 (1 - nu^2). Interior particles keep s = 1."""
+    k_s = bending_stiffness(lattice, ICE)
+    s = cal_mod.free_edge_moment_scale(lattice, k_s, ICE)
+    assert (s[~lattice.node_is_boundary] == 1.0).all()
+    off, nbr, bnd = lattice.neighbor_offsets, lattice.neighbor_index, lattice.neighbor_bond
+    straight = []
+    for i in np.flatnonzero(lattice.node_is_boundary):
+        edge = [nbr[e] for e in range(off[i], off[i + 1]) if lattice.bond_is_boundary[bnd[e]]]
+        if off[i + 1] - off[i] == 4 and len(edge) == 2:
+            a, b = lattice.points[edge[0]] - lattice.points[i], lattice.points[edge[1]] - lattice.points[i]
+            if abs(a @ b + np.linalg.norm(a) * np.linalg.norm(b)) < 1e-9:  # collinear, opposite
+                straight.append(i)
+    assert len(straight) > 20
+    np.testing.assert_allclose(s[straight], 0.75 * (1 - ICE.poisson_ratio**2), rtol=1e-9)
+
+
+def test_flexural_factor_median_near_one(lloyd, raw_q30):
+    """The model's c_F (median stencil of the moment-virial stress) is ~1 on CDT meshes; its tail (p99,
+    max) is the weakest-link spread and is reported, not used."""
+    for mesh, hi in ((lloyd, 1.04), (raw_q30, 1.08)):
+        c = _cal(mesh)
+        assert 0.96 <= c.flexural_factor_median <= hi
+        assert c.flexural_factor >= c.flexural_factor_p99 >= c.flexural_factor_median
