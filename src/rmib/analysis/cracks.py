@@ -1,0 +1,187 @@
+"""Crack patterns and broken pieces from the bond states (host, numpy/scipy; runs at output time).
+
+A crack is a chain of broken bonds between branch points: two broken bonds are connected when they are
+the two broken edges of one triangle (the crack runs through it). The crack path is traced as in marching triangles: inside a
+triangle with two broken edges it runs between their midpoints; with three (a branch point) or one (a
+crack tip) it runs from each broken edge's midpoint to the centroid. A path segment is *radial* when it
+points within 45 deg of the direction from the contact (the structure's position when the bond broke),
+else *circumferential*; for a plane, circumferential means parallel to the plane's front. A crack takes
+the kind of the larger share of its length. Pieces are the connected components of intact bonds among
+particles still in the ice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from ..mesh import SheetMesh
+from ..sim.model import BOND_INTACT
+
+
+@dataclass(frozen=True)
+class CrackGeometry:
+    """Mesh facts the crack tracer needs (computed once per mesh)."""
+
+    triangle_bonds: np.ndarray
+    "Bond id of each triangle edge, (t, 3)."
+    bond_midpoint: np.ndarray
+    "Bond midpoints [m], (b, 2)."
+    centroid: np.ndarray
+    "Triangle centroids [m], (t, 2)."
+
+
+def crack_geometry(mesh: SheetMesh) -> CrackGeometry:
+    pts = mesh.points[:, :2]
+    tri = mesh.triangles
+    n = mesh.node_count
+    bonds = mesh.bonds
+    key_b = np.minimum(bonds[:, 0], bonds[:, 1]).astype(np.int64) * n + np.maximum(bonds[:, 0], bonds[:, 1])
+    order = np.argsort(key_b)
+    tb = np.empty((len(tri), 3), np.int64)
+    for c, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):
+        key = np.minimum(tri[:, a], tri[:, b]).astype(np.int64) * n + np.maximum(tri[:, a], tri[:, b])
+        tb[:, c] = order[np.searchsorted(key_b[order], key)]
+    return CrackGeometry(tb, 0.5 * (pts[bonds[:, 0]] + pts[bonds[:, 1]]), pts[tri].mean(axis=1))
+
+
+def crack_segments(geom: CrackGeometry, broken: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Crack path segments (start, end) [m], each with one broken bond it belongs to, (k, 2), (k, 2), (k,)."""
+    hit = broken[geom.triangle_bonds]
+    count = hit.sum(axis=1)
+    starts, ends, owner = [], [], []
+    two = np.nonzero(count == 2)[0]
+    if len(two):
+        cols = np.argsort(~hit[two], axis=1, kind="stable")[:, :2]  # the two broken edges
+        b0 = geom.triangle_bonds[two, cols[:, 0]]
+        b1 = geom.triangle_bonds[two, cols[:, 1]]
+        starts.append(geom.bond_midpoint[b0])
+        ends.append(geom.bond_midpoint[b1])
+        owner.append(b0)
+    other = np.nonzero((count == 1) | (count == 3))[0]
+    if len(other):
+        t, c = np.nonzero(hit[other])
+        b = geom.triangle_bonds[other[t], c]
+        starts.append(geom.bond_midpoint[b])
+        ends.append(geom.centroid[other[t]])
+        owner.append(b)
+    if not starts:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int64)
+    return np.concatenate(starts), np.concatenate(ends), np.concatenate(owner)
+
+
+def _crack_components(geom: CrackGeometry, broken: np.ndarray) -> tuple[int, np.ndarray]:
+    """Label broken bonds by crack (-1 for intact bonds)."""
+    ids = np.nonzero(broken)[0]
+    labels = np.full(len(broken), -1, np.int64)
+    if len(ids) == 0:
+        return 0, labels
+    # Bipartite graph broken bond -- triangle through which the crack runs on (two broken edges); a
+    # branch point (three) or tip (one) does not join, so a network splits into its branches.
+    hit = broken[geom.triangle_bonds]
+    t, c = np.nonzero(hit & (hit.sum(axis=1) == 2)[:, None])
+    b = geom.triangle_bonds[t, c]
+    local = np.full(len(broken), -1, np.int64)
+    local[ids] = np.arange(len(ids))
+    m, nt = len(ids), len(geom.triangle_bonds)
+    g = sp.coo_matrix((np.ones(len(b)), (local[b], m + t)), shape=(m + nt, m + nt))
+    _, lab = connected_components(g, directed=False)
+    _, inv = np.unique(lab[:m], return_inverse=True)
+    labels[ids] = inv
+    return int(inv.max()) + 1, labels
+
+
+def analyse_cracks(
+    mesh: SheetMesh,
+    bond_state: np.ndarray,
+    break_time: np.ndarray,
+    contact_xy,
+    front_direction=None,
+    geometry: CrackGeometry | None = None,
+) -> dict:
+    """Cracks (kind, time, length, centroid) and their totals.
+
+    contact_xy(t) -> (m, 2) gives the contact centre at the break times t (the structure's position);
+    front_direction (2,) switches the classification to 'parallel to the front' (a plane)."""
+    geom = geometry or crack_geometry(mesh)
+    broken = bond_state != BOND_INTACT
+    count, labels = _crack_components(geom, broken)
+    out = {"crack_count": 0, "radial_count": 0, "circumferential_count": 0, "radial_length": 0.0,
+           "circumferential_length": 0.0, "first_radial_time": None, "first_circumferential_time": None,
+           "broken_bond_count": int(broken.sum()), "single_bond_branches": 0, "cracks": []}
+    if count == 0:
+        return out
+    a, b, owner = crack_segments(geom, broken)
+    seg = b - a
+    length = np.linalg.norm(seg, axis=1)
+    direction = seg / np.maximum(length, 1e-12)[:, None]
+    mid = 0.5 * (a + b)
+    t = np.where(break_time[owner] >= 0, break_time[owner], 0.0)
+    if front_direction is not None:
+        f = np.asarray(front_direction, float)[:2]
+        circ = np.abs(direction @ (f / np.linalg.norm(f))) >= np.cos(np.pi / 4)
+    else:
+        r = mid - np.asarray(contact_xy(t), float).reshape(-1, 2)
+        r = r / np.maximum(np.linalg.norm(r, axis=1), 1e-12)[:, None]
+        circ = np.abs(np.einsum("ij,ij->i", direction, r)) < np.cos(np.pi / 4)
+    lab = labels[owner]
+    circ_len = np.bincount(lab, length * circ, count)
+    total_len = np.bincount(lab, length, count)
+    ids = np.nonzero(broken)[0]
+    first = np.full(count, np.inf)
+    np.minimum.at(first, labels[ids], np.where(break_time[ids] >= 0, break_time[ids], 0.0))
+    cx = np.bincount(lab, mid[:, 0] * length, count) / np.maximum(total_len, 1e-12)
+    cy = np.bincount(lab, mid[:, 1] * length, count) / np.maximum(total_len, 1e-12)
+    bonds_in = np.bincount(labels[ids], minlength=count)
+    cracks = []
+    for k in np.argsort(first):
+        kind = "circumferential" if circ_len[k] > 0.5 * total_len[k] else "radial"
+        cracks.append({"kind": kind, "time": float(first[k]), "length": float(total_len[k]),
+                       "bonds": int(bonds_in[k]), "centroid": [float(cx[k]), float(cy[k])]})
+    # One-bond branches (flaws, tips, stubs between branch points) are counted but not classified.
+    real = [c for c in cracks if c["bonds"] >= 2]
+    out["crack_count"] = len(real)
+    out["single_bond_branches"] = len(cracks) - len(real)
+    for kind in ("radial", "circumferential"):
+        sel = [c for c in real if c["kind"] == kind]
+        out[f"{kind}_count"] = len(sel)
+        out[f"{kind}_length"] = float(sum(c["length"] for c in sel))
+        out[f"first_{kind}_time"] = min((c["time"] for c in sel), default=None)
+    out["cracks"] = real
+    return out
+
+
+def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, active: np.ndarray | None = None) -> dict:
+    """Broken pieces: connected components of intact bonds; the largest is the parent sheet."""
+    n = mesh.node_count
+    intact = bond_state == BOND_INTACT
+    b = mesh.bonds[intact]
+    g = sp.coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
+    count, labels = connected_components(g, directed=False)
+    if active is not None:
+        labels = np.where(active != 0, labels, -1)
+    valid = labels >= 0
+    areas = np.bincount(labels[valid], area[valid], count)
+    sizes = np.bincount(labels[valid], minlength=count)
+    order = np.argsort(areas)[::-1]
+    pieces = order[1:][areas[order[1:]] > 0]
+    piece_areas = areas[pieces]
+    multi = piece_areas[sizes[pieces] > 1]
+    diam = np.sqrt(4.0 * piece_areas / np.pi)
+    return {
+        "piece_count": int(len(pieces)),
+        "piece_count_multi_particle": int(len(multi)),
+        "parent_area": float(areas[order[0]]) if count else 0.0,
+        "piece_area_total": float(piece_areas.sum()),
+        "piece_area_mean": float(piece_areas.mean()) if len(pieces) else None,
+        "piece_area_max": float(piece_areas.max()) if len(pieces) else None,
+        "piece_diameter_median": float(np.median(diam)) if len(pieces) else None,
+        "piece_diameter_max": float(diam.max()) if len(pieces) else None,
+        "piece_areas": sorted((float(a) for a in piece_areas), reverse=True)[:500],
+    }
+
+
+__all__ = ["analyse_cracks", "analyse_pieces", "crack_geometry", "crack_segments", "CrackGeometry"]
