@@ -1,0 +1,468 @@
+"""The thesis' dynamic bonds (§2): 3D Delaunay triangulation of the extended complex, on the host.
+
+Extended complex = the current particle positions plus two far points, one above and one below the ice.
+Its 3D Delaunay triangulation (DT), minus the static (initial mesh) edges, minus every edge touching a far
+point, is the dynamic bond set. Each rebuild:
+
+1. `extended_complex(x)` triangulates (backend: TetGen, scipy/Qhull or CGAL) and finds face neighbours;
+2. `dynamic_bonds` takes the residual edges; the finder keeps those within contact range
+   |x_j - x_i| < r_i + r_j + skin (the rule of every finder) plus the static edges whose bond is no
+   longer intact, and uploads them with `store_pairs` (tangential springs of persisting pairs survive);
+3. the facets that could matter before the next rebuild go to the device, where `check.py` tests the
+   local Delaunay property every check and raises the one stale flag the run loop reads.
+
+Far points: directly above/below the centre of the sheet's bounding box at a height equal to the sheet's
+horizontal extent. Much farther is worse, not safer: with the far points 10x higher only 81 % of a rough
+sheet's particles connect to the top point and the interior fills with thin sheet-only tetrahedra; at
+1000x Qhull needs 4x longer and TetGen refuses the input as coplanar.
+
+Degeneracy: a flat sheet at rest is exactly coplanar and its lattice-like mesh has many co-circular
+quads (5 co-spherical points with a far point). Only the *triangulation input* gets a tiny deterministic
+vertical jitter (`jitter` x mean bond length, default 1e-6; the particles never move), which makes every
+tetrahedron of the backend non-degenerate without creating edges a contact could use; the device check
+evaluates the real positions and treats near-zero determinants as "not violated" (see check.py).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from ..sim.model import BOND_INTACT, Model, State
+from .candidates import ContactCandidates, SkinFinder, host_positions, pair_bond_ids, store_pairs
+
+BACKENDS = ("tetgen", "scipy", "cgal")
+"Triangulation backends, in the order 'auto' tries them (fastest measured first, see docs/dynamic-bonds.md)."
+
+
+def available_backends() -> list[str]:
+    """Backends importable here."""
+    out = []
+    for name, module in (("tetgen", "tetgen"), ("scipy", "scipy.spatial"), ("cgal", "CGAL.CGAL_Triangulation_3")):
+        try:
+            __import__(module)
+            out.append(name)
+        except ImportError:
+            pass
+    return out
+
+
+def choose_backend(name: str = "auto") -> str:
+    """'auto' -> the first available of BACKENDS (scipy is a core dependency, so always there)."""
+    have = available_backends()
+    if name == "auto":
+        return have[0]
+    if name not in BACKENDS:
+        raise ValueError(f"Delaunay backend '{name}': allowed 'auto', {', '.join(map(repr, BACKENDS))}")
+    if name not in have:
+        raise ValueError(f"Delaunay backend '{name}' is not installed here (pip install rmib[delaunay] for "
+                         f"TetGen, pip install cgal for CGAL); available: {', '.join(have)}")
+    return name
+
+
+def far_points(x: np.ndarray) -> np.ndarray:
+    """The two far points (2, 3) [m]: above and below the bounding-box centre, one horizontal extent away."""
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    height = max(float(np.max(hi[:2] - lo[:2])), float(hi[2] - lo[2]), 1.0)
+    return np.array([[centre[0], centre[1], hi[2] + height], [centre[0], centre[1], lo[2] - height]])
+
+
+def jitter_offsets(n: int) -> np.ndarray:
+    """Deterministic vertical offsets in [-1, 1], shape (n,): the same for every rebuild and platform."""
+    i = np.arange(n, dtype=np.uint64)
+    h = (i + np.uint64(0x9E3779B97F4A7C15)) * np.uint64(0xBF58476D1CE4E5B9)  # splitmix64 finaliser
+    h ^= h >> np.uint64(31)
+    h *= np.uint64(0x94D049BB133111EB)
+    h ^= h >> np.uint64(29)
+    return (h >> np.uint64(11)).astype(np.float64) / float(1 << 52) - 1.0
+
+
+@dataclass
+class ExtendedComplex:
+    """3D Delaunay triangulation of the particles plus two far points (host, float64)."""
+
+    points: np.ndarray
+    "Triangulation input [m], shape (n+2, 3): jittered particle positions, then the top and bottom far point."
+    tets: np.ndarray
+    "Tetrahedra, shape (t, 4) int32 (ids >= n are the far points)."
+    neighbors: np.ndarray
+    "neighbors[t, k]: tetrahedron across the face opposite tets[t, k], or -1 on the hull; shape (t, 4) int32."
+    particle_count: int
+    backend: str
+    wall_s: dict = field(default_factory=dict)
+    "Seconds spent: 'triangulate', 'neighbors'."
+
+    @property
+    def tet_count(self) -> int:
+        return len(self.tets)
+
+    def edges(self) -> np.ndarray:
+        """Unique edges between particles (no far point), sorted (e, 2) int64 with i < j."""
+        return unique_edges(self.tets, self.particle_count)
+
+    def volumes(self) -> np.ndarray:
+        """Signed volume of each tetrahedron of the triangulation input [m^3], shape (t,)."""
+        p = self.points[self.tets]
+        return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+    def flat_count(self, rel: float = 1e-12) -> int:
+        """Tetrahedra of (near) zero volume: |6V| < rel * (longest edge)^3."""
+        p = self.points[self.tets]
+        e = np.stack([p[:, a] - p[:, b] for a, b in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], axis=1)
+        lmax = np.sqrt((e**2).sum(axis=2).max(axis=1))
+        return int((np.abs(6.0 * self.volumes()) < rel * lmax**3).sum())
+
+    def far_connected_fraction(self) -> float:
+        """Share of the particles that are a vertex of a tetrahedron with a far point."""
+        n = self.particle_count
+        hit = np.zeros(n + 2, bool)
+        hit[self.tets[(self.tets >= n).any(axis=1)].ravel()] = True
+        return float(hit[:n].mean()) if n else 1.0
+
+
+def triangulate_points(q: np.ndarray, backend: str) -> np.ndarray:
+    """3D Delaunay tetrahedra (t, 4) of the points q (m, 3) with the given backend (no option guessing)."""
+    if backend == "tetgen":
+        import tetgen
+
+        # TetGen needs a face list; one dummy face of input points is enough ('Q' quiet, 'z' zero-based).
+        # ('Qz' alone crashes in tetgen 0.8.4; 'f' = faces out.) The wrapper prints to C stdout: muted.
+        with _quiet_stdout():
+            tg = tetgen.TetGen(np.ascontiguousarray(q, np.float64), np.array([[0, 1, 2]], np.int32))
+            nodes, elem, *_ = tg.tetrahedralize(switches="Qzf")
+        if len(nodes) != len(q):
+            raise RuntimeError(f"TetGen added or merged points ({len(q)} in, {len(nodes)} out)")
+        return np.asarray(elem, np.int32)
+    if backend == "scipy":
+        from scipy.spatial import Delaunay
+
+        return np.asarray(Delaunay(q, qhull_options="Qbb Qc Qz Q12").simplices, np.int32)
+    if backend == "cgal":
+        return _cgal_tets(q)
+    raise ValueError(f"unknown Delaunay backend '{backend}'")
+
+
+class _quiet_stdout:
+    """Silence file descriptor 1 (C-level prints of a backend) for the duration of a block."""
+
+    def __enter__(self):
+        import os
+        import sys
+
+        sys.stdout.flush()
+        self.saved, self.null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+        os.dup2(self.null, 1)
+        return self
+
+    def __exit__(self, *exc):
+        import os
+
+        os.dup2(self.saved, 1)
+        os.close(self.saved)
+        os.close(self.null)
+        return False
+
+
+def _cgal_tets(q: np.ndarray) -> np.ndarray:
+    """CGAL (exact predicates) through its SWIG binding; cells come out through its file format, vertex
+    ids are matched back by exact coordinates (the points are unique)."""
+    import os
+    import tempfile
+
+    from CGAL.CGAL_Kernel import Point_3
+    from CGAL.CGAL_Triangulation_3 import Delaunay_triangulation_3
+
+    dt = Delaunay_triangulation_3()
+    dt.insert([Point_3(*p) for p in q.tolist()])
+    vx = np.array([[v.point().x(), v.point().y(), v.point().z()] for v in dt.finite_vertices()])
+    fd, path = tempfile.mkstemp(suffix=".cgal", dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+    os.close(fd)
+    try:
+        dt.write_to_file(path)
+        with open(path) as f:
+            f.readline()
+            nv = int(f.readline())
+            for _ in range(nv):
+                f.readline()
+            nc = int(f.readline())
+            cells = np.loadtxt(f, dtype=np.int64, max_rows=nc, ndmin=2) if nc else np.zeros((0, 4), np.int64)
+    finally:
+        os.remove(path)
+    if nv != len(q):
+        raise RuntimeError(f"CGAL merged duplicate points ({len(q)} in, {nv} vertices)")
+    file_order, input_order = np.lexsort(vx.T[::-1]), np.lexsort(q.T[::-1])
+    to_input = np.empty(nv, np.int64)
+    to_input[file_order] = input_order
+    finite = (cells > 0).all(axis=1)  # vertex 0 of the file is CGAL's infinite vertex
+    return to_input[cells[finite] - 1].astype(np.int32)
+
+
+def face_neighbors(tets: np.ndarray) -> np.ndarray:
+    """neighbors[t, k] = tetrahedron sharing the face opposite vertex k of t, or -1; shape (t, 4) int32."""
+    t = len(tets)
+    out = np.full((t, 4), -1, np.int32)
+    if t == 0:
+        return out
+    faces = np.sort(np.stack([np.delete(tets, k, axis=1) for k in range(4)], axis=1).reshape(-1, 3), axis=1)
+    m = np.int64(int(tets.max()) + 1)
+    key = (faces[:, 0].astype(np.int64) * m + faces[:, 1]) * m + faces[:, 2] if m < 2**21 else None
+    if key is None:
+        _, key = np.unique(faces, axis=0, return_inverse=True)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same = np.nonzero(ks[1:] == ks[:-1])[0]
+    a, b = order[same], order[same + 1]
+    out.reshape(-1)[a] = b // 4
+    out.reshape(-1)[b] = a // 4
+    return out
+
+
+def unique_edges(tets: np.ndarray, particle_count: int) -> np.ndarray:
+    """Edges of the tetrahedra between particles (ids < particle_count), unique, sorted, i < j."""
+    if len(tets) == 0:
+        return np.zeros((0, 2), np.int64)
+    e = np.concatenate([tets[:, [a, b]] for a, b in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))]).astype(np.int64)
+    e.sort(axis=1)
+    e = e[e[:, 1] < particle_count]
+    n = np.int64(particle_count)
+    key = np.unique(e[:, 0] * n + e[:, 1])
+    return np.stack([key // n, key % n], axis=1)
+
+
+def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 1e-6, spacing: float | None = None
+                     ) -> ExtendedComplex:
+    """Triangulate the particles x (n, 3) [m] plus the two far points.
+
+    jitter: vertical offset amplitude of the triangulation input, in units of `spacing` (default: the
+    mean nearest-pair distance estimated from the bounding box); 0 switches it off."""
+    backend = choose_backend(backend)
+    n = len(x)
+    q = np.empty((n + 2, 3))
+    q[:n] = x
+    if jitter > 0 and n:
+        if spacing is None:
+            span = np.ptp(x[:, :2], axis=0)
+            spacing = float(np.sqrt(max(span[0] * span[1], span.max() ** 2 / max(n, 1)) / max(n, 1)))
+        q[:n, 2] += jitter * spacing * jitter_offsets(n)
+    q[n:] = far_points(q[:n]) if n else np.array([[0, 0, 1.0], [0, 0, -1.0]])
+    t0 = time.perf_counter()
+    tets = triangulate_points(q, backend)
+    t1 = time.perf_counter()
+    nb = face_neighbors(tets)
+    t2 = time.perf_counter()
+    return ExtendedComplex(points=q, tets=tets, neighbors=nb, particle_count=n, backend=backend,
+                           wall_s={"triangulate": t1 - t0, "neighbors": t2 - t1})
+
+
+def edge_keys(pairs: np.ndarray, n: int) -> np.ndarray:
+    lo = np.minimum(pairs[:, 0], pairs[:, 1]).astype(np.int64)
+    return lo * np.int64(n) + np.maximum(pairs[:, 0], pairs[:, 1])
+
+
+def dynamic_bonds(cx: ExtendedComplex, static_bonds: np.ndarray) -> np.ndarray:
+    """The thesis' dynamic bond set: DT edges minus static edges minus edges to the far points, (e, 2) i < j."""
+    n = cx.particle_count
+    edges = cx.edges()
+    if len(static_bonds) == 0:
+        return edges
+    keep = ~np.isin(edge_keys(edges, n), edge_keys(static_bonds, n))
+    return edges[keep]
+
+
+def within_reach(pairs: np.ndarray, x: np.ndarray, r: np.ndarray, skin: float) -> np.ndarray:
+    """Mask of the pairs with |x_j - x_i| < r_i + r_j + skin (the candidate rule)."""
+    if len(pairs) == 0:
+        return np.zeros(0, bool)
+    d2 = ((x[pairs[:, 1]] - x[pairs[:, 0]]) ** 2).sum(axis=1)
+    return d2 < (r[pairs[:, 0]] + r[pairs[:, 1]] + skin) ** 2
+
+
+def in_contact(pairs: np.ndarray, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Mask of the pairs that overlap: |x_j - x_i| < r_i + r_j (gap < 0)."""
+    return within_reach(pairs, x, r, 0.0)
+
+
+def interior_facets(cx: ExtendedComplex) -> np.ndarray:
+    """Each interior facet once, as (f, 5) int32 rows (a, b, c, d, e): facet abc, d and e the opposite
+    vertices of its two tetrahedra."""
+    tets, nb = cx.tets, cx.neighbors
+    t_idx, k_idx = np.nonzero((nb >= 0) & (nb > np.arange(len(tets))[:, None]))
+    other = nb[t_idx, k_idx]
+    d = tets[t_idx, k_idx]
+    abc = np.stack([tets[t_idx, (k_idx + s) % 4] for s in (1, 2, 3)], axis=1)
+    # e: the vertex of the neighbour that is not on the facet
+    cand = tets[other]
+    on_facet = (cand[:, :, None] == abc[:, None, :]).any(axis=2)
+    e = cand[np.arange(len(cand)), np.argmin(on_facet, axis=1)]
+    return np.concatenate([abc, d[:, None], e[:, None]], axis=1).astype(np.int32)
+
+
+def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.ndarray, skin: float, n: int
+                  ) -> np.ndarray:
+    """Pairs (i, k) within reach joined through a common neighbour j in `graph` ((e, 2) edges), with j a
+    seed (bool (n,)): the contacts a Delaunay graph can miss (an overlapping particle in between)."""
+    if len(graph) == 0 or not seeds.any():
+        return np.zeros((0, 2), np.int64)
+    graph = np.unique(np.sort(graph, axis=1), axis=0)
+    both = np.concatenate([graph, graph[:, ::-1]])
+    both = both[seeds[both[:, 0]]]
+    order = np.argsort(both[:, 0], kind="stable")
+    both = both[order]
+    starts = np.searchsorted(both[:, 0], np.arange(n + 1))
+    out = []
+    deg = np.diff(starts)
+    for d in np.unique(deg[deg > 1]):
+        hubs = np.nonzero(deg == d)[0]
+        nbrs = both[starts[hubs][:, None] + np.arange(d)[None, :], 1]  # (hubs, d)
+        ia, ib = np.triu_indices(d, 1)
+        p = np.stack([nbrs[:, ia].ravel(), nbrs[:, ib].ravel()], axis=1)
+        out.append(p)
+    if not out:
+        return np.zeros((0, 2), np.int64)
+    p = np.concatenate(out).astype(np.int64)
+    p.sort(axis=1)
+    p = p[p[:, 0] != p[:, 1]]
+    p = p[within_reach(p, x, r, skin)]
+    key = np.unique(p[:, 0] * np.int64(n) + p[:, 1])
+    return np.stack([key // n, key % n], axis=1)
+
+
+# ----------------------------------------------------------------------------------------------
+# The finder
+
+
+class DelaunayFinder(SkinFinder):
+    """Contact candidates from the thesis' dynamic bonds.
+
+    Candidates = (Delaunay edges of the extended complex within reach) plus (static edges whose bond is no
+    longer intact, within reach), minus intact bonds; `closure` also adds the in-reach pairs two Delaunay
+    edges apart around particles where the sheet is broken or piled (a Delaunay graph lacks a contact
+    when a third particle sits inside the pair's diametral sphere, e.g. in a pile).
+
+    Staleness (one flag): the device local-Delaunay check (check.py) on the facets whose flip could create
+    an edge within reach, plus the half-skin displacement check, which the range filter needs (a dynamic
+    bond left out as too long may come within reach only after some particle moved skin/2)."""
+
+    name = "delaunay"
+
+    def __init__(self, skin: float, backend: str = "auto", jitter: float = 1e-6, tolerance: float = 1e-9,
+                 closure: bool = True, check: bool = True, all_facets: bool = False):
+        super().__init__(skin)
+        self.backend = backend
+        self.jitter = float(jitter)
+        self.tolerance = float(tolerance)
+        self.closure = bool(closure)
+        self.check = bool(check)
+        self.all_facets = bool(all_facets)
+        self.complex: ExtendedComplex | None = None
+        self.facets = None  # device (f, 5) int32
+        self.x_ref = None  # device (n + 2,) vec3d: reference positions, then the far points
+        self.last: dict = {}
+        "Counts of the last build: dynamic_count, in_range_count, closure_count, facet_count, tet_count, ..."
+
+    # -- build ------------------------------------------------------------------------------------
+
+    def build(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
+        t0 = time.perf_counter()
+        n = model.particle_count
+        x = host_positions(model, state)
+        r = np.asarray(model.host["contact_radius"], np.float64)
+        active = state.particle_active.numpy() != 0
+        bond_state = state.bond_state.numpy()
+        static = model.host["mesh"].bonds.astype(np.int64)
+        spacing = float(np.mean(model.host["L0"])) if model.bond_count else None
+
+        cx = extended_complex(x, self.backend, self.jitter, spacing)
+        edges = cx.edges()
+        static_keys = np.sort(edge_keys(static, n)) if len(static) else np.zeros(0, np.int64)
+        is_static = np.isin(edge_keys(edges, n), static_keys) if len(edges) else np.zeros(0, bool)
+        dynamic = edges[~is_static]
+        reach_dyn = within_reach(dynamic, x, r, self.skin) & active[dynamic[:, 0]] & active[dynamic[:, 1]]
+        loose = static[bond_state != BOND_INTACT] if len(static) else np.zeros((0, 2), np.int64)
+        loose = np.sort(loose, axis=1)
+        loose = loose[within_reach(loose, x, r, self.skin) & active[loose[:, 0]] & active[loose[:, 1]]]
+        pairs = np.concatenate([dynamic[reach_dyn], loose])
+        closure = np.zeros((0, 2), np.int64)
+        base_keys = np.unique(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
+        if self.closure:
+            seeds = np.zeros(n, bool)
+            seeds[pairs.ravel()] = True  # particles with a dynamic bond in reach or a loose static bond
+            graph = np.concatenate([edges, np.sort(static, axis=1)])
+            closure = two_hop_pairs(graph, seeds, x, r, self.skin, n)
+            closure = closure[active[closure[:, 0]] & active[closure[:, 1]]]
+            pairs = np.concatenate([pairs, closure])
+        if len(pairs):
+            key = np.unique(edge_keys(pairs, n))
+            pairs = np.stack([key // n, key % n], axis=1)
+        pairs, bond = pair_bond_ids(model, pairs, bond_state)
+        cand = store_pairs(cand, pairs, bond, n)
+
+        facets = interior_facets(cx)
+        fac_n = len(facets)
+        if self.check:
+            facets = facets[(facets[:, 3] < n) & (facets[:, 4] < n)]
+            if not self.all_facets:
+                # Facets whose flip would create an edge d-e beyond reach + skin now can only pass the
+                # device range gate after some particle moved skin/2, which the displacement check sees.
+                de = facets[:, 3:5].astype(np.int64)
+                facets = facets[within_reach(de, x, r, 2.0 * self.skin)]
+            self._upload_check(model, cx, facets)
+            cand.stats["bytes_moved"] += int(facets.nbytes)
+        self.complex = cx
+        wall = time.perf_counter() - t0
+        self.last = {
+            "dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum()),
+            "closure_count": int((~np.isin(edge_keys(pairs, n), base_keys)).sum()) if len(pairs) else 0,
+            "candidate_count": int(len(pairs)),
+            "static_count": int(model.bond_count), "tet_count": cx.tet_count, "interior_facet_count": int(fac_n),
+            "facet_count": int(len(facets)) if self.check else 0, "backend": cx.backend,
+            "triangulate_s": cx.wall_s["triangulate"], "neighbors_s": cx.wall_s["neighbors"], "build_s": wall,
+        }
+        cand.stats["last_build"] = self.last
+        self._mark_built(state, cand, wall)
+        return cand
+
+    def _upload_check(self, model: Model, cx: ExtendedComplex, facets: np.ndarray) -> None:
+        dev, n = model.device, model.particle_count
+        ref = np.concatenate([model.particle_X, cx.points[n:]])
+        self.x_ref = wp.array(ref, dtype=wp.vec3d, device=dev)
+        self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32, device=dev)
+
+    # -- staleness --------------------------------------------------------------------------------
+
+    def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
+        """Launch the Delaunay and displacement checks into cand.stale (no host read)."""
+        from .check import launch_delaunay_check
+        from .candidates import moved_beyond_kernel
+
+        wp.launch(moved_beyond_kernel, dim=model.particle_count, device=model.device,
+                  inputs=[state.particle_u, cand.build_u, state.particle_active, (0.5 * self.skin) ** 2],
+                  outputs=[cand.stale])
+        if self.check and self.facets is not None:
+            launch_delaunay_check(self.facets, self.x_ref, state.particle_u, model.particle_contact_radius,
+                                  state.particle_active, self.skin, self.tolerance, cand.stale, model.particle_count)
+
+    def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
+        cand.stale.zero_()
+        self.launch_check(model, state, cand)
+        cand.stats["check_count"] += 1
+        return bool(cand.stale.numpy()[0])
+
+    def delaunay_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
+        """Only the local Delaunay check (tests, diagnostics)."""
+        from .check import launch_delaunay_check
+
+        cand.stale.zero_()
+        if self.facets is not None:
+            launch_delaunay_check(self.facets, self.x_ref, state.particle_u, model.particle_contact_radius,
+                                  state.particle_active, self.skin, self.tolerance, cand.stale, model.particle_count)
+        return bool(cand.stale.numpy()[0])
+
+
+__all__ = ["BACKENDS", "DelaunayFinder", "ExtendedComplex", "available_backends", "choose_backend", "dynamic_bonds",
+           "extended_complex", "face_neighbors", "far_points", "in_contact", "interior_facets", "jitter_offsets",
+           "triangulate_points", "two_hop_pairs", "unique_edges", "within_reach"]
