@@ -53,6 +53,8 @@ def test_flat_lattice_is_not_degenerate(backend):
     x[:, :2] = mesh.points
     cx = extended_complex(x, backend, spacing=1.0)
     assert cx.flat_count() == 0
+    jittered = extended_complex(x, backend, jitter=1e-6, spacing=1.0)  # the optional input jitter
+    assert jittered.flat_count() == 0 and len(jittered.tets) >= len(cx.tets)
     assert cx.far_connected_fraction() == 1.0
     # Every interior face is shared by exactly two tetrahedra: neighbour of neighbour is self.
     t, k = np.nonzero(cx.neighbors >= 0)

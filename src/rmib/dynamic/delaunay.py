@@ -11,16 +11,20 @@ point, is the dynamic bond set. Each rebuild:
 3. the facets that could matter before the next rebuild go to the device, where `check.py` tests the
    local Delaunay property every check and raises the one stale flag the run loop reads.
 
-Far points: directly above/below the centre of the sheet's bounding box at a height equal to the sheet's
-horizontal extent. Much farther is worse, not safer: with the far points 10x higher only 81 % of a rough
-sheet's particles connect to the top point and the interior fills with thin sheet-only tetrahedra; at
-1000x Qhull needs 4x longer and TetGen refuses the input as coplanar.
+Far points: directly above/below the centre of the sheet's bounding box at a height equal to the box's
+horizontal half-diagonal (see `far_points`). Farther is worse, not safer: 10x higher, only 81 % of a
+rough sheet's particles connect to the top point and the interior fills with thin sheet-only
+tetrahedra; 1000x higher, Qhull needs 4x longer and TetGen refuses the input as coplanar.
 
-Degeneracy: a flat sheet at rest is exactly coplanar and its lattice-like mesh has many co-circular
-quads (5 co-spherical points with a far point). Only the *triangulation input* gets a tiny deterministic
-vertical jitter (`jitter` x mean bond length, default 1e-6; the particles never move), which makes every
-tetrahedron of the backend non-degenerate without creating edges a contact could use; the device check
-evaluates the real positions and treats near-zero determinants as "not violated" (see check.py).
+Degeneracy: a flat sheet at rest is exactly coplanar, its boundary rows are collinear, and a lattice-like
+mesh has many co-circular quads (5 co-spherical points with a far point). TetGen and CGAL decide these
+with exact predicates and symbolic perturbation; Qhull ('Qbb Qc Qz Q12') also returned no flat
+tetrahedron on the exact lattice (tests/test_dynamic.py). So the input goes in unchanged by default.
+`jitter` (x mean bond length) adds a deterministic vertical offset to the *triangulation input only*,
+for a backend that needs it; it is off because it turns collinear boundary triples into tetrahedra
+that are flat at the real positions (308 on a 3.5k-point lattice at 1e-6). Whatever the input, the
+device check evaluates the real positions and treats a facet between two near-flat tetrahedra as a tie
+(not violated; see check.py), so no zero-volume tetrahedron can raise or hide the flag by round-off.
 """
 
 from __future__ import annotations
@@ -63,11 +67,28 @@ def choose_backend(name: str = "auto") -> str:
     return name
 
 
+SCIPY_WARN_PARTICLES = 100_000
+_warned = []
+
+
+def _warn_scipy_once(n: int) -> None:
+    if not _warned:
+        import warnings
+
+        warnings.warn(f"dynamic bonds: triangulating {n} particles with scipy/Qhull, which is slow on a rough "
+                      f"sheet at this size (minutes at 1M); pip install 'rmib[delaunay]' for TetGen", stacklevel=3)
+        _warned.append(n)
+
+
 def far_points(x: np.ndarray) -> np.ndarray:
-    """The two far points (2, 3) [m]: above and below the bounding-box centre, one horizontal extent away."""
+    """The two far points (2, 3) [m]: above and below the bounding-box centre, at a height equal to the
+    half-diagonal rho of the box (its corners' horizontal distance). The flattest sphere through a far
+    point and a particle at horizontal distance rho departs from the particle's tangent plane by
+    L^2 H / (rho^2 + H^2) over a bond length L, largest for H = rho: a particle hidden from the far point
+    by vertical noise larger than that forms thin sheet-only tetrahedra instead."""
     lo, hi = x.min(axis=0), x.max(axis=0)
     centre = 0.5 * (lo + hi)
-    height = max(float(np.max(hi[:2] - lo[:2])), float(hi[2] - lo[2]), 1.0)
+    height = max(0.5 * float(np.hypot(*(hi[:2] - lo[:2]))), float(hi[2] - lo[2]), 1.0)
     return np.array([[centre[0], centre[1], hi[2] + height], [centre[0], centre[1], lo[2] - height]])
 
 
@@ -233,14 +254,16 @@ def unique_edges(tets: np.ndarray, particle_count: int) -> np.ndarray:
     return np.stack([key // n, key % n], axis=1)
 
 
-def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 1e-6, spacing: float | None = None
+def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 0.0, spacing: float | None = None
                      ) -> ExtendedComplex:
     """Triangulate the particles x (n, 3) [m] plus the two far points.
 
     jitter: vertical offset amplitude of the triangulation input, in units of `spacing` (default: the
-    mean nearest-pair distance estimated from the bounding box); 0 switches it off."""
+    mean nearest-pair distance estimated from the bounding box); 0 (default) leaves the input as is."""
     backend = choose_backend(backend)
     n = len(x)
+    if backend == "scipy" and n > SCIPY_WARN_PARTICLES:
+        _warn_scipy_once(n)
     q = np.empty((n + 2, 3))
     q[:n] = x
     if jitter > 0 and n:
@@ -307,7 +330,9 @@ def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.nda
     seed (bool (n,)): the contacts a Delaunay graph can miss (an overlapping particle in between)."""
     if len(graph) == 0 or not seeds.any():
         return np.zeros((0, 2), np.int64)
-    graph = np.unique(np.sort(graph, axis=1), axis=0)
+    graph = graph[seeds[graph[:, 0]] | seeds[graph[:, 1]]]
+    key = np.unique(edge_keys(graph, n))
+    graph = np.stack([key // n, key % n], axis=1)
     both = np.concatenate([graph, graph[:, ::-1]])
     both = both[seeds[both[:, 0]]]
     order = np.argsort(both[:, 0], kind="stable")
@@ -349,7 +374,7 @@ class DelaunayFinder(SkinFinder):
 
     name = "delaunay"
 
-    def __init__(self, skin: float, backend: str = "auto", jitter: float = 1e-6, tolerance: float = 1e-9,
+    def __init__(self, skin: float, backend: str = "auto", jitter: float = 0.0, tolerance: float = 1e-9,
                  closure: bool = True, check: bool = True, all_facets: bool = False):
         super().__init__(skin)
         self.backend = backend
