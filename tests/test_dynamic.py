@@ -193,3 +193,25 @@ def test_make_finder_and_stats(tmp_path, device):
     x = m.particle_X + s.particle_u.numpy()
     plot_dynamic_map(x, cand.pairs(), m.host["mesh"].bonds, s.bond_state.numpy(), out=tmp_path / "map.png")
     assert (tmp_path / "count.png").stat().st_size > 0 and (tmp_path / "map.png").stat().st_size > 0
+
+
+def test_closure_recovers_contacts_in_piles(device):
+    """Strongly piled particles (0.4 m random displacements, 30 % bonds released): the Delaunay edges alone
+    miss some touching pairs (a third particle inside the pair's diametral sphere); the two-hop closure
+    recovers every one, and the candidates equal the brute-force set."""
+    m, s = broken_sheet(device)
+    n = m.particle_count
+    rng = np.random.default_rng(7)
+    u = s.particle_u.numpy().astype(np.float64) + rng.normal(0, 0.4, (n, 3)) * [1, 1, 0.5]
+    s.particle_u.assign(u.astype(np.float32))
+    bs = s.bond_state.numpy()
+    bs[rng.random(len(bs)) < 0.3] = BOND_RELEASED
+    s.bond_state.assign(bs)
+    plain = DelaunayFinder(SKIN, closure=False).build(m, s, allocate_candidates(n, 64, device))
+    assert missed_contacts(m, s, plain) > 0
+    f = DelaunayFinder(SKIN)
+    cand = f.build(m, s, allocate_candidates(n, 64, device))
+    assert missed_contacts(m, s, cand) == 0
+    brute = BruteForceFinder(SKIN).build(m, s, allocate_candidates(n, 64, device))
+    assert pair_set(cand.pairs()) == pair_set(brute.pairs())
+    assert f.last["closure_count"] > 0
