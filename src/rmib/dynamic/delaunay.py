@@ -116,6 +116,8 @@ class ExtendedComplex:
     backend: str
     wall_s: dict = field(default_factory=dict)
     "Seconds spent: 'triangulate', 'neighbors'."
+    face_pairs: tuple | None = None
+    "The two sides (flat 4 t + k) of each interior face, as found for `neighbors` (reused by interior_facets)."
 
     @property
     def tet_count(self) -> int:
@@ -222,23 +224,35 @@ def _cgal_tets(q: np.ndarray) -> np.ndarray:
     return to_input[cells[finite] - 1].astype(np.int32)
 
 
-def face_neighbors(tets: np.ndarray) -> np.ndarray:
-    """neighbors[t, k] = tetrahedron sharing the face opposite vertex k of t, or -1; shape (t, 4) int32."""
-    t = len(tets)
-    out = np.full((t, 4), -1, np.int32)
-    if t == 0:
-        return out
-    faces = np.sort(np.stack([np.delete(tets, k, axis=1) for k in range(4)], axis=1).reshape(-1, 3), axis=1)
+FACE_VERTS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+"Vertices (positions in a tetrahedron) of the face opposite vertex k."
+
+
+def face_pairs(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Matched faces: flat indices (4 t + k) of the two sides of every interior face, (f,) each."""
+    if len(tets) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    f = tets[:, FACE_VERTS].astype(np.int64).reshape(-1, 3)
+    lo, hi = f.min(axis=1), f.max(axis=1)
+    mid = f.sum(axis=1) - lo - hi
     m = np.int64(int(tets.max()) + 1)
-    key = (faces[:, 0].astype(np.int64) * m + faces[:, 1]) * m + faces[:, 2] if m < 2**21 else None
-    if key is None:
-        _, key = np.unique(faces, axis=0, return_inverse=True)
-    order = np.argsort(key, kind="stable")
+    if m < 2**21:
+        key = (lo * m + mid) * m + hi
+    else:
+        _, key = np.unique(np.stack([lo, mid, hi], axis=1), axis=0, return_inverse=True)
+    order = np.argsort(key)
     ks = key[order]
     same = np.nonzero(ks[1:] == ks[:-1])[0]
-    a, b = order[same], order[same + 1]
-    out.reshape(-1)[a] = b // 4
-    out.reshape(-1)[b] = a // 4
+    return order[same], order[same + 1]
+
+
+def face_neighbors(tets: np.ndarray, pairs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """neighbors[t, k] = tetrahedron sharing the face opposite vertex k of t, or -1; shape (t, 4) int32."""
+    out = np.full((len(tets), 4), -1, np.int32)
+    a, b = face_pairs(tets) if pairs is None else pairs
+    flat = out.reshape(-1)
+    flat[a] = b // 4
+    flat[b] = a // 4
     return out
 
 
@@ -250,7 +264,7 @@ def unique_edges(tets: np.ndarray, particle_count: int) -> np.ndarray:
     e.sort(axis=1)
     e = e[e[:, 1] < particle_count]
     n = np.int64(particle_count)
-    key = np.unique(e[:, 0] * n + e[:, 1])
+    key = unique_int(e[:, 0] * n + e[:, 1])
     return np.stack([key // n, key % n], axis=1)
 
 
@@ -275,10 +289,30 @@ def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 0.0, 
     t0 = time.perf_counter()
     tets = triangulate_points(q, backend)
     t1 = time.perf_counter()
-    nb = face_neighbors(tets)
+    pairs = face_pairs(tets)
+    nb = face_neighbors(tets, pairs)
     t2 = time.perf_counter()
     return ExtendedComplex(points=q, tets=tets, neighbors=nb, particle_count=n, backend=backend,
-                           wall_s={"triangulate": t1 - t0, "neighbors": t2 - t1})
+                           wall_s={"triangulate": t1 - t0, "neighbors": t2 - t1}, face_pairs=pairs)
+
+
+def unique_int(a: np.ndarray) -> np.ndarray:
+    """Sorted unique values of an integer array (sort-based: faster than np.unique's hash for int64 keys)."""
+    a = np.sort(a)
+    if len(a) < 2:
+        return a
+    keep = np.empty(len(a), bool)
+    keep[0] = True
+    np.not_equal(a[1:], a[:-1], out=keep[1:])
+    return a[keep]
+
+
+def in_sorted(keys: np.ndarray, sorted_ref: np.ndarray) -> np.ndarray:
+    """Mask of keys present in the sorted array sorted_ref."""
+    if len(sorted_ref) == 0 or len(keys) == 0:
+        return np.zeros(len(keys), bool)
+    pos = np.clip(np.searchsorted(sorted_ref, keys), 0, len(sorted_ref) - 1)
+    return sorted_ref[pos] == keys
 
 
 def edge_keys(pairs: np.ndarray, n: int) -> np.ndarray:
@@ -292,7 +326,7 @@ def dynamic_bonds(cx: ExtendedComplex, static_bonds: np.ndarray) -> np.ndarray:
     edges = cx.edges()
     if len(static_bonds) == 0:
         return edges
-    keep = ~np.isin(edge_keys(edges, n), edge_keys(static_bonds, n))
+    keep = ~in_sorted(edge_keys(edges, n), unique_int(edge_keys(static_bonds, n)))
     return edges[keep]
 
 
@@ -309,19 +343,17 @@ def in_contact(pairs: np.ndarray, x: np.ndarray, r: np.ndarray) -> np.ndarray:
     return within_reach(pairs, x, r, 0.0)
 
 
-def interior_facets(cx: ExtendedComplex) -> np.ndarray:
+def interior_facets(cx: ExtendedComplex, keep=None) -> np.ndarray:
     """Each interior facet once, as (f, 5) int32 rows (a, b, c, d, e): facet abc, d and e the opposite
-    vertices of its two tetrahedra."""
-    tets, nb = cx.tets, cx.neighbors
-    t_idx, k_idx = np.nonzero((nb >= 0) & (nb > np.arange(len(tets))[:, None]))
-    other = nb[t_idx, k_idx]
-    d = tets[t_idx, k_idx]
-    abc = np.stack([tets[t_idx, (k_idx + s) % 4] for s in (1, 2, 3)], axis=1)
-    # e: the vertex of the neighbour that is not on the facet
-    cand = tets[other]
-    on_facet = (cand[:, :, None] == abc[:, None, :]).any(axis=2)
-    e = cand[np.arange(len(cand)), np.argmin(on_facet, axis=1)]
-    return np.concatenate([abc, d[:, None], e[:, None]], axis=1).astype(np.int32)
+    vertices of its two tetrahedra. keep(d, e) -> bool mask selects facets before they are assembled."""
+    a, b = cx.face_pairs if cx.face_pairs is not None else face_pairs(cx.tets)
+    flat = cx.tets.reshape(-1)
+    if keep is not None:
+        sel = keep(flat[a].astype(np.int64), flat[b].astype(np.int64))
+        a, b = a[sel], b[sel]
+    t1, k1 = a // 4, a % 4
+    abc = cx.tets[t1[:, None], FACE_VERTS[k1]]
+    return np.concatenate([abc, flat[a][:, None], flat[b][:, None]], axis=1).astype(np.int32)
 
 
 def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.ndarray, skin: float, n: int
@@ -331,7 +363,7 @@ def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.nda
     if len(graph) == 0 or not seeds.any():
         return np.zeros((0, 2), np.int64)
     graph = graph[seeds[graph[:, 0]] | seeds[graph[:, 1]]]
-    key = np.unique(edge_keys(graph, n))
+    key = unique_int(edge_keys(graph, n))
     graph = np.stack([key // n, key % n], axis=1)
     both = np.concatenate([graph, graph[:, ::-1]])
     both = both[seeds[both[:, 0]]]
@@ -352,7 +384,7 @@ def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.nda
     p.sort(axis=1)
     p = p[p[:, 0] != p[:, 1]]
     p = p[within_reach(p, x, r, skin)]
-    key = np.unique(p[:, 0] * np.int64(n) + p[:, 1])
+    key = unique_int(p[:, 0] * np.int64(n) + p[:, 1])
     return np.stack([key // n, key % n], axis=1)
 
 
@@ -403,8 +435,8 @@ class DelaunayFinder(SkinFinder):
 
         cx = extended_complex(x, self.backend, self.jitter, spacing)
         edges = cx.edges()
-        static_keys = np.sort(edge_keys(static, n)) if len(static) else np.zeros(0, np.int64)
-        is_static = np.isin(edge_keys(edges, n), static_keys) if len(edges) else np.zeros(0, bool)
+        static_keys = unique_int(edge_keys(static, n)) if len(static) else np.zeros(0, np.int64)
+        is_static = in_sorted(edge_keys(edges, n), static_keys)
         dynamic = edges[~is_static]
         reach_dyn = within_reach(dynamic, x, r, self.skin) & active[dynamic[:, 0]] & active[dynamic[:, 1]]
         loose = static[bond_state != BOND_INTACT] if len(static) else np.zeros((0, 2), np.int64)
@@ -412,7 +444,7 @@ class DelaunayFinder(SkinFinder):
         loose = loose[within_reach(loose, x, r, self.skin) & active[loose[:, 0]] & active[loose[:, 1]]]
         pairs = np.concatenate([dynamic[reach_dyn], loose])
         closure = np.zeros((0, 2), np.int64)
-        base_keys = np.unique(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
+        base_keys = unique_int(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
         if self.closure:
             seeds = np.zeros(n, bool)
             seeds[pairs.ravel()] = True  # particles with a dynamic bond in reach or a loose static bond
@@ -421,27 +453,31 @@ class DelaunayFinder(SkinFinder):
             closure = closure[active[closure[:, 0]] & active[closure[:, 1]]]
             pairs = np.concatenate([pairs, closure])
         if len(pairs):
-            key = np.unique(edge_keys(pairs, n))
+            key = unique_int(edge_keys(pairs, n))
             pairs = np.stack([key // n, key % n], axis=1)
         pairs, bond = pair_bond_ids(model, pairs, bond_state)
         cand = store_pairs(cand, pairs, bond, n)
 
-        facets = interior_facets(cx)
-        fac_n = len(facets)
+        fac_n = len(cx.face_pairs[0])
+        facets = np.zeros((0, 5), np.int32)
         if self.check:
-            facets = facets[(facets[:, 3] < n) & (facets[:, 4] < n)]
-            if not self.all_facets:
-                # Facets whose flip would create an edge d-e beyond reach + skin now can only pass the
-                # device range gate after some particle moved skin/2, which the displacement check sees.
-                de = facets[:, 3:5].astype(np.int64)
-                facets = facets[within_reach(de, x, r, 2.0 * self.skin)]
+            def keep(d, e):
+                sel = (d < n) & (e < n)
+                if not self.all_facets:
+                    # Facets whose flip would create an edge d-e beyond reach + skin now can pass the device
+                    # range gate only after some particle moved skin/2, which the displacement check sees.
+                    de = np.stack([np.where(sel, d, 0), np.where(sel, e, 0)], axis=1)
+                    sel &= within_reach(de, x, r, 2.0 * self.skin)
+                return sel
+
+            facets = interior_facets(cx, keep)
             self._upload_check(model, cx, facets)
             cand.stats["bytes_moved"] += int(facets.nbytes)
         self.complex = cx
         wall = time.perf_counter() - t0
         self.last = {
             "dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum()),
-            "closure_count": int((~np.isin(edge_keys(pairs, n), base_keys)).sum()) if len(pairs) else 0,
+            "closure_count": int((~in_sorted(edge_keys(pairs, n), base_keys)).sum()) if len(pairs) else 0,
             "candidate_count": int(len(pairs)),
             "static_count": int(model.bond_count), "tet_count": cx.tet_count, "interior_facet_count": int(fac_n),
             "facet_count": int(len(facets)) if self.check else 0, "backend": cx.backend,
