@@ -126,7 +126,7 @@ def worker_finder(n_target: int, backend: str = "auto") -> dict:
 
     X, u, bonds, bs = scenario("broken", n_target)
     model, state = fake_model(X, u, bonds, bs)
-    out = {"particles": len(X), "static_bonds": len(bonds), "scenario": "broken"}
+    out = {"particles_target": n_target, "particles": len(X), "static_bonds": len(bonds), "scenario": "broken"}
     for all_facets in (False, True):
         f = DelaunayFinder(SKIN, backend=backend, all_facets=all_facets)
         cand = allocate_candidates(len(X), 1024, "cpu")
@@ -135,8 +135,11 @@ def worker_finder(n_target: int, backend: str = "auto") -> dict:
         build = time.perf_counter() - t0
         check = time_check(f, model, state, cand, repeat=5)
         key = "all_facets" if all_facets else "near_facets"
+        from rmib.dynamic.stats import contact_count
+
+        contacts = contact_count(model, state, cand)
         out[key] = {"build_s": round(build, 3), "check_s": round(check, 5), "stale_at_build": bool(f.is_stale(model, state, cand)),
-                    "bytes_moved": int(cand.stats["bytes_moved"]), **{k: (round(v, 3) if isinstance(v, float) else v)
+                    "bytes_moved": int(cand.stats["bytes_moved"]), "contact_count": contacts, **{k: (round(v, 3) if isinstance(v, float) else v)
                                                                     for k, v in f.last.items()}}
     from rmib.dynamic.candidates import moved_beyond_kernel
 
@@ -176,6 +179,7 @@ def main() -> None:
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "delaunay_results.json"))
     ap.add_argument("--append", action="store_true", help="add to the results already in --out")
     ap.add_argument("--no-finder", action="store_true")
+    ap.add_argument("--finder-only", action="store_true", help="replace the finder rows, keep the triangulation rows")
     ap.add_argument("--worker", nargs="+")
     a = ap.parse_args()
     if a.worker:
@@ -194,8 +198,10 @@ def main() -> None:
     if a.append and os.path.exists(a.out):
         with open(a.out) as f:
             results = json.load(f)
+    if a.finder_only:
+        results["finder"] = [r for r in results.get("finder", []) if r.get("particles_target") not in a.sizes]
     for n in a.sizes:
-        for scen in a.scenarios:
+        for scen in ([] if a.finder_only else a.scenarios):
             for b in a.backends:
                 if b not in have:
                     continue
