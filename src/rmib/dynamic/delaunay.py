@@ -38,6 +38,9 @@ import warp as wp
 from ..sim.model import BOND_INTACT, Model, State
 from .candidates import ContactCandidates, SkinFinder, host_positions, pair_bond_ids, store_pairs
 
+MIN_PARTICLES = 8
+"Below this many particles the finder takes all pairs (a 3D triangulation of so few may be degenerate)."
+
 BACKENDS = ("tetgen", "scipy", "cgal")
 "Triangulation backends, in the order 'auto' tries them (fastest measured first, see docs/dynamic-bonds.md)."
 
@@ -433,6 +436,8 @@ class DelaunayFinder(SkinFinder):
         static = model.host["mesh"].bonds.astype(np.int64)
         spacing = float(np.mean(model.host["L0"])) if model.bond_count else None
 
+        if n < MIN_PARTICLES:  # too few for a 3D triangulation: all pairs, displacement check only
+            return self._build_tiny(model, state, cand, x, r, active, bond_state, t0)
         cx = extended_complex(x, self.backend, self.jitter, spacing)
         edges = cx.edges()
         static_keys = unique_int(edge_keys(static, n)) if len(static) else np.zeros(0, np.int64)
@@ -459,21 +464,8 @@ class DelaunayFinder(SkinFinder):
         cand = store_pairs(cand, pairs, bond, n)
 
         fac_n = len(cx.face_pairs[0])
-        facets = np.zeros((0, 5), np.int32)
-        if self.check:
-            def keep(d, e):
-                sel = (d < n) & (e < n)
-                if not self.all_facets:
-                    # Facets whose flip would create an edge d-e beyond reach + skin now can pass the device
-                    # range gate only after some particle moved skin/2, which the displacement check sees.
-                    de = np.stack([np.where(sel, d, 0), np.where(sel, e, 0)], axis=1)
-                    sel &= within_reach(de, x, r, 2.0 * self.skin)
-                return sel
-
-            facets = interior_facets(cx, keep)
-            self._upload_check(model, cx, facets)
-            cand.stats["bytes_moved"] += int(facets.nbytes)
-        self.complex = cx
+        facets = self._prepare_check(model, cx, x, r)
+        cand.stats["bytes_moved"] += int(facets.nbytes)
         wall = time.perf_counter() - t0
         self.last = {
             "dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum()),
@@ -486,6 +478,51 @@ class DelaunayFinder(SkinFinder):
         cand.stats["last_build"] = self.last
         self._mark_built(state, cand, wall)
         return cand
+
+    def _prepare_check(self, model: Model, cx: ExtendedComplex, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Select the facets the device check needs and upload them; keeps the complex on the host."""
+        n = model.particle_count
+        self.complex = cx
+        facets = np.zeros((0, 5), np.int32)
+        if self.check:
+            def keep(d, e):
+                sel = (d < n) & (e < n)
+                if not self.all_facets:
+                    # Facets whose flip would create an edge d-e beyond reach + skin now can pass the device
+                    # range gate only after some particle moved skin/2, which the displacement check sees.
+                    de = np.stack([np.where(sel, d, 0), np.where(sel, e, 0)], axis=1)
+                    sel &= within_reach(de, x, r, 2.0 * self.skin)
+                return sel
+
+            facets = interior_facets(cx, keep)
+        self._upload_check(model, cx, facets)
+        return facets
+
+    def _build_tiny(self, model, state, cand, x, r, active, bond_state, t0):
+        from .candidates import all_pairs_within
+
+        pairs, bond = pair_bond_ids(model, all_pairs_within(x, r, self.skin, active), bond_state)
+        cand = store_pairs(cand, pairs, bond, model.particle_count)
+        self.complex, self.facets = None, None
+        self.last = {"dynamic_count": int(len(pairs)), "in_range_count": int(len(pairs)), "closure_count": 0,
+                     "candidate_count": int(len(pairs)), "static_count": int(model.bond_count), "tet_count": 0,
+                     "interior_facet_count": 0, "facet_count": 0, "backend": "none (too few particles)",
+                     "triangulate_s": 0.0, "neighbors_s": 0.0, "build_s": time.perf_counter() - t0}
+        cand.stats["last_build"] = self.last
+        self._mark_built(state, cand, self.last["build_s"])
+        return cand
+
+    def restore(self, model: Model, state: State, cand: ContactCandidates) -> None:
+        """After a checkpoint restore: rebuild the check data from the build-time positions X + build_u,
+        leaving the restored candidates alone, so the check decides as in the uninterrupted run."""
+        n = model.particle_count
+        if n < MIN_PARTICLES:
+            self.complex, self.facets = None, None
+            return
+        x = model.particle_X + cand.build_u.numpy().astype(np.float64)
+        spacing = float(np.mean(model.host["L0"])) if model.bond_count else None
+        cx = extended_complex(x, self.backend, self.jitter, spacing)
+        self._prepare_check(model, cx, x, np.asarray(model.host["contact_radius"], np.float64))
 
     def _upload_check(self, model: Model, cx: ExtendedComplex, facets: np.ndarray) -> None:
         dev, n = model.device, model.particle_count
