@@ -170,6 +170,38 @@ def run_worker(args: list[str], timeout: float) -> dict:
     return json.loads(lines[-1])
 
 
+def markdown(results: dict) -> str:
+    """The tables of benchmarks/RESULTS.md ("Dynamic bonds") from the JSON."""
+    out = ["| particles | scenario | backend | triangulate [s] | + neighbours [s] | peak RSS [MiB] | tets | flat | "
+           "sheet-only tets | far-connected | dynamic bonds | within reach |",
+           "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in results["triangulation"]:
+        if "error" in r:
+            w = r["args"]
+            out.append(f"| {int(w[2]):,} (target) | {w[3]} | {w[1]} | {r['error']} | | | | | | | | |")
+            continue
+        out.append(f"| {r['particles']:,} | {r['scenario']} | {r['backend']} | {r['triangulate_s']:.2f} | "
+                   f"{r['neighbors_s']:.2f} | {r['peak_rss_mib']:.0f} | {r['tets']:,} | {r['flat_tets']} | "
+                   f"{r['sheet_only_tets']:,} | {r['far_connected']:.3f} | {r['dynamic_all']:,} | {r['dynamic_in_reach']:,} |")
+    out += ["", "| particles | facets stored | build [s] | of which triangulate [s] | check [ms] | displacement check [ms] | "
+            "bytes moved | static | dynamic (all) | within reach | closure added | candidates | touching | "
+            "all facets: stored / check [ms] / bytes |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in results["finder"]:
+        if "error" in r:
+            out.append(f"| {r['args']} | {r['error']} |")
+            continue
+        a, b = r["near_facets"], r["all_facets"]
+        nb = a["static_count"]
+        out.append(f"| {r['particles']:,} | {a['facet_count']:,} | {a['build_s']:.2f} | {a['triangulate_s']:.2f} | "
+                   f"{1e3 * a['check_s']:.3f} | {1e3 * r['displacement_check_s']:.3f} | {a['bytes_moved']:,} | {nb:,} | "
+                   f"{a['dynamic_count']:,} ({100 * a['dynamic_count'] / nb:.2f} %) | "
+                   f"{a['in_range_count']:,} ({100 * a['in_range_count'] / nb:.2f} %) | {a['closure_count']:,} | "
+                   f"{a['candidate_count']:,} | {a.get('contact_count', '')} | "
+                   f"{b['facet_count']:,} / {1e3 * b['check_s']:.2f} / {b['bytes_moved']:,} |")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[17000, 200000, 1000000])
@@ -181,7 +213,12 @@ def main() -> None:
     ap.add_argument("--no-finder", action="store_true")
     ap.add_argument("--finder-only", action="store_true", help="replace the finder rows, keep the triangulation rows")
     ap.add_argument("--worker", nargs="+")
+    ap.add_argument("--markdown", action="store_true", help="print the RESULTS.md tables of --out and exit")
     a = ap.parse_args()
+    if a.markdown:
+        with open(a.out) as f:
+            print(markdown(json.load(f)))
+        return
     if a.worker:
         kind, *rest = a.worker
         if kind == "tri":

@@ -111,7 +111,10 @@ def write_results(results: list[dict], lammps: dict | None) -> None:
             for name, v in lammps["variants"].items():
                 ratio = plate["bond_updates_per_s"] / v["bond_updates_per_s"]
                 lines.append(f"- rmib plate / LAMMPS {name}: **{ratio:.2f}x** bond-updates/s")
-    write_text_atomic(HERE / "RESULTS.md", "\n".join(lines) + "\n")
+    # Keep the sections other benchmarks wrote ("## ..." headings, e.g. bench_delaunay.py's "Dynamic bonds").
+    old = (HERE / "RESULTS.md").read_text() if (HERE / "RESULTS.md").exists() else ""
+    kept = old[old.index("\n## ") + 1:] if "\n## " in old else ""
+    write_text_atomic(HERE / "RESULTS.md", "\n".join(lines) + "\n" + ("\n" + kept if kept else ""))
 
 
 def main() -> None:

@@ -76,6 +76,9 @@ def test_backends_agree_and_neighbors_match_scipy():
     ref = edges["scipy"]
     for b, e in edges.items():
         assert e == ref, b
+    for b in available_backends():  # backend adjacency (TetGen's face list) = our face sort
+        cx = extended_complex(x, b)
+        assert np.array_equal(cx.neighbors, face_neighbors(cx.tets)), b
     q = np.random.default_rng(1).random((200, 3))
     d = Delaunay(q)
     ours = face_neighbors(d.simplices.astype(np.int32))

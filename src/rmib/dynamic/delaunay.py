@@ -150,19 +150,28 @@ class ExtendedComplex:
         return float(hit[:n].mean()) if n else 1.0
 
 
-def triangulate_points(q: np.ndarray, backend: str) -> np.ndarray:
-    """3D Delaunay tetrahedra (t, 4) of the points q (m, 3) with the given backend (no option guessing)."""
+def triangulate_points(q: np.ndarray, backend: str, faces_out: list | None = None) -> np.ndarray:
+    """3D Delaunay tetrahedra (t, 4) of the points q (m, 3) with the given backend (no option guessing).
+
+    faces_out: a list that receives the backend's face adjacency (`face_pairs` form) when it has one."""
     if backend == "tetgen":
         import tetgen
 
-        # TetGen needs a face list; one dummy face of input points is enough ('Q' quiet, 'z' zero-based).
-        # ('Qz' alone crashes in tetgen 0.8.4; 'f' = faces out.) The wrapper prints to C stdout: muted.
+        # TetGen needs a face list; one dummy face of input points is enough ('Q' quiet, 'z' zero-based;
+        # 'Qz' alone crashes in tetgen 0.8.4). 'f' + 'nn': every face with its two tetrahedra, which
+        # saves the face sort. The wrapper prints to C stdout: muted.
         with _quiet_stdout():
             tg = tetgen.TetGen(np.ascontiguousarray(q, np.float64), np.array([[0, 1, 2]], np.int32))
-            nodes, elem, *_ = tg.tetrahedralize(switches="Qzf")
+            nodes, elem, *_ = tg.tetrahedralize(switches="Qzfnn")
         if len(nodes) != len(q):
             raise RuntimeError(f"TetGen added or merged points ({len(q)} in, {len(nodes)} out)")
-        return np.asarray(elem, np.int32)
+        tets = np.asarray(elem, np.int32)
+        if faces_out is not None:
+            tri = np.asarray(tg._tetgen.return_trifaces(), np.int64)
+            f2t = np.asarray(tg._tetgen.return_face2tet(), np.int64)
+            if len(f2t) == len(tri) and len(tri):
+                faces_out.append(_pairs_from_face2tet(tets, tri, f2t))
+        return tets
     if backend == "scipy":
         from scipy.spatial import Delaunay
 
@@ -170,6 +179,21 @@ def triangulate_points(q: np.ndarray, backend: str) -> np.ndarray:
     if backend == "cgal":
         return _cgal_tets(q)
     raise ValueError(f"unknown Delaunay backend '{backend}'")
+
+
+def _pairs_from_face2tet(tets: np.ndarray, tri: np.ndarray, f2t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`face_pairs` from a face list and its two tetrahedra per face (-1 or out of range on the hull)."""
+    t = len(tets)
+    inner = (f2t >= 0).all(axis=1) & (f2t < t).all(axis=1)
+    tri, f2t = tri[inner], f2t[inner]
+    fs = tri.sum(axis=1)
+    out = []
+    for side in (0, 1):
+        tt = f2t[:, side]
+        opp = tets[tt].astype(np.int64).sum(axis=1) - fs
+        k = np.argmax(tets[tt] == opp[:, None], axis=1)
+        out.append(4 * tt + k)
+    return out[0], out[1]
 
 
 class _quiet_stdout:
@@ -290,9 +314,10 @@ def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 0.0, 
         q[:n, 2] += jitter * spacing * jitter_offsets(n)
     q[n:] = far_points(q[:n]) if n else np.array([[0, 0, 1.0], [0, 0, -1.0]])
     t0 = time.perf_counter()
-    tets = triangulate_points(q, backend)
+    faces: list = []
+    tets = triangulate_points(q, backend, faces)
     t1 = time.perf_counter()
-    pairs = face_pairs(tets)
+    pairs = faces[0] if faces else face_pairs(tets)
     nb = face_neighbors(tets, pairs)
     t2 = time.perf_counter()
     return ExtendedComplex(points=q, tets=tets, neighbors=nb, particle_count=n, backend=backend,
@@ -562,5 +587,5 @@ class DelaunayFinder(SkinFinder):
 
 
 __all__ = ["BACKENDS", "DelaunayFinder", "ExtendedComplex", "available_backends", "choose_backend", "dynamic_bonds",
-           "extended_complex", "face_neighbors", "far_points", "in_contact", "interior_facets", "jitter_offsets",
+           "extended_complex", "face_neighbors", "face_pairs", "far_points", "in_contact", "interior_facets", "jitter_offsets",
            "triangulate_points", "two_hop_pairs", "unique_edges", "within_reach"]
