@@ -185,6 +185,15 @@ class Run(_Section):
     "'cpu', 'cuda' or 'cuda:N'; default CUDA when present, else CPU."
     gravity: NonNegative = 9.81
     "Gravity g [m/s^2]."
+    # --- checkpoints and output format (issue 5) ---
+    checkpoint_interval: Positive | None = None
+    "Simulated time between HDF5 checkpoints [s] (None: none by simulated time)."
+    checkpoint_wall_interval: Positive | None = 1800.0
+    "Wall-clock time between HDF5 checkpoints [s] (None: none by wall time)."
+    checkpoint_keep: Annotated[int, Field(ge=1)] = 3
+    "Number of most recent checkpoints kept in OUT/checkpoints/ [-]."
+    output_format: Literal["vtu", "vtkhdf"] = "vtu"
+    "Particle frames as VTU (+ particles.pvd) or VTKHDF (+ particles.vtkhdf.series, for large runs)."
 
 
 class Case(_Section):

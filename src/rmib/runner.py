@@ -15,7 +15,8 @@ import numpy as np
 
 from .config import Case, case_to_dict
 from .io import PvdWriter, write_json_atomic, write_text_atomic
-from .sim.model import BOND_INTACT
+from .io.vtk import SurfacePvdWriter, VtkHdfSeriesWriter, run_pvd_text
+from .sim.model import BOND_BROKEN, BOND_INTACT
 from .simulation import InstabilityError, Simulation
 
 HISTORY_FIELDS = ["time", "step", "broken_bond_count", "kinetic_energy", "elastic_energy", "load_fx", "load_fy",
@@ -25,13 +26,46 @@ HISTORY_FIELDS = ["time", "step", "broken_bond_count", "kinetic_energy", "elasti
 class Recorder:
     """Writes frames (VTU/PVD), history.csv and summary.json into one run directory."""
 
-    def __init__(self, out_dir: Path, sim: Simulation):
+    def __init__(self, out_dir: Path, sim: Simulation, resume: dict | None = None, provenance: dict | None = None):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.sim = sim
-        self.pvd = PvdWriter(self.out_dir, "particles")
+        self.pvd = _frame_writer(self.out_dir, sim.case.run.output_format)
+        self.structures = SurfacePvdWriter(self.out_dir, "structures")
         self.rows: list[dict] = []
+        self.step0 = sim.state.step  # first step of this segment (a restart continues a run)
+        self.wall_offset = 0.0  # wall time of the earlier segments [s]
+        self.provenance = provenance or {}
+        self.checkpoints: list[str] = []
+        if resume:
+            _resume_outputs(self, resume)
         write_json_atomic(self.out_dir / "case.json", case_to_dict(sim.case))
+        if self.provenance:
+            write_json_atomic(self.out_dir / "provenance.json", self.provenance)
+        m = sim.model
+        self._bond_k = m.host["k_b"] if "k_b" in m.host else None
+        self._L0 = m.host["L0"] if "L0" in m.host else m.bond_rest_length.numpy().astype(np.float64)
+        self._rest = m.bond_rest.numpy().astype(np.float64)
+
+    def run_state(self, wall_s: float) -> dict:
+        """What a checkpoint needs to continue these outputs (history rows, frames, wall so far)."""
+        return {"history": self.rows, "frames": self.pvd.frames, "structure_frames": self.structures.frames,
+                "run_dir": str(self.out_dir.resolve()), "output_format": self.sim.case.run.output_format,
+                "wall_s_total": self.wall_offset + wall_s}
+
+    def _bond_fields(self, u: np.ndarray, state: np.ndarray) -> dict:
+        """Host-side bond strain (L - L0) / L0 [-] and elastic axial force [N] (tension > 0; a broken
+        bond pushes only in compression, a released one carries nothing)."""
+        bi, bj = self.sim.mesh.bonds[:, 0], self.sim.mesh.bonds[:, 1]
+        d = self._rest + u[bj] - u[bi]
+        L = np.linalg.norm(d, axis=1)
+        strain = (L - self._L0) / self._L0
+        out = {"bond_strain": strain.astype(np.float32)}
+        if self._bond_k is not None:
+            force = self._bond_k * (L - self._L0)
+            force = np.where(state == BOND_INTACT, force, np.where(state == BOND_BROKEN, np.minimum(force, 0.0), 0.0))
+            out["bond_axial_force"] = force.astype(np.float32)
+        return out
 
     def frame(self, wall_s: float) -> None:
         sim = self.sim
@@ -41,16 +75,23 @@ class Recorder:
         self.pvd.write_frame(
             sim.state.time, sim.positions,
             {"displacement": u, "velocity": sim.velocities, "damage": damage,
-             "normal": sim.state.particle_normal.numpy()},
-            sim.mesh.bonds, {"bond_state": state, "break_time": sim.state.bond_break_time.numpy()},
+             "normal": sim.state.particle_normal.numpy(), "area": sim.mesh.particle_area},
+            sim.mesh.bonds, {"bond_state": state, "break_time": sim.state.bond_break_time.numpy(),
+                             **self._bond_fields(u, state)},
         )
+        self.structures.write_frame(sim.state.time, sim.structure_surfaces())
+        if isinstance(self.pvd, PvdWriter) and not isinstance(self.pvd, VtkHdfSeriesWriter):
+            parts = {"particles": self.pvd.frames}
+            if self.structures.frames:
+                parts["structures"] = self.structures.frames
+            write_text_atomic(self.out_dir / "run.pvd", run_pvd_text(parts))
         load = _applied_load(sim)
         energy = sim.energy()
         self.rows.append({
             "time": sim.state.time, "step": sim.state.step, "broken_bond_count": int(np.count_nonzero(state)),
             "kinetic_energy": energy.kinetic, "elastic_energy": energy.axial + energy.bending,
             "load_fx": load[0], "load_fy": load[1], "load_fz": load[2],
-            "max_deflection": float(np.abs(u[:, 2]).max()) if len(u) else 0.0, "wall_s": wall_s,
+            "max_deflection": float(np.abs(u[:, 2]).max()) if len(u) else 0.0, "wall_s": self.wall_offset + wall_s,
         })
         buf = io.StringIO()
         writer = csv.DictWriter(buf, HISTORY_FIELDS)
@@ -61,13 +102,21 @@ class Recorder:
     def summary(self, wall_s: float, status: str, message: str = "") -> dict:
         sim = self.sim
         out = sim.summary()
+        steps = sim.state.step - self.step0  # rates of this segment (a restart does not count earlier steps)
         out.update({
             "status": status, "message": message, "wall_s": wall_s,
-            "steps_per_s": sim.state.step / wall_s if wall_s > 0 else None,
-            "particle_steps_per_s": sim.state.step * sim.model.particle_count / wall_s if wall_s > 0 else None,
-            "bond_updates_per_s": sim.state.step * sim.model.bond_count / wall_s if wall_s > 0 else None,
+            "steps_per_s": steps / wall_s if wall_s > 0 else None,
+            "particle_steps_per_s": steps * sim.model.particle_count / wall_s if wall_s > 0 else None,
+            "bond_updates_per_s": steps * sim.model.bond_count / wall_s if wall_s > 0 else None,
             "frames": len(self.rows),
+            "wall_s_total": self.wall_offset + wall_s,
+            "code_version": self.provenance.get("code_version"),
+            "provenance": self.provenance,
+            "checkpoints": self.checkpoints,
+            "output_format": sim.case.run.output_format,
         })
+        if self.step0:
+            out["restarted_at_step"] = self.step0
         if self.rows:
             first_break = next((r["time"] for r in self.rows if r["broken_bond_count"] > 0), None)
             out["first_break_time"] = first_break
@@ -104,14 +153,59 @@ def _applied_load(sim: Simulation, at_time: float | None = None) -> np.ndarray:
     return total
 
 
-def run_case(case: Case, out_dir: Path, device: str | None = None, console=None, progress: bool = True) -> dict:
-    """Run a case to its duration, writing outputs into out_dir; returns the summary."""
+def _frame_writer(out_dir: Path, output_format: str) -> PvdWriter:
+    return VtkHdfSeriesWriter(out_dir, "particles") if output_format == "vtkhdf" else PvdWriter(out_dir, "particles")
+
+
+def _resume_outputs(rec: Recorder, resume: dict) -> None:
+    """Continue the outputs of the run a checkpoint came from: history rows, and the frames already
+    written (copied when the restart writes into another directory; dropped if they are gone)."""
+    import shutil
+
+    rec.rows = [dict(r) for r in resume.get("history", [])]
+    rec.wall_offset = float(resume.get("wall_s_total", 0.0))
+    src = Path(resume.get("run_dir", rec.out_dir))
+    for writer, key in ((rec.pvd, "frames"), (rec.structures, "structure_frames")):
+        frames = [(float(t), rel) for t, rel in resume.get(key, [])]
+        if key == "frames" and resume.get("output_format", "vtu") != rec.sim.case.run.output_format:
+            frames = []  # a different frame format starts a new series
+        kept = []
+        for t, rel in frames:
+            dst = rec.out_dir / rel
+            if not dst.exists() and (src / rel).exists():
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(src / rel, dst)
+            if not dst.exists():
+                break  # keep a contiguous prefix: frame k must be file k
+            kept.append((t, rel))
+        writer.frames = kept
+
+
+def run_case(case: Case, out_dir: Path, device: str | None = None, console=None, progress: bool = True,
+             restart: str | Path | None = None, restart_overrides=None, crack_map: bool = True) -> dict:
+    """Run a case to its duration, writing outputs into out_dir; returns the summary.
+
+    `restart`: a checkpoint file (or a run directory: its latest checkpoint) to continue from; the
+    case then comes from the checkpoint and `case` is ignored (`restart_overrides` may change run.*).
+    SIGINT/SIGTERM end the current chunk, then write a checkpoint and the outputs (status "interrupted")."""
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+    from .interrupt import GracefulStop
+    from .io.checkpoint import Checkpointer, find_checkpoint, read_checkpoint, restore_simulation
+    from .provenance import collect, utc_now
+
     console = console or Console(stderr=True)
+    started = utc_now()
     t0 = time.perf_counter()
-    sim = Simulation(case, device=device)
+    resume, restarted_from = None, None
+    if restart is not None:
+        ckpt = read_checkpoint(find_checkpoint(restart))
+        sim = restore_simulation(ckpt, device=device, run_overrides=restart_overrides)
+        case, resume, restarted_from = sim.case, ckpt.run, str(ckpt.path)
+        console.print(f"[bold]rmib[/] restart from {ckpt.path} at t = {sim.state.time:.6g} s (step {sim.state.step})")
+    else:
+        sim = Simulation(case, device=device)
     stats = sim.mesh.stats()
     console.print(f"[bold]rmib[/] case '{case.name}' on {sim.device}: {stats.node_count} particles, "
                   f"{stats.bond_count} bonds, {stats.triangle_count} triangles")
@@ -121,36 +215,67 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
                   f"bending {tb.bending:.3e}); dt = {sim.dt:.3e} s")
     if "factors" in sim.model.info:
         console.print("calibration factors: " + ", ".join(f"{k} = {v:.4f}" for k, v in sim.model.info["factors"].items()))
-    rec = Recorder(out_dir, sim)
+    rec = Recorder(out_dir, sim, resume=resume, provenance=collect(sim, started, restarted_from))
     setup_s = time.perf_counter() - t0
     sim.model.info["setup_s"] = setup_s
+    ckpt_writer = Checkpointer(out_dir, case.run, sim.dt)
 
     total_steps = int(round(case.run.duration / sim.dt))
     frame_steps = max(1, int(round(case.run.output_interval / sim.dt)))
     check_steps = min(frame_steps, 1000)
-    status, message = "completed", ""
+    status, message, hard_stop = "completed", "", False
     t_run = time.perf_counter()
-    rec.frame(0.0)
-    with Progress(TextColumn("t = {task.fields[t]:.3f} s"), BarColumn(), TextColumn("{task.fields[rate]:.0f} steps/s"),
-                  TimeRemainingColumn(), console=console, disable=not progress) as bar:
-        task = bar.add_task("run", total=total_steps, t=0.0, rate=0.0)
+
+    def checkpoint(wall: float) -> None:
+        path = ckpt_writer.write(sim, rec.run_state(wall), wall)
+        rec.checkpoints = [str(p.relative_to(rec.out_dir)) for p in ckpt_writer.written if p.exists()]
+        console.print(f"checkpoint {path} (t = {sim.state.time:.6g} s)", highlight=False)
+
+    if resume is None:
+        rec.frame(0.0)
+    with GracefulStop() as stop, Progress(
+            TextColumn("t = {task.fields[t]:.3f} s"), BarColumn(), TextColumn("{task.fields[rate]:.0f} steps/s"),
+            TimeRemainingColumn(), console=console, disable=not progress) as bar:
+        task = bar.add_task("run", total=total_steps, t=sim.state.time, rate=0.0)
         try:
             while sim.state.step < total_steps:
-                chunk = min(check_steps, total_steps - sim.state.step)
+                # Stop exactly at the next frame, checkpoint or the end, whichever comes first.
+                to_frame = frame_steps - sim.state.step % frame_steps
+                to_ckpt = ckpt_writer.steps_to_next(sim.state.step) or to_frame
+                chunk = min(check_steps, total_steps - sim.state.step, to_frame, to_ckpt)
                 sim.step(chunk)
                 sim.check_stable()
                 wall = time.perf_counter() - t_run
-                bar.update(task, completed=sim.state.step, t=sim.state.time, rate=sim.state.step / max(wall, 1e-9))
+                bar.update(task, completed=sim.state.step, t=sim.state.time,
+                           rate=(sim.state.step - rec.step0) / max(wall, 1e-9))
                 if sim.state.step % frame_steps == 0 or sim.state.step == total_steps:
                     rec.frame(wall)
                     rec.summary(wall, "running")
+                if stop.requested:
+                    status, message = "interrupted", f"stopped by {stop.signal_name}"
+                    break
+                if sim.state.step < total_steps and ckpt_writer.due(sim.state.step, wall):
+                    checkpoint(wall)
         except InstabilityError as exc:
             status, message = "unstable", str(exc)
-        except KeyboardInterrupt:
-            status, message = "interrupted", "stopped by the user"
-    wall = time.perf_counter() - t_run
+        except KeyboardInterrupt:  # a second signal (or Ctrl-C outside the main thread): stop now
+            status, message, hard_stop = "interrupted", "stopped by the user", True
+        wall = time.perf_counter() - t_run
+        if status == "interrupted" and not hard_stop:
+            if not rec.rows or rec.rows[-1]["step"] != sim.state.step:
+                rec.frame(wall)
+            checkpoint(wall)
+        elif status == "completed" and ckpt_writer.enabled:
+            checkpoint(wall)  # the end state, so a run can be extended (--restart ... --set run.duration=)
     summary = rec.summary(wall, status, message)
     rec.pvd.close()
+    if crack_map and rec.rows:
+        try:
+            from .io.plots import plot_crack_map
+
+            plot_crack_map(rec.out_dir, rec.out_dir / "crack_map.png")
+        except Exception as exc:  # noqa: BLE001 - a figure must never cost the run its outputs
+            console.print(f"[yellow]warning:[/] crack map not drawn: {exc}")
     return summary
 
 

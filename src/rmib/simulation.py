@@ -160,6 +160,21 @@ class Simulation:
             buoyancy = float(np.sum(m.water_density * m.gravity * m.host["area"] * phi))
         return Energy(kinetic, axial, bending, gravity, buoyancy)
 
+    # --- restart hooks (checkpoints) ---------------------------------------------------------
+
+    def extra_state(self) -> dict[str, np.ndarray]:
+        """State outside `self.state` that a restart needs (structures, contact candidates), as
+        host arrays keyed by name; written into checkpoints next to the State fields."""
+        return {}
+
+    def restore_extra_state(self, data: dict[str, np.ndarray]) -> None:
+        """Inverse of `extra_state` (called after the State arrays are restored)."""
+
+    def structure_surfaces(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """[(name, points (p, 3) [m], triangles (t, 3))] of every structure at the current time, for
+        `structures.pvd` (see `rmib.io.vtk.tessellate_sphere` / `tessellate_rectangle`)."""
+        return []
+
     def summary(self) -> dict:
         return {
             "case": self.case.name,

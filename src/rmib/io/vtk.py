@@ -28,7 +28,9 @@ import numpy as np
 
 from .atomic import atomic_path, write_text_atomic
 
-__all__ = ["PvdWriter", "write_vtu", "pvd_text"]
+__all__ = ["PvdWriter", "SurfacePvdWriter", "VtkHdfSeriesWriter", "merge_surfaces", "pvd_text", "read_frame",
+           "read_pvd", "read_surface", "read_vtkhdf", "run_pvd_text", "series_text", "tessellate_rectangle",
+           "tessellate_sphere", "write_surface_vtu", "write_vtkhdf", "write_vtu"]
 
 #: fill value for bond (line-cell) arrays on the particle (vertex) cells
 CELL_FILL = -1
@@ -176,3 +178,248 @@ class PvdWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+# ----------------------------------------------------------------------------------------------
+# Structures' surfaces, the combined run.pvd, VTKHDF frames
+
+
+def tessellate_sphere(center, radius: float, n_lat: int = 12, n_lon: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulated sphere: (points (p, 3) [m], triangles (t, 3)), outward counter-clockwise faces.
+
+    A UV sphere with a single vertex at each pole; ``n_lat`` latitude bands, ``n_lon`` meridians."""
+    if not (radius > 0 and math.isfinite(radius)):
+        raise ValueError(f"sphere radius must be positive, got {radius!r}")
+    if n_lat < 2 or n_lon < 3:
+        raise ValueError(f"need n_lat >= 2 and n_lon >= 3, got {n_lat}, {n_lon}")
+    c = np.asarray(center, dtype=np.float64).reshape(3)
+    theta = np.linspace(0.0, np.pi, n_lat + 1)[1:-1]  # interior latitudes
+    phi = np.linspace(0.0, 2 * np.pi, n_lon, endpoint=False)
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    ring = np.stack([st * np.cos(phi), st * np.sin(phi), np.broadcast_to(ct, (len(theta), n_lon))], axis=-1)
+    pts = np.concatenate([[[0.0, 0.0, 1.0]], ring.reshape(-1, 3), [[0.0, 0.0, -1.0]]]) * radius + c
+    top, bottom = 0, len(pts) - 1
+    idx = lambda i, j: 1 + i * n_lon + (j % n_lon)  # noqa: E731
+    tris = []
+    for j in range(n_lon):
+        tris.append((top, idx(0, j), idx(0, j + 1)))
+        tris.append((bottom, idx(n_lat - 2, j + 1), idx(n_lat - 2, j)))
+    for i in range(n_lat - 2):
+        for j in range(n_lon):
+            a, b, c2, d = idx(i, j), idx(i, j + 1), idx(i + 1, j), idx(i + 1, j + 1)
+            tris += [(a, c2, d), (a, d, b)]
+    return pts, np.asarray(tris, dtype=np.int64)
+
+
+def tessellate_rectangle(center, axis_u, axis_v, extent_u: float, extent_v: float,
+                         n_u: int = 1, n_v: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulated finite plane: the rectangle center + s u + t v, |s| <= extent_u/2, |t| <= extent_v/2
+    (``axis_u``, ``axis_v`` in-plane directions, normalised here; extents are full side lengths [m]).
+    Faces are counter-clockwise about u x v. Returns (points ((n_u+1)(n_v+1), 3), triangles (2 n_u n_v, 3))."""
+    u = np.asarray(axis_u, dtype=np.float64).reshape(3)
+    v = np.asarray(axis_v, dtype=np.float64).reshape(3)
+    if np.linalg.norm(u) == 0 or np.linalg.norm(v) == 0 or np.linalg.norm(np.cross(u, v)) < 1e-12 * np.linalg.norm(u) * np.linalg.norm(v):
+        raise ValueError("rectangle axes must be non-zero and not parallel")
+    if not (extent_u > 0 and extent_v > 0):
+        raise ValueError(f"rectangle extents must be positive, got {extent_u!r}, {extent_v!r}")
+    u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
+    s = np.linspace(-0.5, 0.5, n_u + 1) * extent_u
+    t = np.linspace(-0.5, 0.5, n_v + 1) * extent_v
+    S, T = np.meshgrid(s, t, indexing="ij")
+    pts = np.asarray(center, dtype=np.float64).reshape(3) + S.reshape(-1, 1) * u + T.reshape(-1, 1) * v
+    k = lambda i, j: i * (n_v + 1) + j  # noqa: E731
+    tris = []
+    for i in range(n_u):
+        for j in range(n_v):
+            tris += [(k(i, j), k(i + 1, j), k(i + 1, j + 1)), (k(i, j), k(i + 1, j + 1), k(i, j + 1))]
+    return pts, np.asarray(tris, dtype=np.int64)
+
+
+def merge_surfaces(surfaces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """[(name, points, triangles), ...] -> (points, triangles, structure id per triangle)."""
+    pts, tris, ids, base = [], [], [], 0
+    for k, (_, p, t) in enumerate(surfaces):
+        p = _as_points(p)
+        t = np.asarray(t, dtype=np.int64).reshape(-1, 3)
+        pts.append(p)
+        tris.append(t + base)
+        ids.append(np.full(len(t), k, dtype=np.int32))
+        base += len(p)
+    if not pts:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros(0, np.int32)
+    return np.concatenate(pts), np.concatenate(tris), np.concatenate(ids)
+
+
+def write_surface_vtu(path, points, triangles, cell_data: Mapping[str, np.ndarray] | None = None,
+                      point_data: Mapping[str, np.ndarray] | None = None) -> None:
+    """One triangulated surface (several structures merged) as a ``.vtu``, atomically."""
+    p = _as_points(points)
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    if len(t) and (t.min() < 0 or t.max() >= len(p)):
+        raise ValueError(f"triangle indices must lie in [0, {len(p)})")
+    cdata = {k: [_check_len("cell_data", k, v, len(t), allow_vec=True)] for k, v in (cell_data or {}).items()}
+    pdata = {k: _check_len("point_data", k, v, len(p), allow_vec=True) for k, v in (point_data or {}).items()}
+    mesh = meshio.Mesh(p, [("triangle", t)], point_data=pdata, cell_data=cdata)
+    atomic_path(path, lambda tmp: meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=None),
+                suffix=".vtu")
+
+
+class SurfacePvdWriter:
+    """Time series of structure surfaces (``structures.pvd`` + ``structures/structures_<k>.vtu``).
+
+    Each frame merges all structures into one triangle grid with cell data ``structure`` (index
+    into ``names``, which is written as the field ``structure_names`` of the collection's first frame)."""
+
+    def __init__(self, out_dir, name: str = "structures"):
+        self.out_dir = Path(out_dir)
+        self.name = name
+        self.pvd_path = self.out_dir / f"{name}.pvd"
+        self.frames: list[tuple[float, str]] = []
+
+    def write_frame(self, time: float, surfaces) -> Path | None:
+        """``surfaces`` = [(name, points, triangles), ...]; nothing is written when it is empty."""
+        if not surfaces:
+            return None
+        pts, tris, ids = merge_surfaces(surfaces)
+        rel = f"{self.name}/{self.name}_{len(self.frames):05d}.vtu"
+        write_surface_vtu(self.out_dir / rel, pts, tris, cell_data={"structure": ids})
+        frames = self.frames + [(float(time), rel)]
+        write_text_atomic(self.pvd_path, pvd_text(frames))
+        self.frames = frames
+        return self.out_dir / rel
+
+
+def run_pvd_text(parts: Mapping[str, list[tuple[float, str]]]) -> str:
+    """One collection listing several datasets per timestep (``part=0`` particles, ``part=1``
+    structures, ...), so ParaView opens the whole run from one file. ``parts`` keeps its order."""
+    lines = ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+             "  <Collection>"]
+    for k, (name, frames) in enumerate(parts.items()):
+        for t, rel in frames:
+            lines.append(f'    <DataSet timestep="{float(t)!r}" group={quoteattr(name)} part="{k}" '
+                         f'file={quoteattr(Path(rel).as_posix())}/>')
+    lines += ["  </Collection>", "</VTKFile>", ""]
+    return "\n".join(lines)
+
+
+def read_pvd(path) -> list[tuple[float, str, int]]:
+    """[(time, file relative to the .pvd, part), ...] of a ``.pvd`` collection."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    return [(float(d.get("timestep", 0.0)), d.get("file"), int(d.get("part", 0) or 0))
+            for d in root.iter("DataSet")]
+
+
+# VTKHDF (https://docs.vtk.org/en/latest/design_documents/VTKFileFormats.html#vtkhdf-file-format):
+# one UnstructuredGrid per frame file; ParaView (>= 5.11) opens the time series through a
+# ``.vtkhdf.series`` JSON file. Cell types: VTK_VERTEX = 1, VTK_LINE = 3.
+
+VTK_VERTEX, VTK_LINE = 1, 3
+
+
+def write_vtkhdf(path, points, point_data=None, bonds=None, bond_data=None) -> None:
+    """The same frame as `write_vtu` (vertex cells then line cells) in the VTKHDF UnstructuredGrid
+    layout, atomically."""
+    import h5py
+
+    p = _as_points(points)
+    n = len(p)
+    b = _as_bonds(bonds, n)
+    nb = len(b)
+    pdata = {k: _check_len("point_data", k, v, n, allow_vec=True) for k, v in (point_data or {}).items()}
+    bdata = {k: _check_len("bond_data", k, v, nb, allow_vec=False) for k, v in (bond_data or {}).items()}
+    conn = np.concatenate([np.arange(n, dtype=np.int64), b.reshape(-1)])
+    offsets = np.concatenate([np.arange(n + 1, dtype=np.int64), n + 2 * np.arange(1, nb + 1, dtype=np.int64)])
+    types = np.concatenate([np.full(n, VTK_VERTEX, np.uint8), np.full(nb, VTK_LINE, np.uint8)])
+
+    def _write(tmp):
+        with h5py.File(tmp, "w") as h:
+            g = h.create_group("VTKHDF")
+            g.attrs["Version"] = np.array([2, 1], dtype=np.int64)
+            t = "UnstructuredGrid".encode("ascii")
+            g.attrs.create("Type", t, dtype=h5py.string_dtype("ascii", len(t)))
+            g["NumberOfPoints"] = np.array([n], np.int64)
+            g["NumberOfCells"] = np.array([n + nb], np.int64)
+            g["NumberOfConnectivityIds"] = np.array([len(conn)], np.int64)
+            g["Points"] = p
+            g["Connectivity"], g["Offsets"], g["Types"] = conn, offsets, types
+            pd = g.create_group("PointData")
+            for k, v in pdata.items():
+                pd[k] = v
+            cd = g.create_group("CellData")
+            for k, v in bdata.items():
+                fill = np.full(n, CELL_FILL, dtype=np.promote_types(v.dtype, np.int8))
+                cd[k] = np.concatenate([fill, v.astype(fill.dtype, copy=False)])
+
+    atomic_path(path, _write, suffix=".vtkhdf")
+
+
+def read_vtkhdf(path) -> dict:
+    """{'points', 'point_data': {...}, 'bonds', 'bond_data': {...}} of a file written by `write_vtkhdf`."""
+    import h5py
+
+    with h5py.File(path, "r") as h:
+        g = h["VTKHDF"]
+        pts = g["Points"][()]
+        types = g["Types"][()]
+        conn, off = g["Connectivity"][()], g["Offsets"][()]
+        lines = np.nonzero(types == VTK_LINE)[0]
+        bonds = np.stack([conn[off[lines]], conn[off[lines] + 1]], axis=1) if len(lines) else np.zeros((0, 2), np.int64)
+        pdata = {k: d[()] for k, d in g["PointData"].items()}
+        bdata = {k: d[()][lines] for k, d in g["CellData"].items()}
+    return {"points": pts, "point_data": pdata, "bonds": bonds, "bond_data": bdata}
+
+
+def series_text(frames) -> str:
+    """ParaView file-series JSON for [(time, relative path), ...]."""
+    import json
+
+    return json.dumps({"file-series-version": "1.0",
+                       "files": [{"name": Path(rel).as_posix(), "time": float(t)} for t, rel in frames]}, indent=1)
+
+
+class VtkHdfSeriesWriter(PvdWriter):
+    """Like `PvdWriter` but each frame is a ``.vtkhdf`` file, listed in ``<name>.vtkhdf.series``."""
+
+    def __init__(self, out_dir, name: str = "particles"):
+        super().__init__(out_dir, name)
+        self.pvd_path = self.out_dir / f"{name}.vtkhdf.series"
+
+    def write_frame(self, time, points, point_data=None, bonds=None, bond_data=None) -> Path:
+        if self._closed:
+            raise RuntimeError("writer is closed")
+        t = float(time)
+        if not math.isfinite(t):
+            raise ValueError(f"frame time must be finite, got {time!r}")
+        rel = f"{self.name}/{self.name}_{len(self.frames):05d}.vtkhdf"
+        self.frame_dir.mkdir(parents=True, exist_ok=True)
+        write_vtkhdf(self.out_dir / rel, points, point_data, bonds, bond_data)
+        frames = self.frames + [(t, rel)]
+        write_text_atomic(self.pvd_path, series_text(frames))
+        self.frames = frames
+        return self.out_dir / rel
+
+
+def read_frame(path) -> dict:
+    """A particle frame (``.vtu`` or ``.vtkhdf``) as {'points', 'point_data', 'bonds', 'bond_data'}."""
+    path = Path(path)
+    if path.suffix == ".vtkhdf":
+        return read_vtkhdf(path)
+    m = meshio.read(path)
+    blocks = [c.type for c in m.cells]
+    pdata = dict(m.point_data)
+    if "line" not in blocks:
+        return {"points": m.points, "point_data": pdata, "bonds": np.zeros((0, 2), np.int64), "bond_data": {}}
+    k = blocks.index("line")
+    bdata = {name: arrs[k] for name, arrs in m.cell_data.items()}
+    return {"points": m.points, "point_data": pdata, "bonds": m.cells[k].data, "bond_data": bdata}
+
+
+def read_surface(path) -> dict:
+    """A structures frame as {'points', 'triangles', 'structure'}."""
+    m = meshio.read(path)
+    tri = [c for c in m.cells if c.type == "triangle"]
+    t = tri[0].data if tri else np.zeros((0, 3), np.int64)
+    ids = m.cell_data.get("structure", [np.zeros(len(t), np.int32)])[0]
+    return {"points": m.points, "triangles": t, "structure": ids}

@@ -1,0 +1,273 @@
+"""PNG figures of a run directory (matplotlib, Agg backend, imported lazily).
+
+Each `plot_*` reads what it needs through `RunDir`, writes one PNG and returns its path; one whose
+data are absent raises `NoData` (the CLI turns it into a one-line message, the report into a note).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .results import RunDir
+
+__all__ = ["NoData", "PLOTS", "plot_crack_map", "plot_dynamic", "plot_energy", "plot_loads", "plot_pieces"]
+
+DPI = 110
+
+
+class NoData(LookupError):
+    """The run holds no data for this figure (message says which file or key is missing)."""
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _run(run_dir) -> RunDir:
+    return run_dir if isinstance(run_dir, RunDir) else RunDir(run_dir)
+
+
+def _save(fig, out_png) -> Path:
+    from .atomic import atomic_path
+
+    out = Path(out_png)
+    atomic_path(out, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"), suffix=".png")
+    _plt().close(fig)
+    return out
+
+
+# ---------------------------------------------------------------------------------- crack map
+
+
+def structure_footprints(case: dict) -> list[tuple[str, str, tuple]]:
+    """Top-view outlines of the structures named in case.json: [(name, 'circle', (cx, cy, r)) or
+    (name, 'polygon', (xy,))]. Understands entries with a centre and radius (spheres, cylinders)
+    and entries with a polygon/footprint; unknown shapes are skipped."""
+    items = case.get("structure", case.get("structures", []))
+    if isinstance(items, dict):
+        items = [dict(v, name=k) for k, v in items.items()]
+    out = []
+    for k, s in enumerate(items or []):
+        if not isinstance(s, dict):
+            continue
+        name = str(s.get("name", f"structure {k}"))
+        poly = s.get("footprint") or s.get("polygon")
+        c = s.get("center", s.get("position"))
+        if poly is not None:
+            out.append((name, "polygon", (np.asarray(poly, float)[:, :2],)))
+        elif c is not None and s.get("radius") is not None:
+            out.append((name, "circle", (float(c[0]), float(c[1]), float(s["radius"]))))
+    return out
+
+
+def _draw_structures(ax, run: RunDir, time: float | None) -> bool:
+    from matplotlib.collections import PolyCollection
+    from matplotlib.patches import Circle, Polygon
+
+    surf = None
+    try:
+        surf = run.structure_frame(time)
+    except Exception:  # noqa: BLE001 - a broken structures file must not stop the crack map
+        surf = None
+    if surf is not None and len(surf["triangles"]):
+        xy = surf["points"][:, :2][surf["triangles"]]
+        ax.add_collection(PolyCollection(xy, facecolor="tab:blue", edgecolor="none", alpha=0.25, zorder=3))
+        return True
+    drawn = False
+    for name, kind, geo in structure_footprints(run.case):
+        if kind == "circle":
+            ax.add_patch(Circle(geo[:2], geo[2], fill=False, ec="tab:blue", lw=1.5, zorder=3))
+        else:
+            ax.add_patch(Polygon(geo[0], closed=True, fill=False, ec="tab:blue", lw=1.5, zorder=3))
+        drawn = True
+    return drawn
+
+
+def plot_crack_map(run_dir, out_png, times=None, ncols: int = 3) -> Path:
+    """Top view of the sheet at the frames nearest to `times` (None: the last frame): intact bonds
+    light grey, broken/released bonds coloured by break time, structures' footprints in blue."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+
+    plt = _plt()
+    run = _run(run_dir)
+    frames = run.frames()
+    if not frames:
+        raise NoData(f"'{run.path}' has no particle frames (particles.pvd missing)")
+    if times is None:
+        idx = [len(frames) - 1]
+    else:
+        times = [times] if np.isscalar(times) else list(times)
+        idx = sorted(set(run.frame_index(float(t)) for t in times))
+    data = [run.frame(i) for i in idx]
+    tmax = max(float(run.summary.get("time", 0.0)) or 0.0, max(f["time"] for f in data), 1e-12)
+    norm = Normalize(0.0, tmax)
+    cmap = plt.get_cmap("plasma")
+    n = len(data)
+    nc = min(ncols, n)
+    nr = -(-n // nc)
+    fig, axes = plt.subplots(nr, nc, figsize=(5.2 * nc + 0.8, 5.0 * nr), squeeze=False, constrained_layout=True)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    for ax, f in zip(axes.ravel(), data):
+        xy = f["points"][:, :2]
+        bonds = np.asarray(f["bonds"], np.int64)
+        state = np.asarray(f["bond_data"].get("bond_state", np.zeros(len(bonds))))
+        bt = np.asarray(f["bond_data"].get("break_time", np.full(len(bonds), -1.0)), float)
+        seg = xy[bonds]
+        intact = state == 0
+        ax.add_collection(LineCollection(seg[intact], colors="0.82", linewidths=0.5, zorder=1))
+        if (~intact).any():
+            ax.add_collection(LineCollection(seg[~intact], colors=cmap(norm(np.maximum(bt[~intact], 0.0))),
+                                             linewidths=1.6, zorder=2))
+        _draw_structures(ax, run, f["time"])
+        ax.set_aspect("equal")
+        ax.autoscale_view()
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(f"t = {f['time']:.3g} s: {int((~intact).sum())} of {len(bonds)} bonds broken")
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(sm, ax=axes.ravel().tolist(), shrink=0.8, label="break time [s]")
+    fig.suptitle(f"Crack map: {run.summary.get('case', run.path.name)}")
+    return _save(fig, out_png)
+
+
+# ---------------------------------------------------------------------------------- loads
+
+
+COMPONENTS = (("fx", "fy", "fz"), ("mx", "my", "mz"))
+
+
+def load_stats(cols: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """{component: {'mean', 'peak' (largest |value|, signed), 'peak_time'}} of a loads table."""
+    t = cols.get("time")
+    out = {}
+    for comp in (*COMPONENTS[0], *COMPONENTS[1]):
+        v = cols.get(comp)
+        if v is None or not len(v) or not np.isfinite(v).any():
+            continue
+        k = int(np.nanargmax(np.abs(v)))
+        out[comp] = {"mean": float(np.nanmean(v)), "peak": float(v[k]),
+                     "peak_time": float(t[k]) if t is not None else float("nan")}
+    return out
+
+
+def plot_loads(run_dir, out_png) -> Path:
+    """Force and moment histories of every structure (loads.csv / loads-<name>.csv); without
+    structures, the applied patch load of history.csv."""
+    plt = _plt()
+    run = _run(run_dir)
+    loads = run.loads()
+    if not loads:
+        h = run.history
+        if "load_fx" not in h or not len(h["time"]):
+            raise NoData(f"'{run.path}' has no loads.csv / loads-<name>.csv and no applied load in history.csv")
+        loads = {"applied patch load": {"time": h["time"], "fx": h["load_fx"], "fy": h["load_fy"], "fz": h["load_fz"]}}
+    rows = [(name, group) for name in loads for group in COMPONENTS
+            if any(c in loads[name] for c in group)]
+    fig, axes = plt.subplots(len(rows), 1, figsize=(8.5, 2.8 * len(rows)), squeeze=False, constrained_layout=True)
+    for ax, (name, group) in zip(axes[:, 0], rows):
+        cols = loads[name]
+        t = cols.get("time", np.arange(len(next(iter(cols.values())))))
+        moment = group[0].startswith("m")
+        scale, unit = (1e-3, "kN m") if moment else (1e-3, "kN")
+        for c in group:
+            if c in cols:
+                ax.plot(t, cols[c] * scale, label=c, lw=1.2)
+        ax.set_ylabel(f"{'moment' if moment else 'force'} [{unit}]")
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    return _save(fig, out_png)
+
+
+# ---------------------------------------------------------------------------------- pieces
+
+
+def plot_pieces(run_dir, out_png, pieces: dict | None = None) -> Path:
+    """Size distribution of the broken pieces of the last frame (connected components of intact bonds)."""
+    plt = _plt()
+    run = _run(run_dir)
+    p = pieces or run.pieces(-1)
+    area = p.get("area")
+    sizes = np.asarray(area if area is not None else p["particles"], float)
+    label = "piece area [m²]" if area is not None else "piece size [particles]"
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    if len(sizes) > 1 and sizes.max() > sizes.min():
+        bins = np.geomspace(max(sizes.min(), 1e-9), sizes.max(), min(30, len(sizes) + 1))
+        a1.hist(sizes, bins=bins, color="tab:blue", edgecolor="white")
+        a1.set_xscale("log")
+    else:
+        a1.hist(sizes, bins=5, color="tab:blue", edgecolor="white")
+    a1.set_xlabel(label)
+    a1.set_ylabel("number of pieces")
+    a1.set_title(f"{p['count']} piece(s)")
+    s = np.sort(sizes)[::-1]
+    a2.loglog(np.arange(1, len(s) + 1), s, "o-", ms=3)
+    a2.set_xlabel("rank")
+    a2.set_ylabel(label)
+    a2.set_title("pieces by size")
+    a2.grid(alpha=0.3, which="both")
+    return _save(fig, out_png)
+
+
+# ---------------------------------------------------------------------------------- dynamic bonds
+
+
+def plot_dynamic(run_dir, out_png) -> Path:
+    """Every column of dynamic.csv against time (dynamic-bond counts, rebuilds, ...)."""
+    plt = _plt()
+    run = _run(run_dir)
+    d = run.dynamic
+    if not d:
+        raise NoData(f"'{run.path}' has no dynamic.csv (no dynamic bonds in this run)")
+    tkey = "time" if "time" in d else next(iter(d))
+    cols = [k for k in d if k != tkey and np.isfinite(d[k]).any()]
+    if not cols:
+        raise NoData(f"'{run.path}/dynamic.csv' has no numeric columns besides {tkey}")
+    fig, axes = plt.subplots(len(cols), 1, figsize=(8.5, 2.0 * len(cols) + 0.6), squeeze=False, sharex=True,
+                             constrained_layout=True)
+    for ax, k in zip(axes[:, 0], cols):
+        ax.plot(d[tkey], d[k], lw=1.2)
+        ax.set_ylabel(k, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel(f"{tkey} [s]" if tkey == "time" else tkey)
+    return _save(fig, out_png)
+
+
+# ---------------------------------------------------------------------------------- energy
+
+
+ENERGY_KEYS = ("kinetic_energy", "elastic_energy", "dissipated_energy", "external_work")
+
+
+def plot_energy(run_dir, out_png) -> Path:
+    """Energy histories of history.csv (kinetic, elastic and, when recorded, dissipated / external work)."""
+    plt = _plt()
+    run = _run(run_dir)
+    h = run.history
+    keys = [k for k in ENERGY_KEYS if k in h]
+    if "time" not in h or not keys:
+        raise NoData(f"'{run.path}' has no energy columns in history.csv")
+    fig, ax = plt.subplots(figsize=(8.5, 3.8), constrained_layout=True)
+    for k in keys:
+        ax.plot(h["time"], h[k], lw=1.3, label=k.replace("_", " "))
+    if "kinetic_energy" in h and "elastic_energy" in h:
+        ax.plot(h["time"], h["kinetic_energy"] + h["elastic_energy"], "k--", lw=1, label="kinetic + elastic")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("energy [J]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, out_png)
+
+
+PLOTS = {"cracks": plot_crack_map, "loads": plot_loads, "dynamic": plot_dynamic, "energy": plot_energy,
+         "pieces": plot_pieces}
