@@ -1,4 +1,4 @@
-"""Command line: `rmib run | mesh | validate | presets`. Bad input: one line on stderr, exit code 2."""
+"""Command line: `rmib run | report | plot | mesh | validate | presets`. Bad input: one line on stderr, exit code 2."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import typer
 
 from .config import CaseError, load_case, preset_names
 
+_DEFAULT_OUT = Path("runs/latest")
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="rmib: bonded-DEM sea ice simulator.")
 
 
@@ -22,24 +24,100 @@ def _fail(message: str, code: int = 2) -> None:
 @app.command()
 def run(
     case: Optional[str] = typer.Argument(None, help="Preset name or TOML path (default: the 'default' preset)."),
-    out: Path = typer.Option(Path("runs/latest"), "--out", help="Output directory."),
+    out: Path = typer.Option(_DEFAULT_OUT, "--out", help="Output directory (restart: the checkpoint's run)."),
     device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default: CUDA if present)."),
     set_: list[str] = typer.Option([], "--set", help="Override a case key, e.g. --set ice.thickness=0.5."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    restart: Optional[Path] = typer.Option(None, "--restart", help="Continue from a checkpoint file (or a run "
+                                           "directory: its latest checkpoint); --set may change run.* keys only."),
 ):
-    """Run a case and write summary.json, history.csv and particles.pvd into OUT."""
+    """Run a case and write summary.json, history.csv and particles.pvd into OUT.
+
+    Exit codes: 0 completed, 2 bad input, 3 unstable, 130 interrupted (SIGINT/SIGTERM: the current
+    chunk of steps is finished, then a checkpoint and the outputs so far are written)."""
+    from .io.checkpoint import CheckpointError
     from .runner import run_case
 
+    if restart is not None and case is not None:
+        _fail("give either CASE or --restart (a restart takes its case from the checkpoint)")
+    if restart is not None and out == _DEFAULT_OUT:
+        out = _restart_out(restart)
     try:
-        c = load_case(case, set_)
-        summary = run_case(c, out, device=device, progress=not no_progress)
-    except CaseError as exc:
+        if restart is not None:
+            summary = run_case(None, out, device=device, progress=not no_progress, restart=restart,
+                               restart_overrides=set_)
+        else:
+            c = load_case(case, set_)
+            summary = run_case(c, out, device=device, progress=not no_progress)
+    except (CaseError, CheckpointError) as exc:
         _fail(str(exc))
     typer.echo(json.dumps({k: summary[k] for k in ("status", "particle_count", "bond_count", "steps", "dt", "wall_s",
                                                    "broken_bond_count")}, indent=1))
     if summary["status"] == "unstable":
         typer.echo(f"rmib: {summary['message']} (outputs so far kept in {out})", err=True)
         raise typer.Exit(3)
+    if summary["status"] == "interrupted":
+        last = (summary.get("checkpoints") or ["(none)"])[-1]
+        typer.echo(f"rmib: interrupted at t = {summary['time']:.6g} s; continue with: rmib run --restart "
+                   f"{out / last}", err=True)
+        raise typer.Exit(130)
+
+
+def _restart_out(restart: Path) -> Path:
+    """Default output of a restart: the run directory the checkpoint belongs to."""
+    from .io.checkpoint import CHECKPOINT_DIR
+
+    p = Path(restart)
+    if p.is_dir():
+        return p.parent if p.name == CHECKPOINT_DIR else p
+    return p.parent.parent if p.parent.name == CHECKPOINT_DIR else p.parent
+
+
+@app.command()
+def report(
+    run_dir: Path = typer.Argument(..., help="A run directory written by `rmib run`."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Report folder (default RUN_DIR/report)."),
+    embed: bool = typer.Option(False, "--embed", help="Embed the figures in the HTML (one portable file)."),
+    times: Optional[str] = typer.Option(None, "--times", help="Crack-map times, comma-separated [s] "
+                                        "(default: four frames spread over the run)."),
+):
+    """Write an HTML report (index.html + PNG figures) of a run directory."""
+    from .io.results import RunDirError
+    from .report import build_report
+
+    try:
+        t = [float(x) for x in times.split(",")] if times else None
+    except ValueError:
+        _fail(f"--times '{times}': expected comma-separated numbers, e.g. 1,5,10")
+    try:
+        path = build_report(run_dir, out, embed=embed, crack_times=t)
+    except RunDirError as exc:
+        _fail(str(exc))
+    typer.echo(str(path))
+
+
+@app.command()
+def plot(
+    run_dir: Path = typer.Argument(..., help="A run directory written by `rmib run`."),
+    what: str = typer.Argument(..., help="loads | cracks | dynamic | energy | pieces"),
+    out: Optional[Path] = typer.Option(None, "--out", help="PNG path (default RUN_DIR/<what>.png)."),
+    time_: Optional[list[float]] = typer.Option(None, "--time", help="Crack-map time(s) [s] (default: last frame)."),
+):
+    """Write one figure of a run directory as PNG."""
+    from .io.plots import PLOTS, NoData
+    from .io.results import RunDirError
+
+    if what not in PLOTS:
+        _fail(f"plot '{what}': allowed {' | '.join(PLOTS)}")
+    target = out or Path(run_dir) / f"{what}.png"
+    try:
+        if what == "cracks":
+            path = PLOTS[what](run_dir, target, times=time_ or None)
+        else:
+            path = PLOTS[what](run_dir, target)
+    except (RunDirError, NoData) as exc:
+        _fail(str(exc))
+    typer.echo(str(path))
 
 
 @app.command()

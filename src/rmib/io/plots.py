@@ -90,9 +90,10 @@ def _draw_structures(ax, run: RunDir, time: float | None) -> bool:
     return drawn
 
 
-def plot_crack_map(run_dir, out_png, times=None, ncols: int = 3) -> Path:
+def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, deformed: bool = False) -> Path:
     """Top view of the sheet at the frames nearest to `times` (None: the last frame): intact bonds
-    light grey, broken/released bonds coloured by break time, structures' footprints in blue."""
+    light grey, broken/released bonds coloured by break time, structures' footprints in blue.
+    Bonds are drawn at their reference positions (a crack map), or displaced with `deformed`."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import Normalize
 
@@ -111,13 +112,15 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int = 3) -> Path:
     norm = Normalize(0.0, tmax)
     cmap = plt.get_cmap("plasma")
     n = len(data)
-    nc = min(ncols, n)
+    nc = min(ncols or (2 if n == 4 else 3), n)
     nr = -(-n // nc)
     fig, axes = plt.subplots(nr, nc, figsize=(5.2 * nc + 0.8, 5.0 * nr), squeeze=False, constrained_layout=True)
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
     for ax, f in zip(axes.ravel(), data):
         xy = f["points"][:, :2]
+        if not deformed and "displacement" in f["point_data"]:
+            xy = xy - np.asarray(f["point_data"]["displacement"])[:, :2]
         bonds = np.asarray(f["bonds"], np.int64)
         state = np.asarray(f["bond_data"].get("bond_state", np.zeros(len(bonds))))
         bt = np.asarray(f["bond_data"].get("break_time", np.full(len(bonds), -1.0)), float)
@@ -132,10 +135,11 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int = 3) -> Path:
         ax.autoscale_view()
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.set_title(f"t = {f['time']:.3g} s: {int((~intact).sum())} of {len(bonds)} bonds broken")
+        ax.set_title(f"t = {f['time']:.3g} s: {int((~intact).sum())} of {len(bonds)} bonds broken", fontsize=10)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=axes.ravel().tolist(), shrink=0.8, label="break time [s]")
-    fig.suptitle(f"Crack map: {run.summary.get('case', run.path.name)}")
+    where = "deformed" if deformed else "reference positions"
+    fig.suptitle(f"Crack map: {run.summary.get('case', run.path.name)} ({where})")
     return _save(fig, out_png)
 
 
