@@ -1,0 +1,155 @@
+"""Checkpoints and restarts: contents, atomic writes and rotation, bit-identical CPU restarts (API and CLI),
+graceful SIGINT."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+import warp as wp
+
+from rmib import Simulation, load_case
+from rmib.config import CaseError, case_to_dict
+from rmib.io.checkpoint import (CheckpointError, find_checkpoint, list_checkpoints, read_checkpoint,
+                                restore_simulation, write_checkpoint)
+from rmib.sim.model import State
+
+# A small floe whose centre load breaks bonds within a few hundred steps (so bond_state, slip and
+# break times are exercised by the restart), clamped on one edge.
+TINY = {"mesh.width": 8, "mesh.height": 6, "mesh.origin": [0, 0], "mesh.refine": [], "mesh.spacing": 1.0,
+        "load": [{"shape": "disk", "center": [4, 3], "radius": 1.0, "rate": [0, 0, -2e6]}]}
+TINY_SET = ["--set", "mesh.width=8", "--set", "mesh.height=6", "--set", "mesh.origin=[0,0]", "--set",
+            "mesh.refine=[]", "--set", "mesh.spacing=1.0", "--set",
+            'load=[{shape="disk",center=[4,3],radius=1.0,rate=[0,0,-2e6]}]']
+
+
+def rmib(*args, check_code=None, **kw):
+    proc = subprocess.run([sys.executable, "-m", "rmib.cli", *args], capture_output=True, text=True, timeout=300, **kw)
+    if check_code is not None:
+        assert proc.returncode == check_code, (proc.returncode, proc.stdout, proc.stderr)
+    return proc
+
+
+def _state_arrays(sim) -> dict:
+    return sim.state.numpy()
+
+
+def test_restart_is_bit_identical_cpu(tmp_path):
+    case = load_case(None, TINY)
+    straight = Simulation(case, device="cpu")
+    straight.step(400)
+    assert straight.broken_bond_count > 0  # the restart must carry damage
+
+    first = Simulation(case, device="cpu")
+    first.step(200)
+    path = write_checkpoint(tmp_path / "c.h5", first)
+    second = restore_simulation(path)
+    assert second.state.step == 200 and second.state.time == first.state.time and second.dt == first.dt
+    second.step(200)
+    a, b = _state_arrays(straight), _state_arrays(second)
+    assert set(a) == set(b)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+
+
+def test_checkpoint_contents(tmp_path):
+    sim = Simulation(load_case(None, TINY), device="cpu")
+    sim.step(50)
+    path = write_checkpoint(tmp_path / "c.h5", sim, {"history": [{"time": 0.0}]})
+    with h5py.File(path) as h:
+        assert h.attrs["format"] == "rmib-checkpoint" and h.attrs["step"] == 50 and h.attrs["device"] == "cpu"
+        assert h.attrs["rmib_version"] and h.attrs["code_version"].startswith(h.attrs["rmib_version"])
+        assert json.loads(h["case"].attrs["json"]) == case_to_dict(sim.case)
+        assert np.array_equal(h["mesh/bonds"][()], sim.mesh.bonds)
+        assert np.array_equal(h["mesh/points"][()], sim.mesh.points)
+        arrays = {f.name for f in dataclasses.fields(State) if isinstance(getattr(sim.state, f.name), wp.array)}
+        assert arrays and arrays <= set(h["state"])  # every warp array of State, found generically
+    ck = read_checkpoint(path)
+    assert ck.step == 50 and ck.time == sim.state.time and ck.run == {"history": [{"time": 0.0}]}
+    assert ck.extra == {} and ck.rng is None
+
+
+def test_checkpoint_errors(tmp_path):
+    with pytest.raises(CheckpointError, match="not found"):
+        read_checkpoint(tmp_path / "nope.h5")
+    bad = tmp_path / "bad.h5"
+    with h5py.File(bad, "w") as h:
+        h.attrs["x"] = 1
+    with pytest.raises(CheckpointError, match="not an rmib checkpoint"):
+        read_checkpoint(bad)
+    with pytest.raises(CheckpointError, match="holds no checkpoint"):
+        find_checkpoint(tmp_path)
+    sim = Simulation(load_case(None, TINY), device="cpu")
+    path = write_checkpoint(tmp_path / "c.h5", sim)
+    with pytest.raises(CaseError, match="only change run"):
+        restore_simulation(path, run_overrides=["ice.thickness=0.5"])
+    assert restore_simulation(path, run_overrides=["run.duration=3"]).case.run.duration == 3
+
+
+def test_cli_checkpoints_rotate_and_restart_bit_identical(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    rmib("run", "--out", str(a), "--no-progress", *TINY_SET, "--set", "run.duration=0.1", "--set",
+         "run.output_interval=0.02", "--set", "run.checkpoint_interval=0.02", "--set", "run.checkpoint_keep=3",
+         check_code=0)
+    cks = list_checkpoints(a / "checkpoints")
+    assert len(cks) == 3  # 5 written (4 periodic + final), last 3 kept
+    assert not [p for p in (a / "checkpoints").iterdir() if p.name.startswith(".")]  # no temp files left
+    s = json.loads((a / "summary.json").read_text())
+    assert s["broken_bond_count"] > 0 and s["checkpoints"][-1] == f"checkpoints/{cks[-1].name}"
+    # Restart from the middle checkpoint into another directory and run to the end.
+    rmib("run", "--restart", str(cks[0]), "--out", str(b), "--no-progress", check_code=0)
+    end_a, end_b = read_checkpoint(cks[-1]), read_checkpoint(find_checkpoint(b))
+    assert end_a.step == end_b.step
+    for k in end_a.state:
+        assert np.array_equal(end_a.state[k], end_b.state[k]), k
+    assert end_a.time == end_b.time
+    # Outputs continue: the same history (but wall time) and the same frame list as the straight run.
+    ha = [r.split(",")[:-1] for r in (a / "history.csv").read_text().splitlines()]
+    hb = [r.split(",")[:-1] for r in (b / "history.csv").read_text().splitlines()]
+    assert ha == hb
+    assert (a / "particles.pvd").read_text() == (b / "particles.pvd").read_text()
+    sb = json.loads((b / "summary.json").read_text())
+    assert sb["status"] == "completed" and sb["restarted_at_step"] == read_checkpoint(cks[0]).step
+    assert sb["provenance"]["restarted_from"].endswith(cks[0].name)
+    # A restart that changes a non-run key is refused on one line.
+    p = rmib("run", "--restart", str(a), "--out", str(tmp_path / "c"), "--set", "ice.thickness=1", check_code=2)
+    assert "run.*" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_sigint_finishes_chunk_checkpoints_and_exits_130(tmp_path):
+    out = tmp_path / "int"
+    env = dict(os.environ)
+    proc = subprocess.Popen([sys.executable, "-m", "rmib.cli", "run", "--out", str(out), "--no-progress",
+                             *TINY_SET[:10], "--set", "run.duration=60", "--set", "run.output_interval=0.01"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not (out / "history.csv").exists():
+            time.sleep(0.1)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (stdout, stderr)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and "SIGINT" in s["message"]
+    assert 0 < s["time"] < 60
+    ck = read_checkpoint(find_checkpoint(out))
+    assert ck.step == s["steps"]
+    assert "rmib run --restart" in stderr
+    # The outputs so far include a frame at the stop, and the restart continues from it.
+    rows = (out / "history.csv").read_text().strip().splitlines()
+    assert float(rows[-1].split(",")[1]) == s["steps"]
+    rmib("run", "--restart", str(out), "--no-progress", "--set", f"run.duration={s['time'] + 0.01}", check_code=0)
+    s2 = json.loads((out / "summary.json").read_text())
+    assert s2["status"] == "completed" and s2["steps"] > s["steps"]
