@@ -186,8 +186,8 @@ def _loads_section(run: RunDir, figs: _Figures) -> str:
         st = load_stats(cols)
         if st:
             body += f"<p><b>{html.escape(name)}</b> (from the load file)</p>"
-            body += _table([(c, v["mean"], v["peak"], v["peak_time"]) for c, v in st.items()],
-                           ["component", "mean [N | N m]", "peak [N | N m]", "peak time [s]"])
+            body += _table([(c, "N m" if c.startswith("m") else "N", v["mean"], v["peak"], v["peak_time"])
+                            for c, v in st.items()], ["component", "unit", "mean", "peak", "peak time [s]"])
     h = run.history
     if not loads and "load_fx" in h and len(h.get("time", [])):
         st = load_stats({"time": h["time"], "fx": h["load_fx"], "fy": h["load_fy"], "fz": h["load_fz"]})
