@@ -136,7 +136,12 @@ def test_plot_cli(run_dir, tmp_path):
 def test_crack_map_with_structure_footprint(run_dir, tmp_path):
     d = _copy(run_dir, tmp_path)
     case = json.loads((d / "case.json").read_text())
-    case["structure"] = [{"name": "cone", "shape": "sphere", "center": [4, 3, 0], "radius": 1.0}]
+    case["structure"] = [{"name": "cone", "kind": "sphere", "center": [4, 3], "radius": 1.0, "center_z": 0.0},
+                         {"kind": "plane", "center": [1, 3], "width": 2.0, "heading_deg": 180.0}]
+    from rmib.io.plots import structure_footprints
+
+    fp = structure_footprints(case)
+    assert fp[0] == ("cone", "circle", (4.0, 3.0, 1.0)) and fp[1][1] == "polygon"
     (d / "case.json").write_text(json.dumps(case))
     assert plot_crack_map(d, tmp_path / "c.png").stat().st_size > 10_000
     with pytest.raises(NoData):
@@ -167,3 +172,19 @@ def test_report_renders_in_headless_chromium(run_dir, tmp_path):
     r = check_report.check(index, shot)
     assert len(r["images"]) >= 3 and r["broken"] == [] and r["errors"] == []
     assert "Crack map" in r["sections"] and shot.stat().st_size > 50_000
+
+
+def test_run_provenance_and_complete_case(run_dir):
+    from rmib.config import Case, build_case
+
+    case = json.loads((run_dir / "case.json").read_text())
+    assert set(case) == set(Case.model_fields)  # every section, defaults filled in
+    assert set(case["run"]) >= {"duration", "dt", "dt_safety", "checkpoint_interval", "output_format"}
+    assert build_case(case) == load_case(None, TINY)  # the resolved case rebuilds the same case
+    prov = json.loads((run_dir / "provenance.json").read_text())
+    for key in ("rmib_version", "code_version", "git_commit", "python", "versions", "device", "device_name",
+                "hostname", "start_time", "dt", "factors", "time_step"):
+        assert key in prov, key
+    assert prov["versions"]["warp"] and prov["versions"]["numpy"]
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert prov["dt"] == s["dt"] and prov["factors"] == s["factors"] and s["provenance"] == prov

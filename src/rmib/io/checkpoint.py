@@ -191,6 +191,10 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
         if k not in names:
             raise CheckpointError(f"checkpoint '{ckpt.path}' has State field '{k}' that this rmib does not know")
         old = getattr(state, k)
+        if old is None:  # an optional field this build left unset: infer the warp dtype from the data
+            vec = a.ndim == 2 and a.shape[1] == 3 and a.dtype == np.float32
+            setattr(state, k, wp.array(a, dtype=wp.vec3 if vec else None, device=sim.device))
+            continue
         if tuple(old.numpy().shape) != tuple(a.shape):
             raise CheckpointError(f"checkpoint '{ckpt.path}': State.{k} has shape {a.shape}, the model wants "
                                   f"{tuple(old.numpy().shape)}")

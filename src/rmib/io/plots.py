@@ -47,23 +47,42 @@ def _save(fig, out_png) -> Path:
 
 
 def structure_footprints(case: dict) -> list[tuple[str, str, tuple]]:
-    """Top-view outlines of the structures named in case.json: [(name, 'circle', (cx, cy, r)) or
-    (name, 'polygon', (xy,))]. Understands entries with a centre and radius (spheres, cylinders)
-    and entries with a polygon/footprint; unknown shapes are skipped."""
+    """Top-view outlines of the structures of case.json at their initial position: [(name, 'circle',
+    (cx, cy, r)) or (name, 'polygon', (xy,))]. A sphere is drawn by its water-line circle (its full
+    radius when it does not reach the water line), a plane by the projection of its rectangle; entries
+    with a 'footprint'/'polygon' are drawn as given; unknown kinds are skipped."""
     items = case.get("structure", case.get("structures", []))
     if isinstance(items, dict):
-        items = [dict(v, name=k) for k, v in items.items()]
+        items = [items]
+    level = float((case.get("water") or {}).get("level", 0.0))
     out = []
     for k, s in enumerate(items or []):
         if not isinstance(s, dict):
             continue
-        name = str(s.get("name", f"structure {k}"))
+        name = str(s.get("name") or f"{s.get('kind', 'structure')} {k}")
+        c = s.get("center")
         poly = s.get("footprint") or s.get("polygon")
-        c = s.get("center", s.get("position"))
+        kind = s.get("kind", "sphere" if s.get("radius") is not None else None)
         if poly is not None:
             out.append((name, "polygon", (np.asarray(poly, float)[:, :2],)))
-        elif c is not None and s.get("radius") is not None:
-            out.append((name, "circle", (float(c[0]), float(c[1]), float(s["radius"]))))
+        elif c is None:
+            continue
+        elif kind == "sphere" and s.get("radius") is not None:
+            r = float(s["radius"])
+            cz = s.get("center_z")
+            cz = level + r - 0.5 if cz is None else float(cz)
+            dz = level - cz
+            rw = np.sqrt(r * r - dz * dz) if abs(dz) < r else r
+            out.append((name, "circle", (float(c[0]), float(c[1]), float(rw))))
+        elif kind == "plane":
+            h = np.radians(float(s.get("heading_deg", 0.0)))
+            d, p = np.array([np.cos(h), np.sin(h)]), np.array([-np.sin(h), np.cos(h)])
+            cs = np.cos(np.radians(float(s.get("slope_deg", 45.0))))
+            fwd, back = float(s.get("length_below", 4.0)) * cs, float(s.get("length_above", 6.0)) * cs
+            w = 0.5 * float(s.get("width", 20.0))
+            c2 = np.asarray(c, float)[:2]
+            xy = np.array([c2 + a * d + b * p for a, b in ((fwd, -w), (fwd, w), (-back, w), (-back, -w))])
+            out.append((name, "polygon", (xy,)))
     return out
 
 
@@ -82,10 +101,11 @@ def _draw_structures(ax, run: RunDir, time: float | None) -> bool:
         return True
     drawn = False
     for name, kind, geo in structure_footprints(run.case):
+        # Initial position (dashed): the case file does not say where a moving structure is later.
         if kind == "circle":
-            ax.add_patch(Circle(geo[:2], geo[2], fill=False, ec="tab:blue", lw=1.5, zorder=3))
+            ax.add_patch(Circle(geo[:2], geo[2], fill=False, ec="tab:blue", lw=1.5, ls="--", zorder=3))
         else:
-            ax.add_patch(Polygon(geo[0], closed=True, fill=False, ec="tab:blue", lw=1.5, zorder=3))
+            ax.add_patch(Polygon(geo[0], closed=True, fill=False, ec="tab:blue", lw=1.5, ls="--", zorder=3))
         drawn = True
     return drawn
 
