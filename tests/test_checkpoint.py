@@ -153,3 +153,18 @@ def test_sigint_finishes_chunk_checkpoints_and_exits_130(tmp_path):
     rmib("run", "--restart", str(out), "--no-progress", "--set", f"run.duration={s['time'] + 0.01}", check_code=0)
     s2 = json.loads((out / "summary.json").read_text())
     assert s2["status"] == "completed" and s2["steps"] > s["steps"]
+
+
+def test_checkpointer_schedule(tmp_path):
+    from types import SimpleNamespace
+
+    from rmib.io.checkpoint import Checkpointer
+
+    cfg = SimpleNamespace(checkpoint_interval=0.01, checkpoint_wall_interval=None, checkpoint_keep=2)
+    c = Checkpointer(tmp_path, cfg, dt=0.001)
+    assert c.every_steps == 10 and c.steps_to_next(3) == 7 and c.steps_to_next(10) == 10
+    assert c.due(20, 0.0) and not c.due(21, 0.0) and c.enabled
+    wall = Checkpointer(tmp_path, SimpleNamespace(checkpoint_interval=None, checkpoint_wall_interval=5.0,
+                                                  checkpoint_keep=1), dt=0.001)
+    assert wall.steps_to_next(3) is None and not wall.enabled  # no final checkpoint unless one was written
+    assert not wall.due(7, 4.9) and wall.due(7, 5.0)
