@@ -107,3 +107,22 @@ def test_runner_vtkhdf_and_bond_fields(tmp_path):
     assert np.allclose(fa["bond_data"]["bond_strain"], (L - L0) / L0, atol=1e-6)
     parts = read_pvd(a / "run.pvd")
     assert [f for _, f, _ in parts] == [f for _, f, _ in read_pvd(a / "particles.pvd")]
+
+
+def test_recorder_writes_structures_into_run_pvd(tmp_path, monkeypatch):
+    from rmib.io.plots import plot_crack_map
+    from rmib.simulation import Simulation
+
+    def surfaces(self):
+        return [("cone", *tessellate_sphere([3.0 + self.state.time, 2.0, 0.0], 1.0))]
+
+    monkeypatch.setattr(Simulation, "structure_surfaces", surfaces)
+    over = {"mesh.width": 6, "mesh.height": 4, "mesh.origin": [0, 0], "mesh.refine": [], "mesh.spacing": 1.0,
+            "run.duration": 0.02, "run.output_interval": 0.01}
+    run_case(load_case(None, over), tmp_path, device="cpu", console=Console(stderr=True, quiet=True),
+             progress=False, crack_map=False)
+    parts = read_pvd(tmp_path / "run.pvd")
+    assert [p for _, _, p in parts].count(1) == 3 and [p for _, _, p in parts].count(0) == 3
+    s = RunDir(tmp_path).structure_frame(0.02)
+    assert s is not None and np.allclose(s["points"][:, 0].mean(), 3.02, atol=1e-6)
+    assert plot_crack_map(tmp_path, tmp_path / "c.png").stat().st_size > 10_000

@@ -192,7 +192,7 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from .interrupt import GracefulStop
-    from .io.checkpoint import Checkpointer, find_checkpoint, read_checkpoint, restore_simulation
+    from .io.checkpoint import Checkpointer, find_checkpoint, list_checkpoints, read_checkpoint, restore_simulation
     from .provenance import collect, utc_now
 
     console = console or Console(stderr=True)
@@ -228,7 +228,7 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
 
     def checkpoint(wall: float) -> None:
         path = ckpt_writer.write(sim, rec.run_state(wall), wall)
-        rec.checkpoints = [str(p.relative_to(rec.out_dir)) for p in ckpt_writer.written if p.exists()]
+        rec.checkpoints = [str(p.relative_to(rec.out_dir)) for p in list_checkpoints(ckpt_writer.dir)]
         console.print(f"checkpoint {path} (t = {sim.state.time:.6g} s)", highlight=False)
 
     if resume is None:
