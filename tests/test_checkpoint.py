@@ -168,3 +168,15 @@ def test_checkpointer_schedule(tmp_path):
                                                   checkpoint_keep=1), dt=0.001)
     assert wall.steps_to_next(3) is None and not wall.enabled  # no final checkpoint unless one was written
     assert not wall.due(7, 4.9) and wall.due(7, 5.0)
+
+
+def test_extra_state_roundtrip_with_nested_keys(tmp_path, monkeypatch):
+    got = {}
+    extra = {"candidates/pair_i": np.arange(4, dtype=np.int32), "candidates/stats": np.array([1, 2], np.int64),
+             "structures": np.ones((2, 3))}
+    monkeypatch.setattr(Simulation, "extra_state", lambda self: extra)
+    monkeypatch.setattr(Simulation, "restore_extra_state", lambda self, d: got.update(d))
+    sim = Simulation(load_case(None, TINY), device="cpu")
+    path = write_checkpoint(tmp_path / "c.h5", sim)
+    restore_simulation(path)
+    assert set(got) == set(extra) and all(np.array_equal(got[k], extra[k]) for k in extra)

@@ -152,7 +152,10 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
             scalars = json.loads(h["state"].attrs["scalars"])
             scalars["time"] = float(h["state"].attrs["time"])
             scalars = {k: (None if v == "__none__" else v) for k, v in scalars.items()}
-            extra = {k: d[()] for k, d in h["extra"].items()} if "extra" in h else {}
+            extra = {}
+            if "extra" in h:  # keys may hold '/' (e.g. 'candidates/pair_i'): HDF5 nests them, so walk the tree
+                h["extra"].visititems(lambda name, obj: extra.__setitem__(name, obj[()])
+                                      if isinstance(obj, h5py.Dataset) else None)
             rng = json.loads(h["rng"].attrs["json"]) if "rng" in h else None
             run = json.loads(h["run"].attrs["json"]) if "run" in h else {}
     except OSError as exc:
