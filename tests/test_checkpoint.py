@@ -180,3 +180,17 @@ def test_extra_state_roundtrip_with_nested_keys(tmp_path, monkeypatch):
     path = write_checkpoint(tmp_path / "c.h5", sim)
     restore_simulation(path)
     assert set(got) == set(extra) and all(np.array_equal(got[k], extra[k]) for k in extra)
+
+
+def test_graceful_stop_catches_sigterm_then_restores_handler():
+    from rmib.interrupt import GracefulStop
+
+    before = signal.getsignal(signal.SIGTERM)
+    with GracefulStop() as stop:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)
+        assert stop.requested and stop.signal_name == "SIGTERM"
+        with pytest.raises(KeyboardInterrupt):  # a second signal stops at once
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+    assert signal.getsignal(signal.SIGTERM) == before
