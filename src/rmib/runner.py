@@ -37,6 +37,7 @@ class Recorder:
         self.wall_offset = 0.0  # wall time of the earlier segments [s]
         self.provenance = provenance or {}
         self.checkpoints: list[str] = []
+        self.phase_s = {"output": 0.0, "checkpoint": 0.0}  # wall time of the run loop outside stepping [s]
         if resume:
             _resume_outputs(self, resume)
         write_json_atomic(self.out_dir / "case.json", case_to_dict(sim.case))
@@ -68,6 +69,13 @@ class Recorder:
         return out
 
     def frame(self, wall_s: float) -> None:
+        t0 = time.perf_counter()
+        try:
+            self._frame(wall_s)
+        finally:
+            self.phase_s["output"] += time.perf_counter() - t0
+
+    def _frame(self, wall_s: float) -> None:
         sim = self.sim
         u = sim.displacements
         state = sim.bond_states
@@ -117,6 +125,9 @@ class Recorder:
         })
         if self.step0:
             out["restarted_at_step"] = self.step0
+        other = sum(self.phase_s.values())
+        out["phases"] = {"stepping_s": max(wall_s - other, 0.0), "output_s": self.phase_s["output"],
+                         "checkpoint_s": self.phase_s["checkpoint"]}
         if self.rows:
             first_break = next((r["time"] for r in self.rows if r["broken_bond_count"] > 0), None)
             out["first_break_time"] = first_break
@@ -227,7 +238,9 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
     t_run = time.perf_counter()
 
     def checkpoint(wall: float) -> None:
+        t0 = time.perf_counter()
         path = ckpt_writer.write(sim, rec.run_state(wall), wall)
+        rec.phase_s["checkpoint"] += time.perf_counter() - t0
         rec.checkpoints = [str(p.relative_to(rec.out_dir)) for p in list_checkpoints(ckpt_writer.dir)]
         console.print(f"checkpoint {path} (t = {sim.state.time:.6g} s)", highlight=False)
 

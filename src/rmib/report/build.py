@@ -288,7 +288,9 @@ def _perf_section(run: RunDir) -> str:
     if isinstance(phases, dict) and phases:
         total = sum(v for v in phases.values() if isinstance(v, (int, float)))
         body += _table([(k, v, v / total if total else None) for k, v in phases.items()
-                        if isinstance(v, (int, float))], ["phase", "value", "share"])
+                        if isinstance(v, (int, float))], ["phase of the run loop", "wall [s]", "share"])
+        body += _note("stepping includes the force kernels and the stability checks; output is frames, "
+                      "history and summary; per-kernel shares are not recorded")
     else:
         body += _note("no per-phase timings recorded")
     if not body.strip():
