@@ -48,11 +48,15 @@ class Recorder:
         self._L0 = m.host["L0"] if "L0" in m.host else m.bond_rest_length.numpy().astype(np.float64)
         self._rest = m.bond_rest.numpy().astype(np.float64)
 
+    #: row lists a restart continues (those this recorder has)
+    RESUMABLE_ROWS = ("rows", "load_rows", "dynamic_rows")
+
     def run_state(self, wall_s: float) -> dict:
         """What a checkpoint needs to continue these outputs (history rows, frames, wall so far)."""
         return {"history": self.rows, "frames": self.pvd.frames, "structure_frames": self.structures.frames,
                 "run_dir": str(self.out_dir.resolve()), "output_format": self.sim.case.run.output_format,
-                "wall_s_total": self.wall_offset + wall_s}
+                "wall_s_total": self.wall_offset + wall_s, "phase_s": self.phase_s,
+                "rows": {k: getattr(self, k) for k in self.RESUMABLE_ROWS if hasattr(self, k)}}
 
     def _bond_fields(self, u: np.ndarray, state: np.ndarray) -> dict:
         """Host-side bond strain (L - L0) / L0 [-] and elastic axial force [N] (tension > 0; a broken
@@ -174,6 +178,9 @@ def _resume_outputs(rec: Recorder, resume: dict) -> None:
     import shutil
 
     rec.rows = [dict(r) for r in resume.get("history", [])]
+    for name, rows in (resume.get("rows") or {}).items():
+        if name in rec.RESUMABLE_ROWS and hasattr(rec, name):
+            setattr(rec, name, rows)
     rec.wall_offset = float(resume.get("wall_s_total", 0.0))
     src = Path(resume.get("run_dir", rec.out_dir))
     for writer, key in ((rec.pvd, "frames"), (rec.structures, "structure_frames")):

@@ -243,10 +243,13 @@ class Checkpointer:
     restarted run checkpoints at the same steps; and/or every `checkpoint_wall_interval` s of wall
     time) and keeps the last `checkpoint_keep` files."""
 
-    def __init__(self, out_dir: str | Path, run_cfg, dt: float, wall_now: float = 0.0):
+    def __init__(self, out_dir: str | Path, run_cfg, dt: float, wall_now: float = 0.0, align_steps: int = 1):
+        """`align_steps`: checkpoints by simulated time fall on multiples of this many steps (the run
+        loop's chunk, e.g. a load-averaging interval), so no partial chunk is ever checkpointed."""
         self.dir = Path(out_dir) / CHECKPOINT_DIR
         self.keep = int(run_cfg.checkpoint_keep)
-        self.every_steps = (max(1, int(round(run_cfg.checkpoint_interval / dt)))
+        a = max(1, int(align_steps))
+        self.every_steps = (a * max(1, int(round(run_cfg.checkpoint_interval / (a * dt))))
                             if run_cfg.checkpoint_interval else None)
         self.wall_interval = run_cfg.checkpoint_wall_interval
         self.last_wall = wall_now
