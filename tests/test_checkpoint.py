@@ -42,18 +42,24 @@ def _state_arrays(sim) -> dict:
     return sim.state.numpy()
 
 
-def test_restart_is_bit_identical_cpu(tmp_path):
-    case = load_case(None, TINY)
+# The same floe hit at its edge by a moving sphere (contact, crushing and ice-ice candidates in play).
+TINY_STRUCTURE = {**TINY, "load": [], "structure": {"kind": "sphere", "radius": 2.0, "center": [4.0, -1.25],
+                                                    "center_z": 1.5, "heading_deg": 90.0, "velocity": 2.0}}
+
+
+@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE], ids=["patch-load", "sphere"])
+def test_restart_is_bit_identical_cpu(tmp_path, overrides):
+    case = load_case(None, overrides)
     straight = Simulation(case, device="cpu")
-    straight.step(400)
+    straight.step(700)
     assert straight.broken_bond_count > 0  # the restart must carry damage
 
     first = Simulation(case, device="cpu")
-    first.step(200)
+    first.step(350)
     path = write_checkpoint(tmp_path / "c.h5", first)
     second = restore_simulation(path)
-    assert second.state.step == 200 and second.state.time == first.state.time and second.dt == first.dt
-    second.step(200)
+    assert second.state.step == 350 and second.state.time == first.state.time and second.dt == first.dt
+    second.step(350)
     a, b = _state_arrays(straight), _state_arrays(second)
     assert set(a) == set(b)
     for k in a:
@@ -74,7 +80,7 @@ def test_checkpoint_contents(tmp_path):
         assert arrays and arrays <= set(h["state"])  # every warp array of State, found generically
     ck = read_checkpoint(path)
     assert ck.step == 50 and ck.time == sim.state.time and ck.run == {"history": [{"time": 0.0}]}
-    assert ck.extra == {} and ck.rng is None
+    assert set(ck.extra) == set(sim.extra_state()) and ck.rng is None  # contact candidates, when detected
 
 
 def test_checkpoint_errors(tmp_path):
@@ -97,7 +103,7 @@ def test_checkpoint_errors(tmp_path):
 def test_cli_checkpoints_rotate_and_restart_bit_identical(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     rmib("run", "--out", str(a), "--no-progress", *TINY_SET, "--set", "run.duration=0.1", "--set",
-         "run.output_interval=0.02", "--set", "run.checkpoint_interval=0.02", "--set", "run.checkpoint_keep=3",
+         "run.output_interval=0.02", "--set", "run.load_interval=0.02", "--set", "run.checkpoint_interval=0.02", "--set", "run.checkpoint_keep=3",
          check_code=0)
     cks = list_checkpoints(a / "checkpoints")
     assert len(cks) == 3  # 5 written (4 periodic + final), last 3 kept

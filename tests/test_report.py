@@ -22,7 +22,7 @@ from rmib.report import build_report
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {"mesh.width": 8, "mesh.height": 6, "mesh.origin": [0, 0], "mesh.refine": [], "mesh.spacing": 1.0,
         "load": [{"shape": "disk", "center": [4, 3], "radius": 1.0, "rate": [0, 0, -2e6]}],
-        "run.duration": 0.1, "run.output_interval": 0.02}
+        "run.duration": 0.1, "run.output_interval": 0.02, "run.load_interval": 0.02}
 
 
 def _quiet():
@@ -68,7 +68,8 @@ def test_report_all_sections(run_dir, tmp_path):
     for title in ("Run", "Case &amp; mesh", "Loads", "Crack map", "Broken pieces", "Dynamic bonds", "Energy",
                   "Performance", "Files"):
         assert f">{title}</h2>" in text, title
-    assert "no structures in this run" in text and "no dynamic bonds in this run" in text
+    assert "no structures in this run" in text
+    assert ("dynamic.png" in text) == (run_dir / "dynamic.csv").exists()  # contact candidates, when detected
     assert "could not be made" not in text
     imgs = [p.name for p in (tmp_path / "rep").glob("*.png")]
     assert {"loads.png", "crack_map.png", "energy.png"} <= set(imgs)
@@ -127,7 +128,9 @@ def test_plot_cli(run_dir, tmp_path):
                         "--time", "0.04", "--time", "0.1"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    p = subprocess.run([sys.executable, "-m", "rmib.cli", "plot", str(run_dir), "dynamic"], capture_output=True, text=True)
+    d = _copy(run_dir, tmp_path)
+    (d / "dynamic.csv").unlink(missing_ok=True)
+    p = subprocess.run([sys.executable, "-m", "rmib.cli", "plot", str(d), "dynamic"], capture_output=True, text=True)
     assert p.returncode == 2 and "dynamic.csv" in p.stderr
     p = subprocess.run([sys.executable, "-m", "rmib.cli", "plot", str(run_dir), "bogus"], capture_output=True, text=True)
     assert p.returncode == 2 and "allowed" in p.stderr
@@ -143,6 +146,7 @@ def test_crack_map_with_structure_footprint(run_dir, tmp_path):
     fp = structure_footprints(case)
     assert fp[0] == ("cone", "circle", (4.0, 3.0, 1.0)) and fp[1][1] == "polygon"
     (d / "case.json").write_text(json.dumps(case))
+    (d / "dynamic.csv").unlink(missing_ok=True)
     assert plot_crack_map(d, tmp_path / "c.png").stat().st_size > 10_000
     with pytest.raises(NoData):
         plot_dynamic(d, tmp_path / "d.png")

@@ -87,7 +87,7 @@ def test_vtkhdf_roundtrip(tmp_path):
 
 def test_runner_vtkhdf_and_bond_fields(tmp_path):
     over = {"mesh.width": 6, "mesh.height": 4, "mesh.origin": [0, 0], "mesh.refine": [], "mesh.spacing": 1.0,
-            "run.duration": 0.02, "run.output_interval": 0.01}
+            "run.duration": 0.02, "run.output_interval": 0.01, "run.load_interval": 0.01}
     a, b = tmp_path / "vtu", tmp_path / "hdf"
     quiet = Console(stderr=True, quiet=True)
     run_case(load_case(None, over), a, device="cpu", console=quiet, progress=False, crack_map=False)
@@ -95,7 +95,7 @@ def test_runner_vtkhdf_and_bond_fields(tmp_path):
              progress=False, crack_map=False)
     assert (b / "particles.vtkhdf.series").exists() and not (b / "particles.pvd").exists()
     series = json.loads((b / "particles.vtkhdf.series").read_text())
-    assert len(series["files"]) == 3
+    assert len(series["files"]) == len(RunDir(a).frames()) >= 3
     fa, fb = RunDir(a).frame(-1), RunDir(b).frame(-1)
     assert np.array_equal(fa["points"], fb["points"]) and np.array_equal(fa["bonds"], fb["bonds"])
     for k in ("bond_state", "bond_strain", "bond_axial_force"):
@@ -118,11 +118,12 @@ def test_recorder_writes_structures_into_run_pvd(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Simulation, "structure_surfaces", surfaces)
     over = {"mesh.width": 6, "mesh.height": 4, "mesh.origin": [0, 0], "mesh.refine": [], "mesh.spacing": 1.0,
-            "run.duration": 0.02, "run.output_interval": 0.01}
+            "run.duration": 0.02, "run.output_interval": 0.01, "run.load_interval": 0.01}
     run_case(load_case(None, over), tmp_path, device="cpu", console=Console(stderr=True, quiet=True),
              progress=False, crack_map=False)
     parts = read_pvd(tmp_path / "run.pvd")
-    assert [p for _, _, p in parts].count(1) == 3 and [p for _, _, p in parts].count(0) == 3
+    n = len(read_pvd(tmp_path / "particles.pvd"))
+    assert n >= 3 and [p for _, _, p in parts].count(1) == n and [p for _, _, p in parts].count(0) == n
     s = RunDir(tmp_path).structure_frame(0.02)
     assert s is not None and np.allclose(s["points"][:, 0].mean(), 3.02, atol=1e-6)
     assert plot_crack_map(tmp_path, tmp_path / "c.png").stat().st_size > 10_000

@@ -28,10 +28,11 @@ def run(
     device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default: CUDA if present)."),
     set_: list[str] = typer.Option([], "--set", help="Override a case key, e.g. --set ice.thickness=0.5."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    quick: bool = typer.Option(False, "--quick", help="The case's short, coarse variant (demos, CI)."),
     restart: Optional[Path] = typer.Option(None, "--restart", help="Continue from a checkpoint file (or a run "
                                            "directory: its latest checkpoint); --set may change run.* keys only."),
 ):
-    """Run a case and write summary.json, history.csv and particles.pvd into OUT.
+    """Run a case and write summary.json, history.csv, loads.csv and particles.pvd into OUT.
 
     Exit codes: 0 completed, 2 bad input, 3 unstable, 130 interrupted (SIGINT/SIGTERM: the current
     chunk of steps is finished, then a checkpoint and the outputs so far are written)."""
@@ -47,7 +48,7 @@ def run(
             summary = run_case(None, out, device=device, progress=not no_progress, restart=restart,
                                restart_overrides=set_)
         else:
-            c = load_case(case, set_)
+            c = load_case(case, set_, quick=quick)
             summary = run_case(c, out, device=device, progress=not no_progress)
     except (CaseError, CheckpointError) as exc:
         _fail(str(exc))
@@ -124,12 +125,13 @@ def plot(
 def mesh(
     case: Optional[str] = typer.Argument(None, help="Preset name or TOML path."),
     set_: list[str] = typer.Option([], "--set", help="Override a case key."),
+    quick: bool = typer.Option(False, "--quick", help="The case's short, coarse variant."),
 ):
     """Mesh a case only and print the mesh statistics."""
     from .sim.builder import mesh_case
 
     try:
-        m = mesh_case(load_case(case, set_))
+        m = mesh_case(load_case(case, set_, quick=quick))
     except CaseError as exc:
         _fail(str(exc))
     typer.echo(m.stats().format())

@@ -86,6 +86,24 @@ def structure_footprints(case: dict) -> list[tuple[str, str, tuple]]:
     return out
 
 
+def waterline_segments(points: np.ndarray, triangles: np.ndarray, level: float) -> np.ndarray:
+    """Top-view segments (m, 2, 2) where a triangulated surface crosses the plane z = level."""
+    z = points[triangles, 2] - level  # (t, 3)
+    out = []
+    cross = (np.sign(z) != np.sign(np.roll(z, -1, axis=1)))  # edge k: vertex k -> k+1 changes side
+    keep = cross.sum(axis=1) == 2
+    for t in np.nonzero(keep)[0]:
+        ends = []
+        for k in range(3):
+            if cross[t, k]:
+                i, j = triangles[t, k], triangles[t, (k + 1) % 3]
+                zi, zj = points[i, 2] - level, points[j, 2] - level
+                w = zi / (zi - zj)
+                ends.append(points[i, :2] + w * (points[j, :2] - points[i, :2]))
+        out.append(ends)
+    return np.asarray(out, float).reshape(-1, 2, 2)
+
+
 def _draw_structures(ax, run: RunDir, time: float | None) -> bool:
     from matplotlib.collections import PolyCollection
     from matplotlib.patches import Circle, Polygon
@@ -96,8 +114,19 @@ def _draw_structures(ax, run: RunDir, time: float | None) -> bool:
     except Exception:  # noqa: BLE001 - a broken structures file must not stop the crack map
         surf = None
     if surf is not None and len(surf["triangles"]):
-        xy = surf["points"][:, :2][surf["triangles"]]
-        ax.add_collection(PolyCollection(xy, facecolor="tab:blue", edgecolor="none", alpha=0.25, zorder=3))
+        from matplotlib.collections import LineCollection
+
+        tri = np.asarray(surf["triangles"], np.int64)
+        pts = np.asarray(surf["points"], float)
+        # the water-line contour (where the structure meets the ice); a surface that does not reach
+        # the water line is drawn as its faint top view
+        level = float((run.case.get("water") or {}).get("level", 0.0))
+        seg = waterline_segments(pts, tri, level)
+        if len(seg):
+            ax.add_collection(LineCollection(seg, colors="tab:blue", linewidths=2.0, zorder=3))
+        else:
+            ax.add_collection(PolyCollection(pts[:, :2][tri], facecolor="tab:blue", edgecolor="none", alpha=0.15,
+                                             zorder=0))
         return True
     drawn = False
     for name, kind, geo in structure_footprints(run.case):

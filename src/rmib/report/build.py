@@ -179,15 +179,31 @@ def _loads_section(run: RunDir, figs: _Figures) -> str:
     if not structures and not loads:
         body += _note("no structures in this run (no loads.csv / loads-<name>.csv, no 'structures' in "
                       "summary.json); the applied patch load follows")
-    if structures:
-        keys = sorted({k for v in structures.values() if isinstance(v, dict) for k in v})
-        body += _table([[name] + [v.get(k) for k in keys] for name, v in structures.items()], ["structure"] + keys)
-    for name, cols in loads.items():
-        st = load_stats(cols)
-        if st:
-            body += f"<p><b>{html.escape(name)}</b> (from the load file)</p>"
-            body += _table([(c, "N m" if c.startswith("m") else "N", v["mean"], v["peak"], v["peak_time"])
-                            for c, v in st.items()], ["component", "unit", "mean", "peak", "peak time [s]"])
+    comps = ("fx", "fy", "fz", "mx", "my", "mz")
+    for name in list(structures) + [n for n in loads if n not in structures]:
+        v = structures.get(name) if isinstance(structures.get(name), dict) else {}
+        st = load_stats(loads[name]) if name in loads else {}
+        body += f"<p><b>{html.escape(name)}</b></p>"
+        facts = [(k, x) for k, x in v.items() if not any(k.startswith(c + "_") for c in comps)]
+        stats = sorted({k.split("_", 1)[1] for k in v if any(k.startswith(c + "_") for c in comps)},
+                       key=lambda q: ("mean", "peak", "std", "step_peak").index(q)
+                       if q in ("mean", "peak", "std", "step_peak") else 9)
+        rows = []
+        for c in comps:
+            row = [c, "N m" if c.startswith("m") else "N"] + [v.get(f"{c}_{q}") for q in stats]
+            if c in st:
+                row += [st[c]["peak_time"]]
+            elif st:
+                row += [None]
+            if any(x is not None for x in row[2:]):
+                rows.append(row)
+        header = ["component", "unit"] + [f"{q.replace('_', ' ')} (summary)" for q in stats] + \
+            (["peak time [s] (load file)"] if st else [])
+        if not stats and st:  # no summary statistics: compute them from the load file
+            rows = [(c, "N m" if c.startswith("m") else "N", x["mean"], x["peak"], x["peak_time"]) for c, x in st.items()]
+            header = ["component", "unit", "mean (whole run)", "peak", "peak time [s]"]
+        body += "<div class='grid'>" + (_table(rows, header) if rows else "") + \
+            (_table(facts, ["", ""]) if facts else "") + "</div>"
     h = run.history
     if not loads and "load_fx" in h and len(h.get("time", [])):
         st = load_stats({"time": h["time"], "fx": h["load_fx"], "fy": h["load_fy"], "fz": h["load_fz"]})
@@ -215,8 +231,9 @@ def _cracks_section(run: RunDir, figs: _Figures, times) -> str:
     if not run.frames():
         raise NoData("no particle frames in this run (particles.pvd missing), so no crack map")
     t = times or _crack_times(run)
-    body = _note("Top view; intact bonds light grey, broken bonds coloured by the time they broke; "
-                 "structures in blue when known.")
+    body = _note("Top view of the ice at its reference (undeformed) positions; intact bonds light grey, broken "
+                 "bonds coloured by the time they broke; structures in blue at their position at that time "
+                 "(water-line contour), or dashed at their initial position when only the case file knows them.")
     return body + figs.img("crack_map.png", lambda p: plot_crack_map(run, p, times=t), "crack maps")
 
 
@@ -228,15 +245,22 @@ def _pieces_section(run: RunDir, figs: _Figures) -> str:
     for key in ("cracks", "pieces"):
         v = s.get(key)
         if isinstance(v, dict):
-            body += _table([(k, x) for k, x in v.items() if not isinstance(x, (dict, list)) or len(x) <= 6],
-                           [f"summary.json {key}", ""])
+            scalars = [(k, x) for k, x in v.items() if not isinstance(x, (dict, list)) or
+                       (isinstance(x, list) and len(x) <= 6 and not any(isinstance(e, dict) for e in x))]
+            body += "<div class='grid'>" + _table(scalars, [f"summary.json {key}", ""])
+            for k, x in v.items():  # lists of records (e.g. one per crack) as their own table
+                if isinstance(x, list) and x and all(isinstance(e, dict) for e in x):
+                    cols = list(dict.fromkeys(c for e in x for c in e))
+                    body += _table([[e.get(c) for c in cols] for e in x[:50]], [f"{k}: {c}" if i == 0 else c
+                                                                                 for i, c in enumerate(cols)])
+            body += "</div>"
         elif v is not None:
             body += _table([(key, v)])
     if not run.frames():
         return body + _note("no particle frames: piece sizes cannot be computed")
     p = run.pieces(-1)
     sizes = p["particles"]
-    rows = [("pieces (last frame)", p["count"]), ("largest [particles]", int(sizes[0])),
+    rows = [("pieces, the parent sheet included (last frame)", p["count"]), ("largest [particles]", int(sizes[0])),
             ("median [particles]", float(np.median(sizes))), ("single-particle pieces", int(np.sum(sizes == 1)))]
     if "area" in p:
         a = p["area"]
@@ -255,7 +279,7 @@ def _dynamic_section(run: RunDir, figs: _Figures) -> str:
     from ..io.plots import plot_dynamic
 
     s = run.summary
-    keys = [k for k in s if k in DYNAMIC_KEYS or k.startswith("dynamic_")]
+    keys = [k for k in s if k in DYNAMIC_KEYS or k.startswith(("dynamic_", "rebuild_", "contact_", "candidate_"))]
     body = _kv(s, keys) if keys else ""
     if not run.dynamic:
         return body + _note("no dynamic bonds in this run (no dynamic.csv)")
