@@ -50,6 +50,7 @@ class Recorder:
         self.dynamic_rows: list[dict] = []
         self.crack_geometry = None
         self.step0 = sim.state.step  # first step of this segment (a restart continues a run)
+        self.last_load_step = sim.state.step  # step of the last loads.csv row (set by the run loop)
         self.wall_offset = 0.0  # wall time of the earlier segments [s]
         self.provenance = provenance or {}
         self.checkpoints: list[str] = []
@@ -72,6 +73,7 @@ class Recorder:
         return {"history": self.rows, "frames": self.pvd.frames, "structure_frames": self.structures.frames,
                 "run_dir": str(self.out_dir.resolve()), "output_format": self.sim.case.run.output_format,
                 "wall_s_total": self.wall_offset + wall_s, "phase_s": self.phase_s,
+                "last_load_step": self.last_load_step,
                 "rows": {k: getattr(self, k) for k in self.RESUMABLE_ROWS if hasattr(self, k)}}
 
     def _bond_fields(self, u: np.ndarray, state: np.ndarray) -> dict:
@@ -372,9 +374,9 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
     setup_s = time.perf_counter() - t0
     sim.model.info["setup_s"] = setup_s
     total_steps = int(round(case.run.duration / sim.dt))
-    # Chunks of one load interval; frames and checkpoints fall on a whole number of chunks.
     load_steps = max(1, int(round(case.run.load_interval / sim.dt)))
-    frame_steps = load_steps * max(1, int(round(case.run.output_interval / (load_steps * sim.dt))))
+    frame_steps = max(1, int(round(case.run.output_interval / sim.dt)))
+    # Checkpoints by simulated time fall on load rows, so the row averages never straddle a restart.
     ckpt_writer = Checkpointer(out_dir, case.run, sim.dt, align_steps=load_steps)
     status, message, hard_stop = "completed", "", False
     t_run = time.perf_counter()
@@ -394,14 +396,20 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
             TimeRemainingColumn(), console=console, disable=not progress) as bar:
         task = bar.add_task("run", total=total_steps, t=sim.state.time, rate=0.0)
         try:
+            # step of the last load row (a restart may start mid-interval: the interval's sums are in the State)
+            last_load = int((resume or {}).get("last_load_step", sim.state.step - sim.state.step % load_steps))
+            rec.last_load_step = last_load
             while sim.state.step < total_steps:
-                # One load interval, cut at the next frame, checkpoint or the end.
-                to_frame = frame_steps - sim.state.step % frame_steps
-                to_ckpt = ckpt_writer.steps_to_next(sim.state.step) or to_frame
-                chunk = min(load_steps, total_steps - sim.state.step, to_frame, to_ckpt)
+                # Step to the next load row, frame, checkpoint or the end, whichever comes first.
+                now = sim.state.step
+                to_ckpt = ckpt_writer.steps_to_next(now) or total_steps - now
+                chunk = min(load_steps - now % load_steps, frame_steps - now % frame_steps, total_steps - now,
+                            to_ckpt)
                 sim.step(chunk)
                 sim.check_stable()
-                rec.loads(chunk)
+                if sim.state.step % load_steps == 0 or sim.state.step == total_steps:
+                    rec.loads(sim.state.step - last_load)
+                    last_load = rec.last_load_step = sim.state.step
                 wall = time.perf_counter() - t_run
                 bar.update(task, completed=sim.state.step, t=sim.state.time,
                            rate=(sim.state.step - rec.step0) / max(wall, 1e-9))
