@@ -265,6 +265,25 @@ class Simulation:
             buoyancy = float(np.sum(m.water_density * m.gravity * m.host["area"] * phi))
         return Energy(kinetic, axial, bending, gravity, buoyancy)
 
+    # --- output hooks ------------------------------------------------------------------------
+
+    def structure_surfaces(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """[(name, points (p, 3) [m], triangles (t, 3))] of every structure at the current time, for
+        `structures.pvd`: spheres and finite planes tessellated at their current position."""
+        from .io.vtk import tessellate_rectangle, tessellate_sphere
+        from .sim.structures import plane_frame
+
+        out = []
+        for k, (name, s) in enumerate(zip(self.structure_names, self.case.structure)):
+            p = host_position(self.structures, k, self.state.time)
+            if s.kind == "sphere":
+                out.append((name, *tessellate_sphere(p, s.radius, n_lat=24, n_lon=48)))
+            else:  # plane: from length_below under the reference point to length_above over it, up the slope
+                _, up, across = plane_frame(s)
+                c = p + up * 0.5 * (s.length_above - s.length_below)
+                out.append((name, *tessellate_rectangle(c, up, across, s.length_below + s.length_above, s.width)))
+        return out
+
     def summary(self) -> dict:
         return {
             "case": self.case.name,
