@@ -100,6 +100,8 @@ class Mesh(_Section):
     "Lloyd (CVT) smoothing iterations of interior nodes."
     min_angle: Annotated[float, Field(gt=0, le=34)] = 30.0
     "Minimum triangle angle for the quality CDT [deg]."
+    seed: Annotated[int, Field(ge=0)] = 0
+    "Mesh seed [-]: 0 = the deterministic mesh; N > 0 perturbs the interior nodes reproducibly before smoothing."
 
 
 class Bond(_Section):

@@ -24,6 +24,9 @@ _MAX_REFINE_PASSES = 12
 # Lloyd density exponent rho = h^-k. CVT theory says k = 4, but with the ring-centroid
 # approximation k = 2 keeps the region spacing closer to target and the angles better (measured).
 _DENSITY_EXP = 2
+# Seeded perturbation of interior nodes (mesh.seed != 0) [fraction of the local spacing h]:
+# large enough that Lloyd smoothing settles in a different local optimum, small enough to fold nothing.
+JITTER_FRACTION = 0.3
 
 
 @dataclass(frozen=True)
@@ -171,6 +174,37 @@ def _ring_centroids(points, tris, weight) -> np.ndarray:
     return np.stack([cx, cy], axis=1) / wsum[:, None]
 
 
+def jitter_interior(mesh: dict, size: SizingField, seed: int, fraction: float = JITTER_FRACTION) -> dict:
+    """Move the interior (Steiner) nodes of a Triangle mesh by a reproducible random offset.
+
+    Each interior node moves by up to `fraction` x h(x) in a uniformly random direction
+    (numpy default_rng(seed)); boundary nodes stay. Nodes whose move would fold a triangle keep
+    their place. The points are then re-triangulated as a CDT (no Steiner points). Returns a new
+    mesh dict; the input is not modified.
+    """
+    rng = np.random.default_rng(seed)
+    points = mesh["vertices"]
+    tris = mesh["triangles"].astype(np.int64)
+    movable = mesh["vertex_markers"].ravel() == 0
+    radius = fraction * size(points) * np.sqrt(rng.random(len(points)))
+    angle = rng.random(len(points)) * 2.0 * np.pi
+    target = points + np.where(movable, radius, 0.0)[:, None] * np.c_[np.cos(angle), np.sin(angle)]
+    for _attempt in range(8):
+        bad = triangle_areas(target, tris) <= 0.0
+        if not bad.any():
+            break
+        revert = np.zeros(len(points), dtype=bool)
+        revert[tris[bad].ravel()] = True
+        target[revert] = points[revert]
+    base = {"vertices": target, "segments": mesh["segments"]}
+    if "holes" in mesh and len(mesh["holes"]):
+        base["holes"] = mesh["holes"]
+    out = triangle.triangulate(base, "pQ")
+    if len(out["vertices"]) != len(points):
+        raise MeshError("mesh seed: re-triangulation of the perturbed nodes inserted Steiner points")
+    return {**mesh, "vertices": target, "triangles": out["triangles"]}
+
+
 def lloyd_smooth(mesh: dict, size: SizingField, iterations: int) -> tuple[np.ndarray, np.ndarray]:
     """Lloyd/CVT smoothing of interior nodes, boundary nodes fixed, constrained re-triangulation.
 
@@ -213,13 +247,16 @@ def generate_mesh(
     lloyd_iterations: int = 20,
     min_angle: float = 30.0,
     grading: float = DEFAULT_GRADING,
+    seed: int = 0,
 ) -> SheetMesh:
     """Mesh a floe outline with target mean bond length `spacing` [m].
 
     Triangle quality CDT (`pq<min_angle>` [deg] with area bound (sqrt(3)/4) h^2 scaled by
     AREA_FACTOR), boundary pre-split to the local spacing, optional RefineRegion(s) with a
     graded transition (`grading` [m/m]), then `lloyd_iterations` of Lloyd smoothing.
-    Deterministic: the same input gives the same mesh.
+    Deterministic: the same input gives the same mesh. `seed` != 0 perturbs the interior nodes of
+    the CDT reproducibly before smoothing (`jitter_interior`), giving another mesh of the same
+    spacing and quality: one seed per repeat of a parameter study.
     """
     if not (np.isfinite(spacing) and spacing > 0):
         raise MeshError(f"spacing must be a positive length [m], got {spacing}")
@@ -229,6 +266,8 @@ def generate_mesh(
         raise MeshError(f"lloyd_iterations must be >= 0, got {lloyd_iterations}")
     if not (np.isfinite(grading) and grading > 0):
         raise MeshError(f"grading must be positive, got {grading}")
+    if int(seed) != seed or seed < 0:
+        raise MeshError(f"seed must be an integer >= 0, got {seed}")
     refine = tuple(refine)
     for region in refine:
         if not isinstance(region, RefineRegion):
@@ -237,5 +276,7 @@ def generate_mesh(
 
     size = SizingField(spacing, refine, grading)
     cdt = _quality_cdt(_pslg(outline, size), size, min_angle)
+    if seed:
+        cdt = jitter_interior(cdt, size, int(seed))
     points, tris = lloyd_smooth(cdt, size, lloyd_iterations)
     return mesh_from_arrays(points, tris)

@@ -89,7 +89,7 @@ def mesh_case(case: Case) -> SheetMesh:
             refine.append(RefineRegion(kind="disk", spacing=r.spacing, center=r.center, radius=r.radius))
     try:
         return generate_mesh(case_outline(case), m.spacing, refine=refine, lloyd_iterations=m.lloyd_iterations,
-                             min_angle=m.min_angle)
+                             min_angle=m.min_angle, seed=m.seed)
     except ValueError as exc:  # MeshError and friends: bad outline
         raise CaseError(f"mesh: {exc}") from None
 
