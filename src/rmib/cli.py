@@ -1,4 +1,4 @@
-"""Command line: `rmib run | mesh | validate | presets`. Bad input: one line on stderr, exit code 2."""
+"""Command line: `rmib run | mesh | validate | sweep | presets`. Bad input: one line on stderr, exit code 2."""
 
 from __future__ import annotations
 
@@ -87,6 +87,53 @@ def validate(
     if json_path:
         write_json_atomic(json_path, records)
     if not all(r["passed"] for r in records):
+        raise typer.Exit(1)
+
+
+@app.command()
+def sweep(
+    sweep_file: str = typer.Argument(..., help="Sweep TOML path, or the name of a shipped sweep."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: runs/sweeps/NAME)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. "
+                                            "tcp://host:8786 (default: start a local cluster)."),
+    workers: int = typer.Option(2, "--workers", min=1, help="Local cluster: worker processes (1 thread each)."),
+    gpu: bool = typer.Option(False, "--gpu", help="One GPU per run: request resources GPU=1, device cuda."),
+    device: Optional[str] = typer.Option(None, "--device", help="Device of every run (default: cpu, cuda with --gpu)."),
+    retry_failed: bool = typer.Option(False, "--retry-failed", help="Run again the runs recorded as unstable/error."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and exit."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+):
+    """Run a parameter study on Dask; write OUT/sweep.csv, OUT/sweep.parquet, plots and OUT/runs/<id>/."""
+    from .sweep import expand, load_sweep
+
+    try:
+        spec = load_sweep(sweep_file)
+        runs = expand(spec)
+    except CaseError as exc:
+        _fail(str(exc))
+    if dry_run:
+        for r in runs:
+            what = ", ".join(f"{k}={v}" for k, v in r.params.items())
+            typer.echo(f"{r.run_id}  seed {r.seed}  {what}" + (f"  INVALID: {r.error}" if r.error else ""))
+        return
+    try:
+        import distributed  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError as exc:
+        _fail(f"rmib sweep needs Dask and pyarrow ({exc.name} is missing): pip install 'rmib[sweep]'")
+    from .sweep import run_sweep
+
+    out = out or Path("runs") / "sweeps" / spec.name
+    try:
+        outcome = run_sweep(spec, out, scheduler=scheduler, workers=workers, gpu=gpu, device=device,
+                            retry_failed=retry_failed, progress=not no_progress)
+    except (OSError, TimeoutError) as exc:
+        _fail(f"--scheduler {scheduler}: cannot reach the Dask scheduler: {exc}" if scheduler else str(exc))
+    typer.echo(json.dumps({"runs": len(outcome.runs), "completed": outcome.completed, "failed": outcome.failed,
+                           "left": outcome.left, "skipped": outcome.skipped, "table": str(out / "sweep.csv")}, indent=1))
+    if outcome.interrupted:
+        raise typer.Exit(130)
+    if outcome.completed != len(outcome.runs):
         raise typer.Exit(1)
 
 
