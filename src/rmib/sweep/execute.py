@@ -177,17 +177,19 @@ def run_sweep(
     keep = ("completed",) if retry_failed else FINISHED
     results: dict[str, dict] = {}
     todo: list[Run] = []
+    skipped = 0
     for r in runs:
         old = read_result(out, r.run_id)
         if old is not None and old.get("status") in keep:
             results[r.run_id] = old
+            skipped += 1
         elif r.case is None:  # invalid overrides: recorded now, never submitted
             res = _record(r, "error", r.error, wall_s=0.0, attempts=0, worker="", summary={})
             write_json_atomic(run_dir(out, r.run_id) / RESULT, res)
             results[r.run_id] = res
         else:
             todo.append(r)
-    outcome = SweepOutcome(runs, results, skipped=len(results))
+    outcome = SweepOutcome(runs, results, skipped=skipped)
     device = device or ("cuda" if gpu else "cpu")
     console.print(f"[bold]rmib sweep[/] '{spec.name}': {len(runs)} runs ({len(spec.seeds)} seed(s)), "
                   f"{outcome.skipped} already finished, {len(todo)} to run -> {out}")

@@ -201,7 +201,10 @@ def parse_sweep(data: dict, name: str = "sweep", source: Path | None = None) -> 
         candidate = (source.parent / base)
         if candidate.exists() or not Path(base).exists():
             base = str(candidate)
-    base_data, base_name = _read_toml(base)
+    try:
+        base_data, base_name = _read_toml(base)
+    except CaseError as exc:
+        raise SweepError(f"sweep '{name}': base = {json.dumps(f.base)}: {exc}") from None
     return SweepSpec(name=f.name or name, file=f, base_data=base_data, base_name=base_name, fixed=fixed,
                      vary=vary, seeds=seeds, source=source)
 

@@ -1,7 +1,8 @@
 """Gather the results of a sweep into one table (sweep.csv, sweep.parquet) and plot metrics.
 
 Columns: run_id, seed, the varied parameters (named by their case keys), status, error, wall_s
-(the task's wall time), attempts, worker, then every numeric scalar of the run's summary.json,
+(the task's wall time), attempts, worker, then every numeric scalar (and top-level word such as
+`device`) of the run's summary.json,
 flattened with dots (`cracks.count`, `mesh.min_angle_deg`; 3-vectors as `.x/.y/.z`). Per-structure
 loads (`structures: {name: {fx_mean, ..., mz_peak}}`) come first, as `<name>.fx_mean`. With a
 reference configured, `iso.*` columns hold the analytic loads for each run's case.
@@ -24,7 +25,7 @@ from .spec import Reference, Run, SweepSpec
 FIRST = ["run_id", "seed"]
 AFTER_PARAMS = ["status", "error", "wall_s", "attempts", "worker"]
 # Summary entries that are already sweep columns, or long text.
-_SKIP = {"status", "message", "wall_s"}
+_SKIP = {"status", "message", "wall_s", "case"}
 _RENAME = {"wall_s": "step_wall_s"}
 
 
@@ -53,7 +54,7 @@ def flatten_summary(summary: dict) -> dict[str, Any]:
             elif isinstance(v, (list, tuple)) and 1 <= len(v) <= 3 and all(isinstance(x, (int, float)) for x in v):
                 for axis, x in zip("xyz", v):
                     out[f"{key}.{axis}"] = x
-            elif _scalar(v):
+            elif _scalar(v) or (not prefix and isinstance(v, str)):  # top-level words: device, bond_model
                 out[key] = v
 
     walk(summary, "")

@@ -1,0 +1,309 @@
+"""rmib sweep: sweep files, Dask execution (LocalCluster and a separate scheduler), robustness, table."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+from rmib.config import preset_names
+from rmib.sweep import (
+    SweepError,
+    expand,
+    expand_values,
+    flatten_summary,
+    iso_inclined_plane_load,
+    load_sweep,
+    parse_sweep,
+    run_id,
+    run_sweep,
+)
+
+pytest.importorskip("distributed")
+pq = pytest.importorskip("pyarrow.parquet")
+
+# A tiny floe and a short run: one run takes well under a second once Warp's kernels are cached.
+TINY = {"mesh": {"width": 8.0, "height": 6.0, "origin": [0.0, 0.0], "refine": [], "spacing": 1.0},
+        "run": {"duration": 0.05, "output_interval": 0.02}}
+
+
+def _spec(vary, mode="grid", repeats=1, fixed=None, **more):
+    """A sweep of the tiny case; `vary` keys take the place of the tiny fixed ones."""
+    fixed = {**TINY, **(fixed or {})}
+    fixed = {sec: {k: v for k, v in keys.items() if f"{sec}.{k}" not in vary} for sec, keys in fixed.items()}
+    data = {"name": "t", "base": "default", "mode": mode, "repeats": repeats, "vary": vary, "fixed": fixed, **more}
+    return parse_sweep(data, "t")
+
+
+def _rows(out: Path) -> list[dict]:
+    import csv
+
+    with open(out / "sweep.csv") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def client():
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as c:
+        yield c
+
+
+# ----------------------------------------------------------------------------- sweep files
+
+
+def test_ranges_lists_and_modes():
+    assert expand_values("a", {"start": 0.2, "stop": 0.6, "num": 5}) == [0.2, 0.3, 0.4, 0.5, 0.6]
+    assert expand_values("a", {"start": 0.2, "stop": 0.6, "step": 0.1}) == [0.2, 0.3, 0.4, 0.5, 0.6]
+    assert expand_values("a", {"start": 30, "stop": 60, "step": 15}) == [30, 45, 60]
+    assert expand_values("a", {"start": 1.0, "stop": 0.0, "step": -0.5}) == [1.0, 0.5, 0.0]
+    assert expand_values("a", {"start": 3, "stop": 9, "num": 1}) == [3]
+    assert expand_values("a", ["x", 2]) == ["x", 2]
+    grid = _spec({"ice.thickness": [0.2, 0.3], "ice": {"density": [900.0, 910.0, 920.0]}}, repeats=2)
+    runs = expand(grid)
+    assert len(runs) == 2 * 3 * 2 and grid.parameters == ["ice.thickness", "ice.density"]
+    assert [r.seed for r in runs[:4]] == [0, 1, 0, 1]
+    assert runs[0].case["ice"]["thickness"] == 0.2 and runs[1].case["mesh"]["seed"] == 1
+    assert len({r.run_id for r in runs}) == len(runs)
+    z = expand(_spec({"ice.thickness": [0.2, 0.3], "ice.density": [900.0, 910.0]}, mode="zip", seeds=[4, 7]))
+    assert [(r.params["ice.thickness"], r.params["ice.density"], r.seed) for r in z] == [
+        (0.2, 900.0, 4), (0.2, 900.0, 7), (0.3, 910.0, 4), (0.3, 910.0, 7)]
+
+
+def test_run_ids_are_stable_and_follow_the_inputs():
+    a = expand(_spec({"ice.thickness": [0.2, 0.3]}))
+    b = expand(_spec({"ice.thickness": [0.3, 0.2, 0.4]}))  # reordered and extended: shared runs keep their ids
+    assert {r.run_id for r in a} < {r.run_id for r in b}
+    c = expand(_spec({"ice.thickness": [0.2, 0.3]}, fixed={"water": {"density": 1000.0}}))
+    assert not {r.run_id for r in a} & {r.run_id for r in c}
+    assert run_id({"x": 1}, {"k": 1}, 0) == run_id({"x": 1}, {"k": 1}, 0) != run_id({"x": 1}, {"k": 1}, 1)
+
+
+@pytest.mark.parametrize("data, words", [
+    ({"vary": {"ice.thickness": [0.3]}, "mod": "grid"}, ["mod", "unknown key"]),
+    ({"vary": {"ice.thickness": [0.3]}, "mode": "cross"}, ["mode", "cross", "grid", "zip"]),
+    ({"vary": {"ice.thickness": {"start": 0.2, "stop": 0.6}}}, ["vary.ice.thickness", "num", "step"]),
+    ({"vary": {"ice.thickness": {"start": 0.2, "stop": 0.6, "num": 0}}}, ["vary.ice.thickness.num", "0"]),
+    ({"vary": {"ice.thickness": {"start": 0.6, "stop": 0.2, "step": 0.1}}}, ["step", "0.1", "towards"]),
+    ({"vary": {"ice.thickness": {"start": 0.2, "stop": 0.6, "steps": 2}}}, ["steps", "unknown range key"]),
+    ({"vary": {"ice.thickness": 0.3}}, ["vary.ice.thickness", "0.3", "list"]),
+    ({"vary": {"ice.thickness": [0.2, 0.3], "ice.density": [900.0]}, "mode": "zip"}, ["zip", "ice.density: 1"]),
+    ({"vary": {"mesh.seed": [1, 2]}}, ["mesh.seed", "repeats"]),
+    ({"vary": {}}, ["nothing to vary"]),
+    ({"vary": {"ice.thicknes": [0.2, 0.3]}}, ["every run is invalid", "ice.thicknes", "unknown key"]),
+    ({"vary": {"ice.thickness": [0.3]}, "repeats": 0}, ["repeats", "0", "greater than or equal to 1"]),
+    ({"vary": {"ice.thickness": [0.3]}, "base": "no_such_case"}, ["no_such_case", "presets"]),
+])
+def test_bad_sweep_file_one_line_error(data, words):
+    with pytest.raises(SweepError) as info:
+        expand(parse_sweep(data, "bad"))
+    msg = str(info.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w.lower() in msg.lower(), (w, msg)
+
+
+def test_cli_bad_sweep_file_exit_2(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('base = "default"\n[vary]\n"ice.thickness" = {start = 0.2, stop = 0.6}\n')
+    proc = subprocess.run([sys.executable, "-m", "rmib.cli", "sweep", str(path)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = [x for x in proc.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "vary.ice.thickness" in lines[0] and "Traceback" not in proc.stderr
+
+
+# ----------------------------------------------------------------------------- reference, table helpers
+
+
+def test_iso_inclined_plane_load_matches_physics_table():
+    # physics.md §7.2: h = 0.3 m, w = 20 m, mu = 0.25, sigma_f = 0.5 MPa, E = 1 GPa, rho_w = 1025
+    table = {30: (0.97, 82e3, 123e3), 45: (1.67, 142e3, 211e3), 60: (3.50, 297e3, 443e3)}
+    for slope, (xi, h2d, hiso) in table.items():
+        r = iso_inclined_plane_load(0.3, slope, 20.0, 0.25, 0.5e6, 1.0e9, 1025.0)
+        assert r.xi == pytest.approx(xi, abs=0.006)
+        assert r.horizontal_2d == pytest.approx(h2d, abs=1e3)
+        assert r.horizontal_iso == pytest.approx(hiso, abs=1.5e3)
+        assert r.vertical == pytest.approx(85e3, abs=0.5e3)
+        assert r.vertical_per_width == pytest.approx(4.25e3, abs=10)
+    assert iso_inclined_plane_load(0.3, 45, 20).characteristic_length == pytest.approx(3.98, abs=0.01)
+    with pytest.raises(ValueError, match="slope"):
+        iso_inclined_plane_load(0.3, 80, 20, friction=0.25)  # cos a < mu sin a: no sliding up
+
+
+def test_flatten_summary_generic():
+    s = {"status": "completed", "message": "", "wall_s": 2.0, "case": "x", "broken_bond_count": 3,
+         "first_bond_break_time": None, "load_at_first_break": [1.0, 2.0, 3.0], "bond_model": "calibrated",
+         "mesh": {"node_count": 5}, "cracks": {"count": 2, "length": {"total": 1.5}},
+         "structures": {"plane": {"fx_mean": 1.0, "fx_peak": 2.0, "mz_peak": 3.0}}, "long_list": [1, 2, 3, 4]}
+    flat = flatten_summary(s)
+    assert list(flat)[:3] == ["plane.fx_mean", "plane.fx_peak", "plane.mz_peak"]
+    assert flat["broken_bond_count"] == 3 and flat["first_bond_break_time"] is None
+    assert flat["load_at_first_break.z"] == 3.0 and flat["mesh.node_count"] == 5
+    assert flat["cracks.length.total"] == 1.5 and flat["step_wall_s"] == 2.0
+    assert flat["bond_model"] == "calibrated"
+    for k in ("status", "message", "case", "long_list", "wall_s", "structures.plane.fx_mean"):
+        assert k not in flat
+
+
+# ----------------------------------------------------------------------------- execution on a LocalCluster
+
+
+def test_sweep_records_failures_and_restart_skips_finished(client, tmp_path):
+    # zip: two good runs, one invalid value (recorded, never submitted), one unstable run (dt far too big).
+    spec = _spec({"ice.thickness": [0.2, 0.4, -0.1, 0.3], "run.dt": ["auto", "auto", "auto", 0.01],
+                  "run.duration": [0.05, 0.05, 0.05, 2.0]}, mode="zip", repeats=2,
+                 plot={"metrics": ["broken_bond_count", "applied_load_peak.z"]})
+    out = tmp_path / "sw"
+    o = run_sweep(spec, out, client=client, progress=False)
+    assert (o.completed, o.failed, o.left, o.skipped) == (4, 4, 0, 0)
+    rows = _rows(out)
+    assert len(rows) == 8 and [r["seed"] for r in rows] == ["0", "1"] * 4
+    assert list(rows[0])[:8] == ["run_id", "seed", "ice.thickness", "run.dt", "run.duration", "status", "error",
+                                  "wall_s"]
+    status = [r["status"] for r in rows]
+    assert status == ["completed"] * 4 + ["error"] * 2 + ["unstable"] * 2
+    assert "ice.thickness" in rows[4]["error"] and "-0.1" in rows[4]["error"]
+    assert "time step" in rows[6]["error"]
+    for r in rows[:4]:
+        assert float(r["wall_s"]) > 0 and r["attempts"] == "1" and int(r["particle_count"]) > 10
+        assert float(r["applied_load_peak.z"]) < 0 and r["broken_bond_count"] == "0"
+    # seeds give different meshes, the same seed the same mesh
+    assert rows[0]["mesh.min_angle_deg"] != rows[1]["mesh.min_angle_deg"]
+    assert rows[1]["mesh.min_angle_deg"] == rows[3]["mesh.min_angle_deg"]
+    table = pq.read_table(out / "sweep.parquet").to_pylist()
+    assert [t["run_id"] for t in table] == [r["run_id"] for r in rows]
+    assert table[0]["ice.thickness"] == 0.2 and table[7]["run.dt"] == "0.01" and table[0]["run.dt"] == "auto"
+    for r in rows:
+        res = json.loads((out / "runs" / r["run_id"] / "result.json").read_text())
+        assert res["status"] == r["status"] and res["params"]["ice.thickness"] == float(r["ice.thickness"])
+    assert (out / "runs" / rows[0]["run_id"] / "summary.json").exists()
+    assert (out / "broken_bond_count_vs_ice.thickness.png").stat().st_size > 1000
+
+    # restart: everything finished (errors too) is skipped, nothing runs again
+    o2 = run_sweep(spec, out, client=client, progress=False)
+    assert o2.skipped == 8 and o2.completed == 4 and _rows(out) == rows
+    assert not any((out / "runs" / r["run_id"] / "attempt-2").exists() for r in rows)
+    # a run whose result is gone (killed sweep) runs again; the others are kept
+    (out / "runs" / rows[2]["run_id"] / "result.json").unlink()
+    o3 = run_sweep(spec, out, client=client, progress=False)
+    assert o3.skipped == 7 and o3.completed == 4
+    assert json.loads((out / "runs" / rows[2]["run_id"] / "result.json").read_text())["attempts"] == 2
+    # --retry-failed runs the unstable ones again (and re-records the invalid one)
+    o4 = run_sweep(spec, out, client=client, progress=False, retry_failed=True)
+    assert o4.skipped == 4 and [r["status"] for r in _rows(out)] == status
+    assert _rows(out)[6]["attempts"] == "2"
+
+
+def test_killed_worker_task_is_retried(client, tmp_path):
+    """Kill the worker process running a task: Dask reruns the task on another worker, table complete."""
+    spec = _spec({"ice.thickness": [0.2, 0.25, 0.3, 0.35]}, fixed={"run": {"duration": 0.8, "output_interval": 0.4}})
+    out = tmp_path / "kill"
+    box: dict = {}
+    thread = threading.Thread(target=lambda: box.update(o=run_sweep(spec, out, client=client, progress=False)))
+    thread.start()
+    killed = None
+    deadline = time.time() + 120
+    while killed is None and time.time() < deadline and thread.is_alive():
+        for rid_dir in (out / "runs").glob("*") if (out / "runs").exists() else ():
+            if (rid_dir / "attempt-1").exists() and not (rid_dir / "result.json").exists():
+                key = f"rmib-run-{rid_dir.name}"
+                holder = [w for w, keys in client.processing().items() if key in keys]
+                if len(holder) == 1:
+                    pid = client.run(os.getpid, workers=holder)[holder[0]]
+                    os.kill(pid, signal.SIGKILL)  # the worker process dies mid-run; its nanny restarts it
+                    killed = rid_dir.name
+                    break
+        time.sleep(0.02)
+    thread.join(timeout=300)
+    assert killed is not None, "no running task seen"
+    o = box["o"]
+    rows = _rows(out)
+    assert o.completed == 4 and [r["status"] for r in rows] == ["completed"] * 4
+    victim = next(r for r in rows if r["run_id"] == killed)
+    assert victim["attempts"] == "2" and (out / "runs" / killed / "attempt-2").exists()
+    client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed worker
+
+
+# ----------------------------------------------------------------------------- a separate scheduler + worker
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_cli_sweep_on_separate_scheduler_with_gpu_resource(tmp_path):
+    """`dask scheduler` and `dask worker --resources GPU=1` as processes; `rmib sweep --scheduler --gpu`."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "dask"]
+    log = open(tmp_path / "dask.log", "w")
+    procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              stdout=log, stderr=subprocess.STDOUT)]
+    try:
+        procs.append(subprocess.Popen([*dask, "worker", address, "--nthreads", "1", "--nworkers", "1",
+                                       "--no-dashboard", "--resources", "GPU=1"], stdout=log, stderr=subprocess.STDOUT))
+        sweep = tmp_path / "s.toml"
+        sweep.write_text('name = "remote"\nbase = "default"\nrepeats = 2\n'
+                         '[fixed]\nmesh = {width = 8.0, height = 6.0, origin = [0, 0], refine = [], spacing = 1.0}\n'
+                         'run.duration = 0.05\nrun.output_interval = 0.02\n')
+        out = tmp_path / "out"
+        proc = subprocess.run([sys.executable, "-m", "rmib.cli", "sweep", str(sweep), "--scheduler", address,
+                               "--gpu", "--device", "cpu", "--out", str(out), "--no-progress"],
+                              capture_output=True, text=True, timeout=240)
+        assert proc.returncode == 0, proc.stdout + proc.stderr + (tmp_path / "dask.log").read_text()
+        assert json.loads(proc.stdout)["completed"] == 2
+        rows = _rows(out)
+        assert [r["status"] for r in rows] == ["completed"] * 2
+        assert all(r["worker"].startswith("tcp://127.0.0.1:") and r["device"] == "cpu" for r in rows)
+        assert {r["seed"] for r in rows} == {"0", "1"}
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        log.close()
+
+
+# ----------------------------------------------------------------------------- the shipped example
+
+
+def test_shipped_example_sweep(client, tmp_path):
+    path = resources.files("rmib.sweeps") / "inclined_plane_thickness_slope.toml"
+    data = tomllib.loads(path.read_text())
+    assert data["base"] == "inclined_plane"
+    assert data["vary"]["ice.thickness"] == {"start": 0.2, "stop": 0.6, "step": 0.1}
+    assert data["vary"]["structure.slope_deg"] == [30.0, 45.0, 60.0]
+    if "inclined_plane" in preset_names():
+        runs = expand(load_sweep("inclined_plane_thickness_slope"))
+        assert len(runs) == 5 * 3 * data.get("repeats", 1) and all(r.case for r in runs)
+    # Short version on a tiny floe. Until the inclined_plane preset is on main, the default case stands in
+    # (no structure: the slope is fixed in the reference instead of varied).
+    small = dict(data, repeats=1, fixed={**data.get("fixed", {}), **TINY}, vary={"ice.thickness": [0.2, 0.6]})
+    if "inclined_plane" not in preset_names():
+        small["base"] = "default"
+        small["plot"] = {**data["plot"], "reference": {**data["plot"]["reference"], "slope_deg": 45.0}}
+    o = run_sweep(parse_sweep(small, "example"), tmp_path / "ex", client=client, progress=False)
+    assert o.completed == 2
+    rows = _rows(tmp_path / "ex")
+    iso = [float(r["iso.horizontal_2d"]) for r in rows]
+    assert iso[1] / iso[0] == pytest.approx(3.0 ** 1.25, rel=1e-6)  # V ~ h^(5/4)
