@@ -307,3 +307,13 @@ def test_shipped_example_sweep(client, tmp_path):
     rows = _rows(tmp_path / "ex")
     iso = [float(r["iso.horizontal_2d"]) for r in rows]
     assert iso[1] / iso[0] == pytest.approx(3.0 ** 1.25, rel=1e-6)  # V ~ h^(5/4)
+
+
+def test_gpu_device_per_local_worker():
+    from rmib.sweep.execute import pick_device
+
+    assert pick_device("cuda", 3, 2, env={}) == "cuda:1"
+    assert pick_device("cuda", 0, 1, env={}) == "cuda"  # one GPU: every worker shares it
+    assert pick_device("cuda", 3, 4, env={"CUDA_VISIBLE_DEVICES": "2"}) == "cuda"  # the worker sees its own GPU
+    assert pick_device("cuda", "tcp://x", 4, env={}) == "cuda"
+    assert pick_device("cuda:2", 0, 4, env={}) == "cuda:2" and pick_device("cpu", 1, 4, env={}) == "cpu"

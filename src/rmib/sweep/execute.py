@@ -55,6 +55,34 @@ def _worker_address() -> str:
         return f"{socket.gethostname()}:{os.getpid()}"
 
 
+def pick_device(device: str | None, worker_name, cuda_count: int, env=os.environ) -> str | None:
+    """Device of a run on this worker. 'cuda' on a local cluster of several workers on a multi-GPU machine
+    (worker names 0, 1, ...; no CUDA_VISIBLE_DEVICES) spreads the workers over the GPUs: cuda:<name % count>.
+    Workers that each see one GPU (CUDA_VISIBLE_DEVICES, dask-cuda) keep 'cuda'."""
+    if device != "cuda" or cuda_count < 2 or env.get("CUDA_VISIBLE_DEVICES"):
+        return device
+    try:
+        return f"cuda:{int(worker_name) % cuda_count}"
+    except (TypeError, ValueError):
+        return device
+
+
+def _cuda_count() -> int:
+    import warp as wp
+
+    wp.init()
+    return wp.get_cuda_device_count()
+
+
+def _worker_name():
+    try:
+        from distributed import get_worker
+
+        return get_worker().name
+    except (ImportError, ValueError):
+        return None
+
+
 def _record(run: Run, status: str, error: str = "", **extra) -> dict:
     return {"run_id": run.run_id, "index": run.index, "seed": run.seed, "params": run.params,
             "overrides": run.overrides, "status": status, "error": error, **extra}
@@ -79,6 +107,8 @@ def execute_run(run: Run, out_dir: str, device: str | None = None) -> dict:
         if run.case is None:
             raise CaseError(run.error)
         case = build_case(run.case)
+        if device == "cuda":
+            device = pick_device(device, _worker_name(), _cuda_count())
         summary = run_case(case, folder, device=device, console=Console(file=log, width=120), progress=False)
         status, error = summary["status"], summary.get("message", "")
     except CaseError as exc:
@@ -239,4 +269,4 @@ def run_sweep(
     return outcome
 
 
-__all__ = ["FINISHED", "SweepOutcome", "execute_run", "read_result", "run_dir", "run_sweep"]
+__all__ = ["FINISHED", "SweepOutcome", "execute_run", "pick_device", "read_result", "run_dir", "run_sweep"]

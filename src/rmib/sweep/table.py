@@ -168,7 +168,29 @@ def _numeric(v) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
-def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path: Path) -> bool:
+def _reference_curve(ref: Reference, case: dict | None, param: str, lo: float, hi: float):
+    """(x, H_2d, H_iso) at 60 points of [lo, hi] when `param` is the reference's thickness or slope key."""
+    if case is None or param not in (ref.thickness, ref.slope_deg) or not hi > lo:
+        return None
+    import copy
+
+    pts = []
+    for i in range(60):
+        x = lo + (hi - lo) * i / 59
+        c = copy.deepcopy(case)
+        node = c
+        *path, last = param.split(".")
+        for part in path:
+            node = node.setdefault(part, {})
+        node[last] = x
+        v = reference_values(ref, c)
+        if v["iso.horizontal_2d"] is not None:
+            pts.append((x, v["iso.horizontal_2d"], v["iso.horizontal_iso"]))
+    return pts or None
+
+
+def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path: Path,
+                cases: dict[str, dict] | None = None) -> bool:
     """`metric` vs `param`: one marker per run (the scatter over seeds), the mean over seeds as a line,
     one colour per combination of the other varied parameters; the reference curve dashed."""
     import matplotlib
@@ -198,11 +220,13 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
         mx = sorted(by_x)
         ax.plot(mx, [sum(by_x[x]) / len(by_x[x]) for x in mx], color=color, label=label)
         if ref is not None and metric.split(".")[-1].startswith("fx"):
-            pts = sorted((_numeric(m[param]), m.get("iso.horizontal_2d"), m.get("iso.horizontal_iso"))
-                         for m in members if m.get("iso.horizontal_2d") is not None)
-            if pts:
-                ax.plot([p[0] for p in pts], [p[1] for p in pts], "--", color=color, lw=1)
-                ax.plot([p[0] for p in pts], [p[2] for p in pts], ":", color=color, lw=1)
+            curve = _reference_curve(ref, (cases or {}).get(members[0]["run_id"]), param, min(mx), max(mx))
+            if curve is None:  # the parameter is not an input of the reference: its value per run
+                curve = sorted((_numeric(m[param]), m.get("iso.horizontal_2d"), m.get("iso.horizontal_iso"))
+                               for m in members if m.get("iso.horizontal_2d") is not None)
+            if curve:
+                ax.plot([p[0] for p in curve], [p[1] for p in curve], "--", color=color, lw=1)
+                ax.plot([p[0] for p in curve], [p[2] for p in curve], ":", color=color, lw=1)
     if ref is not None:
         ax.plot([], [], "k--", lw=1, label="ISO 19906 2D (xi V w)")
         ax.plot([], [], "k:", lw=1, label="ISO 3D-edge bound")
@@ -229,7 +253,7 @@ def write_outputs(spec: SweepSpec, runs: list[Run], results: dict[str, dict], ou
         for metric in select_metrics(spec, columns):
             for param in spec.parameters:
                 path = out_dir / f"{metric}_vs_{param}.png".replace("/", "_")
-                if plot_metric(spec, rows, metric, param, path):
+                if plot_metric(spec, rows, metric, param, path, cases={r.run_id: r.case for r in runs}):
                     files.append(path)
     if console is not None:
         console.print("wrote " + ", ".join(str(f.name) for f in files))
