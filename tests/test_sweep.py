@@ -145,6 +145,21 @@ def test_iso_inclined_plane_load_matches_physics_table():
         iso_inclined_plane_load(0.3, 80, 20, friction=0.25)  # cos a < mu sin a: no sliding up
 
 
+def test_reference_inputs_from_case_keys():
+    from rmib.sweep.spec import Reference
+    from rmib.sweep.table import reference_values
+
+    case = {"ice": {"thickness": 0.3, "flexural_strength": 0.5e6, "youngs_modulus": 1e9, "poisson_ratio": 0.33},
+            "water": {"density": 1025.0}, "contact": {"ice_structure_friction": 0.25},
+            "structure": [{"slope_deg": 60.0, "width": 20.0, "friction": None}]}
+    v = reference_values(Reference(), case)
+    assert v["iso.horizontal_2d"] == pytest.approx(297e3, abs=1e3) and v["iso.vertical"] == pytest.approx(85e3, abs=500)
+    two = {**case, "structure": [case["structure"][0], {"slope_deg": 30.0, "width": 20.0}]}
+    assert reference_values(Reference(slope_deg="structure.1.slope_deg", width="structure.1.width"), two)["iso.horizontal_2d"] == pytest.approx(
+        82e3, abs=1e3)
+    assert reference_values(Reference(), {**case, "structure": []})["iso.horizontal_2d"] is None
+
+
 def test_flatten_summary_generic():
     s = {"status": "completed", "message": "", "wall_s": 2.0, "case": "x", "broken_bond_count": 3,
          "first_bond_break_time": None, "load_at_first_break": [1.0, 2.0, 3.0], "bond_model": "calibrated",
@@ -301,7 +316,7 @@ def test_shipped_example_sweep(client, tmp_path):
     small = dict(data, repeats=1, fixed={**data.get("fixed", {}), **TINY}, vary={"ice.thickness": [0.2, 0.6]})
     if "inclined_plane" not in preset_names():
         small["base"] = "default"
-        small["plot"] = {**data["plot"], "reference": {**data["plot"]["reference"], "slope_deg": 45.0}}
+        small["plot"] = {**data["plot"], "reference": {**data["plot"]["reference"], "slope_deg": 45.0, "width": 20.0}}
     o = run_sweep(parse_sweep(small, "example"), tmp_path / "ex", client=client, progress=False)
     assert o.completed == 2
     rows = _rows(tmp_path / "ex")

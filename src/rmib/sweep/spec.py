@@ -34,19 +34,22 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+Ref = Union[float, str, list[Union[float, str]]]
+
+
 class Reference(_Model):
     """Analytic reference drawn in the plots and added to the table (columns `iso.*`)."""
 
     kind: Literal["iso_inclined_plane"] = "iso_inclined_plane"
     "ISO 19906 / Croasdale 2D breaking load on an inclined plane (physics.md §7.2)."
-    thickness: Union[float, str] = "ice.thickness"
-    "Ice thickness [m], or the case key holding it."
-    slope_deg: Union[float, str] = "structure.slope_deg"
-    "Plane slope from the horizontal [deg], or the case key holding it."
-    width: Union[float, str] = 20.0
-    "Plane width [m], or the case key holding it."
-    friction: Union[float, str] = 0.25
-    "Ice-structure friction coefficient [-], or the case key holding it."
+    thickness: Ref = "ice.thickness"
+    "Ice thickness [m]: a number, a case key, or a list of them (the first one the case has wins)."
+    slope_deg: Ref = "structure.slope_deg"
+    "Plane slope from the horizontal [deg] (number, case key or list)."
+    width: Ref = "structure.width"
+    "Plane width [m] (number, case key or list)."
+    friction: Ref = ["structure.friction", "contact.ice_structure_friction", 0.25]
+    "Ice-structure friction coefficient [-] (number, case key or list)."
 
 
 class Plot(_Model):

@@ -71,15 +71,33 @@ def _flat(d: dict, prefix: str) -> dict:
     return out
 
 
-def _lookup(case: dict | None, key: str | float) -> float | None:
-    if not isinstance(key, str):
-        return float(key)
+def _get(case: dict | None, key: str) -> Any:
+    """Value at a dotted case key; a list section ([[structure]]) by index ('structure.1.width') or, with
+    one item, directly ('structure.width'), as in `--set`. None when absent."""
     node: Any = case
-    for part in key.split("."):
-        if not isinstance(node, dict) or part not in node:
+    parts = key.split(".")
+    i = 0
+    while i < len(parts):
+        if isinstance(node, list):
+            if parts[i].isdigit() and int(parts[i]) < len(node):
+                node, i = node[int(parts[i])], i + 1
+                continue
+            if len(node) != 1:
+                return None
+            node = node[0]
+        if not isinstance(node, dict) or parts[i] not in node:
             return None
-        node = node[part]
-    return float(node) if isinstance(node, (int, float)) and not isinstance(node, bool) else None
+        node, i = node[parts[i]], i + 1
+    return node
+
+
+def _lookup(case: dict | None, spec) -> float | None:
+    """A reference input: a number, a case key, or a list of them (the first one present wins)."""
+    for item in spec if isinstance(spec, list) else [spec]:
+        v = _get(case, item) if isinstance(item, str) else item
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            return float(v)
+    return None
 
 
 def reference_values(ref: Reference, case: dict | None) -> dict[str, Any]:
@@ -172,18 +190,13 @@ def _reference_curve(ref: Reference, case: dict | None, param: str, lo: float, h
     """(x, H_2d, H_iso) at 60 points of [lo, hi] when `param` is the reference's thickness or slope key."""
     if case is None or param not in (ref.thickness, ref.slope_deg) or not hi > lo:
         return None
-    import copy
+
+    from ..config import apply_overrides
 
     pts = []
     for i in range(60):
         x = lo + (hi - lo) * i / 59
-        c = copy.deepcopy(case)
-        node = c
-        *path, last = param.split(".")
-        for part in path:
-            node = node.setdefault(part, {})
-        node[last] = x
-        v = reference_values(ref, c)
+        v = reference_values(ref, apply_overrides(case, {param: x}))
         if v["iso.horizontal_2d"] is not None:
             pts.append((x, v["iso.horizontal_2d"], v["iso.horizontal_iso"]))
     return pts or None
