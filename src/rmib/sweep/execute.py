@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from ..io import write_json_atomic
+from ..io import write_json_atomic, write_text_atomic
+from ..io.atomic import to_jsonable
 from .spec import Run, SweepSpec, expand
 
 FINISHED = ("completed", "unstable", "error")
@@ -118,9 +119,9 @@ def execute_run(run: Run, out_dir: str, device: str | None = None) -> dict:
     except Exception as exc:  # noqa: BLE001  (a bug in one run must not stop the sweep: record it)
         status, error = "error", f"{type(exc).__name__}: {exc}"
         log.write(traceback.format_exc())
-    (folder / "log.txt").write_text(log.getvalue())
-    result = _record(run, status, error, wall_s=time.perf_counter() - t0, attempts=attempt,
-                     worker=_worker_address(), summary=summary)
+    write_text_atomic(folder / "log.txt", log.getvalue())
+    result = to_jsonable(_record(run, status, error, wall_s=time.perf_counter() - t0, attempts=attempt,
+                                 worker=_worker_address(), summary=summary))
     write_json_atomic(folder / RESULT, result)
     return result
 
@@ -192,9 +193,8 @@ def run_sweep(
     processes with one thread each (or use `client`, an existing distributed.Client). gpu: request
     resources={'GPU': 1} per run (workers started with `--resources GPU=1`) and run on 'cuda' unless
     `device` says otherwise. retry_failed: run again the runs recorded as unstable or error."""
-    from distributed import Client, as_completed
+    from distributed import Client, KilledWorker, as_completed
     from distributed.client import FutureCancelledError
-    from distributed.scheduler import KilledWorker
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -226,10 +226,11 @@ def run_sweep(
 
     with ExitStack() as stack:
         if todo:
-            if client is None:
-                client = stack.enter_context(Client(scheduler, timeout="20s")) if scheduler else _start_cluster(stack, workers, gpu)
-            console.print(f"dask: {client.scheduler.address if hasattr(client.scheduler, 'address') else scheduler}"
-                          f", {len(client.scheduler_info().get('workers', {}))} worker(s)")
+            if client is None and scheduler:
+                client = stack.enter_context(Client(scheduler, timeout="20s"))
+            elif client is None:
+                client = _start_cluster(stack, workers, gpu)
+            console.print(f"dask: {client.scheduler.address}, {len(client.nthreads())} worker(s) now")
         bar = stack.enter_context(Progress(
             TextColumn("[bold]{task.description}"), BarColumn(),
             TextColumn("done {task.fields[done]}  failed {task.fields[failed]}  left {task.fields[left]}"),
