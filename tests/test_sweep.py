@@ -125,6 +125,12 @@ def test_cli_bad_sweep_file_exit_2(tmp_path):
     assert proc.returncode == 2, proc.stderr
     lines = [x for x in proc.stderr.splitlines() if x.strip()]
     assert len(lines) == 1 and "vary.ice.thickness" in lines[0] and "Traceback" not in proc.stderr
+    path.write_text('base = "default"\nrepeats = 2\n[vary]\n"ice.thickness" = [0.3, -0.1]\n')
+    proc = subprocess.run([sys.executable, "-m", "rmib.cli", "sweep", str(path), "--dry-run"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    listed = proc.stdout.splitlines()
+    assert len(listed) == 4 and "seed 1" in listed[1] and "INVALID" in listed[2] and "ice.thickness" in listed[2]
 
 
 # ----------------------------------------------------------------------------- reference, table helpers
