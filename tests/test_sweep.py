@@ -16,7 +16,6 @@ from pathlib import Path
 
 import pytest
 
-from rmib.config import preset_names
 from rmib.sweep import (
     SweepError,
     expand,
@@ -107,6 +106,8 @@ def test_run_ids_are_stable_and_follow_the_inputs():
     ({"vary": {"ice.thicknes": [0.2, 0.3]}}, ["every run is invalid", "ice.thicknes", "unknown key"]),
     ({"vary": {"ice.thickness": [0.3]}, "repeats": 0}, ["repeats", "0", "greater than or equal to 1"]),
     ({"vary": {"ice.thickness": [0.3]}, "base": "no_such_case"}, ["no_such_case", "presets"]),
+    ({"vary": {"ice.thickness": [0.3]}, "fixed": {"ice.thickness": 0.4}}, ["ice.thickness", "both fixed and varied"]),
+    ({"vary": {"ice.thickness": [0.3]}, "quick": True}, ["quick", "default", "no [quick] table"]),
 ])
 def test_bad_sweep_file_one_line_error(data, words):
     with pytest.raises(SweepError) as info:
@@ -149,6 +150,18 @@ def test_iso_inclined_plane_load_matches_physics_table():
     assert iso_inclined_plane_load(0.3, 45, 20).characteristic_length == pytest.approx(3.98, abs=0.01)
     with pytest.raises(ValueError, match="slope"):
         iso_inclined_plane_load(0.3, 80, 20, friction=0.25)  # cos a < mu sin a: no sliding up
+
+
+def test_metric_selection_globs_and_abs():
+    from rmib.sweep.table import metric_value, select_metrics
+
+    spec = _spec({"ice.thickness": [0.3]}, plot={"metrics": ["abs(*.fy_peak)", "broken_bond_count", "nope"]})
+    cols = ["run_id", "plane.fy_peak", "wall.fy_peak", "iso.fy_peak", "broken_bond_count"]
+    assert select_metrics(spec, cols) == ["abs(plane.fy_peak)", "abs(wall.fy_peak)", "broken_bond_count"]
+    assert metric_value({"plane.fy_peak": -3.0}, "abs(plane.fy_peak)") == 3.0
+    assert metric_value({"plane.fy_peak": None}, "abs(plane.fy_peak)") is None
+    assert select_metrics(_spec({"ice.thickness": [0.3]}), ["a.fx_peak", "broken_bond_count"]) == ["a.fx_peak"]
+    assert select_metrics(_spec({"ice.thickness": [0.3]}), ["broken_bond_count"]) == ["broken_bond_count"]
 
 
 def test_reference_inputs_from_case_keys():
@@ -312,22 +325,24 @@ def test_shipped_example_sweep(client, tmp_path):
     path = resources.files("rmib.sweeps") / "inclined_plane_thickness_slope.toml"
     data = tomllib.loads(path.read_text())
     assert data["base"] == "inclined_plane"
-    assert data["vary"]["ice.thickness"] == {"start": 0.2, "stop": 0.6, "step": 0.1}
-    assert data["vary"]["structure.slope_deg"] == [30.0, 45.0, 60.0]
-    if "inclined_plane" in preset_names():
-        runs = expand(load_sweep("inclined_plane_thickness_slope"))
-        assert len(runs) == 5 * 3 * data.get("repeats", 1) and all(r.case for r in runs)
-    # Short version on a tiny floe. Until the inclined_plane preset is on main, the default case stands in
-    # (no structure: the slope is fixed in the reference instead of varied).
-    small = dict(data, repeats=1, fixed={**data.get("fixed", {}), **TINY}, vary={"ice.thickness": [0.2, 0.6]})
-    if "inclined_plane" not in preset_names():
-        small["base"] = "default"
-        small["plot"] = {**data["plot"], "reference": {**data["plot"]["reference"], "slope_deg": 45.0, "width": 20.0}}
-    o = run_sweep(parse_sweep(small, "example"), tmp_path / "ex", client=client, progress=False)
+    spec = load_sweep("inclined_plane_thickness_slope")
+    assert spec.vary == {"ice.thickness": [0.2, 0.3, 0.4, 0.5, 0.6], "structure.slope_deg": [30.0, 45.0, 60.0]}
+    runs = expand(spec)
+    assert len(runs) == 5 * 3 * 3 and all(r.case for r in runs) and len({r.run_id for r in runs}) == 45
+    assert {r.case["structure"][0]["slope_deg"] for r in runs} == {30.0, 45.0, 60.0}
+    # Shortened: the preset's quick variant on a tiny floe, the plane starting against the ice edge.
+    tiny = {"mesh.width": 8.0, "mesh.height": 6.0, "mesh.origin": [-4.0, 0.0], "mesh.spacing": 1.0,
+            "mesh.refine": [], "structure.center": [0.0, -0.3], "run.duration": 0.1, "run.output_interval": 0.05}
+    small = dict(data, quick=True, repeats=1, fixed=tiny, vary={"ice.thickness": [0.2, 0.6]})
+    out = tmp_path / "ex"
+    o = run_sweep(parse_sweep(small, "example"), out, client=client, progress=False)
     assert o.completed == 2
-    rows = _rows(tmp_path / "ex")
+    rows = _rows(out)
+    assert all(float(r["plane.fy_peak"]) < 0 for r in rows)  # the ice pushes the plane back (-y)
     iso = [float(r["iso.horizontal_2d"]) for r in rows]
+    assert iso[0] == pytest.approx(iso_inclined_plane_load(0.2, 45.0, 20.0, 0.25).horizontal_2d, rel=1e-9)
     assert iso[1] / iso[0] == pytest.approx(3.0 ** 1.25, rel=1e-6)  # V ~ h^(5/4)
+    assert (out / "abs_plane.fy_peak_vs_ice.thickness.png").stat().st_size > 1000
 
 
 def test_gpu_device_per_local_worker():

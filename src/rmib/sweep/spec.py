@@ -65,6 +65,8 @@ class SweepFile(_Model):
     description: str = ""
     base: str = "default"
     "Base case: a preset name or a case TOML path (relative to the sweep file)."
+    quick: bool = False
+    "Use the base case's [quick] variant (its short, coarse overrides), as `rmib run --quick`."
     mode: Literal["grid", "zip"] = "grid"
     "'grid': every combination of the varied values; 'zip': the i-th values of all parameters together."
     repeats: Annotated[int, Field(ge=1, le=10000)] = 1
@@ -208,6 +210,11 @@ def parse_sweep(data: dict, name: str = "sweep", source: Path | None = None) -> 
         base_data, base_name = _read_toml(base)
     except CaseError as exc:
         raise SweepError(f"sweep '{name}': base = {json.dumps(f.base)}: {exc}") from None
+    quick_table = base_data.pop("quick", None)  # a case's [quick] variant is not a case section
+    if f.quick:
+        if not isinstance(quick_table, dict) or not quick_table:
+            raise SweepError(f"sweep '{name}': quick = true but base '{f.base}' has no [quick] table")
+        base_data, base_name = apply_overrides(base_data, quick_table), f"{base_name}-quick"
     return SweepSpec(name=f.name or name, file=f, base_data=base_data, base_name=base_name, fixed=fixed,
                      vary=vary, seeds=seeds, source=source)
 

@@ -172,14 +172,32 @@ def write_parquet(path: Path, rows: list[dict], columns: list[str]) -> None:
 
 
 def select_metrics(spec: SweepSpec, columns: list[str]) -> list[str]:
-    """Columns named by plot.metrics (globs allowed); default: structure fx_peak, else broken bonds."""
+    """Metrics named by plot.metrics: columns or glob patterns, optionally as abs(...) (a load whose sign
+    is its direction); default: each structure's fx_peak, else broken_bond_count."""
     patterns = spec.file.plot.metrics or ["*.fx_peak"]
-    out = []
+    out: list[str] = []
     for p in patterns:
-        out += [c for c in columns if fnmatch.fnmatchcase(c, p) and c not in out and not c.startswith("iso.")]
+        inner, wrap = (p[4:-1], "abs({})") if p.startswith("abs(") and p.endswith(")") else (p, "{}")
+        for c in columns:
+            m = wrap.format(c)
+            if fnmatch.fnmatchcase(c, inner) and not c.startswith("iso.") and m not in out:
+                out.append(m)
     if not out and not spec.file.plot.metrics:
         out = [c for c in ("broken_bond_count",) if c in columns]
     return out
+
+
+def metric_value(row: dict, metric: str) -> float | None:
+    if metric.startswith("abs(") and metric.endswith(")"):
+        v = _numeric(row.get(metric[4:-1]))
+        return None if v is None else abs(v)
+    return _numeric(row.get(metric))
+
+
+def _horizontal_force(metric: str) -> bool:
+    """fx_* / fy_* of a structure: where the ISO breaking load is the reference."""
+    last = metric.rstrip(")").split(".")[-1]
+    return last.startswith(("fx_", "fy_"))
 
 
 def _numeric(v) -> float | None:
@@ -214,7 +232,7 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
     others = [p for p in spec.parameters if p != param]
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
-        if row["status"] != "completed" or _numeric(row.get(param)) is None or _numeric(row.get(metric)) is None:
+        if row["status"] != "completed" or _numeric(row.get(param)) is None or metric_value(row, metric) is None:
             continue
         groups.setdefault(tuple(row.get(o) for o in others), []).append(row)
     if not groups:
@@ -225,14 +243,14 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
         color = f"C{i % 10}"
         label = ", ".join(f"{o} = {v}" for o, v in zip(others, key)) or metric
         xs = [_numeric(m[param]) for m in members]
-        ys = [_numeric(m[metric]) for m in members]
+        ys = [metric_value(m, metric) for m in members]
         ax.scatter(xs, ys, color=color, s=18, alpha=0.7)
         by_x: dict[float, list[float]] = {}
         for x, y in zip(xs, ys):
             by_x.setdefault(x, []).append(y)
         mx = sorted(by_x)
         ax.plot(mx, [sum(by_x[x]) / len(by_x[x]) for x in mx], color=color, label=label)
-        if ref is not None and metric.split(".")[-1].startswith("fx"):
+        if ref is not None and _horizontal_force(metric):
             curve = _reference_curve(ref, (cases or {}).get(members[0]["run_id"]), param, min(mx), max(mx))
             if curve is None:  # the parameter is not an input of the reference: its value per run
                 curve = sorted((_numeric(m[param]), m.get("iso.horizontal_2d"), m.get("iso.horizontal_iso"))
@@ -240,7 +258,7 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
             if curve:
                 ax.plot([p[0] for p in curve], [p[1] for p in curve], "--", color=color, lw=1)
                 ax.plot([p[0] for p in curve], [p[2] for p in curve], ":", color=color, lw=1)
-    if ref is not None:
+    if ref is not None and _horizontal_force(metric):
         ax.plot([], [], "k--", lw=1, label="ISO 19906 2D (xi V w)")
         ax.plot([], [], "k:", lw=1, label="ISO 3D-edge bound")
     ax.set_xlabel(param)
@@ -265,7 +283,8 @@ def write_outputs(spec: SweepSpec, runs: list[Run], results: dict[str, dict], ou
     if plots:
         for metric in select_metrics(spec, columns):
             for param in spec.parameters:
-                path = out_dir / f"{metric}_vs_{param}.png".replace("/", "_")
+                stem = metric.replace("abs(", "abs_").replace(")", "")
+                path = out_dir / f"{stem}_vs_{param}.png".replace("/", "_")
                 if plot_metric(spec, rows, metric, param, path, cases={r.run_id: r.case for r in runs}):
                     files.append(path)
     if console is not None:
