@@ -237,6 +237,8 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
         groups.setdefault(tuple(row.get(o) for o in others), []).append(row)
     if not groups:
         return False
+    xs_all = [x for x in (_numeric(row.get(param)) for row in rows) if x is not None]
+    x_range = (min(xs_all), max(xs_all))  # the reference spans the whole sweep, also where runs failed
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     ref = spec.file.plot.reference
     for i, (key, members) in enumerate(sorted(groups.items(), key=lambda kv: str(kv[0]))):
@@ -251,7 +253,7 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
         mx = sorted(by_x)
         ax.plot(mx, [sum(by_x[x]) / len(by_x[x]) for x in mx], color=color, label=label)
         if ref is not None and _horizontal_force(metric):
-            curve = _reference_curve(ref, (cases or {}).get(members[0]["run_id"]), param, min(mx), max(mx))
+            curve = _reference_curve(ref, (cases or {}).get(members[0]["run_id"]), param, *x_range)
             if curve is None:  # the parameter is not an input of the reference: its value per run
                 curve = sorted((_numeric(m[param]), m.get("iso.horizontal_2d"), m.get("iso.horizontal_iso"))
                                for m in members if m.get("iso.horizontal_2d") is not None)
