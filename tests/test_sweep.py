@@ -330,9 +330,10 @@ def test_shipped_example_sweep(client, tmp_path):
     runs = expand(spec)
     assert len(runs) == 5 * 3 * 3 and all(r.case for r in runs) and len({r.run_id for r in runs}) == 45
     assert {r.case["structure"][0]["slope_deg"] for r in runs} == {30.0, 45.0, 60.0}
-    # Shortened: the preset's quick variant on a tiny floe, the plane starting against the ice edge.
+    # Shortened: the preset's quick variant on a tiny floe, the plane starting just short of the ice edge
+    # (the edge particles' contact disks reach it at once; a first touch deep inside the face is ignored).
     tiny = {"mesh.width": 8.0, "mesh.height": 6.0, "mesh.origin": [-4.0, 0.0], "mesh.spacing": 1.0,
-            "mesh.refine": [], "structure.center": [0.0, -0.3], "run.duration": 0.1, "run.output_interval": 0.05}
+            "mesh.refine": [], "structure.center": [0.0, -0.6], "run.duration": 0.2, "run.output_interval": 0.1}
     small = dict(data, quick=True, repeats=1, fixed=tiny, vary={"ice.thickness": [0.2, 0.6]})
     out = tmp_path / "ex"
     o = run_sweep(parse_sweep(small, "example"), out, client=client, progress=False)
