@@ -140,6 +140,8 @@ class Contact(_Section):
     "Ice-ice contact-candidate search: 'grid' (hash grid + skin), 'brute' (all pairs, tests), 'delaunay' (thesis' dynamic bonds), 'none'."
     skin: Positive | None = None
     "Candidate search skin [m]: pairs within r_i + r_j + skin are candidates; default h/2 (at most h keeps released bonds safe)."
+    check_missed: bool = False
+    "At every output frame count ice-ice contacts the candidates missed, by brute force (O(n^2): checks only)."
     crushing_pressure: Positive | Literal["iso", "off"] = "iso"
     "Cap on ice-structure contact pressure over a particle's edge area h x 2 r_p [Pa]; 'iso' = ISO 19906 p_G from h and the structure width; 'off' = elastic."
     crushing_cr: Positive = 2.8e6

@@ -142,40 +142,47 @@ class Recorder:
     # --- contact candidates ---------------------------------------------------------------------
 
     def dynamic(self) -> None:
+        """One dynamic.csv row: dynamic bonds (all residual Delaunay edges for 'delaunay', else the candidates),
+        those within reach, candidates in contact now, rebuilds; plus missed contacts when checked."""
+        from .dynamic.stats import dynamic_bond_stats, missed_contacts
+
         sim = self.sim
         if sim.candidates is None:
             return
-        pairs = sim.contact_pairs()
-        x = sim.positions
-        r = sim.model.host["contact_radius"]
-        dist = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1) if len(pairs) else np.zeros(0)
-        reach = r[pairs[:, 0]] + r[pairs[:, 1]] if len(pairs) else np.zeros(0)
-        self.dynamic_rows.append({
-            "time": sim.state.time, "dynamic_count": len(pairs),
-            "in_range_count": int(np.count_nonzero(dist < reach + sim.skin)),
-            "contact_count": int(np.count_nonzero(dist < reach)),
-            "static_bond_count": sim.model.bond_count, "rebuild_count": sim.candidates.stats["rebuild_count"],
-        })
-        write_text_atomic(self.out_dir / "dynamic.csv", _csv_text(DYNAMIC_FIELDS, self.dynamic_rows))
+        row = dynamic_bond_stats(sim.model, sim.state, sim.candidates, sim.finder)
+        row = {k: row[k] for k in DYNAMIC_FIELDS if k in row}
+        row["static_bond_count"] = sim.model.bond_count
+        if sim.case.contact.check_missed:
+            row["missed_contacts"] = missed_contacts(sim.model, sim.state, sim.candidates)
+        self.dynamic_rows.append(row)
+        fields = DYNAMIC_FIELDS + (["missed_contacts"] if sim.case.contact.check_missed else [])
+        write_text_atomic(self.out_dir / "dynamic.csv", _csv_text(fields, self.dynamic_rows))
 
     def dynamic_summary(self, wall_s: float) -> dict:
         sim = self.sim
         if sim.candidates is None:
             return {"contact_detection": "none"}
         st = sim.candidates.stats
-        counts = [r["dynamic_count"] for r in self.dynamic_rows] or [0]
-        return {
+        nb = max(sim.model.bond_count, 1)
+        peak = {k: max((r[k] for r in self.dynamic_rows), default=0)
+                for k in ("dynamic_count", "in_range_count", "contact_count")}
+        out = {
             "contact_detection": sim.case.contact.detection,
             "contact_skin": sim.skin,
-            "dynamic_bond_max": int(max(max(counts), st["max_count"])),
-            "dynamic_bond_max_fraction": max(max(counts), st["max_count"]) / max(sim.model.bond_count, 1),
-            "contact_count_max": int(max((r["contact_count"] for r in self.dynamic_rows), default=0)),
+            "dynamic_bond_max": int(peak["dynamic_count"]),
+            "dynamic_bond_max_fraction": peak["dynamic_count"] / nb,
+            "dynamic_in_range_max_fraction": peak["in_range_count"] / nb,
+            "contact_count_max": int(peak["contact_count"]),
+            "contact_max_fraction": peak["contact_count"] / nb,
             "rebuild_count": int(st["rebuild_count"]),
             "rebuild_wall_s": float(st["rebuild_wall_s"]),
             "rebuild_wall_fraction": float(st["rebuild_wall_s"]) / wall_s if wall_s > 0 else None,
             "rebuild_bytes_moved": int(st["bytes_moved"]),
             "candidate_checks": int(st["check_count"]),
         }
+        if sim.case.contact.check_missed:
+            out["missed_contacts"] = int(sum(r.get("missed_contacts", 0) for r in self.dynamic_rows))
+        return out
 
     # --- cracks ---------------------------------------------------------------------------------
 
