@@ -15,8 +15,9 @@ from rmib.validation.specimens import TESTS
 SET_A: list[str] = []
 SET_B = ["ice.thickness=0.5", "ice.youngs_modulus=2e9"]
 # Spacing per specimen for set B (T2's plate scales with l_c = 6.9 m, so its spacing does too).
-SPACING_B = {"T1": 0.8, "T2": 1.6, "T3": 0.3, "T3b": 1.5, "T4": 0.4, "T5": 0.3, "T5b": 0.2}
-KNOWN_GAPS: set[str] = set()  # tests expected to fail (docs/validation.md, "Known gaps"); none at present
+SPACING_B = {"T1": 0.8, "T2": 1.6, "T3": 0.3, "T3b": 1.5, "T4": 0.4, "T5": 0.3, "T5c": 1.6, "T5b": 0.2}
+# Records expected to fail (docs/validation.md, "Known gaps"): (test, parameter set, record name).
+KNOWN_GAPS = {("T5c", "B", "T5c.first_crack_radial")}  # h = 0.5 m = patch radius: a patch-edge bond goes first
 
 
 def _run(name: str, params: list[str], device: str) -> list[dict]:
@@ -30,6 +31,7 @@ def test_validation(name, param_set, device):
     params = SET_A if param_set == "A" else SET_B + [f"mesh.spacing={SPACING_B[name]}"]
     records = _run(name, params, device)
     failed = [r for r in records if not r["passed"]]
-    if name in KNOWN_GAPS and failed:
-        pytest.xfail(f"known gap: {failed}")
-    assert not failed, failed
+    gaps = [r for r in failed if (name, param_set, r["name"]) in KNOWN_GAPS]
+    assert not [r for r in failed if r not in gaps], failed
+    if gaps:
+        pytest.xfail(f"known gap: {gaps}")

@@ -1,4 +1,4 @@
-"""Validation specimens T1-T5b (physics.md §1.3, §2.3, §3.4) run with the real dynamic code.
+"""Validation specimens T1-T5c (physics.md §1.3, §2.3, §3.4) run with the real dynamic code.
 
 Each test builds a case from the base material (so `--set ice.*` / `mesh.spacing` overrides reach it),
 drives the simulation quasi-statically with damping, and returns records
@@ -240,6 +240,50 @@ def t5b_three_point_bending(sp: Specimen) -> list[dict]:
             record("T5b.crack_distance_from_midspan", dist, 1.5 * l, "m", 0.0, low=-1e9, high=1.0)]
 
 
+def t5c_floating_patch_failure(sp: Specimen) -> list[dict]:
+    """Floating sheet, downward patch load (a = 0.5 m) growing until the first bond fails (physics.md §3.4).
+
+    Westergaard's first radial cracking for a 0.5 m patch is ~26 kN (h = 0.3 m, sigma_f = 0.5 MPa); 21-35 kN
+    is the range over patch radii 0.25-1 m, which a lattice of spacing l resolves only to ~l. The first crack
+    must be radial: the first broken bond runs round the load (|cos(bond, radius)| < cos 45 deg)."""
+    ice, water = sp.material()
+    h, E, nu = ice.thickness, ice.youngs_modulus, ice.poisson_ratio
+    D = E * h**3 / (12 * (1 - nu**2))
+    l_c = (D / (water.density * 9.81)) ** 0.25
+    a = 0.5
+    # Westergaard (1926) interior load, bottom stress sigma = 0.275 (1 + nu) P / h^2 log10(E h^3 / (k b^4)),
+    # b = sqrt(1.6 a^2 + h^2) - 0.675 h for a < 1.724 h; k = rho_w g.
+    b = math.sqrt(1.6 * a**2 + h**2) - 0.675 * h if a < 1.724 * h else a
+    P_w = ice.flexural_strength * h**2 / (0.275 * (1 + nu) * math.log10(E * h**3 / (water.density * 9.81 * b**4)))
+    half = (5.0 if sp.quick else 7.5) * l_c
+    l = _spacing(sp, 1.0 if sp.quick else 1.2)
+    rate = (4.0 if sp.quick else 1.0) * P_w / 5.0  # first failure after ~1.25 s (quick) / ~5 s of ramp
+    sim = sp.simulation({
+        "name": "T5c", "mesh": {"width": 2 * half, "height": 2 * half, "origin": [-half, -half], "spacing": l,
+                                "refine": [{"kind": "disk", "center": [0.0, 0.0], "radius": 1.5 * l_c,
+                                            "spacing": 0.5}]},
+        "bond": {"breakable": True},
+        "contact": {"detection": "none"},
+        "load": [{"shape": "disk", "center": [0.0, 0.0], "radius": a, "rate": [0.0, 0.0, -rate]}],
+        "run": {},
+    })
+    while sim.broken_bond_count == 0 and sim.state.time < 3 * P_w / rate:
+        sim.advance(0.05, check_every=500)
+    bt = sim.state.bond_break_time.numpy()
+    if not (bt >= 0).any():
+        return [record("T5c.first_failure_load", math.inf, P_w, "N", 0.0, low=21 / 26, high=35 / 26)]
+    first = bt[bt >= 0].min()
+    load = rate * first
+    b0 = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))[0]
+    i, j = sim.mesh.bonds[b0]
+    p = sim.mesh.points
+    d = p[j] - p[i]
+    r = 0.5 * (p[i] + p[j])
+    cos = abs(d @ r) / (np.linalg.norm(d) * max(np.linalg.norm(r), 1e-9))
+    return [record("T5c.first_failure_load", load, P_w, "N", 0.0, low=21 / 26, high=35 / 26),
+            record("T5c.first_crack_radial", cos, 1.0, "|cos(bond, radius)|", 0.0, low=-1.0, high=math.cos(math.pi / 4))]
+
+
 # ----------------------------------------------------------------------------------------------
 # T3b free heave
 
@@ -320,4 +364,5 @@ TESTS = {
     "T4": t4_tension_bar,
     "T5": t5_cantilever_failure,
     "T5b": t5b_three_point_bending,
+    "T5c": t5c_floating_patch_failure,
 }
