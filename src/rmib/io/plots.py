@@ -139,10 +139,12 @@ def _draw_structures(ax, run: RunDir, time: float | None) -> bool:
     return drawn
 
 
-def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, deformed: bool = False) -> Path:
+def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, deformed: bool = False,
+                   zoom: float | None = None) -> Path:
     """Top view of the sheet at the frames nearest to `times` (None: the last frame): intact bonds
     light grey, broken/released bonds coloured by break time, structures' footprints in blue.
-    Bonds are drawn at their reference positions (a crack map), or displaced with `deformed`."""
+    Bonds are drawn at their reference positions (a crack map), or displaced with `deformed`.
+    zoom: show only the broken region with this margin [m] (large fields)."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import Normalize
 
@@ -182,6 +184,10 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, defor
         _draw_structures(ax, run, f["time"])
         ax.set_aspect("equal")
         ax.autoscale_view()
+        if zoom is not None and (~intact).any():
+            lo, hi = seg[~intact].reshape(-1, 2).min(axis=0) - zoom, seg[~intact].reshape(-1, 2).max(axis=0) + zoom
+            ax.set_xlim(lo[0], hi[0])
+            ax.set_ylim(lo[1], hi[1])
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_title(f"t = {f['time']:.3g} s: {int((~intact).sum())} of {len(bonds)} bonds broken", fontsize=10)
