@@ -15,6 +15,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..sim.model import BOND_RELEASED, Model, State
+from .bonds import friction_update
 from ..sim.structures import PLANE, SPHERE, StructureModel
 
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -237,14 +238,9 @@ def structure_contact_kernel(
         f_n = wp.max(f_n, 0.0)
         # Tangential spring on the sliding of the particle over the surface, capped at mu * F_n.
         k_t = 0.8 * k_tan
-        s = contact_slip[slot]
-        s = s - wp.dot(s, n) * n + (rel_v - wp.dot(rel_v, n) * n) * dt
         # Cap on the total normal force: a cap on the spring part alone lets a rattling particle
         # (dashpot pulling the force down while it lifts off) hold on a slope steeper than atan(mu).
-        limit = friction[k] * f_n
-        ft = k_t * wp.length(s)
-        if ft > limit:
-            s = s * (limit / ft)
+        s = friction_update(contact_slip[slot], rel_v, n, dt, k_t, friction[k] * f_n)
         contact_slip[slot] = s
         f = f_n * n - k_t * s
         wp.atomic_add(particle_f, i, f)
