@@ -29,6 +29,7 @@ import warp as wp
 from rmib.forces.bonds import eval_bond_forces, eval_normals
 from rmib.forces.environment import eval_environment_forces
 from rmib.simulation import Simulation
+from rmib.sim.model import SYM6_INDEX
 
 try:  # works whether or not tests/ is a package
     from tests.reference import forces as ref
@@ -337,7 +338,7 @@ def test_failure(device):
     # bending stress of the state before this call's failures (what the kernel used)
     S = ref.bending_stress(u, h.rest, h.bi, h.bj, state0, a, ok, *h.csr,
                            m.particle_moment_scale.numpy().astype(np.float64), h.area)
-    S_kernel = h.state.particle_stress.numpy().astype(np.float64)
+    S_kernel = h.state.particle_stress.numpy().astype(np.float64)[:, SYM6_INDEX]  # (n, 3, 3)
     sign = np.where(np.einsum("nk,nk->n", a, h.state.particle_normal.numpy()) < 0, -1.0, 1.0)
     assert_forces_close((sign[:, None, None] * S_kernel).reshape(h.n, 9), S.reshape(h.n, 9), "bending stress")
     fix = m.particle_fix.numpy()

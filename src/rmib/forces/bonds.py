@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..sim.model import BOND_BROKEN, BOND_INTACT, BOND_RELEASED, MODEL_THESIS, Model, State
+from ..sim.model import BOND_BROKEN, BOND_INTACT, BOND_RELEASED, MODEL_THESIS, Model, State, sym6
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -16,6 +16,9 @@ wp.set_module_options({"enable_backward": False, "fast_math": True})
 INTACT = wp.constant(BOND_INTACT)
 BROKEN = wp.constant(BOND_BROKEN)
 RELEASED = wp.constant(BOND_RELEASED)
+
+# The 10 distinct components of a symmetric third-order tensor (third moments of the bond vectors).
+vec10 = wp.types.vector(length=10, dtype=float)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -78,8 +81,15 @@ def smallest_eigenvector(C: wp.mat33):
 
 
 @wp.func
+def normal_component(S: sym6, e: wp.vec3):
+    """e^T S e for a symmetric tensor stored as (xx, xy, xz, yy, yz, zz)."""
+    return (S[0] * e[0] * e[0] + S[3] * e[1] * e[1] + S[5] * e[2] * e[2]
+            + 2.0 * (S[1] * e[0] * e[1] + S[2] * e[0] * e[2] + S[4] * e[1] * e[2]))
+
+
+@wp.func
 def failure_index(
-    stretch: float, rest_length: float, e: wp.vec3, stress_i: wp.mat33, stress_j: wp.mat33, E: float, st: float,
+    stretch: float, rest_length: float, e: wp.vec3, stress_i: sym6, stress_j: sym6, E: float, st: float,
     sf: float,
 ):
     """Failure index E eps_a / st + sigma_b / sf (>= 1 breaks); st, sf include the mesh factors.
@@ -87,8 +97,8 @@ def failure_index(
     sigma_b = max over the two ends of |e^T S e|: the bending (outer-fibre) stress normal to the bond's
     crack plane, from the smoothed moment-virial stress S of each end particle (docs/model.md)."""
     eps_a = stretch / rest_length
-    s_i = wp.abs(wp.dot(e, stress_i * e))
-    s_j = wp.abs(wp.dot(e, stress_j * e))
+    s_i = wp.abs(normal_component(stress_i, e))
+    s_j = wp.abs(normal_component(stress_j, e))
     return E * eps_a / st + wp.max(s_i, s_j) / sf
 
 
@@ -129,6 +139,25 @@ def broken_bond_force(
 # Kernels
 
 
+@wp.func
+def projected_moment(a: wp.vec3, t: vec10):
+    """P (sum_j w_j d_j d_j^T) P with w_j = d_j . a and P = I - a a^T, from the third moments
+    t = sum_j d_j (x) d_j (x) d_j (10 symmetric components xxx xxy xxz xyy xyz xzz yyy yyz yzz zzz).
+
+    Equals sum_j w_j p_j p_j^T, p_j = P d_j, without a second pass over the neighbours. In float32 the
+    contraction loses ~eps |d|^3 per neighbour: ~1e-4 of the stress at failure (w ~ 1e-3 |d|)."""
+    m00 = a[0] * t[0] + a[1] * t[1] + a[2] * t[2]
+    m01 = a[0] * t[1] + a[1] * t[3] + a[2] * t[4]
+    m02 = a[0] * t[2] + a[1] * t[4] + a[2] * t[5]
+    m11 = a[0] * t[3] + a[1] * t[6] + a[2] * t[7]
+    m12 = a[0] * t[4] + a[1] * t[7] + a[2] * t[8]
+    m22 = a[0] * t[5] + a[1] * t[8] + a[2] * t[9]
+    M = wp.mat33(m00, m01, m02, m01, m11, m12, m02, m12, m22)
+    P = wp.identity(n=3, dtype=float) - wp.outer(a, a)
+    V = P * M * P
+    return sym6(V[0, 0], V[0, 1], V[0, 2], V[1, 1], V[1, 2], V[2, 2])
+
+
 @wp.kernel
 def lmn_normal_kernel(
     # Model:
@@ -144,39 +173,58 @@ def lmn_normal_kernel(
     # Out:
     normal_out: wp.array(dtype=wp.vec3),
     normal_ok_out: wp.array(dtype=wp.int32),
-    moment_out: wp.array(dtype=wp.mat33),
+    moment_out: wp.array(dtype=sym6),
 ):
     """Least-squares tangent-plane normal through x_i over intact bonded neighbours and (compute_moment)
-    the moment virial V_i = (3 k_s,i / h^2) sum_j w_ij p_ij p_ij^T, p_ij = d_ij - w_ij a_i [N m = Pa m^2]."""
+    the moment virial V_i = (3 k_s,i / h^2) sum_j w_ij p_ij p_ij^T, p_ij = d_ij - w_ij a_i [N m = Pa m^2].
+
+    One pass over the neighbours: second moments for the normal, third moments for the virial."""
     i = wp.tid()
-    C = wp.mat33(0.0)
+    u_i = particle_u[i]
+    # Second moments sum d d^T (symmetric) and third moments sum d (x) d (x) d, as scalars: the
+    # CPU compiler keeps them in registers.
+    cxx = float(0.0)
+    cxy = float(0.0)
+    cxz = float(0.0)
+    cyy = float(0.0)
+    cyz = float(0.0)
+    czz = float(0.0)
+    t = vec10()
     count = int(0)
     for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
-        b = neighbor_bond[e]
-        if bond_state[b] == INTACT:
-            d = bond_vector(neighbor_rest[e], particle_u[i], particle_u[neighbor_index[e]])
-            C += wp.outer(d, d)
+        if bond_state[neighbor_bond[e]] == INTACT:
+            d = bond_vector(neighbor_rest[e], u_i, particle_u[neighbor_index[e]])
+            xx = d[0] * d[0]
+            xy = d[0] * d[1]
+            xz = d[0] * d[2]
+            yy = d[1] * d[1]
+            yz = d[1] * d[2]
+            zz = d[2] * d[2]
+            cxx += xx
+            cxy += xy
+            cxz += xz
+            cyy += yy
+            cyz += yz
+            czz += zz
+            if compute_moment != 0:
+                t += vec10(
+                    xx * d[0], xx * d[1], xx * d[2], xy * d[1], xy * d[2], xz * d[2], yy * d[1], yy * d[2],
+                    yz * d[2], zz * d[2])
             count += 1
     # A free hinge gets a zero normal: its w and bending forces then vanish without a flag read per bond.
     normal_out[i] = wp.vec3(0.0)
     normal_ok_out[i] = 0
     if count >= 2:
+        C = wp.mat33(cxx, cxy, cxz, cxy, cyy, cyz, cxz, cyz, czz)
         a, ratio = smallest_eigenvector(C)
         if ratio > 1.0e-6:
             normal_out[i] = a
             normal_ok_out[i] = 1
             if compute_moment != 0:
-                V = wp.mat33(0.0)
-                for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
-                    if bond_state[neighbor_bond[e]] == INTACT:
-                        d = bond_vector(neighbor_rest[e], particle_u[i], particle_u[neighbor_index[e]])
-                        w = wp.dot(d, a)
-                        p = d - w * a
-                        V += w * wp.outer(p, p)
-                moment_out[i] = particle_moment_scale[i] * V
+                moment_out[i] = particle_moment_scale[i] * projected_moment(a, t)
                 return
     if compute_moment != 0:
-        moment_out[i] = wp.mat33(0.0)
+        moment_out[i] = sym6()
 
 
 @wp.kernel
@@ -189,9 +237,9 @@ def stress_smoothing_kernel(
     # State in:
     bond_state: wp.array(dtype=wp.int32),
     normal: wp.array(dtype=wp.vec3),
-    moment: wp.array(dtype=wp.mat33),
+    moment: wp.array(dtype=sym6),
     # Out:
-    stress_out: wp.array(dtype=wp.mat33),
+    stress_out: wp.array(dtype=sym6),
 ):
     """Bending stress S_i = (V_i + sum_j sgn(a_i.a_j) V_j) / (A_i + sum_j A_j) over i and its intact
     neighbours [Pa]: the area average of the moment-virial stress V/A over the one-ring (outer fibre,
@@ -266,7 +314,7 @@ def bond_force_kernel(
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     normal: wp.array(dtype=wp.vec3),
-    stress: wp.array(dtype=wp.mat33),
+    stress: wp.array(dtype=sym6),
     particle_fix: wp.array(dtype=wp.int32),
     # State in/out:
     bond_state: wp.array(dtype=wp.int32),

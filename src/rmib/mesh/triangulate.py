@@ -279,4 +279,34 @@ def generate_mesh(
     if seed:
         cdt = jitter_interior(cdt, size, int(seed))
     points, tris = lloyd_smooth(cdt, size, lloyd_iterations)
+    points, tris = morton_reorder(points, tris)
     return mesh_from_arrays(points, tris)
+
+
+def morton_order(points: np.ndarray, bits: int = 16) -> np.ndarray:
+    """Permutation that sorts 2D points along a Z-order (Morton) curve on a 2^bits grid.
+
+    Triangle numbers Steiner points in insertion order, which scatters neighbours through memory;
+    along the curve a particle's bonded neighbours sit close in every per-particle array, so the
+    kernels' gathers hit the cache (benchmarks/RESULTS.md)."""
+    p = np.asarray(points, dtype=np.float64)
+    lo, span = p.min(axis=0), max(float(np.ptp(p, axis=0).max()), 1e-300)
+    q = np.minimum(((p - lo) / span * (1 << bits)).astype(np.uint64), (1 << bits) - 1)
+
+    def spread(v):  # insert a zero bit between consecutive bits of a 16-bit integer
+        v = (v | (v << np.uint64(8))) & np.uint64(0x00FF00FF)
+        v = (v | (v << np.uint64(4))) & np.uint64(0x0F0F0F0F)
+        v = (v | (v << np.uint64(2))) & np.uint64(0x33333333)
+        return (v | (v << np.uint64(1))) & np.uint64(0x55555555)
+
+    return np.argsort(spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)), kind="stable")
+
+
+def morton_reorder(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber the nodes along the Morton curve (morton_order) and sort the triangles by first node."""
+    order = morton_order(points)
+    new_id = np.empty_like(order)
+    new_id[order] = np.arange(len(order))
+    tris = new_id[np.asarray(triangles)]
+    tris = tris[np.argsort(tris.min(axis=1), kind="stable")]
+    return np.asarray(points)[order], tris

@@ -7,7 +7,7 @@ import warp as wp
 
 from ..config import Case, CaseError, Region
 from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_outline
-from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State
+from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
 
 
@@ -315,8 +315,8 @@ def initial_state(model: Model) -> State:
         particle_u=zeros3(n), particle_v=zeros3(n), particle_f=zeros3(n),
         particle_normal=wp.array(normal, dtype=wp.vec3, device=dev),
         particle_normal_ok=wp.zeros(n, dtype=wp.int32, device=dev),
-        particle_moment=wp.zeros(n, dtype=wp.mat33, device=dev),
-        particle_stress=wp.zeros(n, dtype=wp.mat33, device=dev),
+        particle_moment=wp.zeros(n, dtype=sym6, device=dev),
+        particle_stress=wp.zeros(n, dtype=sym6, device=dev),
         bond_state=wp.zeros(nb, dtype=wp.int32, device=dev), bond_slip=zeros3(nb),
         bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
         particle_active=wp.full(n, 1, dtype=wp.int32, device=dev),

@@ -18,6 +18,12 @@ BOND_RELEASED = 2  # record deleted
 MODEL_CALIBRATED = 0
 MODEL_THESIS = 1
 
+# A symmetric 3x3 tensor as its 6 distinct components (xx, xy, xz, yy, yz, zz): two thirds of a
+# mat33's memory traffic in the bending-stress passes.
+sym6 = wp.types.vector(length=6, dtype=float)
+SYM6_INDEX = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
+"Row/column -> sym6 component (for host code: `v[..., SYM6_INDEX]` gives the (..., 3, 3) matrix)."
+
 
 @dataclass
 class Model:
@@ -143,9 +149,9 @@ class State:
     particle_normal_ok: wp.array
     "1 where particle i has a bending spring this step, shape (n,)."
     particle_moment: wp.array
-    "Moment virial V_i (area x outer-fibre bending stress) [Pa m^2], shape (n,) mat33 (breakable runs only)."
+    "Moment virial V_i (area x outer-fibre bending stress) [Pa m^2], shape (n,) sym6 (breakable runs only)."
     particle_stress: wp.array
-    "One-ring area average of V/A: outer-fibre bending stress tensor [Pa], shape (n,) mat33 (breakable only)."
+    "One-ring area average of V/A: outer-fibre bending stress tensor [Pa], shape (n,) sym6 (breakable only)."
     bond_state: wp.array
     "0 intact, 1 broken (compression + friction), 2 released, shape (b,)."
     bond_slip: wp.array
