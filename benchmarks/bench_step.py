@@ -73,19 +73,74 @@ def bench(name: str, device: str) -> dict:
             "bond_updates_per_s": b * steps / wall, "broken_bonds": sim.broken_bond_count, "dt": sim.dt}
 
 
+def breakdown(name: str, device: str, repeat: int = 200) -> dict:
+    """Wall time of each pass of the step on its own [ms] (launch overhead included), to show where it goes."""
+    import warp as wp
+
+    from rmib.forces import bonds
+    from rmib.forces.contacts import eval_ice_contact_forces
+    from rmib.forces.environment import eval_environment_forces
+    from rmib.solvers.integrate import integrate
+
+    sim, _, _ = build(name, device)
+    sim.step(20)
+    m, s, dt = sim.model, sim.state, sim.dt
+
+    def lmn():
+        wp.launch(bonds.lmn_normal_kernel, dim=m.particle_count, device=m.device,
+                  inputs=[m.neighbor_rest, m.neighbor_offsets, m.neighbor_index, m.neighbor_bond,
+                          m.particle_moment_scale, int(m.breakable), s.particle_u, s.bond_state],
+                  outputs=[s.particle_normal, s.particle_normal_ok, s.particle_moment])
+
+    def smoothing():
+        wp.launch(bonds.stress_smoothing_kernel, dim=m.particle_count, device=m.device,
+                  inputs=[m.neighbor_offsets, m.neighbor_index, m.neighbor_bond, m.particle_area, s.bond_state,
+                          s.particle_normal, s.particle_moment], outputs=[s.particle_stress])
+
+    passes = {"normals + moment virial": lmn, "bending-stress smoothing": smoothing,
+              "static bonds (forces, failure)": lambda: bonds.eval_bond_forces(m, s, dt),
+              "ice-ice contacts": lambda: eval_ice_contact_forces(m, s, sim.candidates, dt),
+              "environment": lambda: eval_environment_forces(m, s),
+              "integration": lambda: integrate(m, s, 0.0)}  # dt = 0: the state stays put while timing
+    out = {}
+    for label, fn in passes.items():
+        fn()
+        wp.synchronize_device(sim.device)
+        best = float("inf")
+        for _ in range(5):  # best of 5: the least disturbed by other load on the machine
+            t0 = time.perf_counter()
+            for _ in range(repeat // 5):
+                fn()
+            wp.synchronize_device(sim.device)
+            best = min(best, (time.perf_counter() - t0) / (repeat // 5))
+        out[label] = 1e3 * best
+    return out
+
+
 def run_lammps() -> dict | None:
-    out = HERE / "peers" / "lammps_results.json"
-    cmd = [sys.executable, str(HERE / "peers" / "run_lammps.py"), "--variants", "spring", "spring_elastic"]
-    if subprocess.run(cmd).returncode != 0:
-        return None
-    return json.loads(out.read_text())
+    """bpm/spring (the target peer) at 10,000 steps; bpm/rotational (BPM with bending, the physics closest
+    to rmib's) at 2,000 steps, as it is ~6x slower. Both with the same input, one rank, one thread."""
+    runs = [(["spring", "spring_elastic"], 10000, "lammps_results.json"), (["rot"], 2000, "lammps_rot_results.json")]
+    merged = None
+    for variants, nstep, name in runs:
+        out = HERE / "peers" / name
+        cmd = [sys.executable, str(HERE / "peers" / "run_lammps.py"), "--variants", *variants, "--nstep", str(nstep),
+               "--out", str(out)]
+        if subprocess.run(cmd).returncode != 0:
+            return merged
+        doc = json.loads(out.read_text())
+        if merged is None:
+            merged = doc
+        else:
+            merged["variants"].update(doc["variants"])
+    return merged
 
 
-def write_results(results: list[dict], lammps: dict | None) -> None:
+def write_results(results: list[dict], lammps: dict | None, passes: dict | None = None) -> None:
     from rmib.io import write_json_atomic, write_text_atomic
 
     stamp = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    data = {"date_utc": stamp, "machine": machine(), "rmib": results, "lammps": lammps}
+    data = {"date_utc": stamp, "machine": machine(), "rmib": results, "lammps": lammps, "plate_passes_ms": passes}
     write_json_atomic(HERE / "results.json", data)
     m = data["machine"]
     lines = ["# Benchmark results", "",
@@ -99,12 +154,15 @@ def write_results(results: list[dict], lammps: dict | None) -> None:
     for r in results:
         lines.append(f"| {r['description']} | {r['device']} | {r['particles']:,} | {r['bonds']:,} | {r['steps']} | "
                      f"{r['ms_per_step']:.3f} | {r['particle_steps_per_s']:.3g} | {r['bond_updates_per_s']:.3g} |")
+    if passes:
+        lines += ["", "Where the plate's step goes (each pass timed on its own, best of 5, launch overhead included):", "",
+                  "| pass | ms |", "|---|---:|"] + [f"| {k} | {v:.3f} |" for k, v in passes.items()]
     if lammps:
-        lines += ["", "LAMMPS BPM on the same plate (16,900 particles, 50,181 bonds at start, 10,000 steps):", "",
-                  "| variant | loop time (s) | bond-updates/s | particle-steps/s |", "|---|---:|---:|---:|"]
+        lines += ["", "LAMMPS BPM on the same plate (16,900 particles, 50,181 bonds at start; 2D, `enforce2d`):", "",
+                  "| variant | steps | loop time (s) | bond-updates/s | particle-steps/s |", "|---|---:|---:|---:|---:|"]
         for name, v in lammps["variants"].items():
-            lines.append(f"| {name} ({v['bond_style']}) | {v['loop_time_s']:.2f} | {v['bond_updates_per_s']:.3g} | "
-                         f"{v['particle_steps_per_s']:.3g} |")
+            lines.append(f"| {name} ({v['bond_style']}) | {v['steps']} | {v['loop_time_s']:.2f} | "
+                         f"{v['bond_updates_per_s']:.3g} | {v['particle_steps_per_s']:.3g} |")
         plate = next((r for r in results if r["size"] == "plate"), None)
         if plate:
             lines += [""]
@@ -129,8 +187,9 @@ def main() -> None:
         print(f"{name:7s} {r['device']:6s} n={r['particles']:>8,} b={r['bonds']:>9,} {r['ms_per_step']:8.3f} ms/step "
               f"{r['particle_steps_per_s']:.3g} particle-steps/s {r['bond_updates_per_s']:.3g} bond-updates/s", flush=True)
         results.append(r)
+    passes = breakdown("plate", args.device) if "plate" in args.sizes else None
     lammps = run_lammps() if args.with_lammps else None
-    write_results(results, lammps)
+    write_results(results, lammps, passes)
 
 
 if __name__ == "__main__":
