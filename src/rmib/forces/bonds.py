@@ -346,11 +346,12 @@ def bond_force_kernel(
         a_j = normal[j]
         w_ij = wp.dot(d, a_i)
         w_ji = -wp.dot(d, a_j)
-        # A bond between two fully held particles cannot deform: it is part of the clamp, not the body.
-        if breakable != 0 and (particle_fix[i] != 7 or particle_fix[j] != 7):
+        if breakable != 0:
             index = failure_index(stretch, L0, e, stress[i], stress[j], youngs_modulus, tensile_limit,
                                   flexural_limit)
-            if index >= 1.0:
+            # A bond between two fully held particles cannot deform: it is part of the clamp, not the
+            # body (checked only for the rare bond at failure: two fewer gathers per bond).
+            if index >= 1.0 and (particle_fix[i] != 7 or particle_fix[j] != 7):
                 state = BROKEN
                 bond_state[b] = BROKEN
                 bond_break_time[b] = time
