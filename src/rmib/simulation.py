@@ -10,6 +10,7 @@ import warp as wp
 
 from .config import Case, load_case
 from .sim.builder import build_model, choose_device, initial_state, mesh_case
+from .sim.fpenv import flushed_denormals
 from .sim.model import BOND_BROKEN, BOND_INTACT, MODEL_THESIS
 from .dynamic.candidates import allocate_candidates, make_finder
 from .sim.structures import host_position
@@ -82,10 +83,17 @@ class Simulation:
     CANDIDATE_CHECK_STEPS = 10
 
     def step(self, count: int = 1) -> None:
-        for _ in range(count):
-            if self.finder is not None and self.state.step % self.CANDIDATE_CHECK_STEPS == 0:
-                self.update_candidates()
-            explicit.step(self.model, self.state, self.dt, self.candidates)
+        done = 0
+        while done < count:
+            chunk = count - done
+            if self.finder is not None:
+                if self.state.step % self.CANDIDATE_CHECK_STEPS == 0:
+                    self.update_candidates()  # host work: in the normal floating-point environment
+                chunk = min(chunk, self.CANDIDATE_CHECK_STEPS - self.state.step % self.CANDIDATE_CHECK_STEPS)
+            with flushed_denormals():
+                for _ in range(chunk):
+                    explicit.step(self.model, self.state, self.dt, self.candidates)
+            done += chunk
 
     def update_candidates(self, force: bool = False) -> bool:
         """Rebuild the contact candidates when the finder says they are stale; True if rebuilt."""

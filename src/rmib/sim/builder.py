@@ -57,28 +57,6 @@ def restitution_damping_ratio(e: float) -> float:
     return float(brentq(lambda z: linear_restitution(z) - e, 1e-6, 50.0, xtol=1e-10))
 
 
-def flush_denormals() -> bool:
-    """Set flush-to-zero + denormals-are-zero (MXCSR) on this thread, where Warp runs its CPU kernels.
-
-    A sheet at rest has displacements of ~1e-20 m whose products are float32 denormals, which are
-    ~50x slower on x86; flushing them to zero changes no result above 1e-38. x86-64 glibc only."""
-    import ctypes
-    import platform
-
-    if platform.machine() not in ("x86_64", "AMD64") or platform.system() != "Linux":
-        return False
-    try:
-        libm = ctypes.CDLL("libm.so.6")
-        env = (ctypes.c_ubyte * 32)()  # glibc fenv_t on x86-64: 28 bytes of x87 state, then mxcsr
-        if libm.fegetenv(env) != 0:
-            return False
-        mxcsr = int.from_bytes(bytes(env[28:32]), "little") | 0x8040
-        env[28:32] = (ctypes.c_ubyte * 4)(*mxcsr.to_bytes(4, "little"))
-        return libm.fesetenv(env) == 0
-    except OSError:
-        return False
-
-
 def init_warp() -> None:
     """Initialise Warp quietly. Without a CUDA driver its native init prints a GPU warning on stderr,
     which on a CPU-only machine is noise on every command; it is silenced only in that case."""
@@ -104,7 +82,6 @@ def init_warp() -> None:
             os.dup2(saved, 2)
             os.close(saved)
             os.close(devnull)
-    flush_denormals()
 
 
 def choose_device(requested: str | None = None) -> str:
