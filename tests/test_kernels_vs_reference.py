@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
+from scipy.spatial.transform import Rotation
 
 from rmib.forces.bonds import eval_bond_forces, eval_normals
 from rmib.forces.environment import eval_environment_forces
@@ -318,15 +319,21 @@ def test_bending_alone(device):
 # ----------------------------------------------------------------------------------------------
 # failure (calibrated model): criterion, state, break time, and the broken law in the same call
 # ----------------------------------------------------------------------------------------------
-def test_failure(device):
+@pytest.mark.parametrize("rotate", [False, True])
+def test_failure(device, rotate):
     sim = make_sim(device)
     h = Host(sim)
     ice, m = sim.case.ice, sim.model
     rng = np.random.default_rng(4)
-    # uniform stretch at ~0.8 of the failure strain sigma_t / E = 5e-4, plus jitter and w
+    # uniform stretch at ~0.8 of the failure strain sigma_t / E = 5e-4, plus jitter and w; rotated:
+    # a rigid tilt of 0.6 rad on top (the one-pass moment virial must not lose the bending stress)
     eps_f = ice.tensile_strength / ice.youngs_modulus
     u, v = random_fields(h, seed=4, strain=0.25 * eps_f, w=1.5e-4)
     u[:, :2] += 0.8 * eps_f * (h.X[:, :2] - h.X[:, :2].mean(axis=0))
+    if rotate:
+        R = Rotation.from_rotvec(0.6 * np.array([0.6, -0.8, 0.0])).as_matrix()
+        c = h.X.mean(axis=0)
+        u = (h.X + u - c) @ R.T + c - h.X
     state0 = np.zeros(h.nb, np.int64)
     state0[rng.choice(h.nb, 6, replace=False)] = ref.BROKEN  # already broken: never re-broken
     t = 0.123
@@ -340,7 +347,11 @@ def test_failure(device):
                            m.particle_moment_scale.numpy().astype(np.float64), h.area)
     S_kernel = h.state.particle_stress.numpy().astype(np.float64)[:, SYM6_INDEX]  # (n, 3, 3)
     sign = np.where(np.einsum("nk,nk->n", a, h.state.particle_normal.numpy()) < 0, -1.0, 1.0)
-    assert_forces_close((sign[:, None, None] * S_kernel).reshape(h.n, 9), S.reshape(h.n, 9), "bending stress")
+    # Tilted, float32 positions carry ~1e-7 |d| of noise in w: a few Pa here, with the former two-pass
+    # virial too (5 Pa; one pass 9 Pa). It is judged against the strength it is compared with.
+    atol = 1e-4 * ice.flexural_strength / float(np.abs(S).max()) if rotate else ATOL_FRAC
+    assert_forces_close((sign[:, None, None] * S_kernel).reshape(h.n, 9), S.reshape(h.n, 9), "bending stress",
+                        rel_l2=5e-4 if rotate else REL_L2, atol_frac=atol)
     fix = m.particle_fix.numpy()
     args = (u, h.rest, h.bi, h.bj, state0, S, fix, ice.youngs_modulus, ice.tensile_strength, ice.flexural_strength)
     c_T, c_F = m.tensile_factor, m.flexural_factor
