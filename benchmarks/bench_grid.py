@@ -90,8 +90,8 @@ def section(grid: list[dict]) -> str:
         lines.append(f"| {g['particles']:,} | {g['rebuild_s']:.3f} | {1e3 * g['check_s']:.2f} | {g['candidates']:,} | "
                      f"{d_build if d_build is not None else '—'} | "
                      f"{1e3 * d_check if d_check is not None else float('nan'):.2f} | {ratio} |")
-    lines += ["", "- Both finders return the same in-reach pairs on these sheets (candidate counts above against the Delaunay "
-              "table's `candidates` column); the grid rebuilds them 20-40x faster on this CPU and its cost grows "
+    lines += ["", "- Both finders find the same number of in-reach pairs at 17k and 200k (2,719 and 27,178; the Delaunay "
+              "table's `candidates` column) and within 6 of 130k at 1M (130,553 against 130,559); the grid rebuilds them 20-40x faster on this CPU and its cost grows "
               "~linearly with N. The Delaunay finder's case is its rebuild *frequency* (it rebuilds only when the "
               "triangulation goes stale in reach), not its cost per rebuild: see docs/dynamic-bonds.md for the preset runs."]
     return "\n".join(lines) + "\n"
