@@ -47,6 +47,14 @@ def test_quick_preset_runs(tmp_path, preset):
         assert f"{c}_mean" in loads and f"{c}_peak" in loads
     # Moving +y into the ice: the ice pushes the structure back (-y).
     assert loads["fy_mean"] < 0 and loads["fy_peak"] < 0
+    # Breaking cycles: at least one counted horizontal peak; the load ratio gives the slope of the face
+    # where the ice touches it: the shallow dome 0-11.5 deg, the deep sphere's near-vertical face
+    # (88.9 deg at the water line; the ice rides up a little), the plane 45 deg (less with rubble weight).
+    b = loads["breaking"]
+    assert b["horizontal_peak_count"] >= 1 and b["horizontal_mean"] == pytest.approx(
+        float(np.hypot(loads["fx_mean"], loads["fy_mean"])), rel=0.3)
+    low, high = {"sphere_bow": (0.0, 20.0), "sphere_bow_deep": (60.0, 90.0)}.get(preset, (20.0, 60.0))
+    assert low < b["effective_slope_deg"] < high
     with open(out / "loads.csv") as f:
         rows = list(csv.DictReader(f))
     assert {"time", "fx", "fy", "fz", "mx", "my", "mz"} <= set(rows[0])

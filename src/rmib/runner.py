@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis.loads import breaking_summary
 from .config import Case, case_to_dict
 from .io import PvdWriter, write_json_atomic, write_text_atomic
 from .io.vtk import SurfacePvdWriter, VtkHdfSeriesWriter, run_pvd_text
@@ -120,7 +121,7 @@ class Recorder:
     def load_summary(self) -> dict:
         """Per structure: mean (from first contact on) and peak (largest |interval mean|, signed) of each component."""
         out = {}
-        for name, rows in zip(self.sim.structure_names, self.load_rows):
+        for k, (name, rows) in enumerate(zip(self.sim.structure_names, self.load_rows)):
             if not rows:
                 continue
             data = np.array([[r[c] for c in LOAD_COMPONENTS] for r in rows])
@@ -136,6 +137,9 @@ class Recorder:
                 stats[f"{c}_std"] = float(col.std()) if len(col) else 0.0
             step_peak = np.array([[r[f"{c}_step_peak"] for c in LOAD_COMPONENTS[:3]] for r in rows]).max(axis=0)
             stats.update({f"{c}_step_peak": float(v) for c, v in zip(LOAD_COMPONENTS[:3], step_peak)})
+            if len(touching):
+                friction = float(self.sim.structures.host["facts"][k]["friction"])
+                stats["breaking"] = breaking_summary(t, data[:, 0], data[:, 1], data[:, 2], friction, start)
             out[name] = stats
         return out
 

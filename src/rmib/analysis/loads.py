@@ -1,0 +1,61 @@
+"""Ice-load histories: breaking cycles, and the slope the load acts on (host, numpy/scipy).
+
+A breaking event shows as a peak of the horizontal load followed by a drop (the hinge crack); the
+peaks are found with scipy.signal.find_peaks by *prominence*, the drop on either side, so that the
+noise of contact chatter does not count. The effective slope inverts the load ratio of a face with
+Coulomb friction that the ice slides up: H/V = (sin a + mu cos a)/(cos a - mu sin a) = tan(a + atan mu)
+(the xi of ISO 19906 / Croasdale, physics.md §7).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.signal import find_peaks
+
+PEAK_PROMINENCE = 0.25
+"Smallest drop on both sides of a counted peak, as a fraction of the largest load [-]."
+
+
+def load_cycles(time: np.ndarray, load: np.ndarray, prominence: float = PEAK_PROMINENCE) -> dict:
+    """Breaking cycles of a load history (time [s], load [N] >= 0, e.g. |horizontal load|).
+
+    Returns peak_count, peak_times [s], peak_values [N], peak_median [N], period [s] (mean spacing
+    of the peaks; None with fewer than two)."""
+    t = np.asarray(time, dtype=np.float64)
+    f = np.abs(np.asarray(load, dtype=np.float64))
+    if len(f) < 3 or not np.any(f > 0):
+        return {"peak_count": 0, "peak_times": [], "peak_values": [], "peak_median": 0.0, "period": None}
+    idx, _ = find_peaks(f, prominence=prominence * float(f.max()))
+    times, values = t[idx], f[idx]
+    return {"peak_count": int(len(idx)), "peak_times": times.tolist(), "peak_values": values.tolist(),
+            "peak_median": float(np.median(values)) if len(idx) else 0.0,
+            "period": float(np.diff(times).mean()) if len(idx) > 1 else None}
+
+
+def effective_slope_deg(horizontal: float, vertical: float, friction: float) -> float | None:
+    """Slope [deg from horizontal] of a frictional face that gives the load ratio H/V (ice sliding up
+    it): a = atan(H/V) - atan(mu). None when there is no vertical load."""
+    if vertical <= 0.0:
+        return None
+    return math.degrees(math.atan(horizontal / vertical) - math.atan(friction))
+
+
+def breaking_summary(time: np.ndarray, fx: np.ndarray, fy: np.ndarray, fz: np.ndarray, friction: float,
+                     start: int = 0) -> dict:
+    """Horizontal-load cycles and the load ratio from the first contact (row `start`) on; loads [N] on
+    the structure in global axes (magnitudes of the horizontal and vertical parts are used)."""
+    sl = slice(start, None)
+    h = np.hypot(np.asarray(fx)[sl], np.asarray(fy)[sl])
+    v = np.abs(np.asarray(fz)[sl])
+    cycles = load_cycles(np.asarray(time)[sl], h)
+    h_mean, v_mean = (float(h.mean()), float(v.mean())) if len(h) else (0.0, 0.0)
+    return {"horizontal_mean": h_mean, "vertical_mean": v_mean,
+            "horizontal_peak_count": cycles["peak_count"], "horizontal_peak_median": cycles["peak_median"],
+            "horizontal_peak_times": cycles["peak_times"], "breaking_period": cycles["period"],
+            "vertical_over_horizontal": v_mean / h_mean if h_mean > 0 else None,
+            "effective_slope_deg": effective_slope_deg(h_mean, v_mean, friction)}
+
+
+__all__ = ["PEAK_PROMINENCE", "breaking_summary", "effective_slope_deg", "load_cycles"]
