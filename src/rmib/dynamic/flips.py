@@ -1,0 +1,585 @@
+"""Local flip repair of a slightly stale extended complex (host, float64 with an exact fallback).
+
+When the device check flags, the particles have moved a little since the last triangulation. Instead of
+triangulating again, `FlipTriangulation.repair(points)` restores the Delaunay property by Lawson flips:
+
+1. one vectorised pass finds every facet that is not locally Delaunay at the new positions (and every
+   tetrahedron that turned over: then the mesh is tangled and only a rebuild helps);
+2. a queue flips them: 2-3 when the two tetrahedra's union is convex across the facet, 3-2 when an edge of
+   the facet has degree 3 and removing it gives two positive tetrahedra; each flip queues the faces of the
+   new tetrahedra;
+3. a facet that can be neither (non-convex with degree > 3, or degenerate: coplanar points, the 4-4 case)
+   waits; if it is still violated when the queue has drained it is `unflippable` and the caller rebuilds;
+4. a final pass checks every facet again and compares the tetrahedra's total volume with the convex hull's
+   (a folded or double-covered mesh fails it): the result is then the Delaunay triangulation.
+
+The convex hull changes too (a free ice edge bends and moves), so the complex is closed with one symbolic
+vertex INF: each hull facet abc carries a tetrahedron (abc, INF). A facet between two finite tetrahedra is
+locally Delaunay when e is not inside sphere(abcd); a facet with INF as apex never violates; a facet
+(a, b, INF) between hull facets adb and bea violates when e lies beyond the plane of adb (the hull is not
+convex at edge ab). Flips are the same 2-3 / 3-2 moves with INF as a vertex; a new tetrahedron replaces one
+vertex of an old one (so it inherits the orientation of the faces it keeps) and must be strictly positive
+when it is finite (new INF tetrahedra need no test: their finite neighbour is one of the new ones).
+
+Predicates: orientation and insphere in float64 with a static error bound (Shewchuk's bounds, x50); the
+few values within the bound are decided in exact rational arithmetic (`fractions`, the float inputs are
+exact rationals). An exact zero is a tie: a co-spherical facet is not violated (either diagonal is
+Delaunay), a zero orientation makes a flip invalid (degenerate).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+FACE_IN = np.array([[3, 2, 1], [2, 3, 0], [3, 1, 0], [1, 2, 0]])
+"Face opposite vertex k of a positive tetrahedron, ordered so that orient(face, v_k) > 0."
+
+ORIENT_ERR = 1e-13
+"Relative error bound of the float64 orientation, times its permanent (Shewchuk's ~1.6e-15, x60)."
+INSPHERE_ERR = 2e-13
+"Relative error bound of the float64 insphere determinant, times its permanent (Shewchuk's ~3.6e-15, x55)."
+
+
+# ----------------------------------------------------------------------------------------------
+# Predicates (vectorised float64, exact where the float result is within its error bound)
+
+
+def _orient_exact(a, b, c, d) -> int:
+    F = Fraction
+    a, b, c, d = ([F(float(v)) for v in p] for p in (a, b, c, d))
+    u = [b[i] - a[i] for i in range(3)]
+    v = [c[i] - a[i] for i in range(3)]
+    w = [d[i] - a[i] for i in range(3)]
+    det = (u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0])
+           + u[2] * (v[0] * w[1] - v[1] * w[0]))
+    return (det > 0) - (det < 0)
+
+
+def _insphere_exact(a, b, c, d, e) -> int:
+    F = Fraction
+    e = [F(float(v)) for v in e]
+    rows = []
+    for p in (a, b, c, d):
+        r = [F(float(p[i])) - e[i] for i in range(3)]
+        rows.append(r + [r[0] * r[0] + r[1] * r[1] + r[2] * r[2]])
+
+    def det3(m):
+        return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+
+    det = 0
+    for i in range(4):  # expansion along the lift column (index 3)
+        minor = [rows[j][:3] for j in range(4) if j != i]
+        det += (-1) ** (i + 3) * rows[i][3] * det3(minor)
+    return (det > 0) - (det < 0)
+
+
+def orient_sign(pa, pb, pc, pd) -> np.ndarray:
+    """Sign of orient(a, b, c, d) = (b-a) x (c-a) . (d-a) for rows of (m, 3) arrays: +1, 0, -1 (exact)."""
+    pa, pb, pc, pd = (np.atleast_2d(np.asarray(p, np.float64)) for p in (pa, pb, pc, pd))
+    u, v, w = pb - pa, pc - pa, pd - pa
+    det = np.einsum("ij,ij->i", np.cross(u, v), w)
+    au, av, aw = np.abs(u), np.abs(v), np.abs(w)
+    perm = np.einsum("ij,ij->i", _cross_abs(au, av), aw)
+    s = np.sign(det).astype(np.int8)
+    unsure = np.nonzero(np.abs(det) <= ORIENT_ERR * perm)[0]
+    for i in unsure:
+        s[i] = _orient_exact(pa[i], pb[i], pc[i], pd[i])
+    return s
+
+
+def _cross_abs(u, v):
+    """Permanent analogue of the cross product (all terms added, inputs >= 0)."""
+    return np.stack([u[:, 1] * v[:, 2] + u[:, 2] * v[:, 1], u[:, 0] * v[:, 2] + u[:, 2] * v[:, 0],
+                     u[:, 0] * v[:, 1] + u[:, 1] * v[:, 0]], axis=1)
+
+
+def insphere_sign(pa, pb, pc, pd, pe) -> np.ndarray:
+    """Sign of the insphere determinant, rows (p - e, |p - e|^2) for p = a, b, c, d (exact). With
+    orient(a, b, c, d) > 0, e is strictly inside sphere(abcd) iff the sign is -1 (0: co-spherical)."""
+    pa, pb, pc, pd, pe = (np.atleast_2d(np.asarray(p, np.float64)) for p in (pa, pb, pc, pd, pe))
+    r = [p - pe for p in (pa, pb, pc, pd)]
+    lift = [np.einsum("ij,ij->i", q, q) for q in r]
+    det = np.zeros(len(pe))
+    perm = np.zeros(len(pe))
+    for i in range(4):
+        m = [r[j] for j in range(4) if j != i]
+        d3 = np.einsum("ij,ij->i", np.cross(m[0], m[1]), m[2])
+        p3 = np.einsum("ij,ij->i", _cross_abs(np.abs(m[0]), np.abs(m[1])), np.abs(m[2]))
+        det += (-1.0) ** (i + 3) * lift[i] * d3
+        perm += lift[i] * p3
+    s = np.sign(det).astype(np.int8)
+    unsure = np.nonzero(np.abs(det) <= INSPHERE_ERR * perm)[0]
+    for i in unsure:
+        s[i] = _insphere_exact(pa[i], pb[i], pc[i], pd[i], pe[i])
+    return s
+
+
+def orient1(a, b, c, d) -> int:
+    """orient_sign for one quadruple of 3-sequences (plain floats: the flip loop's fast path)."""
+    u0, u1, u2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    v0, v1, v2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    w0, w1, w2 = d[0] - a[0], d[1] - a[1], d[2] - a[2]
+    det = u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
+    perm = (abs(u0) * (abs(v1 * w2) + abs(v2 * w1)) + abs(u1) * (abs(v0 * w2) + abs(v2 * w0))
+            + abs(u2) * (abs(v0 * w1) + abs(v1 * w0)))
+    if abs(det) > ORIENT_ERR * perm:
+        return 1 if det > 0 else -1
+    return _orient_exact(a, b, c, d)
+
+
+def insphere1(a, b, c, d, e) -> int:
+    """insphere_sign for one quintuple of 3-sequences (plain floats)."""
+    rows = []
+    for p in (a, b, c, d):
+        x, y, z = p[0] - e[0], p[1] - e[1], p[2] - e[2]
+        rows.append((x, y, z, x * x + y * y + z * z))
+    det = perm = 0.0
+    for i in range(4):
+        m = [rows[j] for j in range(4) if j != i]
+        (x0, y0, z0, _), (x1, y1, z1, _), (x2, y2, z2, _) = m
+        d3 = x0 * (y1 * z2 - z1 * y2) - y0 * (x1 * z2 - z1 * x2) + z0 * (x1 * y2 - y1 * x2)
+        p3 = (abs(x0) * (abs(y1 * z2) + abs(z1 * y2)) + abs(y0) * (abs(x1 * z2) + abs(z1 * x2))
+              + abs(z0) * (abs(x1 * y2) + abs(y1 * x2)))
+        lift = rows[i][3]
+        det += (lift * d3) if i % 2 else -(lift * d3)  # (-1)^(i+3)
+        perm += lift * p3
+    if abs(det) > INSPHERE_ERR * perm:
+        return 1 if det > 0 else -1
+    return _insphere_exact(a, b, c, d, e)
+
+
+# ----------------------------------------------------------------------------------------------
+# The mutable triangulation
+
+
+@dataclass
+class RepairResult:
+    ok: bool
+    reason: str = ""
+    "Why it failed: 'inverted' (a tetrahedron turned over), 'unflippable', 'budget', 'invalid' (final check)."
+    violated: int = 0
+    "Facets not locally Delaunay at the start."
+    flips: int = 0
+    flips23: int = 0
+    flips32: int = 0
+    steps: int = 0
+    "Sub-steps along the motion path (1 when nothing turned over on the way)."
+    halvings: int = 0
+    untangle_flips: int = 0
+    "Flips that took out an inverted tetrahedron."
+    wall_s: dict = field(default_factory=dict)
+
+
+class FlipTriangulation:
+    """The extended complex as a closed complex (finite tetrahedra + one INF tetrahedron per hull facet),
+    positively oriented, with face adjacency, that can be repaired by flips after the points moved."""
+
+    @property
+    def points(self) -> np.ndarray:
+        return self._points
+
+    @points.setter
+    def points(self, value: np.ndarray) -> None:
+        self._points = np.asarray(value, np.float64)
+        self._pl = self._points.tolist()  # plain floats for the scalar predicates of the flip loop
+
+    def __init__(self, points: np.ndarray, tets: np.ndarray, particle_count: int):
+        self.points = np.asarray(points, np.float64)
+        self.particle_count = int(particle_count)
+        self.inf = len(self.points)
+        tets = np.asarray(tets, np.int64).copy()
+        neg = orient_sign(*(self.points[tets[:, k]] for k in range(4))) < 0
+        tets[neg, 0], tets[neg, 1] = tets[neg, 1].copy(), tets[neg, 0].copy()  # TetGen's are positive already
+        from .delaunay import face_neighbors
+
+        nb = face_neighbors(tets.astype(np.int32)).astype(np.int64)
+        t, k = np.nonzero(nb < 0)
+        hull = tets[t[:, None], FACE_IN[k]]  # orient(hull facet, interior vertex) > 0
+        # INF tetrahedron (f1, f0, f2, INF): the hull facet reversed, so INF sits on its outer side.
+        inf_tets = np.column_stack([hull[:, 1], hull[:, 0], hull[:, 2], np.full(len(hull), self.inf)])
+        all_tets = np.concatenate([tets, inf_tets])
+        self.nbr = face_neighbors(all_tets.astype(np.int32)).astype(np.int64)
+        if (self.nbr < 0).any():
+            raise ValueError("the triangulation's hull is not closed")
+        self.tets = all_tets
+        self.alive = np.ones(len(all_tets), bool)
+        self.size = len(all_tets)
+
+    @classmethod
+    def from_complex(cls, cx) -> "FlipTriangulation":
+        return cls(cx.points, cx.tets, cx.particle_count)
+
+    # -- storage -------------------------------------------------------------------------------
+
+    def _grow(self, extra: int) -> None:
+        need = self.size + extra
+        if need <= len(self.tets):
+            return
+        cap = max(need, int(1.5 * len(self.tets)) + 16)
+        for name, fill in (("tets", 0), ("nbr", -1)):
+            old = getattr(self, name)
+            new = np.full((cap, 4), fill, np.int64)
+            new[:len(old)] = old
+            setattr(self, name, new)
+        alive = np.zeros(cap, bool)
+        alive[:len(self.alive)] = self.alive
+        self.alive = alive
+
+    def _ext_points(self) -> np.ndarray:
+        """Points with a dummy row for INF (so index arrays can include it; its values are never used)."""
+        return np.concatenate([self.points, np.zeros((1, 3))])
+
+    def compact(self) -> None:
+        keep = np.nonzero(self.alive[:self.size])[0]
+        remap = np.full(self.size, -1, np.int64)
+        remap[keep] = np.arange(len(keep))
+        self.tets = self.tets[keep]
+        nb = self.nbr[keep]
+        self.nbr = np.where(nb >= 0, remap[np.maximum(nb, 0)], -1)
+        self.alive = np.ones(len(keep), bool)
+        self.size = len(keep)
+
+    # -- facets and their test -------------------------------------------------------------------
+
+    def facets(self):
+        """Every face once: (t, k, a, b, c, d, e), abc = FACE_IN[k] of t (orient(abc, d) > 0 for finite
+        points), d = t's apex, e = the neighbour's apex."""
+        live = np.nonzero(self.alive[:self.size])[0]
+        t = np.repeat(live, 4)
+        k = np.tile(np.arange(4), len(live))
+        nb = self.nbr[t, k]
+        once = t < nb
+        t, k, nb = t[once], k[once], nb[once]
+        d = self.tets[t, k]
+        e = self.tets[nb].sum(axis=1) - self.tets[t].sum(axis=1) + d
+        abc = self.tets[t[:, None], FACE_IN[k]]
+        return t, k, abc, d, e
+
+    def violated(self, abc: np.ndarray, d: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Mask of facets that are not locally Delaunay (strictly; ties are not)."""
+        inf, P = self.inf, self._ext_points()
+        out = np.zeros(len(d), bool)
+        hull = (d == inf) | (e == inf)  # apex INF: never violated
+        has_inf = (abc == inf).any(axis=1) & ~hull
+        fin = ~hull & ~has_inf
+        if fin.any():
+            i = np.nonzero(fin)[0]
+            a, b, c = abc[i, 0], abc[i, 1], abc[i, 2]
+            out[i] = insphere_sign(P[a], P[b], P[c], P[d[i]], P[e[i]]) < 0
+        if has_inf.any():
+            i = np.nonzero(has_inf)[0]
+            f = abc[i]
+            shift = np.argmax(f == inf, axis=1)  # rotate cyclically so that INF is last: (a, b, INF)
+            rot = (np.arange(3)[None, :] + shift[:, None] + 1) % 3
+            f = np.take_along_axis(f, rot, axis=1)
+            a, b = f[:, 0], f[:, 1]
+            # tets (a, b, INF, d) ~ hull facet (a, d, b); violated when e lies beyond it
+            out[i] = orient_sign(P[a], P[d[i]], P[b], P[e[i]]) > 0
+        return out
+
+    def inverted(self) -> np.ndarray:
+        """Finite tetrahedra that are not strictly positive at the current points (indices)."""
+        live = np.nonzero(self.alive[:self.size])[0]
+        fin = live[(self.tets[live] != self.inf).all(axis=1)]
+        P = self.points
+        s = orient_sign(*(P[self.tets[fin, k]] for k in range(4)))
+        return fin[s <= 0]
+
+    def _facet_violated(self, t: int, k: int) -> bool:
+        """`violated` for one facet (scalar fast path)."""
+        inf, P = self.inf, self._pl
+        tet = self.tets[t].tolist()
+        nb = int(self.nbr[t, k])
+        d = tet[k]
+        e = sum(self.tets[nb].tolist()) - sum(tet) + d
+        if d == inf or e == inf:
+            return False
+        a, b, c = (tet[i] for i in FACE_IN[k])
+        if inf in (a, b, c):
+            while c != inf:
+                a, b, c = b, c, a
+            return orient1(P[a], P[d], P[b], P[e]) > 0
+        return insphere1(P[a], P[b], P[c], P[d], P[e]) < 0
+
+    def _positive(self, tet) -> bool:
+        if self.inf in tet:
+            return True  # an INF tetrahedron's test is its finite neighbour's (see module docstring)
+        P = self._pl
+        return orient1(P[tet[0]], P[tet[1]], P[tet[2]], P[tet[3]]) > 0
+
+    def _replace(self, old: list[int], new: list[tuple]) -> list[int]:
+        """Replace tetrahedra `old` by `new` (vertex tuples covering the same region); relink faces."""
+        olds = set(old)
+        outer = {}
+        for t in old:
+            for k in range(4):
+                nb = int(self.nbr[t, k])
+                if nb not in olds:
+                    key = tuple(sorted(int(v) for v in self.tets[t, FACE_IN[k]]))
+                    outer[key] = nb
+        self._grow(len(new))
+        ids = list(range(self.size, self.size + len(new)))
+        self.size += len(new)
+        self.alive[old] = False
+        inner = {}
+        for tid, tet in zip(ids, new):
+            self.tets[tid] = tet
+            self.alive[tid] = True
+            for k in range(4):
+                key = tuple(sorted(int(v) for v in (tet[i] for i in FACE_IN[k])))
+                if key in outer:
+                    nb = outer.pop(key)
+                    self.nbr[tid, k] = nb
+                    kk = next(i for i, w in enumerate(self.tets[nb].tolist()) if w not in key)
+                    self.nbr[nb, kk] = tid
+                elif key in inner:
+                    other, ko = inner.pop(key)
+                    self.nbr[tid, k] = other
+                    self.nbr[other, ko] = tid
+                else:
+                    inner[key] = (tid, k)
+        if outer or inner:
+            raise RuntimeError(f"flip left faces unmatched ({len(outer)} outer, {len(inner)} inner)")
+        return ids
+
+    def _edge_star(self, t: int, u: int, v: int, limit: int = 4) -> list[int]:
+        """Tetrahedra around edge uv, starting at t (which contains it), in order; [] beyond `limit`."""
+        tet = [int(w) for w in self.tets[t]]
+        p, q = (w for w in tet if w != u and w != v)
+        star, cur = [t], t
+        while True:
+            nxt = int(self.nbr[cur, tet.index(p)])
+            if nxt == t:
+                return star
+            if len(star) >= limit:
+                return []
+            star.append(nxt)
+            tet = [int(w) for w in self.tets[nxt]]
+            r = next(w for w in tet if w not in (u, v, q))
+            p, q, cur = q, r, nxt
+
+    def _flip23(self, t: int, k: int) -> list[int]:
+        """2-3 flip of facet k of t if every new finite tetrahedron is positive: new ids, or []."""
+        nb = int(self.nbr[t, k])
+        tet_t = [int(v) for v in self.tets[t]]
+        d = tet_t[k]
+        e = int(self.tets[nb].sum() - self.tets[t].sum() + d)
+        # Replace each facet vertex of t by e in turn (keeps the orientation of the faces it keeps).
+        new = [tuple(e if q == w else q for q in tet_t) for w in tet_t if w != d]
+        if all(self._positive(n) for n in new):
+            return self._replace([t, nb], new)
+        return []
+
+    def _flip32(self, t: int, u: int, v: int) -> list[int]:
+        """3-2 flip removing edge uv of t if it has degree 3 and both new tetrahedra are valid: ids, or []."""
+        star = self._edge_star(t, u, v, limit=3)
+        if len(star) != 3:
+            return []
+        tet_t = [int(w) for w in self.tets[t]]
+        link = set()
+        for x in star:
+            link.update(int(w) for w in self.tets[x] if w != u and w != v)
+        r = next(w for w in link if w not in tet_t)
+        if self.inf in link:
+            return []  # both new tetrahedra would contain INF: no finite one to test (never needed)
+        new = [tuple(r if q == u else q for q in tet_t), tuple(r if q == v else q for q in tet_t)]
+        if all(self._positive(n) for n in new):
+            return self._replace(star, new)
+        return []
+
+    def _try_flip(self, t: int, k: int) -> tuple[str, list[int]]:
+        """Flip the violated facet k of t if possible: ('23' | '32', new ids) or ('stuck' | 'degenerate', [])."""
+        nb = int(self.nbr[t, k])
+        tet_t = [int(v) for v in self.tets[t]]
+        d = tet_t[k]
+        e = int(self.tets[nb].sum() - self.tets[t].sum() + d)
+        face = [v for v in tet_t if v != d]
+        # An edge of the facet with degree 3 (third tetrahedron uvde): the 2-3 flip would duplicate that
+        # tetrahedron, the 3-2 flip removing the edge is the move.
+        deg3 = []
+        for u, v in ((face[0], face[1]), (face[1], face[2]), (face[2], face[0])):
+            star = self._edge_star(t, u, v, limit=3)
+            if len(star) == 3 and nb in star:
+                deg3.append((u, v))
+        if not deg3:
+            ids = self._flip23(t, k)
+            if ids:
+                return "23", ids
+        for u, v in deg3:
+            ids = self._flip32(t, u, v)
+            if ids:
+                return "32", ids
+        new = [tuple(e if q == w else q for q in tet_t) for w in face]
+        degenerate = any(self.inf not in n and self._orient0(n) for n in new)
+        return ("degenerate" if degenerate else "stuck"), []
+
+    def _untangle(self, res: "RepairResult") -> bool:
+        """Remove inverted tetrahedra by flips whose new tetrahedra are all positive (a sliver of four
+        nearly co-circular points can pass through flat between two checks: then the 3-2 flip on its edge
+        of degree 3, or a 2-3 flip with a neighbour, takes it out). True when none is left."""
+        for _ in range(8):
+            inv = self.inverted()
+            if not len(inv):
+                return True
+            progress = False
+            for t in inv.tolist():
+                if not self.alive[t] or self._positive(self.tets[t].tolist()):
+                    continue
+                tet = [int(w) for w in self.tets[t]]
+                ids = []
+                for i in range(4):
+                    for j in range(i + 1, 4):
+                        ids = self._flip32(t, tet[i], tet[j])
+                        if ids:
+                            break
+                    if ids:
+                        break
+                for k in range(4) if not ids else ():
+                    ids = self._flip23(t, k)
+                    if ids:
+                        break
+                if ids:
+                    progress = True
+                    res.untangle_flips += 1
+            if not progress:
+                return False
+        return not len(self.inverted())
+
+    def _orient0(self, tet) -> bool:
+        P = self._pl
+        return orient1(P[tet[0]], P[tet[1]], P[tet[2]], P[tet[3]]) == 0
+
+    # -- repair ----------------------------------------------------------------------------------
+
+    def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8,
+               verify: bool = True) -> RepairResult:
+        """Move the vertices to `points` (same count) and restore the Delaunay property by flips.
+
+        A thin tetrahedron (a sliver of four nearly coplanar sheet particles) can turn over within one
+        check interval. Moving the points along the straight path in smaller steps, a Delaunay sliver
+        becomes non-Delaunay (its circumsphere swallows a neighbour) before it flattens, so the flips come
+        first: when some tetrahedron would be inverted at the target, the step is halved (up to
+        `max_halvings` times), then doubled again after each successful step.
+        On failure (result.ok False) the triangulation is left in an unspecified state: rebuild it."""
+        t0 = time.perf_counter()
+        res = RepairResult(ok=False)
+        start = self.points.copy()
+        target = np.asarray(points, np.float64)
+        s, step, halvings, steps = 0.0, 1.0, 0, 0
+        while s < 1.0:
+            s1 = min(1.0, s + step)
+            q = target if s1 >= 1.0 else start + s1 * (target - start)
+            self.points = q
+            if len(self.inverted()) and not self._untangle(res):
+                self.points = start + s * (target - start) if s > 0 else start
+                halvings += 1
+                step *= 0.5
+                if halvings > max_halvings:
+                    res.reason = "inverted"
+                    break
+                continue
+            steps += 1
+            why = self._lawson(res, max_flips)
+            if why:
+                res.reason = why
+                break
+            s, step = s1, min(1.0, 2.0 * step)
+        res.steps, res.halvings = steps, halvings
+        res.wall_s["flips"] = time.perf_counter() - t0
+        if res.reason:
+            return res
+        self.compact()
+        if verify:
+            t2 = time.perf_counter()
+            problem = self.validate()
+            res.wall_s["verify"] = time.perf_counter() - t2
+            if problem:
+                res.reason = "invalid: " + problem
+                return res
+        res.ok = True
+        return res
+
+    def _lawson(self, res: RepairResult, max_flips: int) -> str:
+        """Flip until every facet is locally Delaunay at the current points (all tetrahedra positive).
+        Returns '' or why it could not."""
+        t, k, abc, d, e = self.facets()
+        bad = self.violated(abc, d, e)
+        res.violated = max(res.violated, int(bad.sum()))
+        queue = list(zip(t[bad].tolist(), k[bad].tolist()))
+        waiting: list[tuple[int, int]] = []
+        progress = True
+        why_stuck = "unflippable"
+        while queue or (waiting and progress):
+            if not queue:  # retry the facets that could not flip, now that others did
+                queue, waiting, progress = waiting, [], False
+            ti, ki = queue.pop()
+            if not self.alive[ti] or not self._facet_violated(ti, ki):
+                continue
+            kind, ids = self._try_flip(ti, ki)
+            if not ids:
+                waiting.append((ti, ki))
+                if kind == "degenerate":
+                    why_stuck = "degenerate"
+                continue
+            progress = True
+            res.flips += 1
+            res.flips23 += kind == "23"
+            res.flips32 += kind == "32"
+            if res.flips > max_flips:
+                return "budget"
+            queue.extend((tid, kk) for tid in ids for kk in range(4))
+        if any(self.alive[ti] and self._facet_violated(ti, ki) for ti, ki in waiting):
+            return why_stuck
+        return ""
+
+    def validate(self) -> str:
+        """'' when this is the Delaunay triangulation of its points, else what is wrong."""
+        t = np.arange(self.size)
+        back = self.nbr[self.nbr]  # (t, 4, 4): the neighbours' neighbours
+        if not (back == t[:, None, None]).any(axis=2).all():
+            return "face adjacency not symmetric"
+        if len(self.inverted()):
+            return "inverted tetrahedron"
+        _, _, abc, d, e = self.facets()
+        if self.violated(abc, d, e).any():
+            return "facet not locally Delaunay"
+        # Positive tetrahedra, locally convex hull and closed adjacency still allow a mesh that covers some
+        # region twice; then its volume exceeds the convex hull's.
+        from scipy.spatial import ConvexHull
+
+        fin = self.tets[(self.tets != self.inf).all(axis=1)]
+        p = self.points[fin]
+        vol = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]).sum() / 6.0
+        hull = ConvexHull(self.points).volume
+        if abs(vol - hull) > 1e-9 * hull:
+            return f"volume {vol:.9g} != convex hull {hull:.9g}"
+        return ""
+
+    # -- output ----------------------------------------------------------------------------------
+
+    def finite(self) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """(tets (t, 4) int32, neighbors (t, 4) int32 with -1 on the hull, face_pairs) of the finite part,
+        in the conventions of `delaunay.ExtendedComplex`."""
+        live = np.nonzero(self.alive[:self.size])[0]
+        tets = self.tets[live]
+        fin = (tets != self.inf).all(axis=1)
+        remap = np.full(self.size, -1, np.int64)
+        remap[live[fin]] = np.arange(fin.sum())
+        nb = self.nbr[live[fin]]
+        nb = remap[nb]  # INF tetrahedra map to -1
+        ft = tets[fin].astype(np.int32)
+        tt, kk = np.nonzero(nb >= 0)
+        other = nb[tt, kk]
+        once = tt < other
+        tt, kk, other = tt[once], kk[once], other[once]
+        ko = np.argmax(nb[other] == tt[:, None], axis=1)
+        pairs = (4 * tt + kk, 4 * other + ko)
+        return ft, nb.astype(np.int32), pairs
+
+
+__all__ = ["FlipTriangulation", "RepairResult", "insphere_sign", "orient_sign"]
