@@ -40,6 +40,11 @@ def broken_sheet(device: str, seed: int = 3):
     return m, s
 
 
+def facet_set(facets) -> set:
+    """Stored check facets (a, b, c, d, e) as a set independent of vertex and row order."""
+    return {(tuple(sorted(f[:3])), tuple(sorted(f[3:]))) for f in np.asarray(facets).tolist()}
+
+
 def pair_set(pairs) -> set:
     return set(map(tuple, np.asarray(pairs).tolist()))
 
@@ -135,11 +140,14 @@ def test_check_flags_delaunay_break_not_rigid_motion(device):
     s.particle_u.assign(u0 + np.array([1.0, 0.0, 0.0], np.float32))
     assert not f.delaunay_stale(m, s, cand)
     assert f.is_stale(m, s, cand)  # ...but the displacement safety net fires
-    # Move one rafted particle next to a particle of the lower layer it is not joined to.
+    # Move one rafted particle (not on the sheet's edge) next to a particle of the lower layer it is not
+    # joined to. (The edge row is left out: with the ring of far points it is inside the complex, and a
+    # 1 m jump there is the displacement check's case; on the two-point complex its hull facets fired.)
     X = m.particle_X
     x = X + u0
     fired = 0
-    for k in np.nonzero(X[:, 0] > 12)[0][:8]:
+    inner = (X[:, 0] > 12) & (X[:, 0] < 15) & (X[:, 1] > 2) & (X[:, 1] < 10)
+    for k in np.nonzero(inner)[0][:8]:
         j = int(np.argsort(((x[:, :2] - x[k, :2]) ** 2).sum(axis=1))[3])
         u = u0.copy()
         u[k] = (x[j] + np.array([0.25, 0.1, 0.2]) - X[k]).astype(np.float32)
@@ -258,6 +266,6 @@ def test_simulation_with_delaunay_matches_grid(device):
     assert missed == 0
     assert np.allclose(dela.positions, grid.positions, atol=1e-4)
     assert dela.candidates.stats["rebuild_count"] >= 2
-    facets = dela.finder.facets.numpy().copy()
+    facets = facet_set(dela.finder.facets.numpy())
     dela.restore_extra_state(dela.extra_state())
-    assert np.array_equal(dela.finder.facets.numpy(), facets)
+    assert facet_set(dela.finder.facets.numpy()) == facets  # same check data (order may differ after a repair)

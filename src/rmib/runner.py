@@ -178,6 +178,12 @@ class Recorder:
             "rebuild_wall_s": float(st["rebuild_wall_s"]),
             "rebuild_wall_fraction": float(st["rebuild_wall_s"]) / wall_s if wall_s > 0 else None,
             "rebuild_bytes_moved": int(st["bytes_moved"]),
+            "repair_count": int(st.get("repair_count", 0)),
+            "flip_count": int(st.get("flip_count", 0)),
+            "repair_wall_s": float(st.get("repair_wall_s", 0.0)),
+            "repair_wall_fraction": float(st.get("repair_wall_s", 0.0)) / wall_s if wall_s > 0 else None,
+            "repair_fallback_count": int(st.get("fallback_count", 0)),
+            "repair_fallback_reasons": dict(st.get("fallback_reasons", {})),
             "candidate_checks": int(st["check_count"]),
         }
         if sim.case.contact.check_missed:

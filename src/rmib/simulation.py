@@ -91,8 +91,13 @@ class Simulation:
         """Rebuild the contact candidates when the finder says they are stale; True if rebuilt."""
         if self.finder is None:
             return False
-        if force or self.finder.is_stale(self.model, self.state, self.candidates):
+        if force:
             self.candidates = self.finder.build(self.model, self.state, self.candidates)
+            return True
+        if self.finder.is_stale(self.model, self.state, self.candidates):
+            # a finder may update stale candidates more cheaply than a rebuild (Delaunay: flip repair)
+            update = getattr(self.finder, "update", self.finder.build)
+            self.candidates = update(self.model, self.state, self.candidates)
             return True
         return False
 
@@ -198,11 +203,16 @@ class Simulation:
             return {}
         c = self.candidates
         m = c.pair_count()
+        far = self.finder.far_points() if hasattr(self.finder, "far_points") else None
         return {"candidates/pair_i": c.pair_i.numpy()[:m], "candidates/pair_j": c.pair_j.numpy()[:m],
                 "candidates/pair_bond": c.pair_bond.numpy()[:m], "candidates/pair_slip": c.pair_slip.numpy()[:m],
                 "candidates/build_u": c.build_u.numpy(),
-                "candidates/stats": np.array([c.stats["rebuild_count"], c.stats["check_count"],
-                                              c.stats["bytes_moved"], c.stats["max_count"]], np.int64)}
+                "candidates/stats": np.array([c.stats[k] for k in self.CANDIDATE_COUNTERS], np.int64),
+                **({} if far is None else {"candidates/far_points": far})}
+
+    CANDIDATE_COUNTERS = ("rebuild_count", "check_count", "bytes_moved", "max_count", "repair_count", "flip_count",
+                          "fallback_count")
+    "Integer cand.stats a checkpoint keeps (older checkpoints hold the first four)."
 
     def restore_extra_state(self, data: dict) -> None:
         if self.candidates is None or "candidates/pair_i" not in data:
@@ -216,11 +226,13 @@ class Simulation:
         c.count.assign(np.array([m], np.int32))
         c.build_u.assign(np.asarray(data["candidates/build_u"], np.float32))
         st = np.asarray(data["candidates/stats"])
-        c.stats.update(rebuild_count=int(st[0]), check_count=int(st[1]), bytes_moved=int(st[2]), max_count=int(st[3]))
-        c.stats["rebuild_wall_s"] = self.candidates.stats.get("rebuild_wall_s", 0.0)
+        c.stats.update({k: int(v) for k, v in zip(self.CANDIDATE_COUNTERS, st)})
+        for k in ("rebuild_wall_s", "repair_wall_s", "fallback_reasons"):
+            c.stats[k] = self.candidates.stats.get(k, c.stats[k])
         self.candidates = c
         if hasattr(self.finder, "restore"):
-            self.finder.restore(self.model, self.state, c)
+            far = data.get("candidates/far_points")
+            self.finder.restore(self.model, self.state, c, None if far is None else np.asarray(far, np.float64))
 
     def region_force(self, mask: np.ndarray) -> np.ndarray:
         """Sum of the forces of the last evaluation on a set of particles [N] (reaction = minus this)."""

@@ -53,7 +53,11 @@ class ContactCandidates:
     stale: wp.array
     "Set to 1 by the staleness check, shape (1,) int32: the one flag the run loop reads."
     stats: dict = field(default_factory=lambda: {"rebuild_count": 0, "rebuild_wall_s": 0.0, "bytes_moved": 0,
-                                                 "check_count": 0, "max_count": 0})
+                                                 "check_count": 0, "max_count": 0, "repair_count": 0,
+                                                 "flip_count": 0, "repair_wall_s": 0.0, "fallback_count": 0,
+                                                 "fallback_reasons": {}})
+    """rebuild_*: full rebuilds; repair_*, flip_count, fallback_*: the Delaunay finder's flip repairs (a
+    fallback is a failed repair followed by a rebuild; fallback_reasons counts why)."""
 
     @property
     def device(self) -> str:

@@ -41,6 +41,9 @@ from .candidates import ContactCandidates, SkinFinder, host_positions, pair_bond
 MIN_PARTICLES = 8
 "Below this many particles the finder takes all pairs (a 3D triangulation of so few may be degenerate)."
 
+RING_POINTS = 8
+"Far points on a ring around the sheet when the finder repairs by flips (see far_points)."
+
 BACKENDS = ("tetgen", "scipy", "cgal")
 "Triangulation backends, in the order 'auto' tries them (fastest measured first, see docs/dynamic-bonds.md)."
 
@@ -83,16 +86,26 @@ def _warn_scipy_once(n: int) -> None:
         _warned.append(n)
 
 
-def far_points(x: np.ndarray) -> np.ndarray:
-    """The two far points (2, 3) [m]: above and below the bounding-box centre, at a height equal to the
-    half-diagonal rho of the box (its corners' horizontal distance). The flattest sphere through a far
-    point and a particle at horizontal distance rho departs from the particle's tangent plane by
-    L^2 H / (rho^2 + H^2) over a bond length L, largest for H = rho: a particle hidden from the far point
-    by vertical noise larger than that forms thin sheet-only tetrahedra instead."""
+def far_points(x: np.ndarray, ring: int = 0) -> np.ndarray:
+    """The far points (2 + ring, 3) [m]: above and below the bounding-box centre, at a height equal to the
+    half-diagonal rho of the box (its corners' horizontal distance), then `ring` points on a horizontal
+    circle of radius 2 rho around the centre at mid height. The flattest sphere through a far point and a
+    particle at horizontal distance rho departs from the particle's tangent plane by L^2 H / (rho^2 + H^2)
+    over a bond length L, largest for H = rho: a particle hidden from the far point by vertical noise
+    larger than that forms thin sheet-only tetrahedra instead.
+
+    The ring makes the far points the whole convex hull: the ice edge is then inside the complex, so a
+    moving, bending edge never changes the hull, and the flip repair (flips.py) needs no hull flips,
+    which are not local (a flat hull face, e.g. a held edge, can fold over itself unseen)."""
     lo, hi = x.min(axis=0), x.max(axis=0)
     centre = 0.5 * (lo + hi)
-    height = max(0.5 * float(np.hypot(*(hi[:2] - lo[:2]))), float(hi[2] - lo[2]), 1.0)
-    return np.array([[centre[0], centre[1], hi[2] + height], [centre[0], centre[1], lo[2] - height]])
+    rho = max(0.5 * float(np.hypot(*(hi[:2] - lo[:2]))), 1.0)
+    height = max(rho, float(hi[2] - lo[2]))
+    pts = [[centre[0], centre[1], hi[2] + height], [centre[0], centre[1], lo[2] - height]]
+    for k in range(ring):
+        phi = 2.0 * np.pi * (k + 0.5) / ring
+        pts.append([centre[0] + 2.0 * rho * np.cos(phi), centre[1] + 2.0 * rho * np.sin(phi), centre[2]])
+    return np.array(pts)
 
 
 def jitter_offsets(n: int) -> np.ndarray:
@@ -110,7 +123,7 @@ class ExtendedComplex:
     """3D Delaunay triangulation of the particles plus two far points (host, float64)."""
 
     points: np.ndarray
-    "Triangulation input [m], shape (n+2, 3): jittered particle positions, then the top and bottom far point."
+    "Triangulation input [m], shape (n+2+ring, 3): jittered particle positions, then the top and bottom far point, then the ring."
     tets: np.ndarray
     "Tetrahedra, shape (t, 4) int32 (ids >= n are the far points)."
     neighbors: np.ndarray
@@ -145,7 +158,7 @@ class ExtendedComplex:
     def far_connected_fraction(self) -> float:
         """Share of the particles that are a vertex of a tetrahedron with a far point."""
         n = self.particle_count
-        hit = np.zeros(n + 2, bool)
+        hit = np.zeros(len(self.points), bool)
         hit[self.tets[(self.tets >= n).any(axis=1)].ravel()] = True
         return float(hit[:n].mean()) if n else 1.0
 
@@ -295,9 +308,10 @@ def unique_edges(tets: np.ndarray, particle_count: int) -> np.ndarray:
     return np.stack([key // n, key % n], axis=1)
 
 
-def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 0.0, spacing: float | None = None
-                     ) -> ExtendedComplex:
-    """Triangulate the particles x (n, 3) [m] plus the two far points.
+def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 0.0, spacing: float | None = None,
+                     ring: int = 0, far: np.ndarray | None = None) -> ExtendedComplex:
+    """Triangulate the particles x (n, 3) [m] plus the far points (two, plus `ring` around the sheet;
+    `far` gives them instead, e.g. those of an earlier build).
 
     jitter: vertical offset amplitude of the triangulation input, in units of `spacing` (default: the
     mean nearest-pair distance estimated from the bounding box); 0 (default) leaves the input as is."""
@@ -305,14 +319,14 @@ def extended_complex(x: np.ndarray, backend: str = "auto", jitter: float = 0.0, 
     n = len(x)
     if backend == "scipy" and n > SCIPY_WARN_PARTICLES:
         _warn_scipy_once(n)
-    q = np.empty((n + 2, 3))
+    q = np.empty((n + (2 + ring if far is None else len(far)), 3))
     q[:n] = x
     if jitter > 0 and n:
         if spacing is None:
             span = np.ptp(x[:, :2], axis=0)
             spacing = float(np.sqrt(max(span[0] * span[1], span.max() ** 2 / max(n, 1)) / max(n, 1)))
         q[:n, 2] += jitter * spacing * jitter_offsets(n)
-    q[n:] = far_points(q[:n]) if n else np.array([[0, 0, 1.0], [0, 0, -1.0]])
+    q[n:] = far_points(q[:n] if n else np.zeros((1, 3)), ring) if far is None else far
     t0 = time.perf_counter()
     faces: list = []
     tets = triangulate_points(q, backend, faces)
@@ -435,7 +449,8 @@ class DelaunayFinder(SkinFinder):
     name = "delaunay"
 
     def __init__(self, skin: float, backend: str = "auto", jitter: float = 0.0, tolerance: float = 1e-9,
-                 closure: bool = True, check: bool = True, all_facets: bool = False):
+                 closure: bool = True, check: bool = True, all_facets: bool = False, repair: bool = True,
+                 max_flips: int = 20000, ring: int | None = None):
         super().__init__(skin)
         self.backend = backend
         self.jitter = float(jitter)
@@ -443,7 +458,13 @@ class DelaunayFinder(SkinFinder):
         self.closure = bool(closure)
         self.check = bool(check)
         self.all_facets = bool(all_facets)
+        self.repair = bool(repair)
+        "Repair a stale triangulation by flips (flips.py) before falling back to a full rebuild."
+        self.max_flips = int(max_flips)
+        self.ring = (RING_POINTS if self.repair else 0) if ring is None else int(ring)
+        "Far points around the sheet (far_points): with them the hull never changes, which the repair needs."
         self.complex: ExtendedComplex | None = None
+        self.flipper = None  # flips.FlipTriangulation of self.complex, made at the first repair
         self.facets = None  # device (f, 5) int32
         self.x_ref = None  # device (n + 2,) vec3d: reference positions, then the far points
         self.last: dict = {}
@@ -452,18 +473,72 @@ class DelaunayFinder(SkinFinder):
     # -- build ------------------------------------------------------------------------------------
 
     def build(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
+        """Full rebuild: triangulate the current positions (backend), select and upload candidates."""
         t0 = time.perf_counter()
         n = model.particle_count
         x = host_positions(model, state)
         r = np.asarray(model.host["contact_radius"], np.float64)
         active = state.particle_active.numpy() != 0
         bond_state = state.bond_state.numpy()
-        static = model.host["mesh"].bonds.astype(np.int64)
         spacing = float(np.mean(model.host["L0"])) if model.bond_count else None
 
+        self.flipper = None
         if n < MIN_PARTICLES:  # too few for a 3D triangulation: all pairs, displacement check only
             return self._build_tiny(model, state, cand, x, r, active, bond_state, t0)
-        cx = extended_complex(x, self.backend, self.jitter, spacing)
+        cx = extended_complex(x, self.backend, self.jitter, spacing, self.ring)
+        cand = self._select(model, state, cand, cx, x, r, active, bond_state)
+        wall = time.perf_counter() - t0
+        self.last["build_s"] = wall
+        self.last["kind"] = "rebuild"
+        cand.stats["last_build"] = self.last
+        self._mark_built(state, cand, wall)
+        return cand
+
+    def update(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
+        """The candidates are stale: repair the triangulation by local flips (flips.py) and select the
+        candidates again; a full rebuild when the repair fails (tangled mesh, unflippable or degenerate
+        facet, flip budget; the reason is counted in cand.stats['fallback_reasons'])."""
+        n = model.particle_count
+        if not self.repair or self.complex is None or self.jitter > 0 or n < MIN_PARTICLES:
+            return self.build(model, state, cand)
+        from .flips import FlipTriangulation
+
+        t0 = time.perf_counter()
+        st = cand.stats
+        x = host_positions(model, state)
+        if self.flipper is None:  # the complex as triangulated by the backend at the last rebuild
+            self.flipper = FlipTriangulation.from_complex(self.complex)
+        q = np.concatenate([x, self.complex.points[n:]])  # far points stay where the last rebuild put them
+        res = self.flipper.repair(q, max_flips=self.max_flips)
+        st["flip_count"] += res.flips
+        if not res.ok:
+            reason = res.reason.split(":")[0]
+            st["fallback_count"] += 1
+            st["fallback_reasons"][reason] = st["fallback_reasons"].get(reason, 0) + 1
+            st["repair_wall_s"] += time.perf_counter() - t0
+            return self.build(model, state, cand)
+        t1 = time.perf_counter()
+        tets, nb, pairs = self.flipper.finite()
+        cx = ExtendedComplex(points=q, tets=tets, neighbors=nb, particle_count=n, backend="flips",
+                             wall_s={"triangulate": t1 - t0, "neighbors": time.perf_counter() - t1}, face_pairs=pairs)
+        r = np.asarray(model.host["contact_radius"], np.float64)
+        cand = self._select(model, state, cand, cx, x, r, state.particle_active.numpy() != 0,
+                            state.bond_state.numpy())
+        wall = time.perf_counter() - t0
+        self.last.update(build_s=wall, kind="repair", flips=res.flips, flips23=res.flips23, flips32=res.flips32,
+                         untangle_flips=res.untangle_flips, violated=res.violated, repair_steps=res.steps)
+        st["last_build"] = self.last
+        wp.copy(cand.build_u, state.particle_u)  # the range filter was applied at these positions
+        st["repair_count"] += 1
+        st["repair_wall_s"] += wall
+        return cand
+
+    def _select(self, model: Model, state: State, cand: ContactCandidates, cx: ExtendedComplex, x: np.ndarray,
+                r: np.ndarray, active: np.ndarray, bond_state: np.ndarray) -> ContactCandidates:
+        """Candidates from the complex cx at positions x (range filter, loose bonds, closure), uploaded;
+        then the check data. Shared by the rebuild and the flip repair."""
+        n = model.particle_count
+        static = model.host["mesh"].bonds.astype(np.int64)
         edges = cx.edges()
         static_keys = unique_int(edge_keys(static, n)) if len(static) else np.zeros(0, np.int64)
         is_static = in_sorted(edge_keys(edges, n), static_keys)
@@ -491,17 +566,14 @@ class DelaunayFinder(SkinFinder):
         fac_n = len(cx.face_pairs[0])
         facets = self._prepare_check(model, cx, x, r)
         cand.stats["bytes_moved"] += int(facets.nbytes)
-        wall = time.perf_counter() - t0
         self.last = {
             "dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum()),
             "closure_count": int((~in_sorted(edge_keys(pairs, n), base_keys)).sum()) if len(pairs) else 0,
             "candidate_count": int(len(pairs)),
             "static_count": int(model.bond_count), "tet_count": cx.tet_count, "interior_facet_count": int(fac_n),
             "facet_count": int(len(facets)) if self.check else 0, "backend": cx.backend,
-            "triangulate_s": cx.wall_s["triangulate"], "neighbors_s": cx.wall_s["neighbors"], "build_s": wall,
+            "triangulate_s": cx.wall_s["triangulate"], "neighbors_s": cx.wall_s["neighbors"],
         }
-        cand.stats["last_build"] = self.last
-        self._mark_built(state, cand, wall)
         return cand
 
     def _prepare_check(self, model: Model, cx: ExtendedComplex, x: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -537,17 +609,26 @@ class DelaunayFinder(SkinFinder):
         self._mark_built(state, cand, self.last["build_s"])
         return cand
 
-    def restore(self, model: Model, state: State, cand: ContactCandidates) -> None:
-        """After a checkpoint restore: rebuild the check data from the build-time positions X + build_u,
-        leaving the restored candidates alone, so the check decides as in the uninterrupted run."""
+    def restore(self, model: Model, state: State, cand: ContactCandidates, far: np.ndarray | None = None) -> None:
+        """After a checkpoint restore: rebuild the check data from the build-time positions X + build_u and
+        the far points of the checkpoint (`far`; after flip repairs they are those of the last full
+        rebuild), leaving the restored candidates alone, so the check decides as in the uninterrupted run.
+        (After a repair the complex is the Delaunay triangulation of X + build_u and those far points,
+        which the backend gives again in general position; with co-spherical ties it may pick the other
+        diagonal.)"""
+        self.flipper = None
         n = model.particle_count
         if n < MIN_PARTICLES:
             self.complex, self.facets = None, None
             return
         x = model.particle_X + cand.build_u.numpy().astype(np.float64)
         spacing = float(np.mean(model.host["L0"])) if model.bond_count else None
-        cx = extended_complex(x, self.backend, self.jitter, spacing)
+        cx = extended_complex(x, self.backend, self.jitter, spacing, self.ring, far)
         self._prepare_check(model, cx, x, np.asarray(model.host["contact_radius"], np.float64))
+
+    def far_points(self) -> np.ndarray | None:
+        """The far points of the current complex (for a checkpoint), or None."""
+        return None if self.complex is None else self.complex.points[self.complex.particle_count:].copy()
 
     def _upload_check(self, model: Model, cx: ExtendedComplex, facets: np.ndarray) -> None:
         dev, n = model.device, model.particle_count

@@ -153,6 +153,25 @@ def insphere1(a, b, c, d, e) -> int:
     return _insphere_exact(a, b, c, d, e)
 
 
+def _folded(a, b, d, e) -> bool:
+    """Coplanar hull facets adb and bea (a held ice edge is a flat face of the hull): True unless d and e
+    lie strictly on opposite sides of line ab in their plane (same side: the facets overlap, a fold that
+    no local convexity test sees; on the line: degenerate). Exact."""
+    F = Fraction
+    a, b, d, e = ([F(float(v)) for v in p] for p in (a, b, d, e))
+    u = [b[i] - a[i] for i in range(3)]
+    v = [d[i] - a[i] for i in range(3)]
+    n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+    drop = max(range(3), key=lambda i: abs(n[i]))
+    i, j = [k for k in range(3) if k != drop]
+
+    def o2(p):
+        return (b[i] - a[i]) * (p[j] - a[j]) - (b[j] - a[j]) * (p[i] - a[i])
+
+    sd, se = o2(d), o2(e)
+    return not ((sd > 0 and se < 0) or (sd < 0 and se > 0))
+
+
 # ----------------------------------------------------------------------------------------------
 # The mutable triangulation
 
@@ -279,7 +298,10 @@ class FlipTriangulation:
             f = np.take_along_axis(f, rot, axis=1)
             a, b = f[:, 0], f[:, 1]
             # tets (a, b, INF, d) ~ hull facet (a, d, b); violated when e lies beyond it
-            out[i] = orient_sign(P[a], P[d[i]], P[b], P[e[i]]) > 0
+            o = orient_sign(P[a], P[d[i]], P[b], P[e[i]])
+            out[i] = o > 0
+            for j in np.nonzero(o == 0)[0]:  # coplanar hull facets: folded onto each other?
+                out[i[j]] = _folded(P[a[j]], P[b[j]], P[d[i[j]]], P[e[i[j]]])
         return out
 
     def inverted(self) -> np.ndarray:
@@ -303,48 +325,55 @@ class FlipTriangulation:
         if inf in (a, b, c):
             while c != inf:
                 a, b, c = b, c, a
-            return orient1(P[a], P[d], P[b], P[e]) > 0
+            o = orient1(P[a], P[d], P[b], P[e])
+            return o > 0 or (o == 0 and _folded(P[a], P[b], P[d], P[e]))
         return insphere1(P[a], P[b], P[c], P[d], P[e]) < 0
 
     def _positive(self, tet) -> bool:
-        if self.inf in tet:
-            return True  # an INF tetrahedron's test is its finite neighbour's (see module docstring)
         P = self._pl
         return orient1(P[tet[0]], P[tet[1]], P[tet[2]], P[tet[3]]) > 0
 
     def _replace(self, old: list[int], new: list[tuple]) -> list[int]:
-        """Replace tetrahedra `old` by `new` (vertex tuples covering the same region); relink faces."""
+        """Replace tetrahedra `old` by `new` (vertex tuples covering the same region) and relink faces;
+        [] (nothing changed) when the new faces do not close up with the old boundary."""
         olds = set(old)
         outer = {}
         for t in old:
+            row = self.tets[t].tolist()
             for k in range(4):
                 nb = int(self.nbr[t, k])
                 if nb not in olds:
-                    key = tuple(sorted(int(v) for v in self.tets[t, FACE_IN[k]]))
-                    outer[key] = nb
+                    outer[tuple(sorted(row[i] for i in FACE_IN[k]))] = nb
+        links, inner = [], {}
+        for j, tet in enumerate(new):
+            for k in range(4):
+                key = tuple(sorted(tet[i] for i in FACE_IN[k]))
+                if key in outer:
+                    links.append((j, k, outer.pop(key)))
+                elif key in inner:
+                    links.append((j, k, inner.pop(key)))
+                else:
+                    inner[key] = (j, k)
+        if outer or inner:
+            return []  # e.g. a 2-3 flip next to an edge of degree 3: it would duplicate a tetrahedron
         self._grow(len(new))
         ids = list(range(self.size, self.size + len(new)))
         self.size += len(new)
         self.alive[old] = False
-        inner = {}
         for tid, tet in zip(ids, new):
             self.tets[tid] = tet
             self.alive[tid] = True
-            for k in range(4):
-                key = tuple(sorted(int(v) for v in (tet[i] for i in FACE_IN[k])))
-                if key in outer:
-                    nb = outer.pop(key)
-                    self.nbr[tid, k] = nb
-                    kk = next(i for i, w in enumerate(self.tets[nb].tolist()) if w not in key)
-                    self.nbr[nb, kk] = tid
-                elif key in inner:
-                    other, ko = inner.pop(key)
-                    self.nbr[tid, k] = other
-                    self.nbr[other, ko] = tid
-                else:
-                    inner[key] = (tid, k)
-        if outer or inner:
-            raise RuntimeError(f"flip left faces unmatched ({len(outer)} outer, {len(inner)} inner)")
+        for j, k, other in links:
+            tid = ids[j]
+            if isinstance(other, tuple):  # a face between two new tetrahedra
+                jo, ko = other
+                self.nbr[tid, k] = ids[jo]
+                self.nbr[ids[jo], ko] = tid
+            else:
+                self.nbr[tid, k] = other
+                key = set(new[j][i] for i in FACE_IN[k])
+                kk = next(i for i, w in enumerate(self.tets[other].tolist()) if w not in key)
+                self.nbr[other, kk] = tid
         return ids
 
     def _edge_star(self, t: int, u: int, v: int, limit: int = 4) -> list[int]:
@@ -369,6 +398,8 @@ class FlipTriangulation:
         tet_t = [int(v) for v in self.tets[t]]
         d = tet_t[k]
         e = int(self.tets[nb].sum() - self.tets[t].sum() + d)
+        if self.inf in tet_t or self.inf == e:
+            return []  # no flips with INF (the hull stays as the far points make it)
         # Replace each facet vertex of t by e in turn (keeps the orientation of the faces it keeps).
         new = [tuple(e if q == w else q for q in tet_t) for w in tet_t if w != d]
         if all(self._positive(n) for n in new):
@@ -385,20 +416,25 @@ class FlipTriangulation:
         for x in star:
             link.update(int(w) for w in self.tets[x] if w != u and w != v)
         r = next(w for w in link if w not in tet_t)
-        if self.inf in link:
-            return []  # both new tetrahedra would contain INF: no finite one to test (never needed)
+        if self.inf in link or self.inf in (u, v):
+            return []  # no flips with INF (the hull stays as the far points make it)
         new = [tuple(r if q == u else q for q in tet_t), tuple(r if q == v else q for q in tet_t)]
         if all(self._positive(n) for n in new):
             return self._replace(star, new)
         return []
 
     def _try_flip(self, t: int, k: int) -> tuple[str, list[int]]:
-        """Flip the violated facet k of t if possible: ('23' | '32', new ids) or ('stuck' | 'degenerate', [])."""
+        """Flip the violated facet k of t if possible: ('23' | '32', new ids) or ('hull' | 'stuck' |
+        'degenerate', [])."""
         nb = int(self.nbr[t, k])
         tet_t = [int(v) for v in self.tets[t]]
         d = tet_t[k]
         e = int(self.tets[nb].sum() - self.tets[t].sum() + d)
         face = [v for v in tet_t if v != d]
+        if self.inf in face:
+            # The hull is not convex any more: some particle left the far points' hull. Hull flips are
+            # not local (a nearly flat hull face can fold over itself unseen), so: rebuild.
+            return "hull", []
         # An edge of the facet with degree 3 (third tetrahedron uvde): the 2-3 flip would duplicate that
         # tetrahedron, the 3-2 flip removing the edge is the move.
         deg3 = []
@@ -415,7 +451,7 @@ class FlipTriangulation:
             if ids:
                 return "32", ids
         new = [tuple(e if q == w else q for q in tet_t) for w in face]
-        degenerate = any(self.inf not in n and self._orient0(n) for n in new)
+        degenerate = any(self._orient0(n) for n in new)
         return ("degenerate" if degenerate else "stuck"), []
 
     def _untangle(self, res: "RepairResult") -> bool:
@@ -521,6 +557,8 @@ class FlipTriangulation:
             if not self.alive[ti] or not self._facet_violated(ti, ki):
                 continue
             kind, ids = self._try_flip(ti, ki)
+            if kind == "hull":
+                return "hull"
             if not ids:
                 waiting.append((ti, ki))
                 if kind == "degenerate":
@@ -539,6 +577,7 @@ class FlipTriangulation:
 
     def validate(self) -> str:
         """'' when this is the Delaunay triangulation of its points, else what is wrong."""
+        self.compact()
         t = np.arange(self.size)
         back = self.nbr[self.nbr]  # (t, 4, 4): the neighbours' neighbours
         if not (back == t[:, None, None]).any(axis=2).all():

@@ -33,7 +33,8 @@ def dynamic_bond_stats(model: Model, state: State, cand: ContactCandidates, find
 
     dynamic_count / in_range_count come from the finder's last build (DelaunayFinder.last; other finders:
     the candidate count for both); contact_count is evaluated now. Also: rebuild_count, bytes_moved,
-    rebuild_wall_s, check_count from cand.stats."""
+    rebuild_wall_s, check_count and the flip repair's repair_count, flip_count, repair_wall_s,
+    fallback_count, fallback_reasons from cand.stats."""
     last = getattr(finder, "last", None) or {}
     m = cand.pair_count()
     dyn = int(last.get("dynamic_count", m))
@@ -47,6 +48,9 @@ def dynamic_bond_stats(model: Model, state: State, cand: ContactCandidates, find
         "dynamic_fraction": dyn / nb, "in_range_fraction": rng / nb, "contact_fraction": con / nb,
         "rebuild_count": int(s["rebuild_count"]), "bytes_moved": int(s["bytes_moved"]),
         "rebuild_wall_s": float(s["rebuild_wall_s"]), "check_count": int(s["check_count"]),
+        "repair_count": int(s.get("repair_count", 0)), "flip_count": int(s.get("flip_count", 0)),
+        "repair_wall_s": float(s.get("repair_wall_s", 0.0)), "fallback_count": int(s.get("fallback_count", 0)),
+        "fallback_reasons": dict(s.get("fallback_reasons", {})),
     }
 
 
