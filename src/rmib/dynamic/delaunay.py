@@ -463,8 +463,10 @@ class DelaunayFinder(SkinFinder):
         self.max_flips = int(max_flips)
         self.ring = (RING_POINTS if self.repair else 0) if ring is None else int(ring)
         "Far points around the sheet (far_points): with them the hull never changes, which the repair needs."
-        self.complex: ExtendedComplex | None = None
-        self.flipper = None  # flips.FlipTriangulation of self.complex, made at the first repair
+        self._complex: ExtendedComplex | None = None
+        self._far = None  # the far points of the complex (fixed between full rebuilds)
+        self._dynamic_keys = np.zeros(0, np.int64)  # dynamic bonds (edge_keys), kept through repairs
+        self.flipper = None  # flips.FlipTriangulation of the complex, made at the first repair
         self.facets = None  # device (f, 5) int32
         self.x_ref = None  # device (n + 2,) vec3d: reference positions, then the far points
         self.last: dict = {}
@@ -486,20 +488,28 @@ class DelaunayFinder(SkinFinder):
         if n < MIN_PARTICLES:  # too few for a 3D triangulation: all pairs, displacement check only
             return self._build_tiny(model, state, cand, x, r, active, bond_state, t0)
         cx = extended_complex(x, self.backend, self.jitter, spacing, self.ring)
-        cand = self._select(model, state, cand, cx, x, r, active, bond_state)
+        edges = cx.edges()
+        dynamic = edges[~in_sorted(edge_keys(edges, n), self._static_keys(model))]
+        self._dynamic_keys = edge_keys(dynamic, n)  # sorted, as the edges are
+        cand = self._select(model, state, cand, dynamic, x, r, active, bond_state)
+        facets = self._prepare_check(model, cx, x, r)
+        cand.stats["bytes_moved"] += int(facets.nbytes)
         wall = time.perf_counter() - t0
-        self.last["build_s"] = wall
-        self.last["kind"] = "rebuild"
+        self.last.update(tet_count=cx.tet_count, interior_facet_count=int(len(cx.face_pairs[0])),
+                         facet_count=int(len(facets)) if self.check else 0, backend=cx.backend,
+                         triangulate_s=cx.wall_s["triangulate"], neighbors_s=cx.wall_s["neighbors"], build_s=wall,
+                         kind="rebuild")
         cand.stats["last_build"] = self.last
         self._mark_built(state, cand, wall)
         return cand
 
     def update(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
-        """The candidates are stale: repair the triangulation by local flips (flips.py) and select the
-        candidates again; a full rebuild when the repair fails (tangled mesh, unflippable or degenerate
-        facet, flip budget; the reason is counted in cand.stats['fallback_reasons'])."""
+        """The candidates are stale: repair the triangulation by local flips (flips.py), update the dynamic
+        bonds by the edges the flips made and removed, select the candidates again; a full rebuild when
+        the repair fails (tangled mesh, unflippable or degenerate facet, a particle outside the far
+        points' hull, flip budget; counted by reason in cand.stats['fallback_reasons'])."""
         n = model.particle_count
-        if not self.repair or self.complex is None or self.jitter > 0 or n < MIN_PARTICLES:
+        if not self.repair or self._far is None or self.jitter > 0 or n < MIN_PARTICLES:
             return self.build(model, state, cand)
         from .flips import FlipTriangulation
 
@@ -507,9 +517,10 @@ class DelaunayFinder(SkinFinder):
         st = cand.stats
         x = host_positions(model, state)
         if self.flipper is None:  # the complex as triangulated by the backend at the last rebuild
-            self.flipper = FlipTriangulation.from_complex(self.complex)
-        q = np.concatenate([x, self.complex.points[n:]])  # far points stay where the last rebuild put them
-        res = self.flipper.repair(q, max_flips=self.max_flips)
+            self.flipper = FlipTriangulation.from_complex(self._complex)
+        ft = self.flipper
+        ft.edge_log = []
+        res = ft.repair(np.concatenate([x, self._far]), max_flips=self.max_flips)
         st["flip_count"] += res.flips
         if not res.ok:
             reason = res.reason.split(":")[0]
@@ -518,14 +529,25 @@ class DelaunayFinder(SkinFinder):
             st["repair_wall_s"] += time.perf_counter() - t0
             return self.build(model, state, cand)
         t1 = time.perf_counter()
-        tets, nb, pairs = self.flipper.finite()
-        cx = ExtendedComplex(points=q, tets=tets, neighbors=nb, particle_count=n, backend="flips",
-                             wall_s={"triangulate": t1 - t0, "neighbors": time.perf_counter() - t1}, face_pairs=pairs)
+        self._complex = None  # the flipped complex is made on demand (`complex`)
+        self._apply_edge_log(ft.edge_log, model)
         r = np.asarray(model.host["contact_radius"], np.float64)
-        cand = self._select(model, state, cand, cx, x, r, state.particle_active.numpy() != 0,
+        # The check data: facets by the same rule as _prepare_check, from the kernel pass.
+        extra = (1e300 if self.all_facets else 2.0 * self.skin) if self.check else -1.0
+        _, _, facets = ft.scan(r, extra)
+        facets = facets if self.check else np.zeros((0, 5), np.int32)
+        self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32,
+                               device=model.device)
+        st["bytes_moved"] += int(facets.nbytes)
+        n_key = np.int64(n)
+        dynamic = np.stack([self._dynamic_keys // n_key, self._dynamic_keys % n_key], axis=1)
+        cand = self._select(model, state, cand, dynamic, x, r, state.particle_active.numpy() != 0,
                             state.bond_state.numpy())
         wall = time.perf_counter() - t0
-        self.last.update(build_s=wall, kind="repair", flips=res.flips, flips23=res.flips23, flips32=res.flips32,
+        fin, hull = ft.counts()
+        self.last.update(tet_count=fin, interior_facet_count=(4 * fin - hull) // 2, facet_count=int(len(facets)),
+                         backend="flips", triangulate_s=t1 - t0, neighbors_s=0.0, build_s=wall, kind="repair",
+                         flips=res.flips, flips23=res.flips23, flips32=res.flips32,
                          untangle_flips=res.untangle_flips, violated=res.violated, repair_steps=res.steps)
         st["last_build"] = self.last
         wp.copy(cand.build_u, state.particle_u)  # the range filter was applied at these positions
@@ -533,16 +555,38 @@ class DelaunayFinder(SkinFinder):
         st["repair_wall_s"] += wall
         return cand
 
-    def _select(self, model: Model, state: State, cand: ContactCandidates, cx: ExtendedComplex, x: np.ndarray,
+    def _static_keys(self, model: Model) -> np.ndarray:
+        if getattr(self, "_static_cache", None) is None or self._static_cache[0] is not model:
+            static = model.host["mesh"].bonds.astype(np.int64)
+            keys = unique_int(edge_keys(static, model.particle_count)) if len(static) else np.zeros(0, np.int64)
+            self._static_cache = (model, keys)
+        return self._static_cache[1]
+
+    def _apply_edge_log(self, log: list, model: Model) -> None:
+        """Dynamic bonds after flips: + the particle edges made, - those removed, static edges never."""
+        if not log:
+            return
+        n = np.int64(model.particle_count)
+        sign, i, j = (np.array(c, np.int64) for c in zip(*log))
+        sel = (i < n) & (j < n)
+        sign, i, j = sign[sel], i[sel], j[sel]
+        if not len(sign):
+            return
+        key = np.minimum(i, j) * n + np.maximum(i, j)
+        uniq, inv = np.unique(key, return_inverse=True)
+        net = np.bincount(inv, weights=sign)  # an edge made then removed (or back) nets to 0
+        added = uniq[net > 0]
+        added = added[~in_sorted(added, self._static_keys(model))]
+        removed = uniq[net < 0]
+        keys = self._dynamic_keys[~in_sorted(self._dynamic_keys, removed)]
+        self._dynamic_keys = unique_int(np.concatenate([keys, added]))
+
+    def _select(self, model: Model, state: State, cand: ContactCandidates, dynamic: np.ndarray, x: np.ndarray,
                 r: np.ndarray, active: np.ndarray, bond_state: np.ndarray) -> ContactCandidates:
-        """Candidates from the complex cx at positions x (range filter, loose bonds, closure), uploaded;
-        then the check data. Shared by the rebuild and the flip repair."""
+        """Candidates from the dynamic bonds (Delaunay edges that are not static edges, (e, 2) i < j) at
+        positions x: range filter, loose static bonds, closure; uploaded. Shared by rebuild and repair."""
         n = model.particle_count
         static = model.host["mesh"].bonds.astype(np.int64)
-        edges = cx.edges()
-        static_keys = unique_int(edge_keys(static, n)) if len(static) else np.zeros(0, np.int64)
-        is_static = in_sorted(edge_keys(edges, n), static_keys)
-        dynamic = edges[~is_static]
         reach_dyn = within_reach(dynamic, x, r, self.skin) & active[dynamic[:, 0]] & active[dynamic[:, 1]]
         loose = static[bond_state != BOND_INTACT] if len(static) else np.zeros((0, 2), np.int64)
         loose = np.sort(loose, axis=1)
@@ -553,7 +597,8 @@ class DelaunayFinder(SkinFinder):
         if self.closure:
             seeds = np.zeros(n, bool)
             seeds[pairs.ravel()] = True  # particles with a dynamic bond in reach or a loose static bond
-            graph = np.concatenate([edges, np.sort(static, axis=1)])
+            # graph = Delaunay edges + static edges = dynamic bonds + static edges
+            graph = np.concatenate([dynamic, np.sort(static, axis=1)])
             closure = two_hop_pairs(graph, seeds, x, r, self.skin, n)
             closure = closure[active[closure[:, 0]] & active[closure[:, 1]]]
             pairs = np.concatenate([pairs, closure])
@@ -562,19 +607,29 @@ class DelaunayFinder(SkinFinder):
             pairs = np.stack([key // n, key % n], axis=1)
         pairs, bond = pair_bond_ids(model, pairs, bond_state)
         cand = store_pairs(cand, pairs, bond, n)
-
-        fac_n = len(cx.face_pairs[0])
-        facets = self._prepare_check(model, cx, x, r)
-        cand.stats["bytes_moved"] += int(facets.nbytes)
         self.last = {
             "dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum()),
             "closure_count": int((~in_sorted(edge_keys(pairs, n), base_keys)).sum()) if len(pairs) else 0,
-            "candidate_count": int(len(pairs)),
-            "static_count": int(model.bond_count), "tet_count": cx.tet_count, "interior_facet_count": int(fac_n),
-            "facet_count": int(len(facets)) if self.check else 0, "backend": cx.backend,
-            "triangulate_s": cx.wall_s["triangulate"], "neighbors_s": cx.wall_s["neighbors"],
+            "candidate_count": int(len(pairs)), "static_count": int(model.bond_count),
         }
         return cand
+
+    @property
+    def complex(self) -> ExtendedComplex | None:
+        """The extended complex the candidates come from (after a flip repair: made from the flipped
+        tetrahedra on first access)."""
+        if self._complex is None and self.flipper is not None and self._far is not None:
+            ft = self.flipper
+            tets, nb, pairs = ft.finite()
+            self._complex = ExtendedComplex(points=ft.points.copy(), tets=tets, neighbors=nb,
+                                            particle_count=ft.particle_count, backend="flips", face_pairs=pairs)
+        return self._complex
+
+    @complex.setter
+    def complex(self, cx: ExtendedComplex | None) -> None:
+        self._complex = cx
+        self.flipper = None
+        self._far = None if cx is None else cx.points[cx.particle_count:].copy()
 
     def _prepare_check(self, model: Model, cx: ExtendedComplex, x: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Select the facets the device check needs and upload them; keeps the complex on the host."""
@@ -616,7 +671,6 @@ class DelaunayFinder(SkinFinder):
         (After a repair the complex is the Delaunay triangulation of X + build_u and those far points,
         which the backend gives again in general position; with co-spherical ties it may pick the other
         diagonal.)"""
-        self.flipper = None
         n = model.particle_count
         if n < MIN_PARTICLES:
             self.complex, self.facets = None, None
@@ -624,11 +678,13 @@ class DelaunayFinder(SkinFinder):
         x = model.particle_X + cand.build_u.numpy().astype(np.float64)
         spacing = float(np.mean(model.host["L0"])) if model.bond_count else None
         cx = extended_complex(x, self.backend, self.jitter, spacing, self.ring, far)
+        edges = cx.edges()
+        self._dynamic_keys = edge_keys(edges, n)[~in_sorted(edge_keys(edges, n), self._static_keys(model))]
         self._prepare_check(model, cx, x, np.asarray(model.host["contact_radius"], np.float64))
 
     def far_points(self) -> np.ndarray | None:
         """The far points of the current complex (for a checkpoint), or None."""
-        return None if self.complex is None else self.complex.points[self.complex.particle_count:].copy()
+        return None if self._far is None else self._far.copy()
 
     def _upload_check(self, model: Model, cx: ExtendedComplex, facets: np.ndarray) -> None:
         dev, n = model.device, model.particle_count

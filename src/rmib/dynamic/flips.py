@@ -34,6 +34,9 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
 
 FACE_IN = np.array([[3, 2, 1], [2, 3, 0], [3, 1, 0], [1, 2, 0]])
 "Face opposite vertex k of a positive tetrahedron, ordered so that orient(face, v_k) > 0."
@@ -48,9 +51,20 @@ INSPHERE_ERR = 2e-13
 # Predicates (vectorised float64, exact where the float result is within its error bound)
 
 
+def _ints(points) -> list[list[int]]:
+    """The coordinates of some points as integers on a common binary scale: float64 values are
+    mantissa * 2^exponent, so x -> x * 2^-E (E the smallest exponent) is an exact integer. Signs of
+    determinants are scale-free, so the exact predicates work on these (Python ints: exact, and ~10x
+    faster than fractions)."""
+    import math
+
+    parts = [[math.frexp(float(v)) for v in p] for p in points]
+    e_min = min(e for p in parts for m, e in p if m != 0.0) if any(m != 0.0 for p in parts for m, _ in p) else 0
+    return [[int(m * (1 << 53)) << (e - e_min) if m != 0.0 else 0 for m, e in p] for p in parts]
+
+
 def _orient_exact(a, b, c, d) -> int:
-    F = Fraction
-    a, b, c, d = ([F(float(v)) for v in p] for p in (a, b, c, d))
+    a, b, c, d = _ints((a, b, c, d))
     u = [b[i] - a[i] for i in range(3)]
     v = [c[i] - a[i] for i in range(3)]
     w = [d[i] - a[i] for i in range(3)]
@@ -60,11 +74,10 @@ def _orient_exact(a, b, c, d) -> int:
 
 
 def _insphere_exact(a, b, c, d, e) -> int:
-    F = Fraction
-    e = [F(float(v)) for v in e]
+    a, b, c, d, e = _ints((a, b, c, d, e))
     rows = []
     for p in (a, b, c, d):
-        r = [F(float(p[i])) - e[i] for i in range(3)]
+        r = [p[i] - e[i] for i in range(3)]
         rows.append(r + [r[0] * r[0] + r[1] * r[1] + r[2] * r[2]])
 
     def det3(m):
@@ -81,40 +94,45 @@ def _insphere_exact(a, b, c, d, e) -> int:
 def orient_sign(pa, pb, pc, pd) -> np.ndarray:
     """Sign of orient(a, b, c, d) = (b-a) x (c-a) . (d-a) for rows of (m, 3) arrays: +1, 0, -1 (exact)."""
     pa, pb, pc, pd = (np.atleast_2d(np.asarray(p, np.float64)) for p in (pa, pb, pc, pd))
-    u, v, w = pb - pa, pc - pa, pd - pa
-    det = np.einsum("ij,ij->i", np.cross(u, v), w)
-    au, av, aw = np.abs(u), np.abs(v), np.abs(w)
-    perm = np.einsum("ij,ij->i", _cross_abs(au, av), aw)
+    ux, uy, uz = (pb - pa).T
+    vx, vy, vz = (pc - pa).T
+    wx, wy, wz = (pd - pa).T
+    m1, m2, m3 = vy * wz, vz * wy, vx * wz
+    m4, m5, m6 = vz * wx, vx * wy, vy * wx
+    det = ux * (m1 - m2) - uy * (m3 - m4) + uz * (m5 - m6)
+    perm = (np.abs(ux) * (np.abs(m1) + np.abs(m2)) + np.abs(uy) * (np.abs(m3) + np.abs(m4))
+            + np.abs(uz) * (np.abs(m5) + np.abs(m6)))
     s = np.sign(det).astype(np.int8)
-    unsure = np.nonzero(np.abs(det) <= ORIENT_ERR * perm)[0]
-    for i in unsure:
+    for i in np.nonzero(np.abs(det) <= ORIENT_ERR * perm)[0]:
         s[i] = _orient_exact(pa[i], pb[i], pc[i], pd[i])
     return s
-
-
-def _cross_abs(u, v):
-    """Permanent analogue of the cross product (all terms added, inputs >= 0)."""
-    return np.stack([u[:, 1] * v[:, 2] + u[:, 2] * v[:, 1], u[:, 0] * v[:, 2] + u[:, 2] * v[:, 0],
-                     u[:, 0] * v[:, 1] + u[:, 1] * v[:, 0]], axis=1)
 
 
 def insphere_sign(pa, pb, pc, pd, pe) -> np.ndarray:
     """Sign of the insphere determinant, rows (p - e, |p - e|^2) for p = a, b, c, d (exact). With
     orient(a, b, c, d) > 0, e is strictly inside sphere(abcd) iff the sign is -1 (0: co-spherical)."""
     pa, pb, pc, pd, pe = (np.atleast_2d(np.asarray(p, np.float64)) for p in (pa, pb, pc, pd, pe))
-    r = [p - pe for p in (pa, pb, pc, pd)]
-    lift = [np.einsum("ij,ij->i", q, q) for q in r]
-    det = np.zeros(len(pe))
-    perm = np.zeros(len(pe))
-    for i in range(4):
-        m = [r[j] for j in range(4) if j != i]
-        d3 = np.einsum("ij,ij->i", np.cross(m[0], m[1]), m[2])
-        p3 = np.einsum("ij,ij->i", _cross_abs(np.abs(m[0]), np.abs(m[1])), np.abs(m[2]))
-        det += (-1.0) ** (i + 3) * lift[i] * d3
-        perm += lift[i] * p3
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz), (dx, dy, dz) = ((p - pe).T for p in (pa, pb, pc, pd))
+    la, lb, lc, ld = (x * x + y * y + z * z for x, y, z in ((ax, ay, az), (bx, by, bz), (cx, cy, cz), (dx, dy, dz)))
+    # 2x2 minors of the xy columns, then the 3x3 ones by expansion along z (Shewchuk's scheme)
+    pairs = {}
+    for (n1, x1, y1), (n2, x2, y2) in ((("a", ax, ay), ("b", bx, by)), (("a", ax, ay), ("c", cx, cy)),
+                                       (("a", ax, ay), ("d", dx, dy)), (("b", bx, by), ("c", cx, cy)),
+                                       (("b", bx, by), ("d", dx, dy)), (("c", cx, cy), ("d", dx, dy))):
+        t1, t2 = x1 * y2, x2 * y1
+        pairs[n1 + n2] = (t1 - t2, np.abs(t1) + np.abs(t2))
+    z = {"a": az, "b": bz, "c": cz, "d": dz}
+
+    def det3(p, q, r):
+        (qr, qr_p), (pr, pr_p), (pq, pq_p) = pairs[q + r], pairs[p + r], pairs[p + q]
+        return (z[p] * qr - z[q] * pr + z[r] * pq,
+                np.abs(z[p]) * qr_p + np.abs(z[q]) * pr_p + np.abs(z[r]) * pq_p)
+
+    (bcd, bcd_p), (acd, acd_p), (abd, abd_p), (abc, abc_p) = (det3(*t) for t in ("bcd", "acd", "abd", "abc"))
+    det = -la * bcd + lb * acd - lc * abd + ld * abc
+    perm = la * bcd_p + lb * acd_p + lc * abd_p + ld * abc_p
     s = np.sign(det).astype(np.int8)
-    unsure = np.nonzero(np.abs(det) <= INSPHERE_ERR * perm)[0]
-    for i in unsure:
+    for i in np.nonzero(np.abs(det) <= INSPHERE_ERR * perm)[0]:
         s[i] = _insphere_exact(pa[i], pb[i], pc[i], pd[i], pe[i])
     return s
 
@@ -173,6 +191,129 @@ def _folded(a, b, d, e) -> bool:
 
 
 # ----------------------------------------------------------------------------------------------
+# The full pass as a (CPU) Warp kernel: compiled, ~10x faster than the numpy version
+
+
+@wp.func
+def _orient_w(a: wp.vec3d, b: wp.vec3d, c: wp.vec3d, d: wp.vec3d):
+    """+1 / -1, or 2 when within the float64 error bound (the host decides exactly)."""
+    u = b - a
+    v = c - a
+    w = d - a
+    m1 = v[1] * w[2]
+    m2 = v[2] * w[1]
+    m3 = v[0] * w[2]
+    m4 = v[2] * w[0]
+    m5 = v[0] * w[1]
+    m6 = v[1] * w[0]
+    det = u[0] * (m1 - m2) - u[1] * (m3 - m4) + u[2] * (m5 - m6)
+    perm = (wp.abs(u[0]) * (wp.abs(m1) + wp.abs(m2)) + wp.abs(u[1]) * (wp.abs(m3) + wp.abs(m4))
+            + wp.abs(u[2]) * (wp.abs(m5) + wp.abs(m6)))
+    if wp.abs(det) <= wp.float64(ORIENT_ERR) * perm:
+        return 2
+    if det > wp.float64(0.0):
+        return 1
+    return -1
+
+
+@wp.func
+def _det3p(p: wp.vec3d, q: wp.vec3d, r: wp.vec3d):
+    """(det [p; q; r], its permanent of absolute values)."""
+    qr = q[0] * r[1] - r[0] * q[1]
+    pr = p[0] * r[1] - r[0] * p[1]
+    pq = p[0] * q[1] - q[0] * p[1]
+    qr_p = wp.abs(q[0] * r[1]) + wp.abs(r[0] * q[1])
+    pr_p = wp.abs(p[0] * r[1]) + wp.abs(r[0] * p[1])
+    pq_p = wp.abs(p[0] * q[1]) + wp.abs(q[0] * p[1])
+    return wp.vec2d(p[2] * qr - q[2] * pr + r[2] * pq, wp.abs(p[2]) * qr_p + wp.abs(q[2]) * pr_p + wp.abs(r[2]) * pq_p)
+
+
+@wp.func
+def _insphere_w(a: wp.vec3d, b: wp.vec3d, c: wp.vec3d, d: wp.vec3d, e: wp.vec3d):
+    """Sign of the insphere determinant (as insphere_sign), or 2 within the error bound."""
+    va = a - e
+    vb = b - e
+    vc = c - e
+    vd = d - e
+    la = wp.dot(va, va)
+    lb = wp.dot(vb, vb)
+    lc = wp.dot(vc, vc)
+    ld = wp.dot(vd, vd)
+    bcd = _det3p(vb, vc, vd)
+    acd = _det3p(va, vc, vd)
+    abd = _det3p(va, vb, vd)
+    abc = _det3p(va, vb, vc)
+    det = -la * bcd[0] + lb * acd[0] - lc * abd[0] + ld * abc[0]
+    perm = la * bcd[1] + lb * acd[1] + lc * abd[1] + ld * abc[1]
+    if wp.abs(det) <= wp.float64(INSPHERE_ERR) * perm:
+        return 2
+    if det > wp.float64(0.0):
+        return 1
+    return -1
+
+
+@wp.kernel
+def scan_kernel(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32), alive: wp.array(dtype=wp.int32),
+                face_in: wp.array2d(dtype=wp.int32),
+                p: wp.array(dtype=wp.vec3d), inf: int, n: int, radius: wp.array(dtype=wp.float64),
+                store_extra: wp.float64,
+                face_out: wp.array2d(dtype=wp.int32), tet_out: wp.array(dtype=wp.int32)):
+    """Per tetrahedron: tet_out = 0 positive, 1 not, 2 uncertain (finite ones). Per face (once, from the
+    lower tetrahedron id): face_out bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
+    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none)."""
+    t = wp.tid()
+    if alive[t] == 0:
+        return
+    v0 = tets[t, 0]
+    v1 = tets[t, 1]
+    v2 = tets[t, 2]
+    v3 = tets[t, 3]
+    if v0 != inf and v1 != inf and v2 != inf and v3 != inf:
+        o = _orient_w(p[v0], p[v1], p[v2], p[v3])
+        if o == 2:
+            tet_out[t] = 2
+        elif o < 0:
+            tet_out[t] = 1
+    for k in range(4):
+        nb = nbr[t, k]
+        if nb > t:
+            d = tets[t, k]
+            e = tets[nb, 0] + tets[nb, 1] + tets[nb, 2] + tets[nb, 3] - (v0 + v1 + v2 + v3) + d
+            ia = tets[t, face_in[k, 0]]
+            ib = tets[t, face_in[k, 1]]
+            ic = tets[t, face_in[k, 2]]
+            code = int(0)
+            if d != inf and e != inf:
+                if ia == inf or ib == inf or ic == inf:
+                    # rotate so that INF is last: (a, b, INF); violated when e is beyond hull facet (a, d, b)
+                    a = ia
+                    b = ib
+                    if ia == inf:
+                        a = ib
+                        b = ic
+                    elif ib == inf:
+                        a = ic
+                        b = ia
+                    o = _orient_w(p[a], p[d], p[b], p[e])
+                    if o == 2:
+                        code = 2
+                    elif o > 0:
+                        code = 1
+                else:
+                    s = _insphere_w(p[ia], p[ib], p[ic], p[d], p[e])
+                    if s == 2:
+                        code = 2
+                    elif s < 0:
+                        code = 1
+                    if store_extra >= wp.float64(0.0) and d < n and e < n:
+                        reach = radius[d] + radius[e] + store_extra
+                        de = p[d] - p[e]
+                        if wp.dot(de, de) < reach * reach:
+                            code = code | 4
+            face_out[t, k] = code
+
+
+# ----------------------------------------------------------------------------------------------
 # The mutable triangulation
 
 
@@ -228,6 +369,9 @@ class FlipTriangulation:
         self.tets = all_tets
         self.alive = np.ones(len(all_tets), bool)
         self.size = len(all_tets)
+        self.edge_log: list[tuple[int, int, int]] = []
+        "Edges the flips made (+1, i, j) and removed (-1, i, j), in order (the caller clears it)."
+        self.last_outer: list[tuple[int, int]] = []
 
     @classmethod
     def from_complex(cls, cx) -> "FlipTriangulation":
@@ -312,6 +456,46 @@ class FlipTriangulation:
         s = orient_sign(*(P[self.tets[fin, k]] for k in range(4)))
         return fin[s <= 0]
 
+    def scan(self, radius: np.ndarray | None = None, store_extra: float = -1.0):
+        """The full pass (Warp CPU kernel, exact on the host where float64 cannot decide): (inverted finite
+        tetrahedra, violated faces as (t, k) arrays, stored facets (m, 5) int32 or None). Stored facets
+        (with radius, store_extra >= 0): interior facets between finite tetrahedra whose apexes d, e are
+        particles with |x_d - x_e| < r_d + r_e + store_extra, as rows (a, b, c, d, e)."""
+        m = self.size
+        dev = "cpu"
+        tets = wp.array(self.tets[:m].astype(np.int32), dtype=wp.int32, device=dev)
+        nbr = wp.array(self.nbr[:m].astype(np.int32), dtype=wp.int32, device=dev)
+        alive = wp.array(self.alive[:m].astype(np.int32), dtype=wp.int32, device=dev)
+        pts = wp.array(np.concatenate([self._points, np.zeros((1, 3))]), dtype=wp.vec3d, device=dev)
+        rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
+        face = wp.zeros((m, 4), dtype=wp.int32, device=dev)
+        tet = wp.zeros(m, dtype=wp.int32, device=dev)
+        wp.launch(scan_kernel, dim=m, device=dev,
+                  inputs=[tets, nbr, alive, wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev), pts, self.inf, self.particle_count, wp.array(rad, dtype=wp.float64, device=dev),
+                          wp.float64(store_extra if radius is not None else -1.0)], outputs=[face, tet])
+        face, tet = face.numpy(), tet.numpy()
+        P = self._pl
+        inv = np.nonzero(tet == 1)[0].tolist()
+        for t in np.nonzero(tet == 2)[0].tolist():
+            if not self._positive(self.tets[t].tolist()):
+                inv.append(t)
+        bt, bk = np.nonzero(face & 1)
+        ut, uk = np.nonzero(face & 2)
+        sure = [(int(t), int(k)) for t, k in zip(ut, uk) if self._facet_violated(int(t), int(k))]
+        if sure:
+            st, sk = np.array(sure).T
+            bt, bk = np.concatenate([bt, st]), np.concatenate([bk, sk])
+        stored = None
+        if radius is not None:
+            ft, fk = np.nonzero(face & 4)
+            d = self.tets[ft, fk]
+            nb = self.nbr[ft, fk]
+            e = self.tets[nb].sum(axis=1) - self.tets[ft].sum(axis=1) + d
+            abc = self.tets[ft[:, None], FACE_IN[fk]]
+            stored = np.column_stack([abc, d, e]).astype(np.int32)
+        del P
+        return np.array(sorted(inv), np.int64), (bt, bk), stored
+
     def _facet_violated(self, t: int, k: int) -> bool:
         """`violated` for one facet (scalar fast path)."""
         inf, P = self.inf, self._pl
@@ -363,6 +547,7 @@ class FlipTriangulation:
         for tid, tet in zip(ids, new):
             self.tets[tid] = tet
             self.alive[tid] = True
+        self.last_outer = []  # faces of the new tetrahedra on the cavity's boundary: the ones to test next
         for j, k, other in links:
             tid = ids[j]
             if isinstance(other, tuple):  # a face between two new tetrahedra
@@ -370,6 +555,7 @@ class FlipTriangulation:
                 self.nbr[tid, k] = ids[jo]
                 self.nbr[ids[jo], ko] = tid
             else:
+                self.last_outer.append((tid, k))
                 self.nbr[tid, k] = other
                 key = set(new[j][i] for i in FACE_IN[k])
                 kk = next(i for i, w in enumerate(self.tets[other].tolist()) if w not in key)
@@ -403,7 +589,10 @@ class FlipTriangulation:
         # Replace each facet vertex of t by e in turn (keeps the orientation of the faces it keeps).
         new = [tuple(e if q == w else q for q in tet_t) for w in tet_t if w != d]
         if all(self._positive(n) for n in new):
-            return self._replace([t, nb], new)
+            ids = self._replace([t, nb], new)
+            if ids:
+                self.edge_log.append((1, d, e))
+            return ids
         return []
 
     def _flip32(self, t: int, u: int, v: int) -> list[int]:
@@ -420,7 +609,10 @@ class FlipTriangulation:
             return []  # no flips with INF (the hull stays as the far points make it)
         new = [tuple(r if q == u else q for q in tet_t), tuple(r if q == v else q for q in tet_t)]
         if all(self._positive(n) for n in new):
-            return self._replace(star, new)
+            ids = self._replace(star, new)
+            if ids:
+                self.edge_log.append((-1, u, v))
+            return ids
         return []
 
     def _try_flip(self, t: int, k: int) -> tuple[str, list[int]]:
@@ -459,7 +651,7 @@ class FlipTriangulation:
         nearly co-circular points can pass through flat between two checks: then the 3-2 flip on its edge
         of degree 3, or a 2-3 flip with a neighbour, takes it out). True when none is left."""
         for _ in range(8):
-            inv = self.inverted()
+            inv = self.scan()[0]
             if not len(inv):
                 return True
             progress = False
@@ -484,7 +676,7 @@ class FlipTriangulation:
                     res.untangle_flips += 1
             if not progress:
                 return False
-        return not len(self.inverted())
+        return not len(self.scan()[0])
 
     def _orient0(self, tet) -> bool:
         P = self._pl
@@ -493,7 +685,7 @@ class FlipTriangulation:
     # -- repair ----------------------------------------------------------------------------------
 
     def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8,
-               verify: bool = True) -> RepairResult:
+               verify: bool = False) -> RepairResult:
         """Move the vertices to `points` (same count) and restore the Delaunay property by flips.
 
         A thin tetrahedron (a sliver of four nearly coplanar sheet particles) can turn over within one
@@ -501,7 +693,13 @@ class FlipTriangulation:
         becomes non-Delaunay (its circumsphere swallows a neighbour) before it flattens, so the flips come
         first: when some tetrahedron would be inverted at the target, the step is halved (up to
         `max_halvings` times), then doubled again after each successful step.
-        On failure (result.ok False) the triangulation is left in an unspecified state: rebuild it."""
+        On failure (result.ok False) the triangulation is left in an unspecified state: rebuild it.
+
+        verify: run `validate` at the end (tests). Not needed by construction: every facet was tested at
+        the target positions (untouched ones in the first pass, new ones from the queue), new tetrahedra
+        are strictly positive, and flips keep the complex a degree-1 cover of the fixed far-point hull
+        (they replace tetrahedra by others with the same boundary), so positive tetrahedra tile the hull
+        exactly once."""
         t0 = time.perf_counter()
         res = RepairResult(ok=False)
         start = self.points.copy()
@@ -509,18 +707,20 @@ class FlipTriangulation:
         s, step, halvings, steps = 0.0, 1.0, 0, 0
         while s < 1.0:
             s1 = min(1.0, s + step)
-            q = target if s1 >= 1.0 else start + s1 * (target - start)
-            self.points = q
-            if len(self.inverted()) and not self._untangle(res):
-                self.points = start + s * (target - start) if s > 0 else start
-                halvings += 1
-                step *= 0.5
-                if halvings > max_halvings:
-                    res.reason = "inverted"
-                    break
-                continue
+            self.points = target if s1 >= 1.0 else start + s1 * (target - start)
+            inv, bad, _ = self.scan()
+            if len(inv):
+                if not self._untangle(res):
+                    self.points = start + s * (target - start) if s > 0 else start
+                    halvings += 1
+                    step *= 0.5
+                    if halvings > max_halvings:
+                        res.reason = "inverted"
+                        break
+                    continue
+                bad = self.scan()[1]
             steps += 1
-            why = self._lawson(res, max_flips)
+            why = self._lawson(res, bad, max_flips)
             if why:
                 res.reason = why
                 break
@@ -529,7 +729,6 @@ class FlipTriangulation:
         res.wall_s["flips"] = time.perf_counter() - t0
         if res.reason:
             return res
-        self.compact()
         if verify:
             t2 = time.perf_counter()
             problem = self.validate()
@@ -540,13 +739,11 @@ class FlipTriangulation:
         res.ok = True
         return res
 
-    def _lawson(self, res: RepairResult, max_flips: int) -> str:
-        """Flip until every facet is locally Delaunay at the current points (all tetrahedra positive).
-        Returns '' or why it could not."""
-        t, k, abc, d, e = self.facets()
-        bad = self.violated(abc, d, e)
-        res.violated = max(res.violated, int(bad.sum()))
-        queue = list(zip(t[bad].tolist(), k[bad].tolist()))
+    def _lawson(self, res: RepairResult, bad: tuple[np.ndarray, np.ndarray], max_flips: int) -> str:
+        """Flip until every facet is locally Delaunay at the current points (all tetrahedra positive),
+        starting from the violated faces `bad` of a full pass. Returns '' or why it could not."""
+        res.violated = max(res.violated, len(bad[0]))
+        queue = list(zip(bad[0].tolist(), bad[1].tolist()))
         waiting: list[tuple[int, int]] = []
         progress = True
         why_stuck = "unflippable"
@@ -570,7 +767,9 @@ class FlipTriangulation:
             res.flips32 += kind == "32"
             if res.flips > max_flips:
                 return "budget"
-            queue.extend((tid, kk) for tid in ids for kk in range(4))
+            # The faces between new tetrahedra are Delaunay (of five points in convex position exactly one
+            # of the two triangulations is, and the old one was not); test the cavity's boundary.
+            queue.extend(self.last_outer)
         if any(self.alive[ti] and self._facet_violated(ti, ki) for ti, ki in waiting):
             return why_stuck
         return ""
@@ -600,6 +799,12 @@ class FlipTriangulation:
         return ""
 
     # -- output ----------------------------------------------------------------------------------
+
+    def counts(self) -> tuple[int, int]:
+        """(finite tetrahedra, INF tetrahedra = hull facets)."""
+        live = self.tets[:self.size][self.alive[:self.size]]
+        hull = int((live == self.inf).any(axis=1).sum())
+        return len(live) - hull, hull
 
     def finite(self) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """(tets (t, 4) int32, neighbors (t, 4) int32 with -1 on the hull, face_pairs) of the finite part,
