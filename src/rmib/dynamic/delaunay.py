@@ -29,6 +29,7 @@ device check evaluates the real positions and treats a facet between two near-fl
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -398,6 +399,11 @@ def interior_facets(cx: ExtendedComplex, keep=None) -> np.ndarray:
     return np.concatenate([abc, flat[a][:, None], flat[b][:, None]], axis=1).astype(np.int32)
 
 
+@functools.lru_cache(maxsize=256)
+def _triu(d: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.triu_indices(d, 1)
+
+
 def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.ndarray, skin: float, n: int
                   ) -> np.ndarray:
     """Pairs (i, k) within reach joined through a common neighbour j in `graph` ((e, 2) edges), with j a
@@ -417,7 +423,7 @@ def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.nda
     for d in np.unique(deg[deg > 1]):
         hubs = np.nonzero(deg == d)[0]
         nbrs = both[starts[hubs][:, None] + np.arange(d)[None, :], 1]  # (hubs, d)
-        ia, ib = np.triu_indices(d, 1)
+        ia, ib = _triu(int(d))
         p = np.stack([nbrs[:, ia].ravel(), nbrs[:, ib].ravel()], axis=1)
         out.append(p)
     if not out:
@@ -520,7 +526,10 @@ class DelaunayFinder(SkinFinder):
             self.flipper = FlipTriangulation.from_complex(self._complex)
         ft = self.flipper
         ft.edge_log = []
-        res = ft.repair(np.concatenate([x, self._far]), max_flips=self.max_flips)
+        r = np.asarray(model.host["contact_radius"], np.float64)
+        # The check data by the rule of _prepare_check, from the kernel pass (all_facets: no distance limit).
+        extra = (1e300 if self.all_facets else 2.0 * self.skin) if self.check else -1.0
+        res = ft.repair(np.concatenate([x, self._far]), max_flips=self.max_flips, radius=r, store_extra=extra)
         st["flip_count"] += res.flips
         if not res.ok:
             reason = res.reason.split(":")[0]
@@ -531,11 +540,7 @@ class DelaunayFinder(SkinFinder):
         t1 = time.perf_counter()
         self._complex = None  # the flipped complex is made on demand (`complex`)
         self._apply_edge_log(ft.edge_log, model)
-        r = np.asarray(model.host["contact_radius"], np.float64)
-        # The check data: facets by the same rule as _prepare_check, from the kernel pass.
-        extra = (1e300 if self.all_facets else 2.0 * self.skin) if self.check else -1.0
-        _, _, facets = ft.scan(r, extra)
-        facets = facets if self.check else np.zeros((0, 5), np.int32)
+        facets = res.stored if self.check else np.zeros((0, 5), np.int32)
         self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32,
                                device=model.device)
         st["bytes_moved"] += int(facets.nbytes)

@@ -3,27 +3,36 @@
 When the device check flags, the particles have moved a little since the last triangulation. Instead of
 triangulating again, `FlipTriangulation.repair(points)` restores the Delaunay property by Lawson flips:
 
-1. one vectorised pass finds every facet that is not locally Delaunay at the new positions (and every
-   tetrahedron that turned over: then the mesh is tangled and only a rebuild helps);
-2. a queue flips them: 2-3 when the two tetrahedra's union is convex across the facet, 3-2 when an edge of
-   the facet has degree 3 and removing it gives two positive tetrahedra; each flip queues the faces of the
-   new tetrahedra;
-3. a facet that can be neither (non-convex with degree > 3, or degenerate: coplanar points, the 4-4 case)
-   waits; if it is still violated when the queue has drained it is `unflippable` and the caller rebuilds;
-4. a final pass checks every facet again and compares the tetrahedra's total volume with the convex hull's
-   (a folded or double-covered mesh fails it): the result is then the Delaunay triangulation.
+1. one full pass (`scan`, a Warp kernel on the CPU) finds every facet that is not locally Delaunay at the
+   new positions and every tetrahedron that turned over;
+2. turned-over tetrahedra (slivers of four nearly co-circular sheet particles pass through flat quickly)
+   are taken out by a 3-2 flip on one of their edges of degree 3 or a 2-3 flip with a neighbour, when all
+   new tetrahedra are positive (`_untangle`); if that fails the points are moved along the straight path
+   in halved steps, so that the Delaunay flips come before the inversion (a Delaunay tetrahedron becomes
+   non-Delaunay before it flattens unless it is exactly co-circular);
+3. a queue flips the violated facets: 2-3 when the two tetrahedra's union is convex across the facet
+   (all three new tetrahedra strictly positive), 3-2 when an edge of the facet has degree 3 and both new
+   tetrahedra are positive; each flip queues the faces on the boundary of its cavity;
+4. a facet that can be neither (non-convex with degree > 3, or degenerate: coplanar points, the 4-4 case)
+   waits; if it is still violated when the queue has drained, the repair fails ('unflippable' /
+   'degenerate') and the caller rebuilds. So do a flip count over budget and a particle outside the hull.
 
-The convex hull changes too (a free ice edge bends and moves), so the complex is closed with one symbolic
-vertex INF: each hull facet abc carries a tetrahedron (abc, INF). A facet between two finite tetrahedra is
-locally Delaunay when e is not inside sphere(abcd); a facet with INF as apex never violates; a facet
-(a, b, INF) between hull facets adb and bea violates when e lies beyond the plane of adb (the hull is not
-convex at edge ab). Flips are the same 2-3 / 3-2 moves with INF as a vertex; a new tetrahedron replaces one
-vertex of an old one (so it inherits the orientation of the faces it keeps) and must be strictly positive
-when it is finite (new INF tetrahedra need no test: their finite neighbour is one of the new ones).
+The hull never changes: the finder adds a ring of far points around the sheet (delaunay.far_points), so
+the convex hull is the far points alone, which do not move. The complex is closed with one symbolic
+vertex INF (a tetrahedron (abc, INF) on each hull facet) only so that every face has two sides; a facet
+with INF as apex is never violated, and a violated facet (a, b, INF) (some particle beyond a hull facet)
+ends the repair ('hull'). Hull flips are not done: on a nearly flat hull face they are not local (a flip
+can fold the face over itself with every local test passing).
+
+Why the result is the Delaunay triangulation: every facet was tested at the target positions (untouched
+ones in the first pass, the others from the queue), new tetrahedra are strictly positive, and a flip
+replaces tetrahedra by others with the same boundary, so the complex stays a degree-1 cover of the fixed
+hull; positive tetrahedra then tile it exactly once, and locally Delaunay everywhere means Delaunay.
+`validate` checks all of it independently (tests).
 
 Predicates: orientation and insphere in float64 with a static error bound (Shewchuk's bounds, x50); the
-few values within the bound are decided in exact rational arithmetic (`fractions`, the float inputs are
-exact rationals). An exact zero is a tie: a co-spherical facet is not violated (either diagonal is
+few values within the bound are decided in exact integer arithmetic (`_ints`: float64 inputs are exact
+binary fractions). An exact zero is a tie: a co-spherical facet is not violated (either diagonal is
 Delaunay), a zero orientation makes a flip invalid (degenerate).
 """
 
@@ -332,6 +341,8 @@ class RepairResult:
     halvings: int = 0
     untangle_flips: int = 0
     "Flips that took out an inverted tetrahedron."
+    stored: np.ndarray | None = None
+    "Stored check facets at the end (when asked for, see `scan`)."
     wall_s: dict = field(default_factory=dict)
 
 
@@ -372,6 +383,9 @@ class FlipTriangulation:
         self.edge_log: list[tuple[int, int, int]] = []
         "Edges the flips made (+1, i, j) and removed (-1, i, j), in order (the caller clears it)."
         self.last_outer: list[tuple[int, int]] = []
+        self.dirty = True  # changed since the last scan
+        self._face_in = None
+        self._exact_cache: dict = {}
 
     @classmethod
     def from_complex(cls, cx) -> "FlipTriangulation":
@@ -470,8 +484,10 @@ class FlipTriangulation:
         rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
         face = wp.zeros((m, 4), dtype=wp.int32, device=dev)
         tet = wp.zeros(m, dtype=wp.int32, device=dev)
+        if self._face_in is None:
+            self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
         wp.launch(scan_kernel, dim=m, device=dev,
-                  inputs=[tets, nbr, alive, wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev), pts, self.inf, self.particle_count, wp.array(rad, dtype=wp.float64, device=dev),
+                  inputs=[tets, nbr, alive, self._face_in, pts, self.inf, self.particle_count, wp.array(rad, dtype=wp.float64, device=dev),
                           wp.float64(store_extra if radius is not None else -1.0)], outputs=[face, tet])
         face, tet = face.numpy(), tet.numpy()
         P = self._pl
@@ -481,7 +497,7 @@ class FlipTriangulation:
                 inv.append(t)
         bt, bk = np.nonzero(face & 1)
         ut, uk = np.nonzero(face & 2)
-        sure = [(int(t), int(k)) for t, k in zip(ut, uk) if self._facet_violated(int(t), int(k))]
+        sure = [(int(t), int(k)) for t, k in zip(ut, uk) if self._facet_violated_cached(int(t), int(k))]
         if sure:
             st, sk = np.array(sure).T
             bt, bk = np.concatenate([bt, st]), np.concatenate([bk, sk])
@@ -494,7 +510,27 @@ class FlipTriangulation:
             abc = self.tets[ft[:, None], FACE_IN[fk]]
             stored = np.column_stack([abc, d, e]).astype(np.int32)
         del P
+        self.dirty = False
         return np.array(sorted(inv), np.int64), (bt, bk), stored
+
+    def _facet_violated_cached(self, t: int, k: int) -> bool:
+        """_facet_violated for a face the float pass could not decide: near-ties recur at every pass where
+        the particles do not move (a held ice edge), so the exact result is kept while the five points
+        stay where they were."""
+        tet = self.tets[t].tolist()
+        nb = int(self.nbr[t, k])
+        e = sum(self.tets[nb].tolist()) - sum(tet) + tet[k]
+        key = (*(tet[i] for i in FACE_IN[k]), tet[k], e)
+        P = self._pl
+        where = tuple(P[v][c] for v in key if v != self.inf for c in range(3))
+        hit = self._exact_cache.get(key)
+        if hit is not None and hit[0] == where:
+            return hit[1]
+        out = self._facet_violated(t, k)
+        if len(self._exact_cache) > 100_000:
+            self._exact_cache.clear()
+        self._exact_cache[key] = (where, out)
+        return out
 
     def _facet_violated(self, t: int, k: int) -> bool:
         """`violated` for one facet (scalar fast path)."""
@@ -543,6 +579,7 @@ class FlipTriangulation:
         self._grow(len(new))
         ids = list(range(self.size, self.size + len(new)))
         self.size += len(new)
+        self.dirty = True
         self.alive[old] = False
         for tid, tet in zip(ids, new):
             self.tets[tid] = tet
@@ -685,7 +722,7 @@ class FlipTriangulation:
     # -- repair ----------------------------------------------------------------------------------
 
     def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8,
-               verify: bool = False) -> RepairResult:
+               verify: bool = False, radius: np.ndarray | None = None, store_extra: float = -1.0) -> RepairResult:
         """Move the vertices to `points` (same count) and restore the Delaunay property by flips.
 
         A thin tetrahedron (a sliver of four nearly coplanar sheet particles) can turn over within one
@@ -695,6 +732,7 @@ class FlipTriangulation:
         `max_halvings` times), then doubled again after each successful step.
         On failure (result.ok False) the triangulation is left in an unspecified state: rebuild it.
 
+        radius, store_extra: also return the stored facets of `scan` at the end (result.stored).
         verify: run `validate` at the end (tests). Not needed by construction: every facet was tested at
         the target positions (untouched ones in the first pass, new ones from the queue), new tetrahedra
         are strictly positive, and flips keep the complex a degree-1 cover of the fixed far-point hull
@@ -708,7 +746,7 @@ class FlipTriangulation:
         while s < 1.0:
             s1 = min(1.0, s + step)
             self.points = target if s1 >= 1.0 else start + s1 * (target - start)
-            inv, bad, _ = self.scan()
+            inv, bad, stored = self.scan(radius, store_extra)
             if len(inv):
                 if not self._untangle(res):
                     self.points = start + s * (target - start) if s > 0 else start
@@ -729,6 +767,8 @@ class FlipTriangulation:
         res.wall_s["flips"] = time.perf_counter() - t0
         if res.reason:
             return res
+        if radius is not None:
+            res.stored = stored if not self.dirty else self.scan(radius, store_extra)[2]
         if verify:
             t2 = time.perf_counter()
             problem = self.validate()

@@ -1,0 +1,145 @@
+"""Local flip repair of the extended complex (rmib.dynamic.flips) and its use by the DelaunayFinder."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rmib.dynamic.candidates import BruteForceFinder, allocate_candidates
+from rmib.dynamic.delaunay import (DelaunayFinder, available_backends, dynamic_bonds, extended_complex,
+                                   triangulate_points, unique_edges)
+from rmib.dynamic.flips import FlipTriangulation, insphere_sign, orient_sign
+from rmib.dynamic.stats import dynamic_bond_stats, missed_contacts
+
+from test_dynamic import SKIN, broken_sheet, pair_set
+
+BACKEND = available_backends()[0]
+
+
+def edge_set(tets, m) -> set:
+    return set(map(tuple, unique_edges(np.asarray(tets), m).tolist()))
+
+
+def sheet_points(n: int, rng) -> np.ndarray:
+    return np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 8, n), rng.normal(0, 0.2, n)])
+
+
+@pytest.mark.parametrize("seed, sigma", [(0, 0.003), (1, 0.01), (2, 0.01)])
+def test_repair_equals_fresh_triangulation(seed, sigma):
+    """Random points in general position (with the far points and their ring), moved so that facets are no
+    longer locally Delaunay: the repair is Delaunay (every facet passes, volume = hull) and has the edges
+    of a fresh triangulation of the moved points."""
+    rng = np.random.default_rng(seed)
+    x = sheet_points(400, rng)
+    cx = extended_complex(x, BACKEND, ring=8)
+    ft = FlipTriangulation.from_complex(cx)
+    q = cx.points.copy()
+    q[:400] += rng.normal(0, sigma, (400, 3))
+    stale = FlipTriangulation(q, cx.tets, 400)  # the old tetrahedra at the new points
+    _, _, abc, d, e = stale.facets()
+    assert stale.violated(abc, d, e).sum() > 5  # the motion did break the Delaunay property
+    res = ft.repair(q, verify=True)
+    assert res.ok, res.reason
+    assert res.flips > 0 and res.flips23 > 0 and res.flips32 > 0
+    assert ft.validate() == ""
+    _, _, abc, d, e = ft.facets()
+    assert not ft.violated(abc, d, e).any()
+    tets, nb, pairs = ft.finite()
+    fresh = triangulate_points(q, BACKEND)
+    assert edge_set(tets, len(q)) == edge_set(fresh, len(q))
+    assert len(tets) == len(fresh)
+    # the adjacency handed to the finder is closed: neighbour of neighbour is self
+    t, k = np.nonzero(nb >= 0)
+    assert (nb[nb[t, k]] == t[:, None]).any(axis=1).all()
+    assert len(pairs[0]) == len(t) // 2
+
+
+def five_points(e_z: float) -> np.ndarray:
+    """Triangle abc in z = 0, d above, e below at depth e_z (plus nothing else)."""
+    return np.array([[0, 0, 0], [1, 0, 0], [0.3, 1, 0], [0.4, 0.35, 0.5], [0.45, 0.3, e_z]], float)
+
+
+def test_flip23_and_flip32_on_five_points():
+    """Two tetrahedra abcd, abce sharing abc: e inside sphere(abcd) -> one 2-3 flip to the three around
+    edge de; moving e far below again -> one 3-2 flip back to two tetrahedra."""
+    p = five_points(-0.2)
+    a, b, c, d, e = range(5)
+    assert orient_sign(p[a], p[b], p[c], p[d])[0] == 1
+    assert insphere_sign(p[a], p[b], p[c], p[d], p[e])[0] == -1  # e inside sphere(abcd)
+    ft = FlipTriangulation(p, np.array([[a, b, c, d], [b, a, c, e]]), 5)
+    res = ft.repair(p, verify=True)
+    assert res.ok and (res.flips23, res.flips32) == (1, 0)
+    tets = ft.finite()[0]
+    assert len(tets) == 3 and all({d, e} <= set(t) for t in tets.tolist())
+    far = five_points(-5.0)  # now e is outside sphere(abcd): edge de must go
+    assert insphere_sign(far[a], far[b], far[c], far[d], far[e])[0] == 1
+    res = ft.repair(far, verify=True)
+    assert res.ok and (res.flips23, res.flips32) == (0, 1)
+    tets = ft.finite()[0]
+    assert sorted(map(sorted, tets.tolist())) == [[0, 1, 2, 3], [0, 1, 2, 4]]
+
+
+def test_predicates_exact_on_ties():
+    """Exactly co-spherical / coplanar inputs give 0 (a tie), however the float rounds; tiny offsets are
+    decided correctly."""
+    cube = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float) * 0.1 + 1e3
+    assert insphere_sign(*cube)[0] == 0  # five corners of a cube: on one sphere
+    eps = np.array([0, 0, 1e-13])
+    assert insphere_sign(cube[0], cube[1], cube[2], cube[3], cube[4] - eps)[0] == -1
+    flat = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.7, 0]]) + 1e3
+    assert orient_sign(*flat)[0] == 0
+    assert orient_sign(flat[0], flat[1], flat[2], flat[3] + [0, 0, 1e-12])[0] == 1
+
+
+def test_finder_repair_matches_brute_force(device):
+    """Broken rafted sheet, small random motion: the finder repairs (no rebuild), its candidates equal
+    brute force and a fresh rebuild, no contact is missed, and the counts reach the stats."""
+    m, s = broken_sheet(device)
+    f = DelaunayFinder(SKIN)
+    cand = f.build(m, s, allocate_candidates(m.particle_count, 64, device))
+    rng = np.random.default_rng(7)
+    u = s.particle_u.numpy() + rng.normal(0, 0.02, (m.particle_count, 3)).astype(np.float32)
+    s.particle_u.assign(u)
+    before = pair_set(cand.pairs())
+    cand = f.update(m, s, cand)
+    st = cand.stats
+    assert (st["rebuild_count"], st["repair_count"], st["fallback_count"]) == (1, 1, 0)
+    assert st["flip_count"] > 0 and f.last["kind"] == "repair"
+    brute = BruteForceFinder(SKIN).build(m, s, allocate_candidates(m.particle_count, 64, device))
+    got = pair_set(cand.pairs())
+    assert got == pair_set(brute.pairs()) and got != before
+    assert missed_contacts(m, s, cand) == 0
+    # the flipped complex = a fresh triangulation of the moved particles with the same far points
+    fresh = extended_complex(m.particle_X + u.astype(np.float64), BACKEND, far=f.far_points())
+    n = m.particle_count
+    assert edge_set(f.complex.tets, n) == edge_set(fresh.tets, n)
+    assert f.last["dynamic_count"] == len(dynamic_bonds(fresh, m.host["mesh"].bonds))
+    row = dynamic_bond_stats(m, s, cand, f)
+    assert row["repair_count"] == 1 and row["flip_count"] == st["flip_count"] and row["fallback_count"] == 0
+    assert not f.is_stale(m, s, cand)  # check data re-uploaded for the repaired complex
+
+
+def test_fallback_on_inverted_mesh(device):
+    """The sheet mirrored in x (every tetrahedron turns over on the way): the repair gives up, the finder
+    rebuilds, says why, and the candidates are still those of brute force."""
+    m, s = broken_sheet(device)
+    f = DelaunayFinder(SKIN, max_flips=2000)
+    cand = f.build(m, s, allocate_candidates(m.particle_count, 64, device))
+    x = m.particle_X + s.particle_u.numpy()
+    cx_ = 0.5 * (x[:, 0].min() + x[:, 0].max())
+    mirrored = x.copy()
+    mirrored[:, 0] = 2 * cx_ - x[:, 0]
+    s.particle_u.assign((mirrored - m.particle_X).astype(np.float32))
+    cand = f.update(m, s, cand)
+    st = cand.stats
+    assert st["fallback_count"] == 1 and st["repair_count"] == 0 and st["rebuild_count"] == 2
+    assert set(st["fallback_reasons"]) <= {"inverted", "budget", "unflippable", "degenerate"}
+    assert sum(st["fallback_reasons"].values()) == 1
+    brute = BruteForceFinder(SKIN).build(m, s, allocate_candidates(m.particle_count, 64, device))
+    assert pair_set(cand.pairs()) == pair_set(brute.pairs())
+    # and the direct call says 'inverted' when a tetrahedron is turned over at the target itself
+    ft = FlipTriangulation.from_complex(extended_complex(x, BACKEND, ring=8))
+    q = ft.points.copy()
+    q[:m.particle_count] = mirrored
+    res = ft.repair(q, max_halvings=0)
+    assert not res.ok and res.reason == "inverted"
