@@ -1,6 +1,7 @@
 """The thesis' dynamic bonds (§2): 3D Delaunay triangulation of the extended complex, on the host.
 
-Extended complex = the current particle positions plus two far points, one above and one below the ice.
+Extended complex = the current particle positions plus two far points, one above and one below the ice
+(plus, for the flip repair, a ring of far points around the sheet that makes them the whole hull).
 Its 3D Delaunay triangulation (DT), minus the static (initial mesh) edges, minus every edge touching a far
 point, is the dynamic bond set. Each rebuild:
 
@@ -9,7 +10,9 @@ point, is the dynamic bond set. Each rebuild:
    |x_j - x_i| < r_i + r_j + skin (the rule of every finder) plus the static edges whose bond is no
    longer intact, and uploads them with `store_pairs` (tangential springs of persisting pairs survive);
 3. the facets that could matter before the next rebuild go to the device, where `check.py` tests the
-   local Delaunay property every check and raises the one stale flag the run loop reads.
+   local Delaunay property every check and raises the one stale flag the run loop reads;
+4. on that flag `DelaunayFinder.update` repairs the complex by flips (flips.py) and selects again; a full
+   rebuild only when the repair fails.
 
 Far points: directly above/below the centre of the sheet's bounding box at a height equal to the box's
 horizontal half-diagonal (see `far_points`). Farther is worse, not safer: 10x higher, only 81 % of a

@@ -279,7 +279,8 @@ def _dynamic_section(run: RunDir, figs: _Figures) -> str:
     from ..io.plots import plot_dynamic
 
     s = run.summary
-    keys = [k for k in s if k in DYNAMIC_KEYS or k.startswith(("dynamic_", "rebuild_", "contact_", "candidate_"))]
+    keys = [k for k in s if k in DYNAMIC_KEYS or k.startswith(("dynamic_", "rebuild_", "repair_", "flip_", "contact_",
+                                                                 "candidate_"))]
     body = _kv(s, keys) if keys else ""
     if not run.dynamic:
         return body + _note("no dynamic bonds in this run (no dynamic.csv)")
