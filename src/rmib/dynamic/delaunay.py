@@ -127,7 +127,7 @@ class ExtendedComplex:
     """3D Delaunay triangulation of the particles plus two far points (host, float64)."""
 
     points: np.ndarray
-    "Triangulation input [m], shape (n+2+ring, 3): jittered particle positions, then the top and bottom far point, then the ring."
+    "Triangulation input [m], shape (n+2+ring, 3): jittered particle positions, then the far points (top, bottom, ring)."
     tets: np.ndarray
     "Tetrahedra, shape (t, 4) int32 (ids >= n are the far points)."
     neighbors: np.ndarray

@@ -487,7 +487,8 @@ class FlipTriangulation:
         if self._face_in is None:
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
         wp.launch(scan_kernel, dim=m, device=dev,
-                  inputs=[tets, nbr, alive, self._face_in, pts, self.inf, self.particle_count, wp.array(rad, dtype=wp.float64, device=dev),
+                  inputs=[tets, nbr, alive, self._face_in, pts, self.inf, self.particle_count,
+                          wp.array(rad, dtype=wp.float64, device=dev),
                           wp.float64(store_extra if radius is not None else -1.0)], outputs=[face, tet])
         face, tet = face.numpy(), tet.numpy()
         P = self._pl
