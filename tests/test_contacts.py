@@ -413,7 +413,7 @@ def test_structure_motion_device_matches_host(device):
                   ["structure.path=[[0,0,0,1],[1,1,0,1],[3,1,2,0]]"]):
         sim = free_particles(device, ["structure.kind='sphere'", "structure.radius=1", *extra])
         for t in (0.0, 0.7, 1.5, 2.5, 4.0):
-            sim.state.time = t
+            sim.state.set_time(t)
             update_structures(sim.structures, sim.state)
             np.testing.assert_allclose(sim.state.structure_x.numpy()[0], host_position(sim.structures, 0, t),
                                        atol=1e-5)

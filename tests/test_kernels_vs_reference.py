@@ -87,7 +87,7 @@ class Host:
         if slip is not None:
             st.bond_slip.assign(np.asarray(slip, np.float32))
         if time is not None:
-            st.time = float(time)
+            st.set_time(float(time))
 
     @property
     def u(self):

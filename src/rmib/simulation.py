@@ -107,6 +107,10 @@ class Simulation:
             self.check_stable()
 
     def check_stable(self) -> None:
+        clock = float(self.state.clock.numpy()[0])
+        if clock != self.state.time:  # the kernels read the clock: a host-only write of time would be ignored
+            raise RuntimeError(f"device clock {clock!r} s != state.time {self.state.time!r} s: set the time with "
+                               f"state.set_time(t), not by assigning state.time")
         v = self.state.particle_v.numpy()
         speeds = np.sqrt((v.astype(np.float64) ** 2).sum(axis=1)) if len(v) else np.zeros(1)
         worst = int(np.argmax(np.where(np.isfinite(speeds), speeds, np.inf)))

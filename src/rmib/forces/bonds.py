@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..solvers.clock import clock_time
 from ..sim.model import BOND_BROKEN, BOND_INTACT, BOND_RELEASED, MODEL_THESIS, Model, State, sym6
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
@@ -309,7 +310,7 @@ def bond_force_kernel(
     breakable: int,
     friction: float,
     dt: float,
-    time: float,
+    clock: wp.array(dtype=wp.float64),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
@@ -353,7 +354,7 @@ def bond_force_kernel(
             if index >= 1.0:
                 state = BROKEN
                 bond_state[b] = BROKEN
-                bond_break_time[b] = time
+                bond_break_time[b] = clock_time(clock)
         if state == INTACT:
             f_i = axial_force(e, dv, stretch, k, bond_c[b], 0)
             # Stencil of j: deviation of i is w_ji, relative velocity of i w.r.t. j is -dv.
@@ -387,7 +388,7 @@ def thesis_bond_force_kernel(
     breakable: int,
     friction: float,
     dt: float,
-    time: float,
+    clock: wp.array(dtype=wp.float64),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
@@ -418,7 +419,7 @@ def thesis_bond_force_kernel(
         if breakable != 0 and wp.length(u) > delta0:
             state = BROKEN
             bond_state[b] = BROKEN
-            bond_break_time[b] = time
+            bond_break_time[b] = clock_time(clock)
         if state == INTACT:
             a = wp.normalize(normal[i] + normal[j])
             u_s = wp.dot(u, a) * a
@@ -471,7 +472,7 @@ def eval_bond_forces(model: Model, state: State, dt: float) -> None:
             thesis_bond_force_kernel, dim=model.bond_count, device=model.device,
             inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
                     model.thesis_shear_k, model.thesis_delta0, model.thickness, int(model.breakable),
-                    model.friction_ice_ice, dt, state.time,
+                    model.friction_ice_ice, dt, state.clock,
                     state.particle_u, state.particle_v, state.particle_normal,
                     state.bond_state, state.bond_slip, state.bond_break_time],
             outputs=[state.particle_f],
@@ -483,7 +484,7 @@ def eval_bond_forces(model: Model, state: State, dt: float) -> None:
                 model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.thickness,
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
-                int(model.breakable), model.friction_ice_ice, dt, state.time,
+                int(model.breakable), model.friction_ice_ice, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.particle_stress, model.particle_fix,
                 state.bond_state, state.bond_slip, state.bond_break_time],
         outputs=[state.particle_f],

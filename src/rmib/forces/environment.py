@@ -5,6 +5,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..sim.model import Model, State
+from ..solvers.clock import clock_time
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -56,7 +57,7 @@ def environment_kernel(
     water_level: float,
     c_dz: float,
     c_w: float,
-    time: float,
+    clock: wp.array(dtype=wp.float64),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
@@ -72,6 +73,7 @@ def environment_kernel(
                          rho_w, gravity, water_level, c_dz, c_w)
     g = particle_load_group[i]
     if g >= 0:
+        time = clock_time(clock)
         if load_ramp[g] < 0.0:
             f += particle_load_share[i] * time * load_rate[g]
         else:
@@ -87,7 +89,7 @@ def eval_environment_forces(model: Model, state: State) -> None:
         inputs=[model.particle_z0, model.particle_mass, model.particle_area, model.particle_heave_c,
                 model.particle_load_group, model.particle_load_share, model.load_force, model.load_ramp,
                 model.load_rate, model.thickness, model.gravity, int(model.water_enabled), model.water_density,
-                model.water_level, model.drag_vertical, model.drag_skin, state.time,
+                model.water_level, model.drag_vertical, model.drag_skin, state.clock,
                 state.particle_u, state.particle_v],
         outputs=[state.particle_f],
     )

@@ -16,6 +16,7 @@ import warp as wp
 
 from ..sim.model import BOND_RELEASED, Model, State
 from .bonds import friction_update
+from ..solvers.clock import clock_time
 from ..sim.structures import PLANE, SPHERE, StructureModel
 
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -100,7 +101,7 @@ def structure_motion_kernel(
     path_position: wp.array(dtype=wp.vec3),
     path_extrapolate: wp.array(dtype=wp.int32),
     ramp_time: wp.array(dtype=float),
-    time: float,
+    clock: wp.array(dtype=wp.float64),
     # Out:
     structure_x: wp.array(dtype=wp.vec3),
     structure_v: wp.array(dtype=wp.vec3),
@@ -108,7 +109,7 @@ def structure_motion_kernel(
     structure_m: wp.array(dtype=wp.vec3),
 ):
     k = wp.tid()
-    p, v = path_state(k, time, path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
+    p, v = path_state(k, clock_time(clock), path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
     structure_x[k] = p
     structure_v[k] = v
     structure_f[k] = wp.vec3(0.0)
@@ -162,7 +163,7 @@ def structure_contact_kernel(
     law: int,
     damping_ratio: float,
     dt: float,
-    time: float,
+    clock: wp.array(dtype=wp.float64),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
@@ -225,7 +226,7 @@ def structure_contact_kernel(
                 if bond_state[b] != RELEASED:
                     bond_state[b] = RELEASED
                     if bond_break_time[b] < 0.0:
-                        bond_break_time[b] = time
+                        bond_break_time[b] = clock_time(clock)
             return
         if force <= 0.0:
             contact_slip[slot] = wp.vec3(0.0)
@@ -266,12 +267,12 @@ def accumulate_kernel(
 
 
 def update_structures(structures: StructureModel, state: State) -> None:
-    """Move the structures to state.time and zero their per-step loads."""
+    """Move the structures to the clock's time and zero their per-step loads."""
     if structures.count == 0:
         return
     wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
               inputs=[structures.path_offsets, structures.path_time, structures.path_position,
-                      structures.path_extrapolate, structures.ramp_time, state.time],
+                      structures.path_extrapolate, structures.ramp_time, state.clock],
               outputs=[state.structure_x, state.structure_v, state.structure_f, state.structure_m])
 
 
@@ -285,7 +286,7 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
         inputs=[model.particle_X_device, model.particle_mass, model.particle_contact_radius, model.neighbor_offsets,
                 model.neighbor_bond, model.thickness, s.count, s.kind, s.radius, s.plane_normal, s.plane_up,
                 s.plane_across, s.plane_extent, s.moment_offset, s.contact_k, s.hertz_k, s.friction,
-                s.crush_pressure, law, damping_ratio, dt, state.time,
+                s.crush_pressure, law, damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
                 state.particle_active, state.structure_contact_slip, state.structure_contact_crush,
                 state.bond_state, state.bond_break_time],

@@ -186,7 +186,8 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     sim = Simulation(case, device=device or ckpt.meta.get("device"), mesh=mesh)
     state = sim.state
     names = {f.name for f in _state_fields(state)}
-    missing = [k for k in names if k not in ckpt.state and k not in ckpt.scalars]
+    # The clock is the stored time on the device: a checkpoint written before it existed restarts too.
+    missing = [k for k in names if k not in ckpt.state and k not in ckpt.scalars and k != "clock"]
     if missing:
         raise CheckpointError(f"checkpoint '{ckpt.path}' lacks State field(s) {', '.join(sorted(missing))} "
                               f"(written by an older rmib)")
@@ -205,7 +206,7 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     for k, v in ckpt.scalars.items():
         if k in names:
             setattr(state, k, v)
-    state.time = float(ckpt.scalars["time"])
+    state.set_time(float(ckpt.scalars["time"]))  # host mirror and device clock from the one float64 time
     state.step = int(ckpt.scalars["step"])
     sim.dt = float(ckpt.meta["dt"])
     sim.model.info["time_step"] = {**sim.model.info.get("time_step", {}), "dt": sim.dt}

@@ -320,6 +320,7 @@ def initial_state(model: Model) -> State:
         bond_state=wp.zeros(nb, dtype=wp.int32, device=dev), bond_slip=zeros3(nb),
         bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
         particle_active=wp.full(n, 1, dtype=wp.int32, device=dev),
+        clock=wp.zeros(1, dtype=wp.float64, device=dev),
         **structure_state(model),
     )
 

@@ -158,6 +158,8 @@ class State:
     "Tangential spring of a broken bond [m], shape (b,) vec3."
     bond_break_time: wp.array
     "Simulated time at which the bond broke [s] (-1 intact), shape (b,)."
+    clock: wp.array | None = None
+    "Simulated time [s], shape (1,) float64: the time every kernel reads (see `time`; set both with `set_time`)."
     particle_active: wp.array | None = None
     "1 for ice, 0 for a particle crushed away against a structure (frozen, no bonds, no contact), shape (n,)."
     structure_x: wp.array | None = None
@@ -179,7 +181,15 @@ class State:
     structure_contact_crush: wp.array | None = None
     "Crushed depth of each (particle, structure) contact [m], shape (n*s,)."
     time: float = 0.0
+    "Host mirror of `clock` [s] (bitwise equal: both advance by the same float64 t + dt each step)."
     step: int = 0
+    "Steps taken (host only)."
+
+    def set_time(self, t: float) -> None:
+        """Set the simulated time on the host and the device (assigning `time` alone would not reach the kernels)."""
+        self.time = float(t)
+        if self.clock is not None:
+            self.clock.fill_(self.time)
 
     def clone(self) -> "State":
         return State(**{k: (wp.clone(v) if isinstance(v, wp.array) else v) for k, v in self.__dict__.items()})

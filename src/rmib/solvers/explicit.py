@@ -1,6 +1,8 @@
 """The explicit step: the list of physics terms, then the integrator.
 
-Candidate rebuilds (contact search) are a separate, explicit call outside the step (Simulation.step)."""
+Candidate rebuilds (contact search) are a separate, explicit call outside the step (Simulation.step).
+`launch_step` is the device work alone (launches and memsets: no host reads, allocations or host state),
+so a CUDA graph can capture it (rmib.solvers.graph); `step` adds the host mirrors of time and step."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from ..forces.contacts import eval_ice_contact_forces
 from ..forces.environment import eval_environment_forces
 from ..forces.structures import accumulate_structure_loads, eval_structure_forces, update_structures
 from ..sim.model import Model, State
+from .clock import advance_clock
 from .integrate import integrate
 
 
@@ -25,11 +28,24 @@ def compute_forces(model: Model, state: State, dt: float, candidates: ContactCan
     eval_environment_forces(model, state)
 
 
-def step(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
-    """Advance one time step in place (the leapfrog needs one force evaluation per step)."""
+def launch_step(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    """The device work of one time step (the leapfrog needs one force evaluation per step), ending with the
+    clock advance. Leaves the host mirrors state.time / state.step alone."""
     compute_forces(model, state, dt, candidates)
     if model.structures is not None:
         accumulate_structure_loads(model.structures, state)
     integrate(model, state, dt)
-    state.time += dt
-    state.step += 1
+    advance_clock(state.clock, dt)
+
+
+def advance_host(state: State, dt: float, steps: int = 1) -> None:
+    """Advance the host mirrors by `steps` steps: one float64 add per step, as the device clock does."""
+    for _ in range(steps):
+        state.time += dt
+    state.step += steps
+
+
+def step(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    """Advance one time step in place."""
+    launch_step(model, state, dt, candidates)
+    advance_host(state, dt)

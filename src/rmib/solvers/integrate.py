@@ -8,6 +8,7 @@ import warp as wp
 
 from ..forces.environment import ramp
 from ..sim.model import Model, State
+from .clock import clock_time
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -21,7 +22,7 @@ def integrate_kernel(
     particle_fix_velocity: wp.array(dtype=wp.vec3),
     particle_fix_ramp: wp.array(dtype=float),
     dt: float,
-    time: float,
+    clock: wp.array(dtype=wp.float64),
     velocity_decay: float,
     # State in:
     particle_f: wp.array(dtype=wp.vec3),
@@ -38,7 +39,7 @@ def integrate_kernel(
     fix = particle_fix[i]
     if fix != 0:
         # Prescribed components take the velocity of the half step they drive.
-        vp = ramp(time + 0.5 * dt, particle_fix_ramp[i]) * particle_fix_velocity[i]
+        vp = ramp(clock_time(clock) + 0.5 * dt, particle_fix_ramp[i]) * particle_fix_velocity[i]
         if fix & 1:
             v = wp.vec3(vp[0], v[1], v[2])
         if fix & 2:
@@ -55,6 +56,6 @@ def integrate(model: Model, state: State, dt: float) -> None:
     wp.launch(
         integrate_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp,
-                dt, state.time, math.exp(-model.viscous_damping * dt), state.particle_f, state.particle_active],
+                dt, state.clock, math.exp(-model.viscous_damping * dt), state.particle_f, state.particle_active],
         outputs=[state.particle_u, state.particle_v],
     )
