@@ -250,6 +250,8 @@ class Run(_Section):
     "Mass-proportional velocity damping for quasi-static relaxation only (0 = none) [1/s]."
     device: str | None = None
     "'cpu', 'cuda' or 'cuda:N'; default CUDA when present, else CPU."
+    cuda_graph: bool = True
+    "On CUDA, replay each 10-step block between contact-candidate checks as one captured CUDA graph (same results, less launch overhead); false: launch kernel by kernel. The CPU always steps kernel by kernel (docs/gpu.md)."
     gravity: NonNegative = 9.81
     "Gravity g [m/s^2]."
     # --- checkpoints and output format (issue 5) ---

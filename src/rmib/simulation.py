@@ -14,6 +14,7 @@ from .sim.model import BOND_BROKEN, BOND_INTACT, MODEL_THESIS
 from .dynamic.candidates import allocate_candidates, make_finder
 from .sim.structures import host_position
 from .solvers import explicit
+from .solvers.graph import StepGraph, graph_enabled
 from .solvers.timestep import critical_time_step
 
 
@@ -74,6 +75,9 @@ class Simulation:
                 )
         self.model.info["time_step"] = {**self.dt_bound.as_dict(), "dt": self.dt}
         self._max_speed = 0.05 * np.sqrt(case.ice.youngs_modulus / case.ice.density)  # far above any ice motion
+        # One graph per candidate-check interval: between replays the host only reads the stale flag.
+        self.graph = (StepGraph(self.device, self.CANDIDATE_CHECK_STEPS)
+                      if graph_enabled(case.run.cuda_graph, self.device) else None)
 
     # --- stepping -------------------------------------------------------------------------------
 
@@ -82,10 +86,20 @@ class Simulation:
     CANDIDATE_CHECK_STEPS = 10
 
     def step(self, count: int = 1) -> None:
-        for _ in range(count):
-            if self.finder is not None and self.state.step % self.CANDIDATE_CHECK_STEPS == 0:
+        """Advance `count` steps. With a graph (CUDA), whole check intervals are replayed as one graph;
+        steps outside them (a count or start off the interval) are launched one by one, identically."""
+        every = self.CANDIDATE_CHECK_STEPS
+        done = 0
+        while done < count:
+            on_check = self.state.step % every == 0
+            if self.finder is not None and on_check:
                 self.update_candidates()
-            explicit.step(self.model, self.state, self.dt, self.candidates)
+            if self.graph is not None and on_check and count - done >= every:
+                self.graph.run(self.model, self.state, self.dt, self.candidates)
+                done += every
+            else:
+                explicit.step(self.model, self.state, self.dt, self.candidates)
+                done += 1
 
     def update_candidates(self, force: bool = False) -> bool:
         """Rebuild the contact candidates when the finder says they are stale; True if rebuilt."""

@@ -1,0 +1,91 @@
+"""Low-overhead stepping: a block of explicit steps captured once as a graph and replayed.
+
+A captured graph replays its launches with their arguments frozen at capture: array pointers, launch
+dims and scalars (dt, the damping factor, the candidate capacity). Time is no such argument: the kernels
+read the device clock (rmib.solvers.clock). The graph is captured again whenever what it holds changes:
+dt, the Model, or any array of the State, the contact candidates or the structures replaced by another
+(a rebuild that grows the candidate buffers, a checkpoint restore). A rebuild that fits the capacity
+writes into the same buffers and keeps the graph.
+
+Warp captures CUDA graphs, and since 1.19 also CPU graphs (a recorded operation stream replayed in C++),
+which is how the tests exercise this path without a GPU. Simulation uses it on CUDA (run.cuda_graph).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import warp as wp
+
+from ..dynamic.candidates import ContactCandidates
+from ..sim.model import Model, State
+from . import explicit
+
+
+def graph_enabled(cuda_graph: bool, device: str) -> bool:
+    """Whether Simulation steps through a graph: run.cuda_graph on a CUDA device (the CPU keeps its
+    kernel-by-kernel path; tests drive a StepGraph on the CPU directly)."""
+    return bool(cuda_graph) and str(device).startswith("cuda")
+
+
+def launch_key(model: Model, state: State, dt: float, candidates: ContactCandidates | None):
+    """(key, arrays): what a captured step depends on, and the arrays it points at.
+
+    The key holds ids, so the arrays are kept alive with the graph (an id is unique only while its
+    object lives)."""
+    arrays = [a for obj in (state, candidates, model.structures) if obj is not None
+              for a in vars(obj).values() if isinstance(a, wp.array)]
+    capacity = candidates.capacity if candidates is not None else 0
+    return (id(model), float(dt), capacity, tuple(id(a) for a in arrays)), arrays
+
+
+class StepGraph:
+    """`steps` explicit steps as one graph; `run` advances the State by that many steps.
+
+    The first `run` launches the steps one by one (a warm-up that loads the kernel modules outside any
+    capture), later ones replay the graph, capturing it first when the launch key changed. If capture
+    fails, a warning is given once and the steps are launched one by one from then on."""
+
+    def __init__(self, device: str, steps: int):
+        self.device = device
+        self.steps = int(steps)
+        self.graph = None
+        self.key = None
+        self.held: list = []
+        self.warm = False
+        self.failed: Exception | None = None
+        self.capture_count = 0
+        self.replay_count = 0
+
+    def run(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+        if self.warm and self.failed is None:
+            key, arrays = launch_key(model, state, dt, candidates)
+            if key != self.key:
+                self._capture(model, state, dt, candidates, key, arrays)
+            if self.graph is not None:
+                wp.capture_launch(self.graph)
+                self.replay_count += 1
+                explicit.advance_host(state, dt, self.steps)
+                return
+        for _ in range(self.steps):
+            explicit.step(model, state, dt, candidates)
+        self.warm = True
+
+    def _capture(self, model, state, dt, candidates, key, arrays) -> None:
+        # Drop the old graph first: its arrays may be the ones that were replaced.
+        self.graph, self.key, self.held = None, None, []
+        try:
+            # Modules are loaded by the warm-up; force-loading every module would compile unrelated kernels.
+            with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                for _ in range(self.steps):
+                    explicit.launch_step(model, state, dt, candidates)
+        except Exception as exc:  # e.g. a driver without graph support: the captured work never ran
+            self.failed = exc
+            warnings.warn(f"graph capture failed on {self.device} ({type(exc).__name__}: {exc}); "
+                          f"stepping without a graph", RuntimeWarning, stacklevel=3)
+            return
+        self.graph, self.key, self.held = capture.graph, key, arrays
+        self.capture_count += 1
+
+
+__all__ = ["StepGraph", "graph_enabled", "launch_key"]
