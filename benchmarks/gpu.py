@@ -6,9 +6,13 @@
    L2 difference < 1e-4: both are float32, only the accumulation order of the atomics differs) and the
    sphere_bow quick case for 1 s (broken bonds and mean loads within 10 %: once bonds break, the order of
    float32 sums changes which of two nearly equal bonds goes first, so the runs are compared statistically).
+   Also checks the CUDA-graph path against kernel-by-kernel stepping on the device (same sheet, relative
+   L2 < 1e-4) and that the device clock equals the host time bitwise after both.
 2. Times the full step at ~50k, ~600k and ~3M bonds (regular lattices, calibration off: the factors
    do not change the cost), the sphere_bow preset at dt = 1e-5 s (steps/s and the projected 7e6-step,
-   70 s run), and a device-to-device copy (the bandwidth ceiling).
+   70 s run), and a device-to-device copy (the bandwidth ceiling). Timings use the default stepping:
+   CUDA graphs on a GPU (run.cuda_graph = true), kernel by kernel on the CPU. The 50k size is also timed
+   with and without a graph (graph_vs_plain_50k; on the CPU the graph is forced, Warp >= 1.19 captures there).
 3. Prints a table and writes benchmarks/results/gpu-<device>-<date>.json (and a copy under $OUT when set)
    with keys device, bond_updates_per_s, sphere_bow_steps_per_s, sphere_bow_70s_projected_s,
    bandwidth_fraction, plus the details.
@@ -42,7 +46,7 @@ def sync(device):
     wp.synchronize_device(device)
 
 
-def lattice_sim(side: float, device: str):
+def lattice_sim(side: float, device: str, graph: bool = True):
     from rmib.config import load_case
     from rmib.mesh import regular_triangular_lattice
     from rmib.simulation import Simulation
@@ -51,12 +55,22 @@ def lattice_sim(side: float, device: str):
     case = load_case("default", [f"mesh.width={side}", f"mesh.height={side}", "mesh.origin=[0,0]", "mesh.refine=[]",
                                  "mesh.spacing=1.0", "bond.calibrate=false", "contact.detection=none",
                                  f"load=[{{shape='disk', center=[{side / 2}, {side / 2}], radius=3.0, "
-                                 "force=[0.0, 0.0, -3.0e4], ramp_time=0.05}]"])
+                                 "force=[0.0, 0.0, -3.0e4], ramp_time=0.05}]", f"run.cuda_graph={str(graph).lower()}"])
     return Simulation(case, device=device, mesh=mesh)
 
 
+def force_graph(sim):
+    """Step through a graph on the CPU too (Simulation uses one on CUDA only)."""
+    from rmib.solvers.graph import StepGraph
+
+    if sim.graph is None:
+        sim.graph = StepGraph(sim.device, sim.CANDIDATE_CHECK_STEPS)
+    return sim
+
+
 def time_steps(sim, steps: int) -> float:
-    sim.step(10)
+    """Wall time of `steps` steps (a multiple of 10); the warm-up covers module loading and graph capture."""
+    sim.step(2 * sim.CANDIDATE_CHECK_STEPS)
     sync(sim.device)
     t0 = time.perf_counter()
     sim.step(steps)
@@ -91,6 +105,21 @@ def check_against_cpu(device: str, small: bool) -> dict:
     rel = float(np.linalg.norm(disp[device] - disp["cpu"]) / max(np.linalg.norm(disp["cpu"]), 1e-30))
     out["intact_displacements_rel_l2"] = rel
     out["intact_displacements_ok"] = rel < 1e-4
+
+    # Graph vs kernel-by-kernel on the device itself (on the CPU the graph is forced: Warp captures there too).
+    runs = {}
+    for graph in (True, False):
+        sim = lattice_sim(side, device, graph=graph)
+        if graph:
+            force_graph(sim)
+        sim.step(500)
+        runs[graph] = sim
+    g, p = runs[True], runs[False]
+    rel = float(np.linalg.norm(g.displacements - p.displacements) / max(np.linalg.norm(p.displacements), 1e-30))
+    out["graph_vs_plain_rel_l2"] = rel
+    out["graph_replays"] = g.graph.replay_count
+    out["graph_ok"] = rel < 1e-4 and g.graph.replay_count > 0 and g.graph.failed is None
+    out["clock_equals_time"] = all(float(s.state.clock.numpy()[0]) == s.state.time for s in (g, p))
 
     stats = {}
     for dev in ("cpu", device):
@@ -168,6 +197,22 @@ def main() -> None:
         del sim
     result["bandwidth_fraction"] = fractions[-1]
 
+    # Launch overhead: the 50k lattice with and without a graph.
+    steps = 200 if device != "cpu" else 20
+    compare = {}
+    for graph in (True, False):
+        sim = lattice_sim(sizes["50k"], device, graph=graph)
+        if graph:
+            force_graph(sim)
+        compare["graph" if graph else "plain"] = steps / time_steps(sim, steps)
+        if graph:
+            compare["graph_failed"] = repr(sim.graph.failed) if sim.graph.failed else None
+        del sim
+    compare["speedup"] = compare["graph"] / compare["plain"]
+    result["graph_vs_plain_50k"] = compare
+    print(f"50k   graph {compare['graph']:.4g} steps/s, plain {compare['plain']:.4g} steps/s "
+          f"(x{compare['speedup']:.2f})", flush=True)
+
     overrides = ["run.dt=1e-5"] + (["mesh.width=40", "mesh.height=40", "mesh.origin=[-20,0]",
                                     "mesh.refine=[]", "mesh.spacing=1.5"] if args.small else [])
     sim = Simulation("sphere_bow", device=device, overrides=overrides)
@@ -193,6 +238,8 @@ def main() -> None:
     for label, r in result["sizes"].items():
         print(f"| {label} | {r['bonds']:,} | {r['ms_per_step']:.3f} | {result['bond_updates_per_s'][label]:.3g} | "
               f"{r['bandwidth_fraction']:.2f} |")
+    c = result["graph_vs_plain_50k"]
+    print(f"50k graph vs plain: {c['graph']:.4g} vs {c['plain']:.4g} steps/s (x{c['speedup']:.2f})")
     print(f"sphere_bow dt=1e-5: {result['sphere_bow_steps_per_s']:.3g} steps/s, 7e6 steps projected "
           f"{result['sphere_bow_70s_projected_s']:.0f} s; copy {ceiling / 1e9:.0f} GB/s; wrote {target}")
 
