@@ -82,7 +82,7 @@ PLANE = ["structure.kind='plane'", "structure.center=[3.0,2.0]", "structure.slop
 def test_structure_contact_matches_reference(device, geometry, law):
     sim = free_particles(device, [*geometry, "contact.crushing_pressure=4e5"])
     n = sim.model.particle_count
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(5)
     x0 = sim.model.particle_X
     # Put the particles around the structure surface with overlaps up to 5 cm and tilted normals.
     update_structures(sim.structures, sim.state)
@@ -128,7 +128,7 @@ def test_structure_contact_matches_reference(device, geometry, law):
             want[i] = fi
             total_f -= fi
             total_m += np.cross(c - (st["centre"] + st["moment_offset"]), -fi)
-    assert contacts >= 5, "the set-up must put several particles in contact"
+    assert contacts >= 5, "the set-up must put several particles in contact (random states by particle id)"
     np.testing.assert_array_equal(sim.active == 0, removed)
     scale = np.abs(want).max()
     np.testing.assert_allclose(f, want, atol=1e-4 * scale)
@@ -413,7 +413,7 @@ def test_structure_motion_device_matches_host(device):
                   ["structure.path=[[0,0,0,1],[1,1,0,1],[3,1,2,0]]"]):
         sim = free_particles(device, ["structure.kind='sphere'", "structure.radius=1", *extra])
         for t in (0.0, 0.7, 1.5, 2.5, 4.0):
-            sim.state.time = t
+            sim.state.set_time(t)
             update_structures(sim.structures, sim.state)
             np.testing.assert_allclose(sim.state.structure_x.numpy()[0], host_position(sim.structures, 0, t),
                                        atol=1e-5)

@@ -15,6 +15,7 @@ from .sim.model import BOND_BROKEN, BOND_INTACT, MODEL_THESIS
 from .dynamic.candidates import allocate_candidates, make_finder
 from .sim.structures import host_position
 from .solvers import explicit
+from .solvers.graph import StepGraph, graph_enabled
 from .solvers.timestep import critical_time_step
 
 
@@ -75,6 +76,9 @@ class Simulation:
                 )
         self.model.info["time_step"] = {**self.dt_bound.as_dict(), "dt": self.dt}
         self._max_speed = 0.05 * np.sqrt(case.ice.youngs_modulus / case.ice.density)  # far above any ice motion
+        # One graph per candidate-check interval: between replays the host only reads the stale flag.
+        self.graph = (StepGraph(self.device, self.CANDIDATE_CHECK_STEPS)
+                      if graph_enabled(case.run.graph, self.device) else None)
 
     # --- stepping -------------------------------------------------------------------------------
 
@@ -83,17 +87,26 @@ class Simulation:
     CANDIDATE_CHECK_STEPS = 10
 
     def step(self, count: int = 1) -> None:
+        """Advance `count` steps. With a graph, whole check intervals are replayed as one graph; steps
+        outside them (a count or start off the interval) are launched one by one, identically. Candidate
+        updates (host work) run in the normal floating-point environment, the kernels with denormals
+        flushed (rmib.sim.fpenv)."""
+        every = self.CANDIDATE_CHECK_STEPS
         done = 0
         while done < count:
-            chunk = count - done
-            if self.finder is not None:
-                if self.state.step % self.CANDIDATE_CHECK_STEPS == 0:
-                    self.update_candidates()  # host work: in the normal floating-point environment
-                chunk = min(chunk, self.CANDIDATE_CHECK_STEPS - self.state.step % self.CANDIDATE_CHECK_STEPS)
+            on_check = self.state.step % every == 0
+            if self.finder is not None and on_check:
+                self.update_candidates()
             with flushed_denormals():
-                for _ in range(chunk):
-                    explicit.step(self.model, self.state, self.dt, self.candidates)
-            done += chunk
+                if self.graph is not None and on_check and count - done >= every:
+                    self.graph.run(self.model, self.state, self.dt, self.candidates)
+                    done += every
+                else:
+                    # one by one up to the next check step (or the end of the call)
+                    chunk = min(count - done, every - self.state.step % every)
+                    for _ in range(chunk):
+                        explicit.step(self.model, self.state, self.dt, self.candidates)
+                    done += chunk
 
     def update_candidates(self, force: bool = False) -> bool:
         """Rebuild the contact candidates when the finder says they are stale; True if rebuilt."""
@@ -120,6 +133,10 @@ class Simulation:
             self.check_stable()
 
     def check_stable(self) -> None:
+        clock = float(self.state.clock.numpy()[0])
+        if clock != self.state.time:  # the kernels read the clock: a host-only write of time would be ignored
+            raise RuntimeError(f"device clock {clock!r} s != state.time {self.state.time!r} s: set the time with "
+                               f"state.set_time(t), not by assigning state.time")
         v = self.state.particle_v.numpy()
         speeds = np.sqrt((v.astype(np.float64) ** 2).sum(axis=1)) if len(v) else np.zeros(1)
         worst = int(np.argmax(np.where(np.isfinite(speeds), speeds, np.inf)))
