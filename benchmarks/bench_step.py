@@ -148,7 +148,8 @@ def write_results(results: list[dict], lammps: dict | None, passes: dict | None 
              f"({m['cpu_count']} cores), {m['platform']}, Python {m['python']}. Warp's CPU backend runs a kernel on one "
              "thread; LAMMPS ran 1 MPI rank x 1 OpenMP thread, in the same invocation.", "",
              "Full rmib step = LMN normals + bonds (axial, two tangent-plane springs, failure, broken-bond friction)"
-             " + gravity/buoyancy/drag/loads + integration, float32.", "",
+             " + gravity/buoyancy/drag/loads + integration, float32, stepped as `Simulation.step` does (10-step "
+             "graphs replayed, run.graph = true).", "",
              "| problem | device | particles | bonds | steps | ms/step | particle-steps/s | bond-updates/s |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in results:
