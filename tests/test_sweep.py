@@ -354,3 +354,13 @@ def test_gpu_device_per_local_worker():
     assert pick_device("cuda", 3, 4, env={"CUDA_VISIBLE_DEVICES": "2"}) == "cuda"  # the worker sees its own GPU
     assert pick_device("cuda", "tcp://x", 4, env={}) == "cuda"
     assert pick_device("cuda:2", 0, 4, env={}) == "cuda:2" and pick_device("cpu", 1, 4, env={}) == "cpu"
+
+
+def test_quick_option_uses_the_quick_variant():
+    """`rmib sweep NAME --quick` = `quick = true` in the file: the base case's [quick] overrides, other run ids."""
+    full = load_sweep("inclined_plane_thickness_slope")
+    quick = load_sweep("inclined_plane_thickness_slope", quick=True)
+    assert not full.file.quick and quick.file.quick and quick.base_name.endswith("-quick")
+    assert quick.base_data["mesh"]["width"] < full.base_data["mesh"]["width"]
+    ids = lambda spec: {r.run_id for r in expand(spec)}  # noqa: E731
+    assert len(ids(quick)) == len(ids(full)) == 45 and not ids(quick) & ids(full)

@@ -182,12 +182,14 @@ def sweep(
     retry_failed: bool = typer.Option(False, "--retry-failed", help="Run again the runs recorded as unstable/error."),
     dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and exit."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    quick: bool = typer.Option(False, "--quick", help="Every run uses its case's short, coarse [quick] variant "
+                               "(default output runs/sweeps/NAME-quick)."),
 ):
     """Run a parameter study on Dask; write OUT/sweep.csv, OUT/sweep.parquet, plots and OUT/runs/<id>/."""
     from .sweep import expand, load_sweep
 
     try:
-        spec = load_sweep(sweep_file)
+        spec = load_sweep(sweep_file, quick=quick)
         runs = expand(spec)
     except CaseError as exc:
         _fail(str(exc))
@@ -203,7 +205,7 @@ def sweep(
         _fail(f"rmib sweep needs Dask and pyarrow ({exc.name} is missing): pip install 'rmib[sweep]'")
     from .sweep import run_sweep
 
-    out = out or Path("runs") / "sweeps" / spec.name
+    out = out or Path("runs") / "sweeps" / (f"{spec.name}-quick" if spec.file.quick else spec.name)
     try:
         outcome = run_sweep(spec, out, scheduler=scheduler, workers=workers, gpu=gpu, device=device,
                             retry_failed=retry_failed, progress=not no_progress)

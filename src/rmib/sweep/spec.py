@@ -219,8 +219,9 @@ def parse_sweep(data: dict, name: str = "sweep", source: Path | None = None) -> 
                      vary=vary, seeds=seeds, source=source)
 
 
-def load_sweep(source: str | Path) -> SweepSpec:
-    """Read and validate a sweep TOML file, or a shipped example by name (`rmib.sweeps`)."""
+def load_sweep(source: str | Path, quick: bool = False) -> SweepSpec:
+    """Read and validate a sweep TOML file, or a shipped example by name (`rmib.sweeps`).
+    quick: run every case's [quick] variant (as `quick = true` in the file; `rmib sweep --quick`)."""
     path = Path(source)
     if not path.is_file():
         from importlib import resources
@@ -237,6 +238,8 @@ def load_sweep(source: str | Path) -> SweepSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"sweep '{source}': invalid TOML: {exc}") from None
+    if quick:
+        data["quick"] = True
     return parse_sweep(data, path.stem, path)
 
 
