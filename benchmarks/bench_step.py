@@ -80,6 +80,7 @@ def breakdown(name: str, device: str, repeat: int = 200) -> dict:
     from rmib.forces import bonds
     from rmib.forces.contacts import eval_ice_contact_forces
     from rmib.forces.environment import eval_environment_forces
+    from rmib.sim.fpenv import flushed_denormals
     from rmib.solvers.integrate import integrate
 
     sim, _, _ = build(name, device)
@@ -103,17 +104,18 @@ def breakdown(name: str, device: str, repeat: int = 200) -> dict:
               "environment": lambda: eval_environment_forces(m, s),
               "integration": lambda: integrate(m, s, 0.0)}  # dt = 0: the state stays put while timing
     out = {}
-    for label, fn in passes.items():
-        fn()
-        wp.synchronize_device(sim.device)
-        best = float("inf")
-        for _ in range(5):  # best of 5: the least disturbed by other load on the machine
-            t0 = time.perf_counter()
-            for _ in range(repeat // 5):
-                fn()
+    with flushed_denormals():  # as Simulation.step runs the kernels (a sheet at rest has denormals)
+        for label, fn in passes.items():
+            fn()
             wp.synchronize_device(sim.device)
-            best = min(best, (time.perf_counter() - t0) / (repeat // 5))
-        out[label] = 1e3 * best
+            best = float("inf")
+            for _ in range(5):  # best of 5: the least disturbed by other load on the machine
+                t0 = time.perf_counter()
+                for _ in range(repeat // 5):
+                    fn()
+                wp.synchronize_device(sim.device)
+                best = min(best, (time.perf_counter() - t0) / (repeat // 5))
+            out[label] = 1e3 * best
     return out
 
 
