@@ -272,16 +272,44 @@ def t5c_floating_patch_failure(sp: Specimen) -> list[dict]:
     bt = sim.state.bond_break_time.numpy()
     if not (bt >= 0).any():
         return [record("T5c.first_failure_load", math.inf, P_w, "N", 0.0, low=21 / 26, high=35 / 26)]
-    first = bt[bt >= 0].min()
+    first = float(bt[bt >= 0].min())
     load = rate * first
-    b0 = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))[0]
-    i, j = sim.mesh.bonds[b0]
-    p = sim.mesh.points
-    d = p[j] - p[i]
-    r = 0.5 * (p[i] + p[j])
-    cos = abs(d @ r) / (np.linalg.norm(d) * max(np.linalg.norm(r), 1e-9))
+    # Under the patch the plate stress is nearly isotropic (sigma_r ~ sigma_theta), so which single bond
+    # goes first is a near-tie; the cracks that run out of the loaded area are what must be radial (the
+    # hoop stress dominates outside it). Load on until cracks reach 2 a (at most to 1.5x the first load,
+    # below the circumferential cracking load of ~2-4x) and measure their direction there.
+    while sim.state.time < 1.5 * first and crack_reach(sim) < 2 * a:
+        sim.advance(0.05 * first)
+    share = radial_crack_share(sim, a)
     return [record("T5c.first_failure_load", load, P_w, "N", 0.0, low=21 / 26, high=35 / 26),
-            record("T5c.first_crack_radial", cos, 1.0, "|cos(bond, radius)|", 0.0, low=-1.0, high=math.cos(math.pi / 4))]
+            record("T5c.radial_crack_share", share, 1.0, "-", 0.0, low=0.5, high=1.0)]
+
+
+def crack_reach(sim) -> float:
+    """Largest distance of a broken bond's midpoint from the origin [m] (0 when none is broken)."""
+    broken = sim.state.bond_state.numpy() != 0
+    if not broken.any():
+        return 0.0
+    p = sim.mesh.points[sim.mesh.bonds[broken]]
+    return float(np.linalg.norm(p.mean(axis=1), axis=1).max())
+
+
+def radial_crack_share(sim, inner_radius: float) -> float:
+    """Length share of crack path that runs radially (within 45 deg of the direction from the load at the
+    origin), outside `inner_radius`; 0 when no crack reaches beyond it."""
+    from ..analysis.cracks import crack_geometry, crack_segments
+
+    broken = sim.state.bond_state.numpy() != 0
+    a, b, _ = crack_segments(crack_geometry(sim.mesh), broken)
+    mid = 0.5 * (a + b)
+    r = np.linalg.norm(mid, axis=1)
+    out = r > inner_radius
+    if not out.any():
+        return 0.0
+    seg = (b - a)[out]
+    length = np.linalg.norm(seg, axis=1)
+    radial = np.abs(np.einsum("ij,ij->i", seg, mid[out])) >= np.cos(np.pi / 4) * length * r[out]
+    return float(length[radial].sum() / max(length.sum(), 1e-12))
 
 
 # ----------------------------------------------------------------------------------------------
