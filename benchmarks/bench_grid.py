@@ -25,27 +25,17 @@ from bench_delaunay import SKIN, SPACING, scenario  # noqa: E402  (same sheets, 
 SECTION = "## Contact search: grid vs Delaunay"
 
 
-def neighbor_csr(n: int, bonds: np.ndarray):
-    """Bonded-neighbour CSR (offsets, index, bond id) as the Model stores it."""
-    i = np.concatenate([bonds[:, 0], bonds[:, 1]])
-    j = np.concatenate([bonds[:, 1], bonds[:, 0]])
-    b = np.concatenate([np.arange(len(bonds))] * 2)
-    order = np.lexsort((j, i))
-    offsets = np.zeros(n + 1, np.int32)
-    np.cumsum(np.bincount(i, minlength=n), out=offsets[1:])
-    return offsets, j[order].astype(np.int32), b[order].astype(np.int32)
-
-
 def grid_rebuild(n_target: int, repeat: int = 3) -> dict:
     import warp as wp
 
     wp.config.quiet = True
     wp.init()
     from rmib.dynamic.candidates import HashGridFinder, allocate_candidates
+    from rmib.mesh.geometry import neighbor_csr
 
     X, u, bonds, bond_state = scenario("broken", n_target)
     n, dev = len(X), "cpu"
-    off, idx, bid = neighbor_csr(n, bonds)
+    off, idx, bid = neighbor_csr(bonds, n)
     r = np.full(n, 0.5 * SPACING)
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=dev)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=dev)  # noqa: E731

@@ -87,18 +87,8 @@ def breakdown(name: str, device: str, repeat: int = 200) -> dict:
     sim.step(20)
     m, s, dt = sim.model, sim.state, sim.dt
 
-    def lmn():
-        wp.launch(bonds.lmn_normal_kernel, dim=m.particle_count, device=m.device,
-                  inputs=[m.neighbor_rest, m.neighbor_offsets, m.neighbor_index, m.neighbor_bond,
-                          m.particle_moment_scale, int(m.breakable), s.particle_u, s.bond_state],
-                  outputs=[s.particle_normal, s.particle_normal_ok, s.particle_moment])
-
-    def smoothing():
-        wp.launch(bonds.stress_smoothing_kernel, dim=m.particle_count, device=m.device,
-                  inputs=[m.neighbor_offsets, m.neighbor_index, m.neighbor_bond, m.particle_area, s.bond_state,
-                          s.particle_normal, s.particle_moment], outputs=[s.particle_stress])
-
-    passes = {"normals + moment virial": lmn, "bending-stress smoothing": smoothing,
+    passes = {"normals + moment virial": lambda: bonds.eval_lmn_normals(m, s),
+              "bending-stress smoothing": lambda: bonds.eval_bending_stress(m, s),
               "static bonds (forces, failure)": lambda: bonds.eval_bond_forces(m, s, dt),
               "ice-ice contacts": lambda: eval_ice_contact_forces(m, s, sim.candidates, dt),
               "environment": lambda: eval_environment_forces(m, s),

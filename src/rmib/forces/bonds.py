@@ -448,20 +448,29 @@ def eval_normals(model: Model, state: State) -> None:
             outputs=[state.particle_normal, state.particle_normal_ok],
         )
         return
-    moment = int(model.breakable)
+    eval_lmn_normals(model, state)
+    if model.breakable:
+        eval_bending_stress(model, state)
+
+
+def eval_lmn_normals(model: Model, state: State) -> None:
+    """Default model: LMN normals and (breakable) the moment virial, one pass over the neighbours."""
     wp.launch(
         lmn_normal_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.neighbor_rest, model.neighbor_offsets, model.neighbor_index, model.neighbor_bond,
-                model.particle_moment_scale, moment, state.particle_u, state.bond_state],
+                model.particle_moment_scale, int(model.breakable), state.particle_u, state.bond_state],
         outputs=[state.particle_normal, state.particle_normal_ok, state.particle_moment],
     )
-    if moment:
-        wp.launch(
-            stress_smoothing_kernel, dim=model.particle_count, device=model.device,
-            inputs=[model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, model.particle_area,
-                    state.bond_state, state.particle_normal, state.particle_moment],
-            outputs=[state.particle_stress],
-        )
+
+
+def eval_bending_stress(model: Model, state: State) -> None:
+    """One-ring smoothing of the moment virial into the bending stress (after eval_lmn_normals)."""
+    wp.launch(
+        stress_smoothing_kernel, dim=model.particle_count, device=model.device,
+        inputs=[model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, model.particle_area,
+                state.bond_state, state.particle_normal, state.particle_moment],
+        outputs=[state.particle_stress],
+    )
 
 
 def eval_bond_forces(model: Model, state: State, dt: float) -> None:

@@ -72,15 +72,20 @@ def _check_len(kind: str, name: str, arr: np.ndarray, length: int, allow_vec: bo
     return np.ascontiguousarray(a)
 
 
-def build_mesh(points, point_data=None, bonds=None, bond_data=None) -> meshio.Mesh:
-    """The meshio Mesh for one frame (vertex block for particles, line block for bonds)."""
+def _frame_arrays(points, point_data, bonds, bond_data):
+    """Checked arrays of one frame: points (n, 3), bonds (b, 2), point data and bond data by name."""
     p = _as_points(points)
     n = len(p)
     b = _as_bonds(bonds, n)
-    nb = len(b)
-
     pdata = {k: _check_len("point_data", k, v, n, allow_vec=True) for k, v in (point_data or {}).items()}
-    bdata = {k: _check_len("bond_data", k, v, nb, allow_vec=False) for k, v in (bond_data or {}).items()}
+    bdata = {k: _check_len("bond_data", k, v, len(b), allow_vec=False) for k, v in (bond_data or {}).items()}
+    return p, b, pdata, bdata
+
+
+def build_mesh(points, point_data=None, bonds=None, bond_data=None) -> meshio.Mesh:
+    """The meshio Mesh for one frame (vertex block for particles, line block for bonds)."""
+    p, b, pdata, bdata = _frame_arrays(points, point_data, bonds, bond_data)
+    n, nb = len(p), len(b)
 
     cells = [("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))]
     if nb:
@@ -323,12 +328,8 @@ def write_vtkhdf(path, points, point_data=None, bonds=None, bond_data=None) -> N
     layout, atomically."""
     import h5py
 
-    p = _as_points(points)
-    n = len(p)
-    b = _as_bonds(bonds, n)
-    nb = len(b)
-    pdata = {k: _check_len("point_data", k, v, n, allow_vec=True) for k, v in (point_data or {}).items()}
-    bdata = {k: _check_len("bond_data", k, v, nb, allow_vec=False) for k, v in (bond_data or {}).items()}
+    p, b, pdata, bdata = _frame_arrays(points, point_data, bonds, bond_data)
+    n, nb = len(p), len(b)
     conn = np.concatenate([np.arange(n, dtype=np.int64), b.reshape(-1)])
     offsets = np.concatenate([np.arange(n + 1, dtype=np.int64), n + 2 * np.arange(1, nb + 1, dtype=np.int64)])
     types = np.concatenate([np.full(n, VTK_VERTEX, np.uint8), np.full(nb, VTK_LINE, np.uint8)])

@@ -131,6 +131,21 @@ def _csr(keys: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return order, offsets.astype(np.int32)
 
 
+def neighbor_csr(bonds: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bonded-neighbour CSR of n nodes: (offsets (n+1,), neighbour id, bond id), int32.
+
+    Each bond (i, j) contributes i->j and j->i; a node's entries are ordered by neighbour id."""
+    bonds = np.asarray(bonds, dtype=np.int64)
+    bond_ids = np.arange(len(bonds))
+    src = np.concatenate([bonds[:, 0], bonds[:, 1]])
+    dst = np.concatenate([bonds[:, 1], bonds[:, 0]])
+    bid = np.concatenate([bond_ids, bond_ids])
+    order = np.lexsort((dst, src))
+    offsets = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(src, minlength=n), out=offsets[1:])
+    return offsets, dst[order].astype(np.int32), bid[order].astype(np.int32)
+
+
 def mesh_from_arrays(points, triangles) -> SheetMesh:
     """Build a SheetMesh (bonds, areas, boundary flags, CSR arrays) from a triangulation.
 
@@ -175,16 +190,7 @@ def mesh_from_arrays(points, triangles) -> SheetMesh:
     node_is_boundary[bonds[bond_is_boundary].ravel()] = True
     particle_area = np.bincount(tri.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
 
-    # Neighbour CSR: each bond contributes i->j and j->i; bonds are sorted, so entries of
-    # a node come out ordered by neighbour id after the stable sort on the source node.
-    bond_ids = np.arange(len(bonds))
-    src = np.concatenate([bonds[:, 0], bonds[:, 1]])
-    dst = np.concatenate([bonds[:, 1], bonds[:, 0]])
-    bid = np.concatenate([bond_ids, bond_ids])
-    order = np.lexsort((dst, src))
-    neighbor_offsets = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(np.bincount(src, minlength=n), out=neighbor_offsets[1:])
-
+    neighbor_offsets, neighbor_index, neighbor_bond = neighbor_csr(bonds, n)
     ring_order, ring_offsets = _csr(tri.ravel(), n)
     ring_triangles = (ring_order // 3).astype(np.int32)
 
@@ -197,8 +203,8 @@ def mesh_from_arrays(points, triangles) -> SheetMesh:
         particle_area=particle_area,
         node_is_boundary=node_is_boundary,
         neighbor_offsets=neighbor_offsets,
-        neighbor_index=dst[order].astype(np.int32),
-        neighbor_bond=bid[order].astype(np.int32),
+        neighbor_index=neighbor_index,
+        neighbor_bond=neighbor_bond,
         ring_offsets=ring_offsets,
         ring_triangles=ring_triangles,
     )

@@ -189,13 +189,7 @@ def jitter_interior(mesh: dict, size: SizingField, seed: int, fraction: float = 
     radius = fraction * size(points) * np.sqrt(rng.random(len(points)))
     angle = rng.random(len(points)) * 2.0 * np.pi
     target = points + np.where(movable, radius, 0.0)[:, None] * np.c_[np.cos(angle), np.sin(angle)]
-    for _attempt in range(8):
-        bad = triangle_areas(target, tris) <= 0.0
-        if not bad.any():
-            break
-        revert = np.zeros(len(points), dtype=bool)
-        revert[tris[bad].ravel()] = True
-        target[revert] = points[revert]
+    revert_folded(target, points, tris, attempts=8)
     base = {"vertices": target, "segments": mesh["segments"]}
     if "holes" in mesh and len(mesh["holes"]):
         base["holes"] = mesh["holes"]
@@ -203,6 +197,19 @@ def jitter_interior(mesh: dict, size: SizingField, seed: int, fraction: float = 
     if len(out["vertices"]) != len(points):
         raise MeshError("mesh seed: re-triangulation of the perturbed nodes inserted Steiner points")
     return {**mesh, "vertices": target, "triangles": out["triangles"]}
+
+
+def revert_folded(target: np.ndarray, points: np.ndarray, tris: np.ndarray, attempts: int) -> bool:
+    """Move back to `points` (in place in `target`) the nodes of every triangle that the move would fold,
+    up to `attempts` rounds; True when no triangle is folded (checked before each round)."""
+    for _attempt in range(attempts):
+        bad = triangle_areas(target, tris) <= 0.0
+        if not bad.any():
+            return True
+        revert = np.zeros(len(points), dtype=bool)
+        revert[tris[bad].ravel()] = True
+        target[revert] = points[revert]
+    return False
 
 
 def lloyd_smooth(mesh: dict, size: SizingField, iterations: int) -> tuple[np.ndarray, np.ndarray]:
@@ -224,14 +231,7 @@ def lloyd_smooth(mesh: dict, size: SizingField, iterations: int) -> tuple[np.nda
         target = np.where(movable[:, None], _ring_centroids(points, tris, weight), points)
         # Guard: never fold a triangle of the current connectivity, so nodes cannot cross the
         # boundary or each other (matters near reflex corners); revert offending nodes.
-        for _attempt in range(4):
-            bad = triangle_areas(target, tris) <= 0.0
-            if not bad.any():
-                break
-            revert = np.zeros(len(points), dtype=bool)
-            revert[tris[bad].ravel()] = True
-            target[revert] = points[revert]
-        else:
+        if not revert_folded(target, points, tris, attempts=4):
             break
         out = triangle.triangulate({"vertices": target, **base}, "pQ")
         if len(out["vertices"]) != len(points):
