@@ -325,29 +325,12 @@ def test_t6_sliding_iff_tan_theta_above_mu(device, theta, slides):
 # T7: rafting
 
 
-def test_t7_offset_pieces_raft_instead_of_locking(device):
+def test_t7_offset_pieces_raft_instead_of_locking(rafting_pieces):
     """Two floating pieces (one sheet cut along x = 5 m) pushed together with the left piece h/2 higher:
     the rim contact tilts the normal and one piece rides over (or under) the other instead of stopping."""
-    h = 0.3
-    sim = Simulation("default", device=device, overrides=[
-        "load=[]", "mesh.refine=[]", "bond.calibrate=false", "mesh.lloyd_iterations=3",
-        "mesh.width=10", "mesh.height=3", "mesh.origin=[0,0]", "mesh.spacing=0.5", "contact.detection=grid",
-        "bond.breakable=false", "contact.ice_ice_friction=0.05",
-        "hold=[{shape='edge', side='left', fix=['x','y'], velocity=[0.5,0,0]}, "
-        "{shape='edge', side='right', fix=['x','y']}]"])
+    sim, left = rafting_pieces("grid")  # a 5 cm gap (rim to rim) and the left piece lifted by h/2
+    h = sim.case.ice.thickness
     X = sim.model.particle_X
-    left = X[:, 0] < 5.0
-    bonds = sim.mesh.bonds
-    cut = left[bonds[:, 0]] != left[bonds[:, 1]]
-    state = sim.state.bond_state.numpy()
-    state[cut] = BOND_RELEASED
-    sim.state.bond_state.assign(state)
-    # A 5 cm gap (rim to rim) and the left piece lifted by h/2.
-    u = np.zeros((sim.model.particle_count, 3))
-    u[left, 0] = -0.05 - (5.0 - X[left, 0].max())
-    u[left, 2] = 0.5 * h
-    set_state(sim, u)
-    sim.update_candidates(force=True)
     edge0 = X[~left, 0].min()
     sim.advance(4.0)  # 2 m of push
     x = sim.positions

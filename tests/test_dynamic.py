@@ -231,35 +231,13 @@ def test_closure_recovers_contacts_in_piles(device):
     assert f.last["closure_count"] > 0
 
 
-def rafting_sim(device: str, detection: str) -> Simulation:
-    """Two floating pieces (cut at x = 5 m) pushed together, the left one h/2 higher (T7, shortened)."""
-    sim = Simulation("default", device=device, overrides=[
-        "load=[]", "mesh.refine=[]", "bond.calibrate=false", "mesh.lloyd_iterations=3",
-        "mesh.width=10", "mesh.height=3", "mesh.origin=[0,0]", "mesh.spacing=0.5", f"contact.detection={detection}",
-        "bond.breakable=false", "contact.ice_ice_friction=0.05",
-        "hold=[{shape='edge', side='left', fix=['x','y'], velocity=[0.5,0,0]}, "
-        "{shape='edge', side='right', fix=['x','y']}]"])
-    X = sim.model.particle_X
-    left = X[:, 0] < 5.0
-    bonds = sim.mesh.bonds
-    state = sim.state.bond_state.numpy()
-    state[left[bonds[:, 0]] != left[bonds[:, 1]]] = BOND_RELEASED
-    sim.state.bond_state.assign(state)
-    u = np.zeros((sim.model.particle_count, 3), np.float32)
-    u[left, 0] = -0.05 - (5.0 - X[left, 0].max())
-    u[left, 2] = 0.15
-    sim.state.particle_u.assign(u)
-    sim.update_candidates(force=True)
-    return sim
-
-
-def test_simulation_with_delaunay_matches_grid(device):
+def test_simulation_with_delaunay_matches_grid(rafting_pieces):
     """The run loop with contact.detection = 'delaunay': the rafting pieces move as with the hash grid
     (same contacts), with zero missed contacts along the way; a checkpoint restore rebuilds the same
     check data."""
     runs = {}
     for detection in ("grid", "delaunay"):
-        sim = rafting_sim(device, detection)
+        sim, _ = rafting_pieces(detection)
         missed = 0
         for _ in range(2):
             sim.advance(0.1)
