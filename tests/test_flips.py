@@ -143,3 +143,36 @@ def test_fallback_on_inverted_mesh(device):
     q[:m.particle_count] = mirrored
     res = ft.repair(q, max_halvings=0)
     assert not res.ok and res.reason == "inverted"
+
+
+def test_static_gate_skips_bonded_flips_and_misses_no_contact(device):
+    """The broken sheet bent in small increments (each below the displacement check): the static gate
+    (default) leaves out only facets whose flip would make a static edge, so its Delaunay check flags
+    less often than the range gate alone; no contact is missed after any increment, and a final repair
+    gives both the brute-force candidates."""
+    m, s = broken_sheet(device)
+    u0, X = s.particle_u.numpy().copy(), m.particle_X
+    finders = {gate: DelaunayFinder(SKIN, static_gate=gate) for gate in (True, False)}
+    cands = {g: f.build(m, s, allocate_candidates(m.particle_count, 64, device)) for g, f in finders.items()}
+    n = m.particle_count
+    static = set(map(tuple, np.sort(m.host["mesh"].bonds, axis=1).tolist()))
+    ranged = {tuple(sorted(f[3:])) for f in finders[False].facets.numpy().tolist()}
+    gated = {tuple(sorted(f[3:])) for f in finders[True].facets.numpy().tolist()}
+    assert gated == ranged - static and ranged & static  # only bonded flips are left out
+    flags = {True: 0, False: 0}
+    rng = np.random.default_rng(4)
+    for k in range(1, 41):
+        u = u0.copy()
+        kappa = 4e-4 * k  # curvature [1/m]: up to 0.5 m of deflection at the sheet's ends
+        u[:, 2] += 0.5 * kappa * (X[:, 0] - 8.0) ** 2 + 0.3 * kappa * (X[:, 1] - 6.0) ** 2
+        u += rng.normal(0.0, 5e-4, u.shape)
+        s.particle_u.assign(u.astype(np.float32))
+        for gate, f in finders.items():
+            flags[gate] += f.delaunay_stale(m, s, cands[gate])
+            if f.is_stale(m, s, cands[gate]):
+                cands[gate] = f.update(m, s, cands[gate])
+        assert missed_contacts(m, s, cands[True]) == 0, f"increment {k}"
+    assert flags[True] < flags[False], flags
+    brute = pair_set(BruteForceFinder(SKIN).build(m, s, allocate_candidates(n, 64, device)).pairs())
+    for gate, f in finders.items():
+        assert pair_set(f.update(m, s, cands[gate]).pairs()) == brute

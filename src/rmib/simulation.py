@@ -53,7 +53,7 @@ class Simulation:
         self.state = initial_state(self.model)
         self.structures = self.model.structures
         self.skin = case.contact.skin if case.contact.skin is not None else 0.5 * case.ice.thickness
-        self.finder = make_finder(case.contact.detection, self.skin)
+        self.finder = make_finder(case.contact.detection, self.skin, case.contact.delaunay_gate)
         self.candidates = None
         if self.finder is not None:
             self.candidates = allocate_candidates(self.model.particle_count, 2 * self.model.particle_count + 64,

@@ -459,7 +459,7 @@ class DelaunayFinder(SkinFinder):
 
     def __init__(self, skin: float, backend: str = "auto", jitter: float = 0.0, tolerance: float = 1e-9,
                  closure: bool = True, check: bool = True, all_facets: bool = False, repair: bool = True,
-                 max_flips: int = 20000, ring: int | None = None):
+                 max_flips: int = 20000, ring: int | None = None, static_gate: bool = True):
         super().__init__(skin)
         self.backend = backend
         self.jitter = float(jitter)
@@ -470,6 +470,8 @@ class DelaunayFinder(SkinFinder):
         self.repair = bool(repair)
         "Repair a stale triangulation by flips (flips.py) before falling back to a full rebuild."
         self.max_flips = int(max_flips)
+        self.static_gate = bool(static_gate)
+        "Leave out of the device check the facets whose flip would make a static edge (see _gate)."
         self.ring = (RING_POINTS if self.repair else 0) if ring is None else int(ring)
         "Far points around the sheet (far_points): with them the hull never changes, which the repair needs."
         self._complex: ExtendedComplex | None = None
@@ -543,7 +545,7 @@ class DelaunayFinder(SkinFinder):
         t1 = time.perf_counter()
         self._complex = None  # the flipped complex is made on demand (`complex`)
         self._apply_edge_log(ft.edge_log, model)
-        facets = res.stored if self.check else np.zeros((0, 5), np.int32)
+        facets = self._gate(res.stored, model) if self.check else np.zeros((0, 5), np.int32)
         self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32,
                                device=model.device)
         st["bytes_moved"] += int(facets.nbytes)
@@ -654,9 +656,24 @@ class DelaunayFinder(SkinFinder):
                     sel &= within_reach(de, x, r, 2.0 * self.skin)
                 return sel
 
-            facets = interior_facets(cx, keep)
+            facets = self._gate(interior_facets(cx, keep), model)
         self._upload_check(model, cx, facets)
         return facets
+
+    def _gate(self, facets: np.ndarray, model: Model) -> np.ndarray:
+        """The static gate: drop the facets (a, b, c, d, e) whose flip would make edge d-e of a static bond.
+
+        Such a flip cannot change the candidates (intact bonds are never candidates; a broken bond acts
+        through the bond law, and once released through the displacement check, candidates.py), and a bent,
+        cracked sheet flips the diagonals of its bonded quads at nearly every check: on the sphere_bow
+        preset every facet that raised the flag was of this kind, and the repairs took half the wall time.
+        What it gives up is the flips such a flip could set off (edges from d or e to the cavity's
+        neighbours) until the next repair, as the range gate does for flips beyond reach; the closure
+        and the displacement check cover those (measured with contact.check_missed, docs/dynamic-bonds.md)."""
+        if not self.static_gate or not len(facets):
+            return facets
+        de = facets[:, 3:5].astype(np.int64)
+        return facets[~in_sorted(edge_keys(de, model.particle_count), self._static_keys(model))]
 
     def _build_tiny(self, model, state, cand, x, r, active, bond_state, t0):
         from .candidates import all_pairs_within

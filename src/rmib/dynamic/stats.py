@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..sim.model import BOND_INTACT, Model, State
-from .candidates import ContactCandidates, all_pairs_within, host_positions
+from .candidates import ContactCandidates, host_positions
 from .delaunay import edge_keys, in_contact
 
 DYNAMIC_COLUMNS = ("time", "dynamic_count", "in_range_count", "contact_count", "rebuild_count")
@@ -56,12 +56,19 @@ def dynamic_bond_stats(model: Model, state: State, cand: ContactCandidates, find
 
 def missed_contacts(model: Model, state: State, cand: ContactCandidates, return_pairs: bool = False):
     """Brute-force contacts (center distance < r_i + r_j, both active, not joined by an intact bond) that are
-    in neither the static bonds nor the candidates. O(n^2) on the host: for tests and small checks."""
+    in neither the static bonds nor the candidates. On the host, by a k-d tree (independent of every
+    finder): for tests and checks (contact.check_missed)."""
+    from scipy.spatial import cKDTree
+
     x = host_positions(model, state)
     r = np.asarray(model.host["contact_radius"], np.float64)
     active = state.particle_active.numpy() != 0
     n = model.particle_count
-    touching = all_pairs_within(x, r, 0.0, active)
+    touching = cKDTree(x).query_pairs(2.0 * float(r.max()), output_type="ndarray").astype(np.int64)
+    if len(touching):
+        touching.sort(axis=1)
+        i, j = touching[:, 0], touching[:, 1]
+        touching = touching[(np.linalg.norm(x[j] - x[i], axis=1) < r[i] + r[j]) & active[i] & active[j]]
     bonds = model.host["mesh"].bonds
     known = np.concatenate([edge_keys(bonds, n) if len(bonds) else np.zeros(0, np.int64),
                             edge_keys(cand.pairs(), n) if cand.pair_count() else np.zeros(0, np.int64)])
