@@ -346,6 +346,24 @@ class RepairResult:
     wall_s: dict = field(default_factory=dict)
 
 
+class _PointRows:
+    """Rows of a point array as lists of plain floats, converted on first use: the flip loop's scalar
+    predicates touch a few hundred of the points, and converting all of them at every repair cost more
+    than the flips (16 ms at 19k particles)."""
+
+    __slots__ = ("_points", "_rows")
+
+    def __init__(self, points: np.ndarray):
+        self._points = points
+        self._rows: dict[int, list[float]] = {}
+
+    def __getitem__(self, i: int) -> list[float]:
+        row = self._rows.get(i)
+        if row is None:
+            row = self._rows[i] = self._points[i].tolist()
+        return row
+
+
 class FlipTriangulation:
     """The extended complex as a closed complex (finite tetrahedra + one INF tetrahedron per hull facet),
     positively oriented, with face adjacency, that can be repaired by flips after the points moved."""
@@ -357,7 +375,7 @@ class FlipTriangulation:
     @points.setter
     def points(self, value: np.ndarray) -> None:
         self._points = np.asarray(value, np.float64)
-        self._pl = self._points.tolist()  # plain floats for the scalar predicates of the flip loop
+        self._pl = _PointRows(self._points)  # plain floats for the scalar predicates of the flip loop
 
     def __init__(self, points: np.ndarray, tets: np.ndarray, particle_count: int):
         self.points = np.asarray(points, np.float64)
@@ -491,7 +509,6 @@ class FlipTriangulation:
                           wp.array(rad, dtype=wp.float64, device=dev),
                           wp.float64(store_extra if radius is not None else -1.0)], outputs=[face, tet])
         face, tet = face.numpy(), tet.numpy()
-        P = self._pl
         inv = np.nonzero(tet == 1)[0].tolist()
         for t in np.nonzero(tet == 2)[0].tolist():
             if not self._positive(self.tets[t].tolist()):
@@ -510,7 +527,6 @@ class FlipTriangulation:
             e = self.tets[nb].sum(axis=1) - self.tets[ft].sum(axis=1) + d
             abc = self.tets[ft[:, None], FACE_IN[fk]]
             stored = np.column_stack([abc, d, e]).astype(np.int32)
-        del P
         self.dirty = False
         return np.array(sorted(inv), np.int64), (bt, bk), stored
 
