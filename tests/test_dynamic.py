@@ -250,3 +250,25 @@ def test_simulation_with_delaunay_matches_grid(rafting_pieces):
     facets = facet_set(dela.finder.facets.numpy())
     dela.restore_extra_state(dela.extra_state())
     assert facet_set(dela.finder.facets.numpy()) == facets  # same check data (order may differ after a repair)
+
+
+def test_dynamic_bond_breakdown(device):
+    """The breakdown of the finder's dynamic bonds adds up, and matches a direct count: on the rafted sheet
+    the pairs across the cut (raft over sheet) join different pieces, pairs inside the raft one piece."""
+    from rmib.dynamic.stats import dynamic_bond_breakdown
+    from rmib.io.results import piece_sizes
+
+    m, s = broken_sheet(device)
+    f = DelaunayFinder(SKIN)
+    f.build(m, s, allocate_candidates(m.particle_count, 64, device))
+    row = dynamic_bond_breakdown(m, s, f)
+    assert row["dynamic_count"] == f.last["dynamic_count"] > 0
+    assert row["same_piece_count"] + row["other_piece_count"] == row["dynamic_count"]
+    n = m.particle_count
+    i, j = f._dynamic_keys // n, f._dynamic_keys % n
+    labels = piece_sizes(n, m.host["mesh"].bonds, s.bond_state.numpy() == 0)["labels"]
+    assert row["other_piece_count"] == int((labels[i] != labels[j]).sum()) > 0
+    raft = m.particle_X[:, 0] > 10
+    assert row["other_piece_count"] >= int((raft[i] != raft[j]).sum())  # the cut separates pieces
+    lo, med, p90, hi = row["length_quantiles_m"]
+    assert 0 < lo <= med <= p90 <= hi

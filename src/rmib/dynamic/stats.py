@@ -76,6 +76,30 @@ def missed_contacts(model: Model, state: State, cand: ContactCandidates, return_
     return (len(missed), missed) if return_pairs else len(missed)
 
 
+def dynamic_bond_breakdown(model: Model, state: State, finder) -> dict:
+    """What the Delaunay finder's dynamic bonds are, now: how many join particles of one intact piece
+    (chords of the bent sheet: not contacts) and how many join different pieces, their lengths and gaps
+    to contact (|x_j - x_i| - r_i - r_j) [m]. The thesis counts all of them (its 2-3 % of static bonds)."""
+    from ..io.results import piece_sizes
+
+    n = model.particle_count
+    keys = np.asarray(getattr(finder, "_dynamic_keys", np.zeros(0, np.int64)), np.int64)
+    i, j = keys // n, keys % n
+    x = host_positions(model, state)
+    r = np.asarray(model.host["contact_radius"], np.float64)
+    length = np.linalg.norm(x[j] - x[i], axis=1)
+    gap = length - r[i] - r[j]
+    labels = piece_sizes(n, model.host["mesh"].bonds, state.bond_state.numpy() == BOND_INTACT)["labels"]
+    same = labels[i] == labels[j]
+    q = (lambda a: [float(v) for v in np.quantile(a, [0.0, 0.5, 0.9, 1.0])] if len(a) else [])
+    nb = max(int(model.bond_count), 1)
+    return {"time": float(state.time), "dynamic_count": int(len(keys)), "dynamic_fraction": len(keys) / nb,
+            "same_piece_count": int(same.sum()), "other_piece_count": int((~same).sum()),
+            "other_piece_fraction": float((~same).sum()) / nb,
+            "length_quantiles_m": q(length), "gap_quantiles_m": q(gap),
+            "other_piece_gap_quantiles_m": q(gap[~same])}
+
+
 class DynamicSeries:
     """Rows of dynamic.csv collected through a run: `record(...)` then `write(path)`."""
 
@@ -165,5 +189,5 @@ def plot_dynamic_map(positions: np.ndarray, pairs: np.ndarray, static_bonds: np.
     return ax
 
 
-__all__ = ["DYNAMIC_COLUMNS", "DynamicSeries", "contact_count", "dynamic_bond_stats", "missed_contacts",
+__all__ = ["DYNAMIC_COLUMNS", "DynamicSeries", "dynamic_bond_breakdown", "contact_count", "dynamic_bond_stats", "missed_contacts",
            "plot_dynamic_count", "plot_dynamic_map", "read_dynamic_csv"]
