@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import csv
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -63,3 +66,8 @@ def test_quick_preset_runs(tmp_path, preset):
     assert summary["cracks"]["broken_bond_count"] > 0
     assert "dynamic_bond_max_fraction" in summary and summary["rebuild_count"] >= 1
     assert (out / "dynamic.csv").exists() and (out / "particles.pvd").exists()
+    # docs/cases.md's table script reads the run back
+    table = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "case_table.py"),
+                            str(out)], capture_output=True, text=True, timeout=120)
+    assert table.returncode == 0, table.stderr[-2000:]
+    assert "| H mean" in table.stdout and "| cracks |" in table.stdout and "| pieces |" in table.stdout

@@ -1,0 +1,89 @@
+"""The numbers of docs/cases.md's tables from one run directory of `rmib run`, as markdown rows.
+
+    python scripts/case_table.py RUN_DIR [--structure NAME] [--friction MU]
+
+Loads from loads.csv (0.05 s means, from the first contact on), cracks and pieces from summary.json,
+dynamic bonds from dynamic.csv; every number is recomputed from the files, so a finished, an interrupted
+and a restarted run are read the same way.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from rmib.analysis.loads import breaking_summary, load_cycles
+from rmib.io.results import read_csv_columns
+
+
+def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> list[tuple[str, str]]:
+    s = json.loads((run / "summary.json").read_text())
+    name = structure or next(iter(s["structures"]))
+    path = run / "loads.csv"
+    if not path.exists():
+        path = run / f"loads_{name}.csv"
+    L = read_csv_columns(path)
+    t, fx, fy, fz = L["time"], L["fx"], L["fy"], L["fz"]
+    h = np.hypot(fx, fy)
+    start = int(np.argmax(h > 0)) if np.any(h > 0) else 0
+    b = breaking_summary(t, fx, fy, fz, friction, start)
+    cyc = load_cycles(t[start:], h[start:])
+    v = np.abs(fz[start:])
+    out = [
+        ("simulated time", f"{s['time']:.2f} s ({s['steps']:,} steps of {s['dt']:.3g} s; status {s['status']})"),
+        ("particles / static bonds", f"{s['particle_count']:,} / {s['bond_count']:,}"),
+        ("H mean (from first contact at %.2f s)" % t[start], f"{b['horizontal_mean'] / 1e3:.1f} kN (std {h[start:].std() / 1e3:.1f})"),
+        ("H peaks (prominence >= 25 %)", f"{cyc['peak_count']} peaks, median {cyc['peak_median'] / 1e3:.1f} kN, "
+                                          f"largest {max(cyc['peak_values'], default=0) / 1e3:.1f} kN"),
+        ("V", f"mean {b['vertical_mean'] / 1e3:.1f} kN, largest {v.max() / 1e3:.1f} kN" if len(v) else "-"),
+        ("V/H, effective face slope", f"{b['vertical_over_horizontal']:.2f}; {b['effective_slope_deg']:.1f} deg"
+         if b["vertical_over_horizontal"] else "-"),
+        ("breaking period", f"{cyc['period']:.2f} s" if cyc["period"] else "-"),
+    ]
+    # H in 10 s windows: does the load settle?
+    win = []
+    for a in np.arange(0.0, t[-1], 10.0):
+        sel = (t >= a) & (t < a + 10.0) & (np.arange(len(t)) >= start)
+        if sel.sum() > 10:
+            win.append(f"{a:.0f}-{a + 10:.0f} s: {h[sel].mean() / 1e3:.1f}")
+    out.append(("H mean per 10 s [kN]", "; ".join(win)))
+    c = s.get("cracks") or {}
+    if c:
+        out.append(("cracks", f"first radial {c.get('first_radial_time') or float('nan'):.2f} s, first circumferential "
+                              f"{c.get('first_circumferential_time') or float('nan'):.2f} s; {c['radial_count']} radial / "
+                              f"{c['circumferential_count']} circumferential branches ({c['radial_length']:.0f} m / "
+                              f"{c['circumferential_length']:.0f} m); {s['broken_bond_count']:,} broken bonds"))
+    p = s.get("pieces") or {}
+    if p:
+        out.append(("pieces", f"{p['piece_count']} ({p['piece_count_multi_particle']} of several particles), median "
+                              f"{p.get('piece_diameter_median', 0):.2f} m, largest {p.get('piece_diameter_max', 0):.2f} m"))
+    dpath = run / "dynamic.csv"
+    if dpath.exists():
+        D = read_csv_columns(dpath)
+        nb = s["bond_count"]
+        out.append(("dynamic bonds (all residual Delaunay edges)",
+                    f"at most {D['dynamic_count'].max():,.0f} = {100 * D['dynamic_count'].max() / nb:.1f} % of static "
+                    f"bonds; within reach at most {D['in_range_count'].max():,.0f}; in contact at most "
+                    f"{D['contact_count'].max():,.0f} ({100 * D['contact_count'].max() / nb:.2f} %)"))
+    out.append(("host work", f"{s.get('rebuild_count', 0)} rebuilds, {s.get('repair_count', 0):,} flip repairs; "
+                             f"{100 * (s.get('rebuild_wall_fraction', 0) + s.get('repair_wall_fraction', 0)):.1f} % of wall; "
+                             f"{s['steps_per_s']:.0f} steps/s"))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--structure", default=None)
+    ap.add_argument("--friction", type=float, default=0.25, help="ice-structure friction for the face slope")
+    args = ap.parse_args()
+    print("| quantity | rmib |\n|---|---|")
+    for key, value in rows(args.run, args.structure, args.friction):
+        print(f"| {key} | {value} |")
+
+
+if __name__ == "__main__":
+    main()
