@@ -410,10 +410,18 @@ def _triu(d: int) -> tuple[np.ndarray, np.ndarray]:
 def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.ndarray, skin: float, n: int
                   ) -> np.ndarray:
     """Pairs (i, k) within reach joined through a common neighbour j in `graph` ((e, 2) edges), with j a
-    seed (bool (n,)): the contacts a Delaunay graph can miss (an overlapping particle in between)."""
+    seed (bool (n,)): the contacts a Delaunay graph can miss (an overlapping particle in between).
+
+    A particle j inside the pair's diametral sphere is closer to both than they are to each other, so
+    an edge longer than max(r_i, r_j) + max r + skin cannot be one of its two hops and is left out: the
+    long chords across a bent sheet or under rubble (docs/dynamic-bonds.md) would otherwise make hubs
+    of high degree d and d^2 pairs to test (200 ms a repair on the inclined_plane preset)."""
     if len(graph) == 0 or not seeds.any():
         return np.zeros((0, 2), np.int64)
     graph = graph[seeds[graph[:, 0]] | seeds[graph[:, 1]]]
+    i, k = graph[:, 0], graph[:, 1]
+    hop = np.einsum("ij,ij->i", x[k] - x[i], x[k] - x[i]) < (np.maximum(r[i], r[k]) + float(r.max()) + skin) ** 2
+    graph = graph[hop]
     key = unique_int(edge_keys(graph, n))
     graph = np.stack([key // n, key % n], axis=1)
     both = np.concatenate([graph, graph[:, ::-1]])
