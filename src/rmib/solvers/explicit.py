@@ -13,11 +13,11 @@ from ..forces.environment import eval_environment_forces
 from ..forces.structures import accumulate_structure_loads, eval_structure_forces, update_structures
 from ..sim.model import Model, State
 from .clock import advance_clock
-from .integrate import integrate
+from .integrate import integrate_with_environment
 
 
-def compute_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
-    """Total force on every particle at the current displacement into state.particle_f."""
+def interaction_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    """Every force but the environment's (bonds, contacts, structures) into state.particle_f."""
     state.particle_f.zero_()
     eval_normals(model, state)
     eval_bond_forces(model, state, dt)
@@ -25,16 +25,22 @@ def compute_forces(model: Model, state: State, dt: float, candidates: ContactCan
     if model.structures is not None and model.structures.count:
         update_structures(model.structures, state)
         eval_structure_forces(model, model.structures, state, dt, model.contact_law, model.contact_damping_ratio)
+
+
+def compute_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    """Total force on every particle at the current displacement into state.particle_f."""
+    interaction_forces(model, state, dt, candidates)
     eval_environment_forces(model, state)
 
 
 def launch_step(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
     """The device work of one time step (the leapfrog needs one force evaluation per step), ending with the
     clock advance. Leaves the host mirrors state.time / state.step alone."""
-    compute_forces(model, state, dt, candidates)
+    interaction_forces(model, state, dt, candidates)
     if model.structures is not None:
         accumulate_structure_loads(model.structures, state)
-    integrate(model, state, dt)
+    # The environment force is added in the integrator's pass (one kernel); particle_f ends as the total.
+    integrate_with_environment(model, state, dt)
     advance_clock(state.clock, dt)
 
 

@@ -6,7 +6,7 @@ import math
 
 import warp as wp
 
-from ..forces.environment import ramp
+from ..forces.environment import environment_force, environment_inputs, ramp
 from ..sim.model import Model, State
 from .clock import clock_time
 
@@ -14,9 +14,10 @@ from .clock import clock_time
 wp.set_module_options({"enable_backward": False, "fast_math": True})
 
 
-@wp.kernel
-def integrate_kernel(
-    # Model:
+@wp.func
+def leapfrog(
+    i: int,
+    f: wp.vec3,
     particle_inv_inertia: wp.array(dtype=float),
     particle_fix: wp.array(dtype=wp.int32),
     particle_fix_velocity: wp.array(dtype=wp.vec3),
@@ -24,18 +25,15 @@ def integrate_kernel(
     dt: float,
     clock: wp.array(dtype=wp.float64),
     velocity_decay: float,
-    # State in:
-    particle_f: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
-    # State in/out:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
 ):
-    i = wp.tid()
+    """Advance particle i by one step under the total force f (prescribed components, crushed particles)."""
     if particle_active[i] == 0:  # crushed away: frozen where it was removed
         particle_v[i] = wp.vec3(0.0)
         return
-    v = (particle_v[i] + dt * particle_inv_inertia[i] * particle_f[i]) * velocity_decay
+    v = (particle_v[i] + dt * particle_inv_inertia[i] * f) * velocity_decay
     fix = particle_fix[i]
     if fix != 0:
         # Prescribed components take the velocity of the half step they drive.
@@ -50,12 +48,59 @@ def integrate_kernel(
     particle_u[i] = particle_u[i] + dt * v
 
 
-def integrate(model: Model, state: State, dt: float) -> None:
+@wp.kernel
+def environment_integrate_kernel(
+    # Environment (environment_inputs):
+    particle_z0: wp.array(dtype=float),
+    particle_mass: wp.array(dtype=float),
+    particle_area: wp.array(dtype=float),
+    particle_heave_c: wp.array(dtype=float),
+    particle_load_group: wp.array(dtype=wp.int32),
+    particle_load_share: wp.array(dtype=float),
+    load_force: wp.array(dtype=wp.vec3),
+    load_ramp: wp.array(dtype=float),
+    load_rate: wp.array(dtype=wp.vec3),
+    thickness: float,
+    gravity: float,
+    water_enabled: int,
+    rho_w: float,
+    water_level: float,
+    c_dz: float,
+    c_w: float,
+    clock: wp.array(dtype=wp.float64),
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+    # Integrator:
+    particle_inv_inertia: wp.array(dtype=float),
+    particle_fix: wp.array(dtype=wp.int32),
+    particle_fix_velocity: wp.array(dtype=wp.vec3),
+    particle_fix_ramp: wp.array(dtype=float),
+    dt: float,
+    velocity_decay: float,
+    particle_active: wp.array(dtype=wp.int32),
+    # In/out: the interaction forces in, the total force out (as the separate kernels leave it).
+    particle_f: wp.array(dtype=wp.vec3),
+):
+    """The environment force and the leapfrog in one pass over the particles (one launch, one read of
+    u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
+    i = wp.tid()
+    f = particle_f[i] + environment_force(
+        i, particle_z0, particle_mass, particle_area, particle_heave_c, particle_load_group, particle_load_share,
+        load_force, load_ramp, load_rate, thickness, gravity, water_enabled, rho_w, water_level, c_dz, c_w, clock,
+        particle_u, particle_v)
+    particle_f[i] = f
+    leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
+             velocity_decay, particle_active, particle_u, particle_v)
+
+
+def integrate_with_environment(model: Model, state: State, dt: float) -> None:
+    """Add the environment force to state.particle_f and integrate, in one kernel (the explicit step)."""
     if model.particle_count == 0:
         return
     wp.launch(
-        integrate_kernel, dim=model.particle_count, device=model.device,
-        inputs=[model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp,
-                dt, state.clock, math.exp(-model.viscous_damping * dt), state.particle_f, state.particle_active],
-        outputs=[state.particle_u, state.particle_v],
+        environment_integrate_kernel, dim=model.particle_count, device=model.device,
+        inputs=environment_inputs(model, state)
+        + [model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
+           math.exp(-model.viscous_damping * dt), state.particle_active],
+        outputs=[state.particle_f],
     )
