@@ -176,3 +176,49 @@ def test_static_gate_skips_bonded_flips_and_misses_no_contact(device):
     brute = pair_set(BruteForceFinder(SKIN).build(m, s, allocate_candidates(n, 64, device)).pairs())
     for gate, f in finders.items():
         assert pair_set(f.update(m, s, cands[gate]).pairs()) == brute
+
+
+def test_incremental_final_scan_equals_full_scan():
+    """The repair's last scan evaluates only the tetrahedra its flips made (and their neighbours): its
+    stored facets, violated faces and inverted tetrahedra equal a full scan of the repaired complex."""
+    rng = np.random.default_rng(11)
+    x = sheet_points(400, rng)
+    cx = extended_complex(x, BACKEND, ring=8)
+    ft = FlipTriangulation.from_complex(cx)
+    radius = np.full(len(cx.points), 0.3)
+    q = cx.points.copy()
+    q[:400] += rng.normal(0, 0.01, (400, 3))
+    res = ft.repair(q, radius=radius, store_extra=0.3)
+    assert res.ok and res.flips > 0 and ft.dirty is False
+    inv, bad, stored = ft.scan(radius, 0.3)  # full
+    assert len(stored) > 0 and len(inv) == 0 and len(bad[0]) == 0
+
+    def rows(a):
+        return sorted(map(tuple, np.asarray(a).tolist()))
+
+    assert rows(res.stored) == rows(stored)
+    # the same after more flips from a further move, with the first repair's scan as the base
+    q2 = q.copy()
+    q2[:400] += rng.normal(0, 0.01, (400, 3))
+    res2 = ft.repair(q2, radius=radius, store_extra=0.3)
+    assert res2.ok and res2.flips > 0
+    assert rows(res2.stored) == rows(ft.scan(radius, 0.3)[2])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3])
+def test_repair_untangles_a_nearly_flat_sheet(seed):
+    """A nearly flat sheet (±2 mm) moved vertically by ±5 mm: slivers turn over, the repair flips them out
+    (untangle) and halves the step where needed, and ends Delaunay, equal to a fresh triangulation, with
+    the stored facets of a full scan."""
+    rng = np.random.default_rng(seed)
+    x = np.column_stack([rng.uniform(0, 10, 400), rng.uniform(0, 8, 400), rng.normal(0, 0.002, 400)])
+    cx = extended_complex(x, BACKEND, ring=8)
+    ft = FlipTriangulation.from_complex(cx)
+    q = cx.points.copy()
+    q[:400, 2] += rng.normal(0, 0.005, 400)
+    radius = np.full(len(q), 0.4)
+    res = ft.repair(q, verify=True, radius=radius, store_extra=0.3)
+    assert res.ok, res.reason
+    assert res.untangle_flips > 0
+    assert edge_set(ft.finite()[0], len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
+    assert sorted(map(tuple, res.stored.tolist())) == sorted(map(tuple, ft.scan(radius, 0.3)[2].tolist()))

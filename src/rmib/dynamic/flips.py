@@ -262,15 +262,16 @@ def _insphere_w(a: wp.vec3d, b: wp.vec3d, c: wp.vec3d, d: wp.vec3d, e: wp.vec3d)
 
 
 @wp.kernel
-def scan_kernel(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32), alive: wp.array(dtype=wp.int32),
-                face_in: wp.array2d(dtype=wp.int32),
+def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32),
+                alive: wp.array(dtype=wp.int32), face_in: wp.array2d(dtype=wp.int32),
                 p: wp.array(dtype=wp.vec3d), inf: int, n: int, radius: wp.array(dtype=wp.float64),
                 store_extra: wp.float64,
                 face_out: wp.array2d(dtype=wp.int32), tet_out: wp.array(dtype=wp.int32)):
     """Per tetrahedron: tet_out = 0 positive, 1 not, 2 uncertain (finite ones). Per face (once, from the
     lower tetrahedron id): face_out bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
-    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none)."""
-    t = wp.tid()
+    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none). One thread per
+    tetrahedron id in `ids` (all of them, or those a flip pass touched)."""
+    t = ids[wp.tid()]
     if alive[t] == 0:
         return
     v0 = tets[t, 0]
@@ -404,6 +405,8 @@ class FlipTriangulation:
         self.dirty = True  # changed since the last scan
         self._face_in = None
         self._exact_cache: dict = {}
+        self._codes = None
+        "(size, face codes, tet codes, store_extra) of the last full scan, for `scan(only_new=True)`."
 
     @classmethod
     def from_complex(cls, cx) -> "FlipTriangulation":
@@ -438,6 +441,7 @@ class FlipTriangulation:
         self.nbr = np.where(nb >= 0, remap[np.maximum(nb, 0)], -1)
         self.alive = np.ones(len(keep), bool)
         self.size = len(keep)
+        self._codes = None  # tetrahedron ids changed
 
     # -- facets and their test -------------------------------------------------------------------
 
@@ -488,13 +492,26 @@ class FlipTriangulation:
         s = orient_sign(*(P[self.tets[fin, k]] for k in range(4)))
         return fin[s <= 0]
 
-    def scan(self, radius: np.ndarray | None = None, store_extra: float = -1.0):
+    def scan(self, radius: np.ndarray | None = None, store_extra: float = -1.0, only_new: bool = False):
         """The full pass (Warp CPU kernel, exact on the host where float64 cannot decide): (inverted finite
         tetrahedra, violated faces as (t, k) arrays, stored facets (m, 5) int32 or None). Stored facets
         (with radius, store_extra >= 0): interior facets between finite tetrahedra whose apexes d, e are
-        particles with |x_d - x_e| < r_d + r_e + store_extra, as rows (a, b, c, d, e)."""
+        particles with |x_d - x_e| < r_d + r_e + store_extra, as rows (a, b, c, d, e).
+
+        only_new: the points have not moved since the last full scan (same radius, store_extra), only flips
+        happened: evaluate just the tetrahedra made since then and their neighbours (a face is evaluated
+        by its lower id, and the new ones have the highest) and keep the rest of that scan's codes."""
         m = self.size
         dev = "cpu"
+        extra = float(store_extra) if radius is not None else -1.0
+        base = self._codes if only_new and self._codes is not None and self._codes[3] == extra else None
+        if base is not None:
+            new = np.arange(base[0], m)[self.alive[base[0]:m]]
+            around = self.nbr[new].ravel()
+            ids = np.unique(np.concatenate([new, around[(around >= 0) & (around < base[0])]]))
+            ids = ids[self.alive[ids]]
+        else:
+            ids = np.arange(m)
         tets = wp.array(self.tets[:m].astype(np.int32), dtype=wp.int32, device=dev)
         nbr = wp.array(self.nbr[:m].astype(np.int32), dtype=wp.int32, device=dev)
         alive = wp.array(self.alive[:m].astype(np.int32), dtype=wp.int32, device=dev)
@@ -504,11 +521,20 @@ class FlipTriangulation:
         tet = wp.zeros(m, dtype=wp.int32, device=dev)
         if self._face_in is None:
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
-        wp.launch(scan_kernel, dim=m, device=dev,
-                  inputs=[tets, nbr, alive, self._face_in, pts, self.inf, self.particle_count,
-                          wp.array(rad, dtype=wp.float64, device=dev),
-                          wp.float64(store_extra if radius is not None else -1.0)], outputs=[face, tet])
+        if len(ids):
+            wp.launch(scan_kernel, dim=len(ids), device=dev,
+                      inputs=[wp.array(ids.astype(np.int32), dtype=wp.int32, device=dev), tets, nbr, alive,
+                              self._face_in, pts, self.inf, self.particle_count,
+                              wp.array(rad, dtype=wp.float64, device=dev), wp.float64(extra)], outputs=[face, tet])
         face, tet = face.numpy(), tet.numpy()
+        if base is not None:  # the untouched tetrahedra keep the codes of the full scan (dead ones: none)
+            face_all, tet_all = np.zeros_like(face), np.zeros_like(tet)
+            keep = np.nonzero(self.alive[:base[0]])[0]
+            face_all[keep], tet_all[keep] = base[1][keep], base[2][keep]
+            face_all[ids], tet_all[ids] = face[ids], tet[ids]
+            face, tet = face_all, tet_all
+        else:
+            self._codes = (m, face, tet, extra)
         inv = np.nonzero(tet == 1)[0].tolist()
         for t in np.nonzero(tet == 2)[0].tolist():
             if not self._positive(self.tets[t].tolist()):
@@ -700,14 +726,15 @@ class FlipTriangulation:
         degenerate = any(self._orient0(n) for n in new)
         return ("degenerate" if degenerate else "stuck"), []
 
-    def _untangle(self, res: "RepairResult") -> bool:
+    def _untangle(self, res: "RepairResult", scanned: tuple, radius=None, store_extra: float = -1.0):
         """Remove inverted tetrahedra by flips whose new tetrahedra are all positive (a sliver of four
         nearly co-circular points can pass through flat between two checks: then the 3-2 flip on its edge
-        of degree 3, or a 2-3 flip with a neighbour, takes it out). True when none is left."""
+        of degree 3, or a 2-3 flip with a neighbour, takes it out). `scanned`: the full scan that found
+        them. Returns the scan after the flips when none is left (scan's (inv, bad, stored)), else None."""
         for _ in range(8):
-            inv = self.scan()[0]
+            inv = scanned[0]
             if not len(inv):
-                return True
+                return scanned
             progress = False
             for t in inv.tolist():
                 if not self.alive[t] or self._positive(self.tets[t].tolist()):
@@ -729,8 +756,9 @@ class FlipTriangulation:
                     progress = True
                     res.untangle_flips += 1
             if not progress:
-                return False
-        return not len(self.scan()[0])
+                return None
+            scanned = self.scan(radius, store_extra)
+        return None if len(scanned[0]) else scanned
 
     def _orient0(self, tet) -> bool:
         P = self._pl
@@ -763,9 +791,10 @@ class FlipTriangulation:
         while s < 1.0:
             s1 = min(1.0, s + step)
             self.points = target if s1 >= 1.0 else start + s1 * (target - start)
-            inv, bad, stored = self.scan(radius, store_extra)
-            if len(inv):
-                if not self._untangle(res):
+            scanned = self.scan(radius, store_extra)
+            if len(scanned[0]):
+                scanned = self._untangle(res, scanned, radius, store_extra)
+                if scanned is None:
                     self.points = start + s * (target - start) if s > 0 else start
                     halvings += 1
                     step *= 0.5
@@ -773,7 +802,7 @@ class FlipTriangulation:
                         res.reason = "inverted"
                         break
                     continue
-                bad = self.scan()[1]
+            _, bad, stored = scanned
             steps += 1
             why = self._lawson(res, bad, max_flips)
             if why:
@@ -785,7 +814,7 @@ class FlipTriangulation:
         if res.reason:
             return res
         if radius is not None:
-            res.stored = stored if not self.dirty else self.scan(radius, store_extra)[2]
+            res.stored = stored if not self.dirty else self.scan(radius, store_extra, only_new=True)[2]
         if verify:
             t2 = time.perf_counter()
             problem = self.validate()
