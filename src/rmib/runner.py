@@ -435,6 +435,12 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
                     rec.dynamic()
                     rec.write_loads()
                     rec.summary(wall, "running")
+                    if progress and not console.is_terminal:  # a log file: one plain line per frame
+                        rate = (sim.state.step - rec.step0) / max(wall, 1e-9)
+                        eta = (total_steps - sim.state.step) / max(rate, 1e-9)
+                        console.print(f"t = {sim.state.time:.3f} s of {case.run.duration:g} s, step {sim.state.step:,}, "
+                                      f"{rate:.0f} steps/s, {sim.broken_bond_count:,} broken bonds, "
+                                      f"ETA {int(eta // 3600)}:{int(eta % 3600 // 60):02d}:{int(eta % 60):02d}", highlight=False)
                 if stop.requested:
                     status, message = "interrupted", f"stopped by {stop.signal_name}"
                     break
