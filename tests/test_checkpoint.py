@@ -125,6 +125,11 @@ def test_cli_checkpoints_rotate_and_restart_bit_identical(tmp_path):
     sb = json.loads((b / "summary.json").read_text())
     assert sb["status"] == "completed" and sb["restarted_at_step"] == read_checkpoint(cks[0]).step
     assert sb["provenance"]["restarted_from"].endswith(cks[0].name)
+    # the run's segments: the first start, then the restart, each with the step it started at and its code
+    sa = json.loads((a / "summary.json").read_text())
+    assert [seg["from_step"] for seg in sa["segments"]] == [0]
+    assert [seg["from_step"] for seg in sb["segments"]] == [0, read_checkpoint(cks[0]).step]
+    assert all(seg["code_version"] == sb["code_version"] for seg in sb["segments"])
     # A restart that changes a non-run key is refused on one line.
     p = rmib("run", "--restart", str(a), "--out", str(tmp_path / "c"), "--set", "ice.thickness=1", check_code=2)
     assert "run.*" in p.stderr and "Traceback" not in p.stderr

@@ -56,8 +56,14 @@ class Recorder:
         self.provenance = provenance or {}
         self.checkpoints: list[str] = []
         self.phase_s = {"output": 0.0, "checkpoint": 0.0}  # wall time of the run loop outside stepping [s]
+        self.segments: list[dict] = []
+        "One entry per start or restart: from which step and time, with which code (a long run may span versions)."
         if resume:
             _resume_outputs(self, resume)
+        self.segments.append({"from_step": int(sim.state.step), "from_time": float(sim.state.time),
+                              "code_version": self.provenance.get("code_version"),
+                              "git_commit": self.provenance.get("git_commit"),
+                              "started": self.provenance.get("start_time")})
         write_json_atomic(self.out_dir / "case.json", case_to_dict(sim.case))
         if self.provenance:
             write_json_atomic(self.out_dir / "provenance.json", self.provenance)
@@ -74,7 +80,7 @@ class Recorder:
         return {"history": self.rows, "frames": self.pvd.frames, "structure_frames": self.structures.frames,
                 "run_dir": str(self.out_dir.resolve()), "output_format": self.sim.case.run.output_format,
                 "wall_s_total": self.wall_offset + wall_s, "phase_s": self.phase_s,
-                "last_load_step": self.last_load_step,
+                "last_load_step": self.last_load_step, "segments": self.segments,
                 "rows": {k: getattr(self, k) for k in self.RESUMABLE_ROWS if hasattr(self, k)}}
 
     def _bond_fields(self, u: np.ndarray, state: np.ndarray) -> dict:
@@ -277,6 +283,7 @@ class Recorder:
             "frames": len(self.rows),
             "wall_s_total": self.wall_offset + wall_s,
             "code_version": self.provenance.get("code_version"),
+            "segments": self.segments,
             "provenance": self.provenance,
             "checkpoints": self.checkpoints,
             "output_format": sim.case.run.output_format,
@@ -336,6 +343,8 @@ def _resume_outputs(rec: Recorder, resume: dict) -> None:
         if name in rec.RESUMABLE_ROWS and hasattr(rec, name):
             setattr(rec, name, rows)
     rec.wall_offset = float(resume.get("wall_s_total", 0.0))
+    # checkpoints written before segments were recorded: the earlier part's code is unknown
+    rec.segments = [dict(seg) for seg in resume.get("segments", [{"from_step": 0, "from_time": 0.0, "code_version": None}])]
     src = Path(resume.get("run_dir", rec.out_dir))
     for writer, key in ((rec.pvd, "frames"), (rec.structures, "structure_frames")):
         frames = [(float(t), rel) for t, rel in resume.get(key, [])]
