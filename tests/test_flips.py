@@ -145,21 +145,23 @@ def test_fallback_on_inverted_mesh(device):
     assert not res.ok and res.reason == "inverted"
 
 
-def test_static_gate_skips_bonded_flips_and_misses_no_contact(device):
-    """The broken sheet bent in small increments (each below the displacement check): the static gate
-    (default) leaves out only facets whose flip would make a static edge, so its Delaunay check flags
-    less often than the range gate alone; no contact is missed after any increment, and a final repair
-    gives both the brute-force candidates."""
+def test_gates_skip_known_pairs_and_miss_no_contact(device):
+    """The broken sheet bent in small increments (each below the displacement check). The gates leave out
+    only facets whose flip would make a known pair: a static bond ('static'), or also a current candidate
+    ('known', the default). So their Delaunay checks flag less often than the range gate alone; no contact
+    is missed after any increment, and a final repair gives every gate the brute-force candidates."""
     m, s = broken_sheet(device)
     u0, X = s.particle_u.numpy().copy(), m.particle_X
-    finders = {gate: DelaunayFinder(SKIN, static_gate=gate) for gate in (True, False)}
+    gates = ("known", "static", "range")
+    finders = {g: DelaunayFinder(SKIN, gate=g) for g in gates}
     cands = {g: f.build(m, s, allocate_candidates(m.particle_count, 64, device)) for g, f in finders.items()}
     n = m.particle_count
     static = set(map(tuple, np.sort(m.host["mesh"].bonds, axis=1).tolist()))
-    ranged = {tuple(sorted(f[3:])) for f in finders[False].facets.numpy().tolist()}
-    gated = {tuple(sorted(f[3:])) for f in finders[True].facets.numpy().tolist()}
-    assert gated == ranged - static and ranged & static  # only bonded flips are left out
-    flags = {True: 0, False: 0}
+    stored = {g: {tuple(sorted(f[3:])) for f in finders[g].facets.numpy().tolist()} for g in gates}
+    candidates = pair_set(cands["known"].pairs())
+    assert stored["static"] == stored["range"] - static and stored["range"] & static
+    assert stored["known"] == stored["static"] - candidates
+    flags = dict.fromkeys(gates, 0)
     rng = np.random.default_rng(4)
     for k in range(1, 41):
         u = u0.copy()
@@ -171,8 +173,9 @@ def test_static_gate_skips_bonded_flips_and_misses_no_contact(device):
             flags[gate] += f.delaunay_stale(m, s, cands[gate])
             if f.is_stale(m, s, cands[gate]):
                 cands[gate] = f.update(m, s, cands[gate])
-        assert missed_contacts(m, s, cands[True]) == 0, f"increment {k}"
-    assert flags[True] < flags[False], flags
+        for gate in ("known", "static"):
+            assert missed_contacts(m, s, cands[gate]) == 0, f"{gate}, increment {k}"
+    assert flags["known"] <= flags["static"] < flags["range"], flags
     brute = pair_set(BruteForceFinder(SKIN).build(m, s, allocate_candidates(n, 64, device)).pairs())
     for gate, f in finders.items():
         assert pair_set(f.update(m, s, cands[gate]).pairs()) == brute

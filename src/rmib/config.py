@@ -140,8 +140,8 @@ class Contact(_Section):
     "Ice-ice contact-candidate search: 'grid' (hash grid + skin), 'brute' (all pairs, tests), 'delaunay' (thesis' dynamic bonds), 'none'."
     skin: Positive | None = None
     "Candidate search skin [m]: pairs within r_i + r_j + skin are candidates; default h/2 (at most h keeps released bonds safe)."
-    delaunay_gate: Literal["static", "range"] = "static"
-    "Which violated facets make the Delaunay finder repair: 'static' = those whose flip makes a pair within reach that is not a static bond; 'range' = every one within reach (docs/dynamic-bonds.md)."
+    delaunay_gate: Literal["known", "static", "range"] = "known"
+    "Which violated facets make the Delaunay finder repair: 'known' = those whose flip makes a pair within reach that is neither a static bond nor a current candidate; 'static' = not a static bond; 'range' = every one within reach (docs/dynamic-bonds.md)."
     check_missed: bool = False
     "At every output frame count ice-ice contacts the candidates missed, by brute force (O(n^2): checks only)."
     crushing_pressure: Positive | Literal["iso", "off"] = "iso"

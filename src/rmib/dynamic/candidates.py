@@ -342,7 +342,7 @@ class HashGridFinder(SkinFinder):
         return cand
 
 
-def make_finder(detection: str, skin: float, delaunay_gate: str = "static") -> CandidateFinder | None:
+def make_finder(detection: str, skin: float, delaunay_gate: str = "known") -> CandidateFinder | None:
     if detection == "none":
         return None
     if detection == "brute":
@@ -352,7 +352,7 @@ def make_finder(detection: str, skin: float, delaunay_gate: str = "static") -> C
     if detection == "delaunay":
         from .delaunay import DelaunayFinder
 
-        return DelaunayFinder(skin, static_gate=delaunay_gate == "static")
+        return DelaunayFinder(skin, gate=delaunay_gate)
     raise ValueError(f"contact.detection = '{detection}': allowed 'grid', 'brute', 'delaunay', 'none'")
 
 

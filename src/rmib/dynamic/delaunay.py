@@ -451,6 +451,10 @@ def two_hop_pairs(graph: np.ndarray, seeds: np.ndarray, x: np.ndarray, r: np.nda
 # The finder
 
 
+GATES = ("known", "static", "range")
+"DelaunayFinder gates: which violated facets are left out of the device check (DelaunayFinder._gate)."
+
+
 class DelaunayFinder(SkinFinder):
     """Contact candidates from the thesis' dynamic bonds.
 
@@ -467,7 +471,7 @@ class DelaunayFinder(SkinFinder):
 
     def __init__(self, skin: float, backend: str = "auto", jitter: float = 0.0, tolerance: float = 1e-9,
                  closure: bool = True, check: bool = True, all_facets: bool = False, repair: bool = True,
-                 max_flips: int = 20000, ring: int | None = None, static_gate: bool = True):
+                 max_flips: int = 20000, ring: int | None = None, gate: str = "known"):
         super().__init__(skin)
         self.backend = backend
         self.jitter = float(jitter)
@@ -478,8 +482,11 @@ class DelaunayFinder(SkinFinder):
         self.repair = bool(repair)
         "Repair a stale triangulation by flips (flips.py) before falling back to a full rebuild."
         self.max_flips = int(max_flips)
-        self.static_gate = bool(static_gate)
-        "Leave out of the device check the facets whose flip would make a static edge (see _gate)."
+        if gate not in GATES:
+            raise ValueError(f"gate = {gate!r}: allowed {', '.join(GATES)}")
+        self.gate = gate
+        "Which facets the device check leaves out (see _gate): 'known', 'static' or 'range' (none)."
+        self._candidate_keys = np.zeros(0, np.int64)  # edge_keys of the candidates of the last selection
         self.ring = (RING_POINTS if self.repair else 0) if ring is None else int(ring)
         "Far points around the sheet (far_points): with them the hull never changes, which the repair needs."
         self._complex: ExtendedComplex | None = None
@@ -553,14 +560,14 @@ class DelaunayFinder(SkinFinder):
         t1 = time.perf_counter()
         self._complex = None  # the flipped complex is made on demand (`complex`)
         self._apply_edge_log(ft.edge_log, model)
-        facets = self._gate(res.stored, model) if self.check else np.zeros((0, 5), np.int32)
-        self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32,
-                               device=model.device)
-        st["bytes_moved"] += int(facets.nbytes)
         n_key = np.int64(n)
         dynamic = np.stack([self._dynamic_keys // n_key, self._dynamic_keys % n_key], axis=1)
         cand = self._select(model, state, cand, dynamic, x, r, state.particle_active.numpy() != 0,
                             state.bond_state.numpy())
+        facets = self._gate(res.stored, model) if self.check else np.zeros((0, 5), np.int32)
+        self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32,
+                               device=model.device)
+        st["bytes_moved"] += int(facets.nbytes)
         wall = time.perf_counter() - t0
         fin, hull = ft.counts()
         self.last.update(tet_count=fin, interior_facet_count=(4 * fin - hull) // 2, facet_count=int(len(facets)),
@@ -625,6 +632,7 @@ class DelaunayFinder(SkinFinder):
             pairs = np.stack([key // n, key % n], axis=1)
         pairs, bond = pair_bond_ids(model, pairs, bond_state)
         cand = store_pairs(cand, pairs, bond, n)
+        self._candidate_keys = edge_keys(pairs, n) if len(pairs) else np.zeros(0, np.int64)  # sorted, as pairs are
         self.last = {
             "dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum()),
             "closure_count": int((~in_sorted(edge_keys(pairs, n), base_keys)).sum()) if len(pairs) else 0,
@@ -669,19 +677,25 @@ class DelaunayFinder(SkinFinder):
         return facets
 
     def _gate(self, facets: np.ndarray, model: Model) -> np.ndarray:
-        """The static gate: drop the facets (a, b, c, d, e) whose flip would make edge d-e of a static bond.
+        """Drop the facets (a, b, c, d, e) whose flip would make an edge d-e that is already known: a static
+        bond ('static', 'known') or a current candidate ('known'); 'range' drops none.
 
-        Such a flip cannot change the candidates (intact bonds are never candidates; a broken bond acts
-        through the bond law, and once released through the displacement check, candidates.py), and a bent,
-        cracked sheet flips the diagonals of its bonded quads at nearly every check: on the sphere_bow
-        preset every facet that raised the flag was of this kind, and the repairs took half the wall time.
-        What it gives up is the flips such a flip could set off (edges from d or e to the cavity's
-        neighbours) until the next repair, as the range gate does for flips beyond reach; the closure
-        and the displacement check cover those (measured with contact.check_missed, docs/dynamic-bonds.md)."""
-        if not self.static_gate or not len(facets):
+        Such a flip cannot change the candidates: intact bonds are never candidates, a broken bond acts
+        through the bond law (and once released through the displacement check, candidates.py), and a
+        candidate stays one until the next update. A bent, cracked sheet flips the diagonals of its bonded
+        quads at nearly every check (on the sphere_bow preset every facet that raised the flag was of this
+        kind, and the repairs took half the wall time); piled rubble flips between pairs that are already
+        candidates. What the gate gives up is the flips such a flip could set off (edges from d or e to the
+        cavity's neighbours) until the next repair, as the range gate does for flips beyond reach; the
+        closure and the displacement check cover those (measured with contact.check_missed,
+        docs/dynamic-bonds.md)."""
+        if self.gate == "range" or not len(facets):
             return facets
-        de = facets[:, 3:5].astype(np.int64)
-        return facets[~in_sorted(edge_keys(de, model.particle_count), self._static_keys(model))]
+        keys = edge_keys(facets[:, 3:5].astype(np.int64), model.particle_count)
+        drop = in_sorted(keys, self._static_keys(model))
+        if self.gate == "known" and len(self._candidate_keys):
+            drop |= in_sorted(keys, self._candidate_keys)
+        return facets[~drop]
 
     def _build_tiny(self, model, state, cand, x, r, active, bond_state, t0):
         from .candidates import all_pairs_within
@@ -709,6 +723,8 @@ class DelaunayFinder(SkinFinder):
             self.complex, self.facets = None, None
             return
         x = model.particle_X + cand.build_u.numpy().astype(np.float64)
+        pairs = cand.pairs()
+        self._candidate_keys = np.sort(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
         spacing = float(np.mean(model.host["L0"])) if model.bond_count else None
         cx = extended_complex(x, self.backend, self.jitter, spacing, self.ring, far)
         edges = cx.edges()
