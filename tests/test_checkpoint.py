@@ -98,6 +98,8 @@ def test_checkpoint_errors(tmp_path):
     with pytest.raises(CaseError, match="only change run"):
         restore_simulation(path, run_overrides=["ice.thickness=0.5"])
     assert restore_simulation(path, run_overrides=["run.duration=3"]).case.run.duration == 3
+    # how candidates are checked may change too (not the physics or the stored state)
+    assert restore_simulation(path, run_overrides=["contact.delaunay_gate=range"]).case.contact.delaunay_gate == "range"
 
 
 def test_cli_checkpoints_rotate_and_restart_bit_identical(tmp_path):

@@ -163,9 +163,14 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     return Checkpoint(path, case, points, triangles, bonds, state, scalars, extra, rng, run, meta)
 
 
+RESTART_KEYS = ("contact.delaunay_gate", "contact.check_missed")
+"Non-run keys a restart may change: they choose how candidates are checked, not the physics or the stored state."
+
+
 def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None, run_overrides=None):
-    """A `Simulation` at the checkpoint's time. `run_overrides` may change `run.*` keys only
-    (e.g. a longer duration); any other key would no longer match the stored mesh and state."""
+    """A `Simulation` at the checkpoint's time. `run_overrides` may change `run.*` keys (e.g. a longer
+    duration) and RESTART_KEYS (how contact candidates are found and checked, not what they do); any other
+    key would no longer match the stored mesh and state."""
     import warp as wp
 
     from ..config import CaseError, apply_overrides, build_case, parse_override
@@ -177,8 +182,9 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     items = run_overrides.items() if isinstance(run_overrides, dict) else [parse_override(o) for o in run_overrides or []]
     items = list(items)
     for key, _ in items:
-        if not key.startswith("run."):
-            raise CaseError(f"--set {key}: a restart can only change run.* keys (the mesh and state are stored)")
+        if not key.startswith("run.") and key not in RESTART_KEYS:
+            raise CaseError(f"--set {key}: a restart can only change run.* keys and {', '.join(RESTART_KEYS)} "
+                            "(the mesh and state are stored)")
     case = build_case(apply_overrides(ckpt.case, dict(items)), ckpt.case.get("name", "case"))
     mesh = mesh_from_arrays(ckpt.points, ckpt.triangles)
     if not np.array_equal(mesh.bonds, ckpt.bonds):
