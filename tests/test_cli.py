@@ -33,6 +33,14 @@ def test_run_writes_outputs(tmp_path):
     assert (out / "history.csv").read_text().startswith("time,")
 
 
+def test_progress_lines_in_a_log(tmp_path):
+    """Without a terminal (a log file), `rmib run` prints one plain progress line per output frame."""
+    proc = rmib("run", "--out", str(tmp_path / "run"), *TINY, check_code=0)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("t = ") and "ETA" in ln]
+    assert len(lines) >= 2, proc.stderr[-2000:]
+    assert "of 0.05 s" in lines[-1] and "steps/s" in lines[-1] and "broken bonds" in lines[-1]
+
+
 def test_thesis_model_runs(tmp_path):
     out = tmp_path / "thesis"
     rmib("run", "--out", str(out), "--no-progress", *TINY, "--set", "bond.model=thesis", "--set",
