@@ -38,65 +38,51 @@ def ramp(time: float, ramp_time: float):
     return wp.min(time / ramp_time, 1.0)
 
 
+@wp.struct
+class Environment:
+    """The model's per-particle environment data and constants, one launch argument (environment_params)."""
+
+    z0: wp.array(dtype=float)
+    mass: wp.array(dtype=float)
+    area: wp.array(dtype=float)
+    heave_c: wp.array(dtype=float)
+    load_group: wp.array(dtype=wp.int32)
+    load_share: wp.array(dtype=float)
+    load_force: wp.array(dtype=wp.vec3)
+    load_ramp: wp.array(dtype=float)
+    load_rate: wp.array(dtype=wp.vec3)
+    thickness: float
+    gravity: float
+    water_enabled: int
+    rho_w: float
+    water_level: float
+    c_dz: float
+    c_w: float
+
+
 @wp.func
-def environment_force(
-    i: int,
-    particle_z0: wp.array(dtype=float),
-    particle_mass: wp.array(dtype=float),
-    particle_area: wp.array(dtype=float),
-    particle_heave_c: wp.array(dtype=float),
-    particle_load_group: wp.array(dtype=wp.int32),
-    particle_load_share: wp.array(dtype=float),
-    load_force: wp.array(dtype=wp.vec3),
-    load_ramp: wp.array(dtype=float),
-    load_rate: wp.array(dtype=wp.vec3),
-    thickness: float,
-    gravity: float,
-    water_enabled: int,
-    rho_w: float,
-    water_level: float,
-    c_dz: float,
-    c_w: float,
-    clock: wp.array(dtype=wp.float64),
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-):
+def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64),
+                      particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3)):
     """Gravity, water (buoyancy, drag, heave dashpot) and the external load share of particle i [N]."""
-    m = particle_mass[i]
-    f = wp.vec3(0.0, 0.0, -m * gravity)
-    if water_enabled != 0:
-        z = particle_z0[i] + particle_u[i][2]
-        f += water_force(z, particle_v[i], m, particle_area[i], particle_heave_c[i], thickness,
-                         rho_w, gravity, water_level, c_dz, c_w)
-    g = particle_load_group[i]
+    m = env.mass[i]
+    f = wp.vec3(0.0, 0.0, -m * env.gravity)
+    if env.water_enabled != 0:
+        z = env.z0[i] + particle_u[i][2]
+        f += water_force(z, particle_v[i], m, env.area[i], env.heave_c[i], env.thickness,
+                         env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w)
+    g = env.load_group[i]
     if g >= 0:
         time = clock_time(clock)
-        if load_ramp[g] < 0.0:
-            f += particle_load_share[i] * time * load_rate[g]
+        if env.load_ramp[g] < 0.0:
+            f += env.load_share[i] * time * env.load_rate[g]
         else:
-            f += particle_load_share[i] * ramp(time, load_ramp[g]) * load_force[g]
+            f += env.load_share[i] * ramp(time, env.load_ramp[g]) * env.load_force[g]
     return f
 
 
 @wp.kernel
 def environment_kernel(
-    # Model:
-    particle_z0: wp.array(dtype=float),
-    particle_mass: wp.array(dtype=float),
-    particle_area: wp.array(dtype=float),
-    particle_heave_c: wp.array(dtype=float),
-    particle_load_group: wp.array(dtype=wp.int32),
-    particle_load_share: wp.array(dtype=float),
-    load_force: wp.array(dtype=wp.vec3),
-    load_ramp: wp.array(dtype=float),
-    load_rate: wp.array(dtype=wp.vec3),
-    thickness: float,
-    gravity: float,
-    water_enabled: int,
-    rho_w: float,
-    water_level: float,
-    c_dz: float,
-    c_w: float,
+    env: Environment,
     clock: wp.array(dtype=wp.float64),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
@@ -105,23 +91,25 @@ def environment_kernel(
     particle_f: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
-    particle_f[i] = particle_f[i] + environment_force(
-        i, particle_z0, particle_mass, particle_area, particle_heave_c, particle_load_group, particle_load_share,
-        load_force, load_ramp, load_rate, thickness, gravity, water_enabled, rho_w, water_level, c_dz, c_w, clock,
-        particle_u, particle_v)
+    particle_f[i] = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v)
 
 
-def environment_inputs(model: Model, state: State) -> list:
-    """The arguments of environment_force after i, in order (also used by the fused integrator kernel)."""
-    return [model.particle_z0, model.particle_mass, model.particle_area, model.particle_heave_c,
-            model.particle_load_group, model.particle_load_share, model.load_force, model.load_ramp,
-            model.load_rate, model.thickness, model.gravity, int(model.water_enabled), model.water_density,
-            model.water_level, model.drag_vertical, model.drag_skin, state.clock,
-            state.particle_u, state.particle_v]
+def environment_params(model: Model) -> Environment:
+    """The Environment launch argument from the model's current arrays and constants."""
+    env = Environment()
+    env.z0, env.mass, env.area, env.heave_c = (model.particle_z0, model.particle_mass, model.particle_area,
+                                               model.particle_heave_c)
+    env.load_group, env.load_share = model.particle_load_group, model.particle_load_share
+    env.load_force, env.load_ramp, env.load_rate = model.load_force, model.load_ramp, model.load_rate
+    env.thickness, env.gravity, env.water_enabled = model.thickness, model.gravity, int(model.water_enabled)
+    env.rho_w, env.water_level = model.water_density, model.water_level
+    env.c_dz, env.c_w = model.drag_vertical, model.drag_skin
+    return env
 
 
 def eval_environment_forces(model: Model, state: State) -> None:
     if model.particle_count == 0:
         return
     wp.launch(environment_kernel, dim=model.particle_count, device=model.device,
-              inputs=environment_inputs(model, state), outputs=[state.particle_f])
+              inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v],
+              outputs=[state.particle_f])

@@ -6,7 +6,7 @@ import math
 
 import warp as wp
 
-from ..forces.environment import environment_force, environment_inputs, ramp
+from ..forces.environment import Environment, environment_force, environment_params, ramp
 from ..sim.model import Model, State
 from .clock import clock_time
 
@@ -50,23 +50,7 @@ def leapfrog(
 
 @wp.kernel
 def environment_integrate_kernel(
-    # Environment (environment_inputs):
-    particle_z0: wp.array(dtype=float),
-    particle_mass: wp.array(dtype=float),
-    particle_area: wp.array(dtype=float),
-    particle_heave_c: wp.array(dtype=float),
-    particle_load_group: wp.array(dtype=wp.int32),
-    particle_load_share: wp.array(dtype=float),
-    load_force: wp.array(dtype=wp.vec3),
-    load_ramp: wp.array(dtype=float),
-    load_rate: wp.array(dtype=wp.vec3),
-    thickness: float,
-    gravity: float,
-    water_enabled: int,
-    rho_w: float,
-    water_level: float,
-    c_dz: float,
-    c_w: float,
+    env: Environment,
     clock: wp.array(dtype=wp.float64),
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
@@ -84,10 +68,7 @@ def environment_integrate_kernel(
     """The environment force and the leapfrog in one pass over the particles (one launch, one read of
     u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
     i = wp.tid()
-    f = particle_f[i] + environment_force(
-        i, particle_z0, particle_mass, particle_area, particle_heave_c, particle_load_group, particle_load_share,
-        load_force, load_ramp, load_rate, thickness, gravity, water_enabled, rho_w, water_level, c_dz, c_w, clock,
-        particle_u, particle_v)
+    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v)
     particle_f[i] = f
     leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
              velocity_decay, particle_active, particle_u, particle_v)
@@ -99,8 +80,8 @@ def integrate_with_environment(model: Model, state: State, dt: float) -> None:
         return
     wp.launch(
         environment_integrate_kernel, dim=model.particle_count, device=model.device,
-        inputs=environment_inputs(model, state)
-        + [model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
-           math.exp(-model.viscous_damping * dt), state.particle_active],
+        inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v,
+                model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
+                math.exp(-model.viscous_damping * dt), state.particle_active],
         outputs=[state.particle_f],
     )
