@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from rmib.analysis.loads import breaking_summary, load_cycles
-from rmib.io.results import read_csv_columns
+from rmib.analysis.rideup import croasdale_breaking_load, iso_load_band, ride_up_history
+from rmib.io.results import RunDir, read_csv_columns
 
 
 def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> list[tuple[str, str]]:
@@ -50,6 +51,9 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
         if sel.sum() > 10:
             win.append(f"{a:.0f}-{a + 10:.0f} s: {h[sel].mean() / 1e3:.1f}")
     out.append(("H mean per 10 s [kN]", "; ".join(win)))
+    k = list(s["structures"]).index(name)
+    if RunDir(run).case["structure"][k]["kind"] == "plane":
+        out += ride_up_rows(run, k, cyc, t[start:], h[start:], friction)
     c = s.get("cracks") or {}
     if c:
         out.append(("cracks", f"first radial {c.get('first_radial_time') or float('nan'):.2f} s, first circumferential "
@@ -72,6 +76,35 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
                              f"{100 * (s.get('rebuild_wall_fraction', 0) + s.get('repair_wall_fraction', 0)):.1f} % of wall; "
                              f"{s['steps_per_s']:.0f} steps/s"))
     return out
+
+
+def ride_up_rows(run: Path, k: int, cyc: dict, t: np.ndarray, h: np.ndarray, friction: float) -> list[tuple[str, str]]:
+    """Ice carried by plane k (from the frames) and the H peaks against ISO 19906 with that ride-up weight."""
+    case = RunDir(run).case
+    ice, plane = case["ice"], case["structure"][k]
+    r = ride_up_history(run, k)
+    if not len(r["time"]):
+        return []
+    b = croasdale_breaking_load(ice["flexural_strength"], ice["thickness"], ice["youngs_modulus"], ice["poisson_ratio"],
+                                case["water"]["density"], plane["width"], plane["slope_deg"], friction)
+    weight = np.interp(cyc["peak_times"], r["time"], r["weight"])
+    low, high = iso_load_band(weight, b, ice["flexural_strength"], ice["thickness"], plane["width"])
+    peaks = np.asarray(cyc["peak_values"])
+    inside, above = int(np.sum((peaks >= low) & (peaks <= high))), peaks > high
+    over = f", the largest {100 * (peaks[above] / high[above]).max() - 100:.0f} % over" if above.any() else ""
+    w_t = np.interp(t, r["time"], r["weight"])
+    return [
+        (f"ice on the face ({len(r['time'])} frames)",
+         f"weight mean {r['weight'].mean() / 1e3:.1f} kN, largest {r['weight'].max() / 1e3:.1f} kN (ISO height Z "
+         f"{r['equivalent_height'].mean():.2f} m mean, {r['equivalent_height'].max():.2f} m largest); highest ice "
+         f"{r['top'].max():.2f} m above water"),
+        ("H peaks against ISO with the measured ride-up",
+         f"{inside} of {len(peaks)} within (H_B + xi W)/(1 - ...), H_B {b['horizontal_2d'] / 1e3:.0f}-"
+         f"{b['horizontal_iso'] / 1e3:.0f} kN, xi {b['xi']:.2f}; {int(above.sum())} above{over}; "
+         f"{int(np.sum(peaks < low))} below"),
+        ("H mean less the ride-up part xi W", f"{(h - b['xi'] * w_t).mean() / 1e3:.1f} kN "
+         f"({100 * (h - b['xi'] * w_t).mean() / b['horizontal_2d']:.0f} % of the 2D breaking load)"),
+    ]
 
 
 def main() -> None:

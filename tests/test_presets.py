@@ -71,3 +71,4 @@ def test_quick_preset_runs(tmp_path, preset):
                             str(out)], capture_output=True, text=True, timeout=120)
     assert table.returncode == 0, table.stderr[-2000:]
     assert "| H mean" in table.stdout and "| cracks |" in table.stdout and "| pieces |" in table.stdout
+    assert ("| H peaks against ISO with the measured ride-up |" in table.stdout) == (preset == "inclined_plane")

@@ -1,0 +1,62 @@
+"""Ride-up on an inclined plane: the ISO 19906 / Croasdale numbers of physics.md §7.2, and the weight of
+ice the face carries measured from particles (a layer laid on the face weighs what ISO's Z says)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rmib.analysis.rideup import (G, croasdale_breaking_load, equivalent_height, face_ratio, ice_on_face,
+                                  iso_load_band)
+from rmib.config import Structure
+from rmib.sim.structures import plane_frame
+
+
+def test_face_ratio_and_locking():
+    assert face_ratio(45.0, 0.25) == pytest.approx(1.25 / 0.75, rel=1e-12)
+    assert face_ratio(30.0, 0.0) == pytest.approx(math.tan(math.radians(30.0)), rel=1e-12)
+    with pytest.raises(ValueError, match="slope_deg=80.0"):
+        face_ratio(80.0, 0.25)  # cos 80 < 0.25 sin 80: the face locks
+
+
+def test_croasdale_matches_physics_md():
+    # physics.md §7.2 (h = 0.3 m, sigma_f = 0.5 MPa, E = 1 GPa, nu = 0.33, w = 20 m, 45 deg, mu = 0.25)
+    b = croasdale_breaking_load(0.5e6, 0.3, 1e9, 0.33, 1025.0, 20.0, 45.0, 0.25)
+    assert b["vertical_per_m"] == pytest.approx(4.25e3, rel=0.005)
+    assert b["characteristic_length"] == pytest.approx(3.98, rel=0.005)
+    assert b["horizontal_2d"] == pytest.approx(142e3, rel=0.005)
+    assert b["horizontal_iso"] == pytest.approx(211e3, rel=0.005)
+    # ISO's ride-up term per metre of ride-up height: H_R(Z = 1 m) = xi rho_i g h w / sin a = 128 kN
+    w_1m = 920.0 * G * 0.3 * 20.0 * 1.0 / math.sin(math.radians(45.0))
+    low, high = iso_load_band(np.array([0.0, w_1m]), b, 0.5e6, 0.3, 20.0)
+    assert low[1] - low[0] == pytest.approx(128e3 / (1 - 142e3 / (0.5e6 * 0.3 * (20 + math.pi**2 * 3.98 / 4))), rel=0.01)
+    assert high[0] == pytest.approx(211e3 * 1.05, rel=0.01)  # "that factor is about 1.05 at 45 deg"
+
+
+def test_layer_on_the_face_weighs_iso_height():
+    plane = Structure(kind="plane", slope_deg=45.0, width=20.0, heading_deg=90.0, length_above=8.0)
+    normal, up, across = axes = plane_frame(plane)
+    h, rho, d, length = 0.3, 920.0, 0.25, 3.0
+    ref = np.array([0.0, 5.0, 0.0])
+    s_up, s_across = np.meshgrid(np.arange(d / 2, length, d), np.arange(-10.0 + d / 2, 10.0, d), indexing="ij")
+    layer = ref + s_up.reshape(-1, 1) * up + s_across.reshape(-1, 1) * across + 0.5 * h * normal
+    # not carried: the floating sheet in front, ice beside the plane, ice behind the face
+    sheet = np.array([[x, y, -0.12] for x in np.arange(-9, 9, 1.0) for y in (5.5, 7.0, 9.0)])
+    beside = ref + 1.0 * up + 10.5 * across + 0.5 * h * normal
+    behind = ref + 1.0 * up - 1.0 * normal
+    points = np.vstack([layer, sheet, beside, behind])
+    mass = np.full(len(points), rho * h * d * d)
+    on = ice_on_face(points, mass, ref, axes, plane.length_above, 10.0, 0.0, h)
+    assert on["count"] == len(layer)
+    assert on["weight"] == pytest.approx(len(layer) * rho * h * d * d * G, rel=1e-12)
+    # the layer covers the face up to height length sin a: ISO's Z of the same weight
+    assert equivalent_height(on["weight"], rho * h, 20.0, 45.0) == pytest.approx(length * math.sin(math.radians(45.0)), rel=1e-9)
+    assert on["top"] == pytest.approx(layer[:, 2].max(), rel=1e-12)
+    # a pile: a second layer resting on the first is carried too; one beyond pile_depth is not
+    second = layer + 0.3 * normal
+    far = layer + 5.0 * normal
+    both = ice_on_face(np.vstack([layer, second, far]), np.full(3 * len(layer), rho * h * d * d), ref, axes, 8.0,
+                       10.0, 0.0, h)
+    assert both["count"] == 2 * len(layer)
