@@ -16,8 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from rmib.analysis.loads import breaking_summary, load_cycles
+from rmib.analysis.crushing import crushing_envelope
 from rmib.analysis.rideup import croasdale_breaking_load, iso_load_band, ride_up_history
+from rmib.config import Structure
 from rmib.io.results import RunDir, read_csv_columns
+from rmib.sim.structures import iso_crushing_pressure, reference_point, waterline_width
 
 
 def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> list[tuple[str, str]]:
@@ -52,8 +55,11 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
             win.append(f"{a:.0f}-{a + 10:.0f} s: {h[sel].mean() / 1e3:.1f}")
     out.append(("H mean per 10 s [kN]", "; ".join(win)))
     k = list(s["structures"]).index(name)
-    if RunDir(run).case["structure"][k]["kind"] == "plane":
+    kind = RunDir(run).case["structure"][k]["kind"]
+    if kind == "plane":
         out += ride_up_rows(run, k, cyc, t[start:], h[start:], friction)
+    elif kind == "sphere":
+        out += crushing_rows(run, k, t, h, start)
     c = s.get("cracks") or {}
     if c:
         out.append(("cracks", f"first radial {c.get('first_radial_time') or float('nan'):.2f} s, first circumferential "
@@ -105,6 +111,27 @@ def ride_up_rows(run: Path, k: int, cyc: dict, t: np.ndarray, h: np.ndarray, fri
         ("H mean less the ride-up part xi W", f"{(h - b['xi'] * w_t).mean() / 1e3:.1f} kN "
          f"({100 * (h - b['xi'] * w_t).mean() / b['horizontal_2d']:.0f} % of the 2D breaking load)"),
     ]
+
+
+def crushing_rows(run: Path, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:
+    """The largest H against the crushing bound p_c h w(t) of sphere k (analysis.crushing)."""
+    case = RunDir(run).case
+    cap = case["contact"]["crushing_pressure"]
+    if cap == "off":
+        return []
+    sphere = Structure.model_validate(case["structure"][k])
+    if sphere.path is not None or not isinstance(sphere.velocity, (int, float)):
+        return []  # the envelope assumes a straight, constant-speed push
+    level, thickness = case["water"]["level"], case["ice"]["thickness"]
+    width = waterline_width(sphere, level)
+    p_c = iso_crushing_pressure(thickness, max(width, thickness), case["contact"]["crushing_cr"]) if cap == "iso" else float(cap)
+    contact_start = t[start - 1] if start > 0 else 0.0  # the last load-free row
+    centre = reference_point(sphere, level)[2] - level
+    env = crushing_envelope(t, contact_start, sphere.velocity, sphere.radius, centre, p_c, thickness)
+    i = int(np.argmax(h))
+    return [("largest H against the crushing bound p_c h w(t)",
+             f"{h[i] / 1e3:.0f} kN at {t[i]:.2f} s = {100 * h[i] / env[i]:.1f} % of {env[i] / 1e3:.0f} kN "
+             f"(p_c {p_c / 1e6:.2f} MPa, chord {env[i] / (p_c * thickness):.2f} m)")]
 
 
 def main() -> None:

@@ -72,3 +72,4 @@ def test_quick_preset_runs(tmp_path, preset):
     assert table.returncode == 0, table.stderr[-2000:]
     assert "| H mean" in table.stdout and "| cracks |" in table.stdout and "| pieces |" in table.stdout
     assert ("| H peaks against ISO with the measured ride-up |" in table.stdout) == (preset == "inclined_plane")
+    assert ("| largest H against the crushing bound p_c h w(t) |" in table.stdout) == preset.startswith("sphere")

@@ -1,4 +1,4 @@
-"""Ride-up on an inclined plane: the ISO 19906 / Croasdale numbers of physics.md §7.2, and the weight of
+"""Ride-up on an inclined plane and the crushing bound of a sphere: the ISO 19906 / Croasdale numbers of physics.md §7.2, and the weight of
 ice the face carries measured from particles (a layer laid on the face weighs what ISO's Z says)."""
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ import pytest
 
 from rmib.analysis.rideup import (G, croasdale_breaking_load, equivalent_height, face_ratio, ice_on_face,
                                   iso_load_band)
+from rmib.analysis.crushing import crushing_envelope, waterline_chord
 from rmib.config import Structure
 from rmib.sim.structures import plane_frame
 
@@ -60,3 +61,24 @@ def test_layer_on_the_face_weighs_iso_height():
     both = ice_on_face(np.vstack([layer, second, far]), np.full(3 * len(layer), rho * h * d * d), ref, axes, 8.0,
                        10.0, 0.0, h)
     assert both["count"] == 2 * len(layer)
+
+
+def test_waterline_chord_against_geometry():
+    # circle of the deep preset's sphere (R 25 m, centre 0.5 m above water) pushed delta past a straight edge
+    R, c = 25.0, 0.5
+    a = math.sqrt(R * R - c * c)
+    x = np.linspace(-30.0, 30.0, 600001)  # the edge y = 0, sampled every 0.1 mm
+    for delta in (0.05, 0.5, 2.0, 10.0):
+        inside = x**2 + (0.0 - (delta - a)) ** 2 <= a * a  # circle centre at y = delta - a
+        measured = inside.sum() * (x[1] - x[0])
+        assert waterline_chord(R, c, np.array([delta]))[0] == pytest.approx(measured, abs=2e-4)
+    assert waterline_chord(R, c, np.array([0.0, -1.0, a, 2 * a])).tolist() == pytest.approx([0, 0, 2 * a, 2 * a])
+    with pytest.raises(ValueError, match="centre_height=30"):
+        waterline_chord(R, 30.0, np.array([1.0]))
+
+
+def test_crushing_envelope_is_cap_times_chord():
+    t = np.array([0.0, 0.2, 1.2])
+    env = crushing_envelope(t, 0.2, 0.5, 25.0, 0.5, 2.1e6, 0.3)
+    assert env[0] == 0.0 and env[1] == 0.0
+    assert env[2] == pytest.approx(2.1e6 * 0.3 * waterline_chord(25.0, 0.5, np.array([0.5]))[0], rel=1e-12)
