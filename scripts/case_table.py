@@ -10,26 +10,24 @@ and a restarted run are read the same way.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from rmib.analysis.loads import breaking_summary, load_cycles
 from rmib.analysis.crushing import crushing_envelope
-from rmib.analysis.rideup import croasdale_breaking_load, iso_load_band, ride_up_history
-from rmib.config import Structure
-from rmib.io.results import RunDir, read_csv_columns
-from rmib.sim.structures import iso_crushing_pressure, reference_point, waterline_width
+from rmib.analysis.rideup import iso_load_band, ride_up_history
+from rmib.config import Case, build_case
+from rmib.io.results import RunDir
+from rmib.sim.structures import crushing_pressure, reference_point
+from rmib.sweep.reference import iso_inclined_plane_load
 
 
 def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> list[tuple[str, str]]:
-    s = json.loads((run / "summary.json").read_text())
+    rd = RunDir(run)
+    s, case = rd.summary, build_case(rd.case)
     name = structure or next(iter(s["structures"]))
-    path = run / "loads.csv"
-    if not path.exists():
-        path = run / f"loads_{name}.csv"
-    L = read_csv_columns(path)
+    L = rd.loads()[name]
     t, fx, fy, fz = L["time"], L["fx"], L["fy"], L["fz"]
     h = np.hypot(fx, fy)
     start = int(np.argmax(h > 0)) if np.any(h > 0) else 0
@@ -55,11 +53,11 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
             win.append(f"{a:.0f}-{a + 10:.0f} s: {h[sel].mean() / 1e3:.1f}")
     out.append(("H mean per 10 s [kN]", "; ".join(win)))
     k = list(s["structures"]).index(name)
-    kind = RunDir(run).case["structure"][k]["kind"]
+    kind = case.structure[k].kind
     if kind == "plane":
-        out += ride_up_rows(run, k, cyc, t[start:], h[start:], friction)
+        out += ride_up_rows(rd, case, k, cyc, t[start:], h[start:], friction)
     elif kind == "sphere":
-        out += crushing_rows(run, k, t, h, start)
+        out += crushing_rows(case, k, t, h, start)
     c = s.get("cracks") or {}
     if c:
         out.append(("cracks", f"first radial {c.get('first_radial_time') or float('nan'):.2f} s, first circumferential "
@@ -70,9 +68,8 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     if p:
         out.append(("pieces", f"{p['piece_count']} ({p['piece_count_multi_particle']} of several particles), median "
                               f"{p.get('piece_diameter_median', 0):.2f} m, largest {p.get('piece_diameter_max', 0):.2f} m"))
-    dpath = run / "dynamic.csv"
-    if dpath.exists():
-        D = read_csv_columns(dpath)
+    D = rd.dynamic
+    if D:
         nb = s["bond_count"]
         out.append(("dynamic bonds (all residual Delaunay edges)",
                     f"at most {D['dynamic_count'].max():,.0f} = {100 * D['dynamic_count'].max() / nb:.1f} % of static "
@@ -84,47 +81,41 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     return out
 
 
-def ride_up_rows(run: Path, k: int, cyc: dict, t: np.ndarray, h: np.ndarray, friction: float) -> list[tuple[str, str]]:
+def ride_up_rows(rd: RunDir, case: Case, k: int, cyc: dict, t: np.ndarray, h: np.ndarray,
+                 friction: float) -> list[tuple[str, str]]:
     """Ice carried by plane k (from the frames) and the H peaks against ISO 19906 with that ride-up weight."""
-    case = RunDir(run).case
-    ice, plane = case["ice"], case["structure"][k]
-    r = ride_up_history(run, k)
+    ice, plane = case.ice, case.structure[k]
+    r = ride_up_history(rd, k)
     if not len(r["time"]):
         return []
-    b = croasdale_breaking_load(ice["flexural_strength"], ice["thickness"], ice["youngs_modulus"], ice["poisson_ratio"],
-                                case["water"]["density"], plane["width"], plane["slope_deg"], friction)
+    b = iso_inclined_plane_load(ice.thickness, plane.slope_deg, plane.width, friction, ice.flexural_strength,
+                                ice.youngs_modulus, case.water.density, poisson_ratio=ice.poisson_ratio)
     weight = np.interp(cyc["peak_times"], r["time"], r["weight"])
-    low, high = iso_load_band(weight, b, ice["flexural_strength"], ice["thickness"], plane["width"])
+    low, high = iso_load_band(weight, b, ice.flexural_strength, ice.thickness, plane.width)
     peaks = np.asarray(cyc["peak_values"])
     inside, above = int(np.sum((peaks >= low) & (peaks <= high))), peaks > high
     over = f", the largest {100 * (peaks[above] / high[above]).max() - 100:.0f} % over" if above.any() else ""
-    w_t = np.interp(t, r["time"], r["weight"])
+    rest = h - b.xi * np.interp(t, r["time"], r["weight"])  # H less the ride-up part
     return [
         (f"ice on the face ({len(r['time'])} frames)",
          f"weight mean {r['weight'].mean() / 1e3:.1f} kN, largest {r['weight'].max() / 1e3:.1f} kN (ISO height Z "
          f"{r['equivalent_height'].mean():.2f} m mean, {r['equivalent_height'].max():.2f} m largest); highest ice "
          f"{r['top'].max():.2f} m above water"),
         ("H peaks against ISO with the measured ride-up",
-         f"{inside} of {len(peaks)} within (H_B + xi W)/(1 - ...), H_B {b['horizontal_2d'] / 1e3:.0f}-"
-         f"{b['horizontal_iso'] / 1e3:.0f} kN, xi {b['xi']:.2f}; {int(above.sum())} above{over}; "
+         f"{inside} of {len(peaks)} within (H_B + xi W)/(1 - ...), H_B {b.horizontal_2d / 1e3:.0f}-"
+         f"{b.horizontal_iso / 1e3:.0f} kN, xi {b.xi:.2f}; {int(above.sum())} above{over}; "
          f"{int(np.sum(peaks < low))} below"),
-        ("H mean less the ride-up part xi W", f"{(h - b['xi'] * w_t).mean() / 1e3:.1f} kN "
-         f"({100 * (h - b['xi'] * w_t).mean() / b['horizontal_2d']:.0f} % of the 2D breaking load)"),
+        ("H mean less the ride-up part xi W", f"{rest.mean() / 1e3:.1f} kN "
+         f"({100 * rest.mean() / b.horizontal_2d:.0f} % of the 2D breaking load)"),
     ]
 
 
-def crushing_rows(run: Path, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:
+def crushing_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:
     """The largest H against the crushing bound p_c h w(t) of sphere k (analysis.crushing)."""
-    case = RunDir(run).case
-    cap = case["contact"]["crushing_pressure"]
-    if cap == "off":
-        return []
-    sphere = Structure.model_validate(case["structure"][k])
-    if sphere.path is not None or not isinstance(sphere.velocity, (int, float)):
-        return []  # the envelope assumes a straight, constant-speed push
-    level, thickness = case["water"]["level"], case["ice"]["thickness"]
-    width = waterline_width(sphere, level)
-    p_c = iso_crushing_pressure(thickness, max(width, thickness), case["contact"]["crushing_cr"]) if cap == "iso" else float(cap)
+    sphere, level, thickness = case.structure[k], case.water.level, case.ice.thickness
+    p_c = crushing_pressure(case, sphere)
+    if p_c <= 0.0 or sphere.path is not None or not isinstance(sphere.velocity, (int, float)):
+        return []  # no cap, or not the straight, constant-speed push the envelope assumes
     contact_start = t[start - 1] if start > 0 else 0.0  # the last load-free row
     centre = reference_point(sphere, level)[2] - level
     env = crushing_envelope(t, contact_start, sphere.velocity, sphere.radius, centre, p_c, thickness)

@@ -1,5 +1,6 @@
-"""Ride-up on an inclined plane and the crushing bound of a sphere: the ISO 19906 / Croasdale numbers of physics.md §7.2, and the weight of
-ice the face carries measured from particles (a layer laid on the face weighs what ISO's Z says)."""
+"""Ride-up on an inclined plane and the crushing bound of a sphere: the ISO 19906 / Croasdale numbers of
+physics.md §7.2 with the ride-up term, the weight of ice the face carries measured from particles (a layer
+laid on the face weighs what ISO's Z says), and the water-line chord against sampled geometry."""
 
 from __future__ import annotations
 
@@ -8,27 +9,27 @@ import math
 import numpy as np
 import pytest
 
-from rmib.analysis.rideup import (G, croasdale_breaking_load, equivalent_height, face_ratio, ice_on_face,
-                                  iso_load_band)
 from rmib.analysis.crushing import crushing_envelope, waterline_chord
+from rmib.analysis.rideup import G, equivalent_height, ice_on_face, iso_load_band
 from rmib.config import Structure
 from rmib.sim.structures import plane_frame
+from rmib.sweep.reference import iso_inclined_plane_load
 
 
 def test_face_ratio_and_locking():
-    assert face_ratio(45.0, 0.25) == pytest.approx(1.25 / 0.75, rel=1e-12)
-    assert face_ratio(30.0, 0.0) == pytest.approx(math.tan(math.radians(30.0)), rel=1e-12)
-    with pytest.raises(ValueError, match="slope_deg=80.0"):
-        face_ratio(80.0, 0.25)  # cos 80 < 0.25 sin 80: the face locks
+    assert iso_inclined_plane_load(0.3, 45.0, 20.0, 0.25).xi == pytest.approx(1.25 / 0.75, rel=1e-12)
+    assert iso_inclined_plane_load(0.3, 30.0, 20.0, 0.0).xi == pytest.approx(math.tan(math.radians(30.0)), rel=1e-12)
+    with pytest.raises(ValueError, match="slope 80.0 deg"):
+        iso_inclined_plane_load(0.3, 80.0, 20.0, 0.25)  # cos 80 < 0.25 sin 80: the face locks
 
 
 def test_croasdale_matches_physics_md():
     # physics.md §7.2 (h = 0.3 m, sigma_f = 0.5 MPa, E = 1 GPa, nu = 0.33, w = 20 m, 45 deg, mu = 0.25)
-    b = croasdale_breaking_load(0.5e6, 0.3, 1e9, 0.33, 1025.0, 20.0, 45.0, 0.25)
-    assert b["vertical_per_m"] == pytest.approx(4.25e3, rel=0.005)
-    assert b["characteristic_length"] == pytest.approx(3.98, rel=0.005)
-    assert b["horizontal_2d"] == pytest.approx(142e3, rel=0.005)
-    assert b["horizontal_iso"] == pytest.approx(211e3, rel=0.005)
+    b = iso_inclined_plane_load(0.3, 45.0, 20.0, 0.25, 0.5e6, 1e9, 1025.0, poisson_ratio=0.33)
+    assert b.vertical_per_width == pytest.approx(4.25e3, rel=0.005)
+    assert b.characteristic_length == pytest.approx(3.98, rel=0.005)
+    assert b.horizontal_2d == pytest.approx(142e3, rel=0.005)
+    assert b.horizontal_iso == pytest.approx(211e3, rel=0.005)
     # ISO's ride-up term per metre of ride-up height: H_R(Z = 1 m) = xi rho_i g h w / sin a = 128 kN
     w_1m = 920.0 * G * 0.3 * 20.0 * 1.0 / math.sin(math.radians(45.0))
     low, high = iso_load_band(np.array([0.0, w_1m]), b, 0.5e6, 0.3, 20.0)

@@ -3,7 +3,8 @@
 physics.md §7.2 splits the horizontal load on a sloping face into a breaking part H_B and a ride-up part
 H_R = xi W: W is the weight of the ice carried by the face above the water line and
 xi = (sin a + mu cos a)/(cos a - mu sin a) = tan(a + atan mu) the load ratio of a frictional face pushed
-horizontally. ISO writes W from a ride-up height Z (a single layer of ice on the face up to height Z:
+horizontally; the breaking part is rmib.sweep.reference.iso_inclined_plane_load. ISO writes W from a
+ride-up height Z (a single layer of ice on the face up to height Z:
 W = rho_i g h w Z / sin a); here W is measured from a run's frames instead, so the ISO estimate can be
 checked against the load the run gave at the same time.
 """
@@ -14,43 +15,20 @@ import math
 
 import numpy as np
 
+from ..sweep.reference import InclinedPlaneLoad
+
 G = 9.81
 
 
-def face_ratio(slope_deg: float, friction: float) -> float:
-    """xi = H/V of a face of slope a with Coulomb friction mu, the ice pushed horizontally up it [-]."""
-    a = math.radians(slope_deg)
-    denom = math.cos(a) - friction * math.sin(a)
-    if denom <= 0.0:
-        raise ValueError(f"slope_deg={slope_deg} with friction={friction}: the face locks (cos a <= mu sin a); "
-                         "xi is unbounded")
-    return (math.sin(a) + friction * math.cos(a)) / denom
-
-
-def croasdale_breaking_load(flexural_strength: float, thickness: float, youngs_modulus: float, poisson_ratio: float,
-                            water_density: float, width: float, slope_deg: float, friction: float) -> dict:
-    """Breaking load of a sheet on a plane of width w (physics.md §7.2, Croasdale 1980) [N].
-
-    vertical_per_m = 0.68 sigma_f (rho_w g h^5/E)^(1/4); horizontal_2d = xi V w; horizontal_iso = xi V
-    (w + pi^2 l_c/4), the ISO 3D-edge term (an upper bound for a straight plane held at the far edges)."""
-    h = thickness
-    v = 0.68 * flexural_strength * (water_density * G * h**5 / youngs_modulus) ** 0.25
-    rigidity = youngs_modulus * h**3 / (12.0 * (1.0 - poisson_ratio**2))
-    l_c = (rigidity / (water_density * G)) ** 0.25
-    xi = face_ratio(slope_deg, friction)
-    return {"vertical_per_m": v, "characteristic_length": l_c, "xi": xi,
-            "horizontal_2d": xi * v * width, "horizontal_iso": xi * v * (width + math.pi**2 * l_c / 4.0)}
-
-
-def iso_load_band(weight: np.ndarray, breaking: dict, flexural_strength: float, thickness: float,
+def iso_load_band(weight: np.ndarray, breaking: InclinedPlaneLoad, flexural_strength: float, thickness: float,
                   width: float) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) horizontal load [N] of ISO 19906's sloping-structure sum with the measured ride-up weight W:
     (H_B + xi W)/(1 - H_B/(sigma_f h (w + pi^2 l_c/4))), H_B the 2D (low) or the 3D-edge (high) breaking
-    load of `breaking` (croasdale_breaking_load)."""
+    load of `breaking` (rmib.sweep.reference.iso_inclined_plane_load)."""
     w = np.asarray(weight, float)
-    edge = flexural_strength * thickness * (width + math.pi**2 * breaking["characteristic_length"] / 4.0)
-    band = [(hb + breaking["xi"] * w) / (1.0 - hb / edge) for hb in (breaking["horizontal_2d"], breaking["horizontal_iso"])]
-    return band[0], band[1]
+    edge = flexural_strength * thickness * (width + math.pi**2 * breaking.characteristic_length / 4.0)
+    low, high = ((hb + breaking.xi * w) / (1.0 - hb / edge) for hb in (breaking.horizontal_2d, breaking.horizontal_iso))
+    return low, high
 
 
 def ice_on_face(points: np.ndarray, mass: np.ndarray, reference: np.ndarray, axes: tuple, length_above: float,
@@ -84,19 +62,18 @@ def ride_up_history(run, structure: int = 0, pile_depth: float = 4.0) -> dict[st
 
     The plane's water-line point at each frame comes from its load file's track (x, y, z columns).
     Returns arrays time [s], weight [N], count, top [m], equivalent_height [m]."""
-    from ..config import Structure
+    from ..config import build_case
     from ..io.results import RunDir
-    from ..sim.structures import plane_frame
+    from ..sim.structures import plane_frame, structure_names
 
     run = run if isinstance(run, RunDir) else RunDir(run)
-    case = run.case
-    spec = case["structure"][structure]
-    if spec["kind"] != "plane":
-        raise ValueError(f"structure[{structure}].kind = '{spec['kind']}': ride-up is measured on a 'plane'")
-    plane = Structure.model_validate(spec)
+    case = build_case(run.case)
+    plane = case.structure[structure]
+    if plane.kind != "plane":
+        raise ValueError(f"structure[{structure}].kind = '{plane.kind}': ride-up is measured on a 'plane'")
     axes = plane_frame(plane)
-    track = list(run.loads().values())[structure]
-    h, rho_i, level = case["ice"]["thickness"], case["ice"]["density"], case["water"]["level"]
+    track = run.loads()[structure_names(case.structure)[structure]]
+    h, rho_i, level = case.ice.thickness, case.ice.density, case.water.level
     rows = []
     for index, (t, _) in enumerate(run.frames()):
         f = run.frame(index)
@@ -110,5 +87,4 @@ def ride_up_history(run, structure: int = 0, pile_depth: float = 4.0) -> dict[st
     return {"time": time, "weight": weight, "count": count, "top": top, "equivalent_height": z_eq}
 
 
-__all__ = ["croasdale_breaking_load", "equivalent_height", "face_ratio", "ice_on_face", "iso_load_band",
-           "ride_up_history"]
+__all__ = ["equivalent_height", "ice_on_face", "iso_load_band", "ride_up_history"]

@@ -73,6 +73,18 @@ def iso_crushing_pressure(h: float, width: float, c_r: float = 2.8e6) -> float:
     return c_r * ((h / 1.0) ** n * (width / h) ** -0.16 + f_ar)
 
 
+def crushing_pressure(case: Case, s: Structure) -> float:
+    """Contact-pressure cap p_c of structure s [Pa] (`contact.crushing_pressure`: 'off' -> 0, 'iso' -> ISO's
+    p_G for the structure's waterline width, or a number)."""
+    cp = case.contact.crushing_pressure
+    if cp == "off":
+        return 0.0
+    if cp == "iso":
+        h = case.ice.thickness
+        return iso_crushing_pressure(h, max(waterline_width(s, case.water.level), h), case.contact.crushing_cr)
+    return float(cp)
+
+
 def heading(s: Structure) -> np.ndarray:
     a = math.radians(s.heading_deg)
     return np.array([math.cos(a), math.sin(a), 0.0])
@@ -169,13 +181,7 @@ def build_structures(case: Case, device: str) -> StructureModel:
         k_hertz[k] = 4.0 / 3.0 * e_star * math.sqrt(r_eff)
         mu[k] = s.friction if s.friction is not None else case.contact.ice_structure_friction
         width = waterline_width(s, case.water.level)
-        cp = case.contact.crushing_pressure
-        if cp == "off":
-            p_c[k] = 0.0
-        elif cp == "iso":
-            p_c[k] = iso_crushing_pressure(h, max(width, h), case.contact.crushing_cr)
-        else:
-            p_c[k] = float(cp)
+        p_c[k] = crushing_pressure(case, s)
         facts.append({"name": names[k], "kind": s.kind, "effective_modulus": e_star, "contact_k": k_lin[k],
                       "waterline_width": width, "crushing_pressure": p_c[k], "friction": mu[k],
                       "reference_point": ref0.tolist()})
@@ -209,5 +215,5 @@ def host_position(structures: StructureModel, k: int, t: float) -> np.ndarray:
     return np.array([np.interp(t, times, pos[:, c]) for c in range(3)])
 
 
-__all__ = ["StructureModel", "build_structures", "host_position", "iso_crushing_pressure", "effective_modulus",
+__all__ = ["StructureModel", "build_structures", "crushing_pressure", "host_position", "iso_crushing_pressure", "effective_modulus",
            "SPHERE", "PLANE"]
