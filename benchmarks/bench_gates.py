@@ -57,9 +57,11 @@ def main() -> None:
               f"missed {r['missed_contacts']} in {r['checks']} checks", flush=True)
     entry = {"checkpoint": str(args.checkpoint), "machine": platform.processor() or platform.machine(),
              "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "rows": rows}
+    from rmib.io import write_json_atomic
+
     path = HERE / "gates_results.json"
     old = json.loads(path.read_text()) if path.exists() else []
-    path.write_text(json.dumps(old + [entry], indent=1))
+    write_json_atomic(path, old + [entry])  # the appended history survives an interrupted write
     print(f"wrote {path}")
 
 
