@@ -18,7 +18,7 @@ from rmib.analysis.loads import breaking_summary, load_cycles
 from rmib.analysis.crushing import crushing_envelope
 from rmib.analysis.rideup import iso_load_band, ride_up_history
 from rmib.config import Case, build_case
-from rmib.io.results import RunDir
+from rmib.io.results import RunDir, RunDirError
 from rmib.sim.structures import crushing_pressure, reference_point
 from rmib.sweep.reference import iso_inclined_plane_load
 
@@ -131,6 +131,14 @@ def main() -> None:
     ap.add_argument("--structure", default=None)
     ap.add_argument("--friction", type=float, default=0.25, help="ice-structure friction for the face slope")
     args = ap.parse_args()
+    try:
+        names = list(RunDir(args.run).summary.get("structures") or {})
+    except RunDirError as exc:
+        ap.error(str(exc))
+    if not names:
+        ap.error(f"run = '{args.run}': the run has no structures (summary.json 'structures' is empty)")
+    if args.structure is not None and args.structure not in names:
+        ap.error(f"--structure = '{args.structure}': allowed {', '.join(names)}")
     print("| quantity | rmib |\n|---|---|")
     for key, value in rows(args.run, args.structure, args.friction):
         print(f"| {key} | {value} |")

@@ -73,3 +73,6 @@ def test_quick_preset_runs(tmp_path, preset):
     assert "| H mean" in table.stdout and "| cracks |" in table.stdout and "| pieces |" in table.stdout
     assert ("| H peaks against ISO with the measured ride-up |" in table.stdout) == (preset == "inclined_plane")
     assert ("| largest H against the crushing bound p_c h w(t) |" in table.stdout) == preset.startswith("sphere")
+    bad = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "case_table.py"),
+                          str(out), "--structure", "nope"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--structure = 'nope': allowed" in bad.stderr
