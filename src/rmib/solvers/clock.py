@@ -1,7 +1,7 @@
 """The device clock: the simulated time as a one-element float64 array that the kernels read.
 
 Kernels take `clock` instead of a `time` argument so that a captured CUDA graph (whose launch arguments
-are frozen) still sees the time advance. The clock is advanced on the device at the end of every step
+are frozen) still sees the time advance. The clock is advanced on the device by the step's last launch (integrate.end_step_kernel)
 with the same float64 add as the host mirror `State.time += dt`, so both stay bitwise equal.
 """
 
@@ -18,13 +18,10 @@ def clock_time(clock: wp.array(dtype=wp.float64)):
     return wp.float32(clock[0])
 
 
-@wp.kernel
-def advance_clock_kernel(clock: wp.array(dtype=wp.float64), dt: wp.float64):
+@wp.func
+def advance(clock: wp.array(dtype=wp.float64), dt: wp.float64):
+    """clock += dt in float64 (called by one thread, after every other read of the step's time)."""
     clock[0] = clock[0] + dt
 
 
-def advance_clock(clock: wp.array, dt: float) -> None:
-    wp.launch(advance_clock_kernel, dim=1, device=clock.device, inputs=[clock, float(dt)])
-
-
-__all__ = ["advance_clock", "advance_clock_kernel", "clock_time"]
+__all__ = ["advance", "clock_time"]

@@ -10,38 +10,39 @@ from ..dynamic.candidates import ContactCandidates
 from ..forces.bonds import eval_bond_forces, eval_normals
 from ..forces.contacts import eval_ice_contact_forces
 from ..forces.environment import eval_environment_forces
-from ..forces.structures import accumulate_structure_loads, eval_structure_forces, update_structures
+from ..forces.structures import eval_structure_forces, update_structures
 from ..sim.model import Model, State
-from .clock import advance_clock
-from .integrate import integrate_with_environment
+from .integrate import advance_particles, end_step
 
 
-def interaction_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
-    """Every force but the environment's (bonds, contacts, structures) into state.particle_f."""
+def ice_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    """The forces between ice particles (static bonds, contacts) into state.particle_f, with the structures
+    moved to the clock's time and their per-step loads zeroed."""
     state.particle_f.zero_()
+    if model.structures is not None and model.structures.count:
+        update_structures(model.structures, state)
     eval_normals(model, state)
     eval_bond_forces(model, state, dt)
     eval_ice_contact_forces(model, state, candidates, dt)
-    if model.structures is not None and model.structures.count:
-        update_structures(model.structures, state)
-        eval_structure_forces(model, model.structures, state, dt, model.contact_law, model.contact_damping_ratio)
 
 
 def compute_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
-    """Total force on every particle at the current displacement into state.particle_f."""
-    interaction_forces(model, state, dt, candidates)
+    """Total force on every particle at the current displacement into state.particle_f (the step's
+    terms launched one by one: outside the step, for diagnostics and tests)."""
+    ice_forces(model, state, dt, candidates)
+    if model.structures is not None and model.structures.count:
+        eval_structure_forces(model, model.structures, state, dt, model.contact_law, model.contact_damping_ratio)
     eval_environment_forces(model, state)
 
 
 def launch_step(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
     """The device work of one time step (the leapfrog needs one force evaluation per step), ending with the
     clock advance. Leaves the host mirrors state.time / state.step alone."""
-    interaction_forces(model, state, dt, candidates)
-    if model.structures is not None:
-        accumulate_structure_loads(model.structures, state)
-    # The environment force is added in the integrator's pass (one kernel); particle_f ends as the total.
-    integrate_with_environment(model, state, dt)
-    advance_clock(state.clock, dt)
+    ice_forces(model, state, dt, candidates)
+    # Structure contact and the environment force are added in the integrator's pass (one kernel: each reads
+    # only its own particle); particle_f ends as the total.
+    advance_particles(model, state, dt)
+    end_step(model, state, dt)
 
 
 def advance_host(state: State, dt: float, steps: int = 1) -> None:

@@ -1,4 +1,6 @@
-"""Semi-implicit (symplectic) Euler: the leapfrog with velocities at half steps."""
+"""Semi-implicit (symplectic) Euler, the leapfrog with velocities at half steps, and the step's two
+closing launches: the per-particle pass (structure contact + environment + leapfrog) and the single-thread
+tail (load sums + clock)."""
 
 from __future__ import annotations
 
@@ -7,8 +9,9 @@ import math
 import warp as wp
 
 from ..forces.environment import Environment, environment_force, environment_params, ramp
+from ..forces.structures import StructureContact, accumulate_load, add_structure_contact_force, structure_contact_params
 from ..sim.model import Model, State
-from .clock import clock_time
+from .clock import advance, clock_time
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -49,39 +52,86 @@ def leapfrog(
 
 
 @wp.kernel
-def environment_integrate_kernel(
+def particle_step_kernel(
     env: Environment,
+    sc: StructureContact,
+    dt: float,
     clock: wp.array(dtype=wp.float64),
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
     # Integrator:
     particle_inv_inertia: wp.array(dtype=float),
     particle_fix: wp.array(dtype=wp.int32),
     particle_fix_velocity: wp.array(dtype=wp.vec3),
     particle_fix_ramp: wp.array(dtype=float),
-    dt: float,
     velocity_decay: float,
+    # State in:
+    particle_normal: wp.array(dtype=wp.vec3),
+    structure_x: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    # State in/out:
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
-    # In/out: the interaction forces in, the total force out (as the separate kernels leave it).
+    contact_slip: wp.array(dtype=wp.vec3),
+    contact_crush: wp.array(dtype=float),
+    bond_state: wp.array(dtype=wp.int32),
+    bond_break_time: wp.array(dtype=float),
+    # The interaction forces in, the total force out (as the separate kernels leave it):
     particle_f: wp.array(dtype=wp.vec3),
+    # Out (accumulated):
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
 ):
-    """The environment force and the leapfrog in one pass over the particles (one launch, one read of
-    u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
+    """Structure contact, environment force and leapfrog in one pass over the particles: one launch, one
+    read of u, v, f. Each term reads only particle i (and the structures), so fusing them is exact: the same
+    arithmetic, in the same order, as structure_contact_kernel, environment_kernel and a separate leapfrog."""
     i = wp.tid()
-    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v)
+    f = add_structure_contact_force(i, particle_f[i], sc, dt, clock, particle_u, particle_v, particle_normal,
+                                    structure_x, structure_v, particle_active, contact_slip, contact_crush,
+                                    bond_state, bond_break_time, structure_f, structure_m)
+    f = f + environment_force(i, env, clock, particle_u, particle_v)
     particle_f[i] = f
     leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
              velocity_decay, particle_active, particle_u, particle_v)
 
 
-def integrate_with_environment(model: Model, state: State, dt: float) -> None:
-    """Add the environment force to state.particle_f and integrate, in one kernel (the explicit step)."""
+@wp.kernel
+def end_step_kernel(
+    structure_count: int,
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+    dt: wp.float64,
+    # Out:
+    f_sum: wp.array(dtype=wp.vec3),
+    m_sum: wp.array(dtype=wp.vec3),
+    f_max: wp.array(dtype=wp.vec3),
+    clock: wp.array(dtype=wp.float64),
+):
+    """The step's single-thread tail, one launch: the structures' loads into the recorder's sums, then the
+    clock advance (last: every kernel of the step has read the step's time)."""
+    for k in range(structure_count):
+        accumulate_load(k, structure_f, structure_m, f_sum, m_sum, f_max)
+    advance(clock, dt)
+
+
+def advance_particles(model: Model, state: State, dt: float) -> None:
+    """The step's per-particle pass over state.particle_f (the interaction forces so far): adds the structure
+    contact and the environment force, leaving the total, and integrates."""
     if model.particle_count == 0:
         return
     wp.launch(
-        environment_integrate_kernel, dim=model.particle_count, device=model.device,
-        inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v,
-                model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
-                math.exp(-model.viscous_damping * dt), state.particle_active],
-        outputs=[state.particle_f],
+        particle_step_kernel, dim=model.particle_count, device=model.device,
+        inputs=[environment_params(model), structure_contact_params(model), dt, state.clock,
+                model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp,
+                math.exp(-model.viscous_damping * dt), state.particle_normal, state.structure_x, state.structure_v,
+                state.particle_u, state.particle_v, state.particle_active, state.structure_contact_slip,
+                state.structure_contact_crush, state.bond_state, state.bond_break_time, state.particle_f],
+        outputs=[state.structure_f, state.structure_m],
     )
+
+
+def end_step(model: Model, state: State, dt: float) -> None:
+    """Record the structures' loads of the step and advance the device clock (the step's last launch)."""
+    count = model.structures.count if model.structures is not None else 0
+    wp.launch(end_step_kernel, dim=1, device=state.clock.device,
+              inputs=[count, state.structure_f, state.structure_m, float(dt)],
+              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.clock])
