@@ -88,6 +88,7 @@ def breakdown(name: str, device: str, repeat: int = 200) -> dict:
 
     passes = {"normals + moment virial": lambda: bonds.eval_lmn_normals(m, s),
               "bending-stress smoothing": lambda: bonds.eval_bending_stress(m, s),
+              # the step launches these two as one (eval_bond_forces with the candidates); timed apart here
               "static bonds (forces, failure)": lambda: bonds.eval_bond_forces(m, s, dt),
               "ice-ice contacts": lambda: eval_ice_contact_forces(m, s, sim.candidates, dt),
               # one kernel since session 4 (was environment 0.128 + integration 0.081 ms), with the

@@ -9,6 +9,9 @@ from __future__ import annotations
 import warp as wp
 
 from ..solvers.clock import clock_time
+from ..dynamic.candidates import ContactCandidates
+from .contacts import IceContact, ice_contact_pair, ice_contact_params
+from .friction import friction_update
 from ..sim.model import BOND_BROKEN, BOND_INTACT, BOND_RELEASED, MODEL_THESIS, Model, State, sym6
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
@@ -101,17 +104,6 @@ def failure_index(
     s_i = wp.abs(normal_component(stress_i, e))
     s_j = wp.abs(normal_component(stress_j, e))
     return E * eps_a / st + wp.max(s_i, s_j) / sf
-
-
-@wp.func
-def friction_update(slip: wp.vec3, dv: wp.vec3, e: wp.vec3, dt: float, k_t: float, f_cap: float):
-    """Incremental tangential spring with a Coulomb cap; returns the new slip (force = k_t * slip)."""
-    s = slip - wp.dot(slip, e) * e
-    s = s + (dv - wp.dot(dv, e) * e) * dt
-    f = k_t * wp.length(s)
-    if f > f_cap:
-        s = s * (f_cap / f)
-    return s
 
 
 @wp.func
@@ -317,6 +309,9 @@ def bond_force_kernel(
     normal: wp.array(dtype=wp.vec3),
     stress: wp.array(dtype=sym6),
     particle_fix: wp.array(dtype=wp.int32),
+    particle_active: wp.array(dtype=wp.int32),
+    # Dynamic bonds (threads past the static ones):
+    pairs: IceContact,
     # State in/out:
     bond_state: wp.array(dtype=wp.int32),
     bond_slip: wp.array(dtype=wp.vec3),
@@ -326,6 +321,10 @@ def bond_force_kernel(
 ):
     """Default model: axial + two tangent-plane springs per intact bond; friction for broken ones."""
     b = wp.tid()
+    if b >= bond_i.shape[0]:  # a dynamic bond: contact candidate b - (static count)
+        ice_contact_pair(b - bond_i.shape[0], pairs, dt, particle_u, particle_v, normal, particle_active, bond_state,
+                         particle_f)
+        return
     state = bond_state[b]
     if state == RELEASED:
         return
@@ -394,6 +393,9 @@ def thesis_bond_force_kernel(
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     normal: wp.array(dtype=wp.vec3),
+    particle_active: wp.array(dtype=wp.int32),
+    # Dynamic bonds (threads past the static ones):
+    pairs: IceContact,
     # State in/out:
     bond_state: wp.array(dtype=wp.int32),
     bond_slip: wp.array(dtype=wp.vec3),
@@ -403,6 +405,10 @@ def thesis_bond_force_kernel(
 ):
     """Thesis RMIB (eqs. 1-3): u = u_j - u_i split by the mean LMN normal; |u| > delta0 breaks."""
     b = wp.tid()
+    if b >= bond_i.shape[0]:  # a dynamic bond: contact candidate b - (static count)
+        ice_contact_pair(b - bond_i.shape[0], pairs, dt, particle_u, particle_v, normal, particle_active, bond_state,
+                         particle_f)
+        return
     state = bond_state[b]
     if state == RELEASED:
         return
@@ -473,29 +479,35 @@ def eval_bending_stress(model: Model, state: State) -> None:
     )
 
 
-def eval_bond_forces(model: Model, state: State, dt: float) -> None:
-    """Accumulate static-bond forces into state.particle_f (which the caller zeroes)."""
-    if model.bond_count == 0:
+def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    """Accumulate the static-bond forces and, given the contact candidates, the dynamic bonds' (ice-ice
+    contact) into state.particle_f (which the caller zeroes): one launch, a thread per bond of either kind.
+
+    A contact thread may read the state of a bond that a static thread of the same launch releases; the
+    result is the same either way: a bond is released only when pulled apart by more than h, where the
+    pair's gap is positive, and a skipped pair and an open one both just zero the pair's slip."""
+    pairs, pair_threads = ice_contact_params(model, candidates)
+    if model.bond_count + pair_threads == 0:
         return
     if model.bond_model == MODEL_THESIS:
         wp.launch(
-            thesis_bond_force_kernel, dim=model.bond_count, device=model.device,
+            thesis_bond_force_kernel, dim=model.bond_count + pair_threads, device=model.device,
             inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
                     model.thesis_shear_k, model.thesis_delta0, model.thickness, int(model.breakable),
                     model.friction_ice_ice, dt, state.clock,
-                    state.particle_u, state.particle_v, state.particle_normal,
+                    state.particle_u, state.particle_v, state.particle_normal, state.particle_active, pairs,
                     state.bond_state, state.bond_slip, state.bond_break_time],
             outputs=[state.particle_f],
         )
         return
     wp.launch(
-        bond_force_kernel, dim=model.bond_count, device=model.device,
+        bond_force_kernel, dim=model.bond_count + pair_threads, device=model.device,
         inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
                 model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.thickness,
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
                 int(model.breakable), model.friction_ice_ice, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.particle_stress, model.particle_fix,
-                state.bond_state, state.bond_slip, state.bond_break_time],
+                state.particle_active, pairs, state.bond_state, state.bond_slip, state.bond_break_time],
         outputs=[state.particle_f],
     )

@@ -17,7 +17,7 @@ import warp as wp
 
 from ..dynamic.candidates import ContactCandidates
 from ..sim.model import BOND_RELEASED, Model, State
-from .bonds import friction_update
+from .friction import friction_update
 from .structures import disk_normal
 
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -45,80 +45,113 @@ def disk_pair_gap(dx: wp.vec3, a_i: wp.vec3, a_j: wp.vec3, core_i: float, core_j
     return dist - thickness, n
 
 
-@wp.kernel
-def ice_contact_kernel(
-    # Model:
-    particle_X: wp.array(dtype=wp.vec3),
-    particle_mass: wp.array(dtype=float),
-    particle_contact_radius: wp.array(dtype=float),
-    thickness: float,
-    contact_k: float,
-    damping_ratio: float,
-    friction: float,
+@wp.struct
+class IceContact:
+    """The contact candidates (the dynamic bonds) with the law's constants and the particle data it reads:
+    one launch argument (ice_contact_params)."""
+
+    pair_i: wp.array(dtype=wp.int32)
+    pair_j: wp.array(dtype=wp.int32)
+    pair_bond: wp.array(dtype=wp.int32)
+    pair_count: wp.array(dtype=wp.int32)
+    pair_slip: wp.array(dtype=wp.vec3)
+    particle_X: wp.array(dtype=wp.vec3)
+    particle_mass: wp.array(dtype=float)
+    particle_contact_radius: wp.array(dtype=float)
+    thickness: float
+    contact_k: float
+    damping_ratio: float
+    friction: float
+
+
+@wp.func
+def ice_contact_pair(
+    p: int,
+    ic: IceContact,
     dt: float,
-    # Candidates:
-    pair_i: wp.array(dtype=wp.int32),
-    pair_j: wp.array(dtype=wp.int32),
-    pair_bond: wp.array(dtype=wp.int32),
-    pair_count: wp.array(dtype=wp.int32),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     particle_normal: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
     bond_state: wp.array(dtype=wp.int32),
-    # State in/out:
-    pair_slip: wp.array(dtype=wp.vec3),
     # Out:
     particle_f: wp.array(dtype=wp.vec3),
 ):
-    p = wp.tid()
-    if p >= pair_count[0]:
+    """Contact force of candidate pair p (its slip spring updated) added to its two particles."""
+    if p >= ic.pair_count[0]:
         return
-    i = pair_i[p]
-    j = pair_j[p]
-    b = pair_bond[p]
+    i = ic.pair_i[p]
+    j = ic.pair_j[p]
+    b = ic.pair_bond[p]
     if (b >= 0 and bond_state[b] != RELEASED) or particle_active[i] == 0 or particle_active[j] == 0:
-        pair_slip[p] = wp.vec3(0.0)
+        ic.pair_slip[p] = wp.vec3(0.0)
         return
-    half_h = 0.5 * thickness
-    dx = (particle_X[j] - particle_X[i]) + (particle_u[j] - particle_u[i])
-    core_i = wp.max(particle_contact_radius[i] - half_h, 0.0)
-    core_j = wp.max(particle_contact_radius[j] - half_h, 0.0)
+    half_h = 0.5 * ic.thickness
+    dx = (ic.particle_X[j] - ic.particle_X[i]) + (particle_u[j] - particle_u[i])
+    core_i = wp.max(ic.particle_contact_radius[i] - half_h, 0.0)
+    core_j = wp.max(ic.particle_contact_radius[j] - half_h, 0.0)
     a_i = disk_normal(particle_normal[i])
     a_j = disk_normal(particle_normal[j])
-    g, n = disk_pair_gap(dx, a_i, a_j, core_i, core_j, thickness)
+    g, n = disk_pair_gap(dx, a_i, a_j, core_i, core_j, ic.thickness)
     # A pair that overlaps in the reference sheet (rims wider than the spacing: h > L) pushes only when
     # closer than it was there, as a broken bond does below L0: an intact sheet carries no contact force.
-    g_rest, n_rest = disk_pair_gap(particle_X[j] - particle_X[i], a_i, a_j, core_i, core_j, thickness)
+    g_rest, n_rest = disk_pair_gap(ic.particle_X[j] - ic.particle_X[i], a_i, a_j, core_i, core_j, ic.thickness)
     g = g - wp.min(g_rest, 0.0)
     if g >= 0.0:
-        pair_slip[p] = wp.vec3(0.0)
+        ic.pair_slip[p] = wp.vec3(0.0)
         return
     dv = particle_v[j] - particle_v[i]
-    mi = particle_mass[i]
-    mj = particle_mass[j]
-    c_n = 2.0 * damping_ratio * wp.sqrt(mi * mj / (mi + mj) * contact_k)
-    f_n = wp.max(-contact_k * g - c_n * wp.dot(dv, n), 0.0)
-    slip = friction_update(pair_slip[p], dv, n, dt, 0.8 * contact_k, -friction * contact_k * g)
-    pair_slip[p] = slip
-    f_i = -f_n * n + 0.8 * contact_k * slip
+    mi = ic.particle_mass[i]
+    mj = ic.particle_mass[j]
+    k = ic.contact_k
+    c_n = 2.0 * ic.damping_ratio * wp.sqrt(mi * mj / (mi + mj) * k)
+    f_n = wp.max(-k * g - c_n * wp.dot(dv, n), 0.0)
+    slip = friction_update(ic.pair_slip[p], dv, n, dt, 0.8 * k, -ic.friction * k * g)
+    ic.pair_slip[p] = slip
+    f_i = -f_n * n + 0.8 * k * slip
     wp.atomic_add(particle_f, i, f_i)
     wp.atomic_sub(particle_f, j, f_i)
 
 
+@wp.kernel
+def ice_contact_kernel(
+    ic: IceContact,
+    dt: float,
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+    particle_normal: wp.array(dtype=wp.vec3),
+    particle_active: wp.array(dtype=wp.int32),
+    bond_state: wp.array(dtype=wp.int32),
+    particle_f: wp.array(dtype=wp.vec3),
+):
+    """The ice contact alone (tests; the step launches it with the static bonds: forces.bonds)."""
+    ice_contact_pair(wp.tid(), ic, dt, particle_u, particle_v, particle_normal, particle_active, bond_state,
+                     particle_f)
+
+
+def ice_contact_params(model: Model, cand: ContactCandidates | None) -> tuple[IceContact, int]:
+    """(the IceContact launch argument, the number of pair threads: the candidate capacity, 0 without)."""
+    ic = IceContact()
+    if cand is not None:
+        ic.pair_i, ic.pair_j, ic.pair_bond, ic.pair_count = cand.pair_i, cand.pair_j, cand.pair_bond, cand.count
+        ic.pair_slip = cand.pair_slip
+    ic.particle_X, ic.particle_mass = model.particle_X_device, model.particle_mass
+    ic.particle_contact_radius = model.particle_contact_radius
+    ic.thickness, ic.contact_k = model.thickness, model.ice_contact_k
+    ic.damping_ratio, ic.friction = model.contact_damping_ratio, model.friction_ice_ice
+    return ic, (cand.capacity if cand is not None else 0)
+
+
 def eval_ice_contact_forces(model: Model, state: State, cand: ContactCandidates | None, dt: float) -> None:
+    """Add the ice-ice contact forces of the candidates to state.particle_f, on their own."""
     if cand is None or model.particle_count == 0:
         return
-    wp.launch(
-        ice_contact_kernel, dim=cand.capacity, device=model.device,
-        inputs=[model.particle_X_device, model.particle_mass, model.particle_contact_radius, model.thickness,
-                model.ice_contact_k, model.contact_damping_ratio, model.friction_ice_ice, dt,
-                cand.pair_i, cand.pair_j, cand.pair_bond, cand.count,
-                state.particle_u, state.particle_v, state.particle_normal, state.particle_active, state.bond_state,
-                cand.pair_slip],
-        outputs=[state.particle_f],
-    )
+    ic, capacity = ice_contact_params(model, cand)
+    wp.launch(ice_contact_kernel, dim=capacity, device=model.device,
+              inputs=[ic, dt, state.particle_u, state.particle_v, state.particle_normal, state.particle_active,
+                      state.bond_state],
+              outputs=[state.particle_f])
 
 
-__all__ = ["eval_ice_contact_forces", "disk_pair_gap"]
+__all__ = ["eval_ice_contact_forces", "ice_contact_params", "ice_contact_pair", "IceContact", "disk_pair_gap"]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..sim.model import BOND_RELEASED, Model, State
-from .bonds import friction_update
+from .friction import friction_update
 from ..solvers.clock import clock_time
 from ..sim.structures import PLANE, SPHERE, StructureModel
 
@@ -94,13 +94,22 @@ def path_state(k: int, time: float, offsets: wp.array(dtype=wp.int32), times: wp
     return p, v
 
 
-@wp.kernel
-def structure_motion_kernel(
-    path_offsets: wp.array(dtype=wp.int32),
-    path_time: wp.array(dtype=float),
-    path_position: wp.array(dtype=wp.vec3),
-    path_extrapolate: wp.array(dtype=wp.int32),
-    ramp_time: wp.array(dtype=float),
+@wp.struct
+class StructurePaths:
+    """The structures' motion tables (sim/structures.py): one launch argument (structure_paths)."""
+
+    count: int
+    offsets: wp.array(dtype=wp.int32)
+    time: wp.array(dtype=float)
+    position: wp.array(dtype=wp.vec3)
+    extrapolate: wp.array(dtype=wp.int32)
+    ramp_time: wp.array(dtype=float)
+
+
+@wp.func
+def move_structure(
+    k: int,
+    paths: StructurePaths,
     clock: wp.array(dtype=wp.float64),
     # Out:
     structure_x: wp.array(dtype=wp.vec3),
@@ -108,12 +117,25 @@ def structure_motion_kernel(
     structure_f: wp.array(dtype=wp.vec3),
     structure_m: wp.array(dtype=wp.vec3),
 ):
-    k = wp.tid()
-    p, v = path_state(k, clock_time(clock), path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
+    """Structure k to the clock's time, its per-step load zeroed."""
+    p, v = path_state(k, clock_time(clock), paths.offsets, paths.time, paths.position, paths.extrapolate[k],
+                      paths.ramp_time[k])
     structure_x[k] = p
     structure_v[k] = v
     structure_f[k] = wp.vec3(0.0)
     structure_m[k] = wp.vec3(0.0)
+
+
+@wp.kernel
+def structure_motion_kernel(
+    paths: StructurePaths,
+    clock: wp.array(dtype=wp.float64),
+    structure_x: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+):
+    move_structure(wp.tid(), paths, clock, structure_x, structure_v, structure_f, structure_m)
 
 
 @wp.func
@@ -313,9 +335,19 @@ def update_structures(structures: StructureModel, state: State) -> None:
     if structures.count == 0:
         return
     wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
-              inputs=[structures.path_offsets, structures.path_time, structures.path_position,
-                      structures.path_extrapolate, structures.ramp_time, state.clock],
+              inputs=[structure_paths(structures), state.clock],
               outputs=[state.structure_x, state.structure_v, state.structure_f, state.structure_m])
+
+
+def structure_paths(structures: StructureModel | None) -> StructurePaths:
+    """The StructurePaths launch argument (count 0 without structures)."""
+    paths = StructurePaths()
+    paths.count = structures.count if structures is not None else 0
+    if paths.count:
+        s = structures
+        paths.offsets, paths.time, paths.position = s.path_offsets, s.path_time, s.path_position
+        paths.extrapolate, paths.ramp_time = s.path_extrapolate, s.ramp_time
+    return paths
 
 
 def structure_contact_params(model: Model, law: int | None = None, damping_ratio: float | None = None
@@ -355,4 +387,4 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
 
 
 __all__ = ["update_structures", "eval_structure_forces", "structure_contact_params", "add_structure_contact_force",
-           "accumulate_load", "StructureContact", "LAW_LINEAR", "LAW_HERTZ"]
+           "accumulate_load", "StructureContact", "StructurePaths", "structure_paths", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]

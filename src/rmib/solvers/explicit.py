@@ -1,29 +1,25 @@
 """The explicit step: the list of physics terms, then the integrator.
 
 Candidate rebuilds (contact search) are a separate, explicit call outside the step (Simulation.step).
-`launch_step` is the device work alone (launches and memsets: no host reads, allocations or host state),
+`launch_step` is the device work alone (launches only: no host reads, allocations or host state),
 so a CUDA graph can capture it (rmib.solvers.graph); `step` adds the host mirrors of time and step."""
 
 from __future__ import annotations
 
 from ..dynamic.candidates import ContactCandidates
 from ..forces.bonds import eval_bond_forces, eval_normals
-from ..forces.contacts import eval_ice_contact_forces
 from ..forces.environment import eval_environment_forces
-from ..forces.structures import eval_structure_forces, update_structures
+from ..forces.structures import eval_structure_forces
 from ..sim.model import Model, State
-from .integrate import advance_particles, end_step
+from .integrate import advance_particles, begin_step, end_step
 
 
 def ice_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
     """The forces between ice particles (static bonds, contacts) into state.particle_f, with the structures
     moved to the clock's time and their per-step loads zeroed."""
-    state.particle_f.zero_()
-    if model.structures is not None and model.structures.count:
-        update_structures(model.structures, state)
+    begin_step(model, state)
     eval_normals(model, state)
-    eval_bond_forces(model, state, dt)
-    eval_ice_contact_forces(model, state, candidates, dt)
+    eval_bond_forces(model, state, dt, candidates)  # static and dynamic bonds, one launch
 
 
 def compute_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:

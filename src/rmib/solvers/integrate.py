@@ -1,6 +1,6 @@
-"""Semi-implicit (symplectic) Euler, the leapfrog with velocities at half steps, and the step's two
-closing launches: the per-particle pass (structure contact + environment + leapfrog) and the single-thread
-tail (load sums + clock)."""
+"""Semi-implicit (symplectic) Euler, the leapfrog with velocities at half steps, and the step's fused
+launches: the first (zero the forces, move the structures), the per-particle pass (structure contact +
+environment + leapfrog) and the single-thread tail (load sums + clock)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import math
 import warp as wp
 
 from ..forces.environment import Environment, environment_force, environment_params, ramp
-from ..forces.structures import StructureContact, accumulate_load, add_structure_contact_force, structure_contact_params
+from ..forces.structures import (StructureContact, StructurePaths, accumulate_load, add_structure_contact_force,
+                                move_structure, structure_contact_params, structure_paths)
 from ..sim.model import Model, State
 from .clock import advance, clock_time
 
@@ -49,6 +50,26 @@ def leapfrog(
             v = wp.vec3(v[0], v[1], vp[2])
     particle_v[i] = v
     particle_u[i] = particle_u[i] + dt * v
+
+
+@wp.kernel
+def begin_step_kernel(
+    paths: StructurePaths,
+    clock: wp.array(dtype=wp.float64),
+    # Out:
+    particle_f: wp.array(dtype=wp.vec3),
+    structure_x: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+):
+    """The step's first launch, over max(particles, structures): zero the force accumulator and move the
+    structures to the clock's time (zeroing their loads). No thread reads what another writes."""
+    i = wp.tid()
+    if i < particle_f.shape[0]:
+        particle_f[i] = wp.vec3(0.0)
+    if i < paths.count:
+        move_structure(i, paths, clock, structure_x, structure_v, structure_f, structure_m)
 
 
 @wp.kernel
@@ -111,6 +132,14 @@ def end_step_kernel(
     for k in range(structure_count):
         accumulate_load(k, structure_f, structure_m, f_sum, m_sum, f_max)
     advance(clock, dt)
+
+
+def begin_step(model: Model, state: State) -> None:
+    """Zero state.particle_f and move the structures to the clock's time, in one launch."""
+    paths = structure_paths(model.structures)
+    wp.launch(begin_step_kernel, dim=max(model.particle_count, paths.count, 1), device=state.clock.device,
+              inputs=[paths, state.clock],
+              outputs=[state.particle_f, state.structure_x, state.structure_v, state.structure_f, state.structure_m])
 
 
 def advance_particles(model: Model, state: State, dt: float) -> None:
