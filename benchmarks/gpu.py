@@ -13,6 +13,9 @@
    70 s run), and a device-to-device copy (the bandwidth ceiling). Timings use the default stepping:
    CUDA graphs on a GPU (run.graph = true), kernel by kernel on the CPU. The 50k size is also timed
    with and without a graph (graph_vs_plain_50k; on the CPU the graph is forced, Warp >= 1.19 captures there).
+   Then the launch floor: the step's launch count (counted on the sphere_bow run) times the per-node time
+   of a replayed graph of trivial kernels over as many threads as it has particles (launch_floor: where
+   the steps/s target is missed, this says how much of the step is launch gaps).
 3. Prints a table and writes benchmarks/results/gpu-<device>-<date>.json (and a copy under $OUT when set)
    with keys device, bond_updates_per_s, sphere_bow_steps_per_s, sphere_bow_70s_projected_s,
    bandwidth_fraction, plus the details.
@@ -33,12 +36,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+import warp as wp
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
 SIZES = {"50k": 128.0, "600k": 444.0, "3M": 992.0}  # lattice side [m] at 1 m spacing -> bonds ~ 3 side^2
 SMALL = {"50k": 40.0, "600k": 60.0, "3M": 80.0}
+
+
+@wp.kernel
+def touch_kernel(a: wp.array(dtype=float)):
+    i = wp.tid()
+    a[i] = a[i] + 1.0
 
 
 def sync(device):
@@ -137,6 +147,47 @@ def check_against_cpu(device: str, small: bool) -> dict:
     return out
 
 
+def launches_per_step(sim) -> int:
+    """Kernel launches in one step of `sim` (the graph nodes a replayed step holds), counted on a copy of
+    its state so that the simulation itself does not move."""
+    import warp as wp
+
+    from rmib.solvers import explicit
+
+    real, count = wp.launch, 0
+
+    def counting(*args, **kwargs):
+        nonlocal count
+        count += 1
+        return real(*args, **kwargs)
+
+    wp.launch = counting
+    try:
+        explicit.launch_step(sim.model, sim.state.clone(), 0.0, sim.candidates)
+    finally:
+        wp.launch = real
+    return count
+
+
+def node_cost_s(device: str, dim: int, nodes: int = 200) -> float:
+    """Wall time per node of a replayed graph of `nodes` dependent launches of a trivial kernel over `dim`
+    threads: the launch gap a step pays per kernel whatever the kernel does."""
+    import warp as wp
+
+    a = wp.zeros(dim, dtype=float, device=device)
+    wp.launch(touch_kernel, dim=dim, inputs=[a], device=device)  # loads the module outside the capture
+    with wp.ScopedCapture(device=device, force_module_load=False) as capture:
+        for _ in range(nodes):
+            wp.launch(touch_kernel, dim=dim, inputs=[a], device=device)
+    wp.capture_launch(capture.graph)
+    sync(device)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        wp.capture_launch(capture.graph)
+    sync(device)
+    return (time.perf_counter() - t0) / (5 * nodes)
+
+
 def copy_bandwidth(device: str, small: bool) -> float:
     import warp as wp
 
@@ -225,6 +276,13 @@ def main() -> None:
     result["sphere_bow_steps_per_s"] = steps / wall
     result["sphere_bow_70s_projected_s"] = 7.0e6 * wall / steps
     result["sphere_bow_bonds"] = sim.model.bond_count
+    # The launch floor: what the step's launches cost with empty kernels (explains a missed steps/s target).
+    launches = launches_per_step(sim)
+    empty, small_kernel = node_cost_s(device, 1), node_cost_s(device, sim.model.particle_count)
+    result["launch_floor"] = {"launches_per_step": launches, "s_per_node_dim1": empty,
+                              "s_per_node_dim_particles": small_kernel, "particles": sim.model.particle_count,
+                              "floor_steps_per_s": 1.0 / (launches * small_kernel),
+                              "share_of_step": launches * small_kernel * result["sphere_bow_steps_per_s"]}
     result["total_wall_s"] = time.perf_counter() - t_all
 
     stamp = datetime.date.today().isoformat()
@@ -243,8 +301,12 @@ def main() -> None:
               f"{r['bandwidth_fraction']:.2f} |")
     c = result["graph_vs_plain_50k"]
     print(f"50k graph vs plain: {c['graph']:.4g} vs {c['plain']:.4g} steps/s (x{c['speedup']:.2f})")
+    lf = result["launch_floor"]
     print(f"sphere_bow dt=1e-5: {result['sphere_bow_steps_per_s']:.3g} steps/s, 7e6 steps projected "
           f"{result['sphere_bow_70s_projected_s']:.0f} s; copy {ceiling / 1e9:.0f} GB/s; wrote {target}")
+    print(f"launch floor: {lf['launches_per_step']} launches/step x {1e6 * lf['s_per_node_dim_particles']:.2f} us "
+          f"(trivial kernel over {lf['particles']:,} threads; {1e6 * lf['s_per_node_dim1']:.2f} us over 1) = "
+          f"{lf['floor_steps_per_s']:.3g} steps/s at most, {100 * lf['share_of_step']:.0f} % of the measured step")
 
 
 if __name__ == "__main__":
