@@ -295,7 +295,7 @@ def main() -> None:
         out = Path(args.out or os.environ["OUT"])
         out.mkdir(parents=True, exist_ok=True)
         (out / target.name).write_text(text)
-    print(f"\n| size | bonds | ms/step | bond-updates/s | share of copy bandwidth |\n|---|---:|---:|---:|---:|")
+    print("\n| size | bonds | ms/step | bond-updates/s | share of copy bandwidth |\n|---|---:|---:|---:|---:|")
     for label, r in result["sizes"].items():
         print(f"| {label} | {r['bonds']:,} | {r['ms_per_step']:.3f} | {result['bond_updates_per_s'][label]:.3g} | "
               f"{r['bandwidth_fraction']:.2f} |")

@@ -413,7 +413,6 @@ def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre, factor=None):
     """Three quadratic boundary fields -> window curvatures Kc (3,3) (Voigt kxx, kyy, 2kxy; columns =
     cases), cross energy densities W (3,3) [N m / m^2 per curvature^2] and half-edge w (e, 3) [m]."""
     pts = np.asarray(mesh.points, dtype=np.float64) - centre
-    n = len(pts)
     bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
     # Fix two rings (value and slope), the discrete analogue of the clamped plate's two conditions.
     fixed = _graph_hops(mesh, bnd, 1) <= 1

@@ -126,18 +126,6 @@ def move_structure(
     structure_m[k] = wp.vec3(0.0)
 
 
-@wp.kernel
-def structure_motion_kernel(
-    paths: StructurePaths,
-    clock: wp.array(dtype=wp.float64),
-    structure_x: wp.array(dtype=wp.vec3),
-    structure_v: wp.array(dtype=wp.vec3),
-    structure_f: wp.array(dtype=wp.vec3),
-    structure_m: wp.array(dtype=wp.vec3),
-):
-    move_structure(wp.tid(), paths, clock, structure_x, structure_v, structure_f, structure_m)
-
-
 @wp.func
 def normal_contact_force(overlap: float, crushed: float, k_lin: float, k_hertz: float, law: int, cap: float):
     """Elastic normal force [N] for an indentation, tangent stiffness [N/m] and the updated crushed depth.
@@ -330,15 +318,6 @@ def accumulate_load(
                        wp.max(f_max[k][2], wp.abs(f[2])))
 
 
-def update_structures(structures: StructureModel, state: State) -> None:
-    """Move the structures to the clock's time and zero their per-step loads."""
-    if structures.count == 0:
-        return
-    wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
-              inputs=[structure_paths(structures), state.clock],
-              outputs=[state.structure_x, state.structure_v, state.structure_f, state.structure_m])
-
-
 def structure_paths(structures: StructureModel | None) -> StructurePaths:
     """The StructurePaths launch argument (count 0 without structures)."""
     paths = StructurePaths()
@@ -386,5 +365,5 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     )
 
 
-__all__ = ["update_structures", "eval_structure_forces", "structure_contact_params", "add_structure_contact_force",
+__all__ = ["eval_structure_forces", "structure_contact_params", "add_structure_contact_force",
            "accumulate_load", "StructureContact", "StructurePaths", "structure_paths", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]
