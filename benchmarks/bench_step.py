@@ -80,7 +80,7 @@ def breakdown(name: str, device: str, repeat: int = 200) -> dict:
     from rmib.forces import bonds
     from rmib.forces.contacts import eval_ice_contact_forces
     from rmib.sim.fpenv import flushed_denormals
-    from rmib.solvers.integrate import advance_particles
+    from rmib.solvers.integrate import integrate_with_environment
 
     sim, _, _ = build(name, device)
     sim.step(20)
@@ -91,9 +91,9 @@ def breakdown(name: str, device: str, repeat: int = 200) -> dict:
               # the step launches these two as one (eval_bond_forces with the candidates); timed apart here
               "static bonds (forces, failure)": lambda: bonds.eval_bond_forces(m, s, dt),
               "ice-ice contacts": lambda: eval_ice_contact_forces(m, s, sim.candidates, dt),
-              # one kernel since session 4 (was environment 0.128 + integration 0.081 ms), with the
-              # structure contact since session 6; dt = 0: the state stays put while timing
-              "structure contact + environment + integration": lambda: advance_particles(m, s, 0.0)}
+              # one kernel since session 4 (was environment 0.128 + integration 0.081 ms);
+              # dt = 0: the state stays put while timing
+              "environment + integration": lambda: integrate_with_environment(m, s, 0.0)}
     out = {}
     with flushed_denormals():  # as Simulation.step runs the kernels (a sheet at rest has denormals)
         for label, fn in passes.items():

@@ -52,8 +52,6 @@ def touch_kernel(a: wp.array(dtype=float)):
 
 
 def sync(device):
-    import warp as wp
-
     wp.synchronize_device(device)
 
 
@@ -91,8 +89,6 @@ def time_steps(sim, steps: int) -> float:
 
 def state_bytes_per_step(sim) -> int:
     """Fewest bytes a step must move: every Model and State array read once, forces and state written once."""
-    import warp as wp
-
     total = 0
     for obj in (sim.model, sim.state):
         for v in vars(obj).values():
@@ -148,32 +144,30 @@ def check_against_cpu(device: str, small: bool) -> dict:
 
 
 def launches_per_step(sim) -> int:
-    """Kernel launches in one step of `sim` (the graph nodes a replayed step holds), counted on a copy of
-    its state so that the simulation itself does not move."""
-    import warp as wp
-
+    """Kernel launches and memsets in one step of `sim` (the graph nodes a replayed step holds), counted on
+    a copy of its state so that the simulation itself does not move."""
     from rmib.solvers import explicit
 
-    real, count = wp.launch, 0
+    real_launch, real_zero, count = wp.launch, wp.array.zero_, 0
 
-    def counting(*args, **kwargs):
-        nonlocal count
-        count += 1
-        return real(*args, **kwargs)
+    def counted(fn):
+        def wrapper(*args, **kwargs):
+            nonlocal count
+            count += 1
+            return fn(*args, **kwargs)
+        return wrapper
 
-    wp.launch = counting
+    wp.launch, wp.array.zero_ = counted(real_launch), counted(real_zero)
     try:
         explicit.launch_step(sim.model, sim.state.clone(), 0.0, sim.candidates)
     finally:
-        wp.launch = real
+        wp.launch, wp.array.zero_ = real_launch, real_zero
     return count
 
 
 def node_cost_s(device: str, dim: int, nodes: int = 200) -> float:
     """Wall time per node of a replayed graph of `nodes` dependent launches of a trivial kernel over `dim`
     threads: the launch gap a step pays per kernel whatever the kernel does."""
-    import warp as wp
-
     a = wp.zeros(dim, dtype=float, device=device)
     wp.launch(touch_kernel, dim=dim, inputs=[a], device=device)  # loads the module outside the capture
     with wp.ScopedCapture(device=device, force_module_load=False) as capture:
@@ -189,8 +183,6 @@ def node_cost_s(device: str, dim: int, nodes: int = 200) -> float:
 
 
 def copy_bandwidth(device: str, small: bool) -> float:
-    import warp as wp
-
     n = (64 if small else 1024) * 2**20 // 4
     a = wp.zeros(n, dtype=float, device=device)
     b = wp.empty(n, dtype=float, device=device)
@@ -218,8 +210,6 @@ def main() -> None:
     from rmib.sim.builder import choose_device
 
     device = choose_device(args.device)
-    import warp as wp
-
     name = wp.get_device(device).name if device != "cpu" else platform.processor() or "cpu"
     result = {"device": name, "device_id": device, "date_utc": datetime.datetime.now(datetime.timezone.utc)
               .isoformat(timespec="seconds"), "warp": wp.config.version, "small": args.small}

@@ -16,10 +16,9 @@ import pytest
 from rmib.config import CaseError, load_case
 from rmib.dynamic.candidates import BruteForceFinder, HashGridFinder, allocate_candidates
 from rmib.forces.contacts import eval_ice_contact_forces
-from rmib.forces.structures import LAW_HERTZ, LAW_LINEAR, eval_structure_forces
+from rmib.forces.structures import LAW_HERTZ, LAW_LINEAR, eval_structure_forces, update_structures
 from rmib.sim.builder import restitution_damping_ratio
 from rmib.sim.model import BOND_BROKEN, BOND_RELEASED
-from rmib.solvers.integrate import begin_step
 from rmib.sim.structures import host_position, iso_crushing_pressure
 from rmib.simulation import Simulation
 
@@ -62,7 +61,8 @@ def struct_dict(sim, k=0):
 
 
 def structure_forces(sim, law=LAW_LINEAR):
-    begin_step(sim.model, sim.state)  # zero the forces, structures to the clock's time
+    sim.state.particle_f.zero_()
+    update_structures(sim.structures, sim.state)
     eval_structure_forces(sim.model, sim.structures, sim.state, sim.dt, law, sim.model.contact_damping_ratio)
     return sim.state.particle_f.numpy().astype(np.float64)
 
@@ -83,7 +83,7 @@ def test_structure_contact_matches_reference(device, geometry, law):
     n = sim.model.particle_count
     rng = np.random.default_rng(5)
     # Put the particles around the structure surface with overlaps up to 5 cm and tilted normals.
-    begin_step(sim.model, sim.state)
+    update_structures(sim.structures, sim.state)
     st = struct_dict(sim)
     u = np.zeros((n, 3))
     if st["kind"] == "sphere":
@@ -395,7 +395,7 @@ def test_structure_motion_device_matches_host(device):
         sim = free_particles(device, ["structure.kind='sphere'", "structure.radius=1", *extra])
         for t in (0.0, 0.7, 1.5, 2.5, 4.0):
             sim.state.set_time(t)
-            begin_step(sim.model, sim.state)
+            update_structures(sim.structures, sim.state)
             np.testing.assert_allclose(sim.state.structure_x.numpy()[0], host_position(sim.structures, 0, t),
                                        atol=1e-5)
     # Ramp: position 0.5 a t^2 before the ramp ends, v (t - T/2) after.

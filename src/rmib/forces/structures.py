@@ -94,22 +94,13 @@ def path_state(k: int, time: float, offsets: wp.array(dtype=wp.int32), times: wp
     return p, v
 
 
-@wp.struct
-class StructurePaths:
-    """The structures' motion tables (sim/structures.py): one launch argument (structure_paths)."""
-
-    count: int
-    offsets: wp.array(dtype=wp.int32)
-    time: wp.array(dtype=float)
-    position: wp.array(dtype=wp.vec3)
-    extrapolate: wp.array(dtype=wp.int32)
-    ramp_time: wp.array(dtype=float)
-
-
-@wp.func
-def move_structure(
-    k: int,
-    paths: StructurePaths,
+@wp.kernel
+def structure_motion_kernel(
+    path_offsets: wp.array(dtype=wp.int32),
+    path_time: wp.array(dtype=float),
+    path_position: wp.array(dtype=wp.vec3),
+    path_extrapolate: wp.array(dtype=wp.int32),
+    ramp_time: wp.array(dtype=float),
     clock: wp.array(dtype=wp.float64),
     # Out:
     structure_x: wp.array(dtype=wp.vec3),
@@ -117,9 +108,8 @@ def move_structure(
     structure_f: wp.array(dtype=wp.vec3),
     structure_m: wp.array(dtype=wp.vec3),
 ):
-    """Structure k to the clock's time, its per-step load zeroed."""
-    p, v = path_state(k, clock_time(clock), paths.offsets, paths.time, paths.position, paths.extrapolate[k],
-                      paths.ramp_time[k])
+    k = wp.tid()
+    p, v = path_state(k, clock_time(clock), path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
     structure_x[k] = p
     structure_v[k] = v
     structure_f[k] = wp.vec3(0.0)
@@ -149,39 +139,29 @@ def normal_contact_force(overlap: float, crushed: float, k_lin: float, k_hertz: 
     return force, k_tan, crushed
 
 
-@wp.struct
-class StructureContact:
-    """The structures' geometry and contact constants with the particle data the law reads: one launch
-    argument (structure_contact_params). count = 0 (no structure) makes the contact a no-op."""
-
-    count: int
-    kind: wp.array(dtype=wp.int32)
-    radius: wp.array(dtype=float)
-    plane_normal: wp.array(dtype=wp.vec3)
-    plane_up: wp.array(dtype=wp.vec3)
-    plane_across: wp.array(dtype=wp.vec3)
-    plane_extent: wp.array(dtype=wp.vec3)
-    moment_offset: wp.array(dtype=wp.vec3)
-    contact_k: wp.array(dtype=float)
-    hertz_k: wp.array(dtype=float)
-    friction: wp.array(dtype=float)
-    crush_pressure: wp.array(dtype=float)
-    law: int
-    damping_ratio: float
-    # Particle data:
-    particle_X: wp.array(dtype=wp.vec3)
-    particle_mass: wp.array(dtype=float)
-    particle_contact_radius: wp.array(dtype=float)
-    neighbor_offsets: wp.array(dtype=wp.int32)
-    neighbor_bond: wp.array(dtype=wp.int32)
-    thickness: float
-
-
-@wp.func
-def add_structure_contact_force(
-    i: int,
-    f_i: wp.vec3,
-    sc: StructureContact,
+@wp.kernel
+def structure_contact_kernel(
+    # Model:
+    particle_X: wp.array(dtype=wp.vec3),
+    particle_mass: wp.array(dtype=float),
+    particle_contact_radius: wp.array(dtype=float),
+    neighbor_offsets: wp.array(dtype=wp.int32),
+    neighbor_bond: wp.array(dtype=wp.int32),
+    thickness: float,
+    structure_count: int,
+    kind: wp.array(dtype=wp.int32),
+    radius: wp.array(dtype=float),
+    plane_normal: wp.array(dtype=wp.vec3),
+    plane_up: wp.array(dtype=wp.vec3),
+    plane_across: wp.array(dtype=wp.vec3),
+    plane_extent: wp.array(dtype=wp.vec3),
+    moment_offset: wp.array(dtype=wp.vec3),
+    contact_k: wp.array(dtype=float),
+    hertz_k: wp.array(dtype=float),
+    friction: wp.array(dtype=float),
+    crush_pressure: wp.array(dtype=float),
+    law: int,
+    damping_ratio: float,
     dt: float,
     clock: wp.array(dtype=wp.float64),
     # State in:
@@ -196,39 +176,37 @@ def add_structure_contact_force(
     contact_crush: wp.array(dtype=float),
     bond_state: wp.array(dtype=wp.int32),
     bond_break_time: wp.array(dtype=float),
-    # Out (the reaction, accumulated):
+    # Out:
+    particle_f: wp.array(dtype=wp.vec3),
     structure_f: wp.array(dtype=wp.vec3),
     structure_m: wp.array(dtype=wp.vec3),
 ):
-    """f_i plus the force of every structure on particle i [N], added one structure at a time (as atomic adds
-    would: the same sums). Adds the reactions to structure_f / structure_m and updates the contact springs,
-    the crushed depths and, crushed through, the particle's removal."""
-    total = f_i
-    if sc.count == 0 or particle_active[i] == 0:
-        return total
-    x = sc.particle_X[i] + particle_u[i]
+    i = wp.tid()
+    if particle_active[i] == 0:
+        return
+    x = particle_X[i] + particle_u[i]
     a = disk_normal(particle_normal[i])
-    r_p = sc.particle_contact_radius[i]
-    half_h = 0.5 * sc.thickness
+    r_p = particle_contact_radius[i]
+    half_h = 0.5 * thickness
     core = wp.max(r_p - half_h, 0.0)
-    for k in range(sc.count):
-        slot = i * sc.count + k
+    for k in range(structure_count):
+        slot = i * structure_count + k
         centre = structure_x[k]
         g = float(1.0)
         n = wp.vec3(0.0, 0.0, 1.0)
         c = x
-        if sc.kind[k] == SPHERE_KIND:
-            g, n, c = sphere_gap(x, a, core, half_h, centre, sc.radius[k])
+        if kind[k] == SPHERE_KIND:
+            g, n, c = sphere_gap(x, a, core, half_h, centre, radius[k])
         else:
-            n = sc.plane_normal[k]
+            n = plane_normal[k]
             g, c = plane_gap(x, a, core, half_h, centre, n)
             q = c - centre
-            along = wp.dot(q, sc.plane_up[k])
-            ext = sc.plane_extent[k]
+            along = wp.dot(q, plane_up[k])
+            ext = plane_extent[k]
             # Finite plane; a particle far behind the face (passed its edge) is not in contact.
-            if along < -ext[0] or along > ext[1] or wp.abs(wp.dot(q, sc.plane_across[k])) > ext[2]:
+            if along < -ext[0] or along > ext[1] or wp.abs(wp.dot(q, plane_across[k])) > ext[2]:
                 g = 1.0
-            if g < -(2.0 * r_p + sc.thickness):
+            if g < -(2.0 * r_p + thickness):
                 g = 1.0
         if g >= 0.0:
             contact_slip[slot] = wp.vec3(0.0)
@@ -237,25 +215,24 @@ def add_structure_contact_force(
             # A first touch deeper than h/2 is a particle that came round the edge of a finite face
             # (from the side or behind), not one the face ran into: no contact.
             continue
-        cap = sc.crush_pressure[k] * sc.thickness * 2.0 * r_p
-        force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], sc.contact_k[k], sc.hertz_k[k], sc.law,
-                                                     cap)
+        cap = crush_pressure[k] * thickness * 2.0 * r_p
+        force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], contact_k[k], hertz_k[k], law, cap)
         contact_crush[slot] = crushed
         if crushed > r_p + half_h:
             # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching).
             particle_active[i] = 0
-            for e in range(sc.neighbor_offsets[i], sc.neighbor_offsets[i + 1]):
-                b = sc.neighbor_bond[e]
+            for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
+                b = neighbor_bond[e]
                 if bond_state[b] != RELEASED:
                     bond_state[b] = RELEASED
                     if bond_break_time[b] < 0.0:
                         bond_break_time[b] = clock_time(clock)
-            return total
+            return
         if force <= 0.0:
             contact_slip[slot] = wp.vec3(0.0)
             continue
         rel_v = particle_v[i] - structure_v[k]
-        c_n = 2.0 * sc.damping_ratio * wp.sqrt(sc.particle_mass[i] * k_tan)
+        c_n = 2.0 * damping_ratio * wp.sqrt(particle_mass[i] * k_tan)
         f_n = force - c_n * wp.dot(rel_v, n)
         if cap > 0.0:
             f_n = wp.min(f_n, cap)
@@ -264,40 +241,12 @@ def add_structure_contact_force(
         k_t = 0.8 * k_tan
         # Cap on the total normal force: a cap on the spring part alone lets a rattling particle
         # (dashpot pulling the force down while it lifts off) hold on a slope steeper than atan(mu).
-        s = friction_update(contact_slip[slot], rel_v, n, dt, k_t, sc.friction[k] * f_n)
+        s = friction_update(contact_slip[slot], rel_v, n, dt, k_t, friction[k] * f_n)
         contact_slip[slot] = s
         f = f_n * n - k_t * s
-        total += f
+        wp.atomic_add(particle_f, i, f)
         wp.atomic_sub(structure_f, k, f)
-        wp.atomic_sub(structure_m, k, wp.cross(c - (centre + sc.moment_offset[k]), f))
-    return total
-
-
-@wp.kernel
-def structure_contact_kernel(
-    sc: StructureContact,
-    dt: float,
-    clock: wp.array(dtype=wp.float64),
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_normal: wp.array(dtype=wp.vec3),
-    structure_x: wp.array(dtype=wp.vec3),
-    structure_v: wp.array(dtype=wp.vec3),
-    particle_active: wp.array(dtype=wp.int32),
-    contact_slip: wp.array(dtype=wp.vec3),
-    contact_crush: wp.array(dtype=float),
-    bond_state: wp.array(dtype=wp.int32),
-    bond_break_time: wp.array(dtype=float),
-    particle_f: wp.array(dtype=wp.vec3),
-    structure_f: wp.array(dtype=wp.vec3),
-    structure_m: wp.array(dtype=wp.vec3),
-):
-    """The structure contact alone (compute_forces and the tests; the step does it in the integrator's pass)."""
-    i = wp.tid()
-    particle_f[i] = add_structure_contact_force(i, particle_f[i], sc, dt, clock, particle_u, particle_v,
-                                                particle_normal, structure_x, structure_v, particle_active,
-                                                contact_slip, contact_crush, bond_state, bond_break_time,
-                                                structure_f, structure_m)
+        wp.atomic_sub(structure_m, k, wp.cross(c - (centre + moment_offset[k]), f))
 
 
 @wp.func
@@ -318,46 +267,27 @@ def accumulate_load(
                        wp.max(f_max[k][2], wp.abs(f[2])))
 
 
-def structure_paths(structures: StructureModel | None) -> StructurePaths:
-    """The StructurePaths launch argument (count 0 without structures)."""
-    paths = StructurePaths()
-    paths.count = structures.count if structures is not None else 0
-    if paths.count:
-        s = structures
-        paths.offsets, paths.time, paths.position = s.path_offsets, s.path_time, s.path_position
-        paths.extrapolate, paths.ramp_time = s.path_extrapolate, s.ramp_time
-    return paths
-
-
-def structure_contact_params(model: Model, law: int | None = None, damping_ratio: float | None = None
-                             ) -> StructureContact:
-    """The StructureContact launch argument from the model (count 0 when it has no structure); `law` and
-    `damping_ratio` default to the model's."""
-    sc = StructureContact()
-    s = model.structures
-    sc.count = s.count if s is not None else 0
-    if sc.count:
-        sc.kind, sc.radius, sc.plane_normal, sc.plane_up = s.kind, s.radius, s.plane_normal, s.plane_up
-        sc.plane_across, sc.plane_extent, sc.moment_offset = s.plane_across, s.plane_extent, s.moment_offset
-        sc.contact_k, sc.hertz_k, sc.friction, sc.crush_pressure = s.contact_k, s.hertz_k, s.friction, s.crush_pressure
-    sc.law = int(model.contact_law if law is None else law)
-    sc.damping_ratio = float(model.contact_damping_ratio if damping_ratio is None else damping_ratio)
-    sc.particle_X, sc.particle_mass = model.particle_X_device, model.particle_mass
-    sc.particle_contact_radius = model.particle_contact_radius
-    sc.neighbor_offsets, sc.neighbor_bond = model.neighbor_offsets, model.neighbor_bond
-    sc.thickness = model.thickness
-    return sc
+def update_structures(structures: StructureModel, state: State) -> None:
+    """Move the structures to the clock's time and zero their per-step loads."""
+    if structures.count == 0:
+        return
+    wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
+              inputs=[structures.path_offsets, structures.path_time, structures.path_position,
+                      structures.path_extrapolate, structures.ramp_time, state.clock],
+              outputs=[state.structure_x, state.structure_v, state.structure_f, state.structure_m])
 
 
 def eval_structure_forces(model: Model, structures: StructureModel, state: State, dt: float, law: int,
                           damping_ratio: float) -> None:
-    """Add the structures' contact forces to state.particle_f (outside the step, which does this in the
-    integrator's pass: rmib.solvers.integrate)."""
     if structures.count == 0 or model.particle_count == 0:
         return
+    s = structures
     wp.launch(
         structure_contact_kernel, dim=model.particle_count, device=model.device,
-        inputs=[structure_contact_params(model, law, damping_ratio), dt, state.clock,
+        inputs=[model.particle_X_device, model.particle_mass, model.particle_contact_radius, model.neighbor_offsets,
+                model.neighbor_bond, model.thickness, s.count, s.kind, s.radius, s.plane_normal, s.plane_up,
+                s.plane_across, s.plane_extent, s.moment_offset, s.contact_k, s.hertz_k, s.friction,
+                s.crush_pressure, law, damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
                 state.particle_active, state.structure_contact_slip, state.structure_contact_crush,
                 state.bond_state, state.bond_break_time],
@@ -365,5 +295,4 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     )
 
 
-__all__ = ["eval_structure_forces", "structure_contact_params", "add_structure_contact_force",
-           "accumulate_load", "StructureContact", "StructurePaths", "structure_paths", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]
+__all__ = ["update_structures", "eval_structure_forces", "accumulate_load", "LAW_LINEAR", "LAW_HERTZ"]

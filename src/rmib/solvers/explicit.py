@@ -1,7 +1,7 @@
 """The explicit step: the list of physics terms, then the integrator.
 
 Candidate rebuilds (contact search) are a separate, explicit call outside the step (Simulation.step).
-`launch_step` is the device work alone (launches only: no host reads, allocations or host state),
+`launch_step` is the device work alone (launches and memsets: no host reads, allocations or host state),
 so a CUDA graph can capture it (rmib.solvers.graph); `step` adds the host mirrors of time and step."""
 
 from __future__ import annotations
@@ -9,36 +9,34 @@ from __future__ import annotations
 from ..dynamic.candidates import ContactCandidates
 from ..forces.bonds import eval_bond_forces, eval_normals
 from ..forces.environment import eval_environment_forces
-from ..forces.structures import eval_structure_forces
+from ..forces.structures import eval_structure_forces, update_structures
 from ..sim.model import Model, State
-from .integrate import advance_particles, begin_step, end_step
+from .integrate import end_step, integrate_with_environment
 
 
-def ice_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
-    """The forces between ice particles (static bonds, contacts) into state.particle_f, with the structures
-    moved to the clock's time and their per-step loads zeroed."""
-    begin_step(model, state)
+def interaction_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    """Every force but the environment's (bonds, contacts, structures) into state.particle_f."""
+    state.particle_f.zero_()
     eval_normals(model, state)
     eval_bond_forces(model, state, dt, candidates)  # static and dynamic bonds, one launch
+    if model.structures is not None and model.structures.count:
+        update_structures(model.structures, state)
+        eval_structure_forces(model, model.structures, state, dt, model.contact_law, model.contact_damping_ratio)
 
 
 def compute_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
-    """Total force on every particle at the current displacement into state.particle_f (the step's
-    terms launched one by one: outside the step, for diagnostics and tests)."""
-    ice_forces(model, state, dt, candidates)
-    if model.structures is not None and model.structures.count:
-        eval_structure_forces(model, model.structures, state, dt, model.contact_law, model.contact_damping_ratio)
+    """Total force on every particle at the current displacement into state.particle_f."""
+    interaction_forces(model, state, dt, candidates)
     eval_environment_forces(model, state)
 
 
 def launch_step(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
     """The device work of one time step (the leapfrog needs one force evaluation per step), ending with the
     clock advance. Leaves the host mirrors state.time / state.step alone."""
-    ice_forces(model, state, dt, candidates)
-    # Structure contact and the environment force are added in the integrator's pass (one kernel: each reads
-    # only its own particle); particle_f ends as the total.
-    advance_particles(model, state, dt)
-    end_step(model, state, dt)
+    interaction_forces(model, state, dt, candidates)
+    # The environment force is added in the integrator's pass (one kernel); particle_f ends as the total.
+    integrate_with_environment(model, state, dt)
+    end_step(model, state, dt)  # structure load sums and the clock, one launch
 
 
 def advance_host(state: State, dt: float, steps: int = 1) -> None:

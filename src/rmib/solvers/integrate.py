@@ -1,6 +1,6 @@
-"""Semi-implicit (symplectic) Euler, the leapfrog with velocities at half steps, and the step's fused
-launches: the first (zero the forces, move the structures), the per-particle pass (structure contact +
-environment + leapfrog) and the single-thread tail (load sums + clock)."""
+"""Semi-implicit (symplectic) Euler, the leapfrog with velocities at half steps, and the step's two
+closing launches: environment force + leapfrog over the particles, then the single-thread tail (load sums
++ clock)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ import math
 import warp as wp
 
 from ..forces.environment import Environment, environment_force, environment_params, ramp
-from ..forces.structures import (StructureContact, StructurePaths, accumulate_load, add_structure_contact_force,
-                                move_structure, structure_contact_params, structure_paths)
+from ..forces.structures import accumulate_load
 from ..sim.model import Model, State
 from .clock import advance, clock_time
 
@@ -53,66 +52,42 @@ def leapfrog(
 
 
 @wp.kernel
-def begin_step_kernel(
-    paths: StructurePaths,
-    clock: wp.array(dtype=wp.float64),
-    # Out:
-    particle_f: wp.array(dtype=wp.vec3),
-    structure_x: wp.array(dtype=wp.vec3),
-    structure_v: wp.array(dtype=wp.vec3),
-    structure_f: wp.array(dtype=wp.vec3),
-    structure_m: wp.array(dtype=wp.vec3),
-):
-    """The step's first launch, over max(particles, structures): zero the force accumulator and move the
-    structures to the clock's time (zeroing their loads). No thread reads what another writes."""
-    i = wp.tid()
-    if i < particle_f.shape[0]:
-        particle_f[i] = wp.vec3(0.0)
-    if i < paths.count:
-        move_structure(i, paths, clock, structure_x, structure_v, structure_f, structure_m)
-
-
-@wp.kernel
-def particle_step_kernel(
+def environment_integrate_kernel(
     env: Environment,
-    sc: StructureContact,
-    dt: float,
     clock: wp.array(dtype=wp.float64),
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
     # Integrator:
     particle_inv_inertia: wp.array(dtype=float),
     particle_fix: wp.array(dtype=wp.int32),
     particle_fix_velocity: wp.array(dtype=wp.vec3),
     particle_fix_ramp: wp.array(dtype=float),
+    dt: float,
     velocity_decay: float,
-    # State in:
-    particle_normal: wp.array(dtype=wp.vec3),
-    structure_x: wp.array(dtype=wp.vec3),
-    structure_v: wp.array(dtype=wp.vec3),
-    # State in/out:
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
-    contact_slip: wp.array(dtype=wp.vec3),
-    contact_crush: wp.array(dtype=float),
-    bond_state: wp.array(dtype=wp.int32),
-    bond_break_time: wp.array(dtype=float),
-    # The interaction forces in, the total force out (as the separate kernels leave it):
+    # In/out: the interaction forces in, the total force out (as the separate kernels leave it).
     particle_f: wp.array(dtype=wp.vec3),
-    # Out (accumulated):
-    structure_f: wp.array(dtype=wp.vec3),
-    structure_m: wp.array(dtype=wp.vec3),
 ):
-    """Structure contact, environment force and leapfrog in one pass over the particles: one launch, one
-    read of u, v, f. Each term reads only particle i (and the structures), so fusing them is exact: the same
-    arithmetic, in the same order, as structure_contact_kernel, environment_kernel and a separate leapfrog."""
+    """The environment force and the leapfrog in one pass over the particles (one launch, one read of
+    u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
     i = wp.tid()
-    f = add_structure_contact_force(i, particle_f[i], sc, dt, clock, particle_u, particle_v, particle_normal,
-                                    structure_x, structure_v, particle_active, contact_slip, contact_crush,
-                                    bond_state, bond_break_time, structure_f, structure_m)
-    f = f + environment_force(i, env, clock, particle_u, particle_v)
+    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v)
     particle_f[i] = f
     leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
              velocity_decay, particle_active, particle_u, particle_v)
+
+
+def integrate_with_environment(model: Model, state: State, dt: float) -> None:
+    """Add the environment force to state.particle_f and integrate, in one kernel (the explicit step)."""
+    if model.particle_count == 0:
+        return
+    wp.launch(
+        environment_integrate_kernel, dim=model.particle_count, device=model.device,
+        inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v,
+                model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
+                math.exp(-model.viscous_damping * dt), state.particle_active],
+        outputs=[state.particle_f],
+    )
 
 
 @wp.kernel
@@ -132,30 +107,6 @@ def end_step_kernel(
     for k in range(structure_count):
         accumulate_load(k, structure_f, structure_m, f_sum, m_sum, f_max)
     advance(clock, dt)
-
-
-def begin_step(model: Model, state: State) -> None:
-    """Zero state.particle_f and move the structures to the clock's time, in one launch."""
-    paths = structure_paths(model.structures)
-    wp.launch(begin_step_kernel, dim=max(model.particle_count, paths.count, 1), device=state.clock.device,
-              inputs=[paths, state.clock],
-              outputs=[state.particle_f, state.structure_x, state.structure_v, state.structure_f, state.structure_m])
-
-
-def advance_particles(model: Model, state: State, dt: float) -> None:
-    """The step's per-particle pass over state.particle_f (the interaction forces so far): adds the structure
-    contact and the environment force, leaving the total, and integrates."""
-    if model.particle_count == 0:
-        return
-    wp.launch(
-        particle_step_kernel, dim=model.particle_count, device=model.device,
-        inputs=[environment_params(model), structure_contact_params(model), dt, state.clock,
-                model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp,
-                math.exp(-model.viscous_damping * dt), state.particle_normal, state.structure_x, state.structure_v,
-                state.particle_u, state.particle_v, state.particle_active, state.structure_contact_slip,
-                state.structure_contact_crush, state.bond_state, state.bond_break_time, state.particle_f],
-        outputs=[state.structure_f, state.structure_m],
-    )
 
 
 def end_step(model: Model, state: State, dt: float) -> None:
