@@ -8,13 +8,16 @@ Tolerances: kernels vs float64 oracle 1e-4 of the largest force (float32 arithme
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
 import pytest
+import warp as wp
 
 from rmib.config import CaseError, load_case
 from rmib.dynamic.candidates import BruteForceFinder, HashGridFinder, allocate_candidates
+from rmib.forces.bonds import eval_bond_forces, eval_normals
 from rmib.forces.contacts import eval_ice_contact_forces
 from rmib.forces.structures import LAW_HERTZ, LAW_LINEAR, eval_structure_forces, update_structures
 from rmib.sim.builder import restitution_damping_ratio
@@ -174,6 +177,45 @@ def test_ice_contact_matches_reference(device):
             want[j] -= fi
     assert touching > 10
     np.testing.assert_allclose(f, want, atol=1e-4 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("model", [[], ["bond.model=thesis", "ice.poisson_ratio=0.2"]], ids=["calibrated", "thesis"])
+def test_static_and_dynamic_bonds_in_one_launch(device, model):
+    """The step launches static bonds and contact candidates as one kernel (docs/gpu.md): it must give what
+    the static-bond launch followed by the contact launch gives (forces, bond states, slips)."""
+    sim = Simulation("default", device=device, overrides=[
+        *DRY, "mesh.width=6.0", "mesh.height=4.0", "mesh.origin=[0,0]", "mesh.spacing=0.8",
+        "contact.detection=brute", *model])
+    n, nb = sim.model.particle_count, sim.model.bond_count
+    rng = np.random.default_rng(11)
+    X = sim.model.particle_X
+    u = np.zeros((n, 3))
+    u[:, 0] = -0.2 * (X[:, 0] - X[:, 0].mean())  # squeezed: broken bonds in compression, pairs in contact
+    u[:, 2] = rng.uniform(-0.1, 0.1, n)
+    set_state(sim, u, rng.normal(0, 0.2, (n, 3)))
+    # Intact, broken (friction) and released bonds; the released ones leave their pairs to the contact law.
+    sim.state.bond_state.assign(rng.choice([0, BOND_BROKEN, BOND_RELEASED], nb, p=[0.4, 0.3, 0.3]).astype(np.int32))
+    sim.update_candidates(force=True)
+    cand = sim.candidates
+    assert cand.pair_count() > 20
+    eval_normals(sim.model, sim.state)
+    results = []
+    for fused in (True, False):
+        state, pairs = sim.state.clone(), copy.copy(cand)
+        pairs.pair_slip = wp.clone(cand.pair_slip)
+        state.particle_f.zero_()
+        if fused:
+            eval_bond_forces(sim.model, state, sim.dt, pairs)
+        else:
+            eval_bond_forces(sim.model, state, sim.dt)
+            eval_ice_contact_forces(sim.model, state, pairs, sim.dt)
+        results.append((state.particle_f.numpy(), state.bond_state.numpy(), state.bond_slip.numpy(),
+                        pairs.pair_slip.numpy()))
+    (f1, b1, s1, p1), (f2, b2, s2, p2) = results
+    np.testing.assert_array_equal(b1, b2)
+    assert np.any(p2 != 0), "some pairs must be in contact (a slip spring set)"
+    for a, b in ((f1, f2), (s1, s2), (p1, p2)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6 * max(np.abs(b).max(), 1e-30))
 
 
 def test_thick_sheet_at_rest_carries_no_contact_force(device):
