@@ -1,8 +1,8 @@
 """The device clock: the simulated time as a one-element float64 array that the kernels read.
 
 Kernels take `clock` instead of a `time` argument so that a captured CUDA graph (whose launch arguments
-are frozen) still sees the time advance. The clock is advanced on the device by the step's last launch (integrate.end_step_kernel)
-with the same float64 add as the host mirror `State.time += dt`, so both stay bitwise equal.
+are frozen) still sees the time advance. The step's last launch (integrate.end_step_kernel) advances it on
+the device with the same float64 add as the host mirror `State.time += dt`, so both stay bitwise equal.
 """
 
 from __future__ import annotations
