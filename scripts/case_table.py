@@ -76,9 +76,9 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
                     f"bonds; within reach at most {D['in_range_count'].max():,.0f}; in contact at most "
                     f"{D['contact_count'].max():,.0f} ({100 * D['contact_count'].max() / nb:.2f} %)"))
     # Counts are the run's; wall shares and rates are the last segment's (a restart's own timing).
-    segments, start = s.get("segments") or [], s.get("restarted_at_step") or 0
-    since = segments[-1]["from_time"] if len(segments) > 1 else start * s["dt"]
-    scope = f"from {since:.2f} s, the last segment" if start else "the whole run"
+    segments, restart_step = s.get("segments") or [], s.get("restarted_at_step") or 0
+    since = segments[-1]["from_time"] if len(segments) > 1 else restart_step * s["dt"]
+    scope = f"from {since:.2f} s, the last segment" if restart_step else "the whole run"
     out.append(("host work", f"{s.get('rebuild_count', 0)} rebuilds, {s.get('repair_count', 0):,} flip repairs; "
                              f"{100 * (s.get('rebuild_wall_fraction', 0) + s.get('repair_wall_fraction', 0)):.1f} % of wall "
                              f"and {s['steps_per_s']:.0f} steps/s {scope}"))
