@@ -110,8 +110,13 @@ def test_clock_equals_host_time_bitwise(graph):
     sim.check_stable()  # passes: mirror and clock agree
 
 
-@pytest.mark.skipif(platform.machine() != "x86_64" or not wp.config.version.startswith("1.19"),
-                    reason="fingerprints are of Warp 1.19 CPU kernels on x86-64")
+# Warp versions whose x86-64 CPU kernels gave these fingerprints from the code of commit 32078f4 (1.20.1:
+# checked 2026-12-17 by running that commit); another version may compile the same code to other bits.
+FINGERPRINT_WARP = ("1.19.", "1.20.")
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64" or not wp.config.version.startswith(FINGERPRINT_WARP),
+                    reason=f"fingerprints are of Warp {FINGERPRINT_WARP} CPU kernels on x86-64")
 @pytest.mark.parametrize("name", ["sheet", "sphere"])
 @pytest.mark.parametrize("graph", [False, True], ids=["plain", "graph"])
 def test_results_equal_code_before_clock(name, graph):

@@ -446,6 +446,35 @@ def test_structure_motion_device_matches_host(device):
     assert host_position(sim.structures, 0, 3.0)[0] == pytest.approx(2.0)
 
 
+@pytest.mark.parametrize("model", [[], ["bond.model=thesis", "ice.poisson_ratio=0.2"]], ids=["calibrated", "thesis"])
+def test_step_opening_in_the_normals_launch(device, model):
+    """The step's first launch opens it (docs/gpu.md): forces zeroed, structures placed at the clock's time
+    with their loads zeroed, as the memset and the motion kernel did; without the opening it touches neither."""
+    from rmib.solvers.opening import step_opening
+
+    sim = free_particles(device, ["structure.kind='sphere'", "structure.radius=1",
+                                  "structure.path=[[0,0,0,1],[1,1,0,1],[3,1,2,0]]", *model])
+    n = sim.model.particle_count
+    rng = np.random.default_rng(3)
+    junk = rng.normal(0, 1, (n, 3)).astype(np.float32)
+    sim.state.set_time(1.5)
+    for opened in (False, True):
+        sim.state.particle_f.assign(junk)
+        sim.state.structure_x.zero_()
+        sim.state.structure_f.fill_(7.0)
+        sim.state.structure_m.fill_(-7.0)
+        eval_normals(sim.model, sim.state, step_opening(sim.model, sim.state) if opened else None)
+        f = sim.state.particle_f.numpy()
+        x, sf, sm = (a.numpy()[0] for a in (sim.state.structure_x, sim.state.structure_f, sim.state.structure_m))
+        if opened:
+            assert not np.any(f) and not np.any(sf) and not np.any(sm)
+            np.testing.assert_allclose(x, host_position(sim.structures, 0, 1.5), atol=1e-5)
+        else:
+            np.testing.assert_array_equal(f, junk)
+            assert not np.any(x) and np.all(sf == 7.0) and np.all(sm == -7.0)
+    assert np.linalg.norm(x) > 0.5  # the path point at t = 1.5 is away from the origin the test reset to
+
+
 def test_structure_overrides_and_errors():
     case = load_case("inclined_plane", ["structure.slope_deg=30", "structure.width=12"])
     assert case.structure[0].slope_deg == 30 and case.structure[0].width == 12

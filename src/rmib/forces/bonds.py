@@ -9,6 +9,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..solvers.clock import clock_time
+from ..solvers.opening import StepOpening, no_opening, open_step
 from ..dynamic.candidates import ContactCandidates
 from .contacts import IceContact, ice_contact_pair, ice_contact_params
 from .friction import friction_update
@@ -167,12 +168,15 @@ def lmn_normal_kernel(
     normal_out: wp.array(dtype=wp.vec3),
     normal_ok_out: wp.array(dtype=wp.int32),
     moment_out: wp.array(dtype=sym6),
+    opening: StepOpening,
 ):
     """Least-squares tangent-plane normal through x_i over intact bonded neighbours and (compute_moment)
     the moment virial V_i = (3 k_s,i / h^2) sum_j w_ij p_ij p_ij^T, p_ij = d_ij - w_ij a_i [N m = Pa m^2].
 
-    One pass over the neighbours: second moments for the normal, third moments for the virial."""
+    One pass over the neighbours: second moments for the normal, third moments for the virial. As the
+    step's first launch it also opens the step (solvers.opening)."""
     i = wp.tid()
+    open_step(i, opening)
     u_i = particle_u[i]
     # Second moments sum d d^T (symmetric) and third moments sum d (x) d (x) d, as scalars: the
     # CPU compiler keeps them in registers.
@@ -264,9 +268,12 @@ def triangle_normal_kernel(
     # Out:
     normal_out: wp.array(dtype=wp.vec3),
     normal_ok_out: wp.array(dtype=wp.int32),
+    opening: StepOpening,
 ):
-    """Thesis normal: average of the area-weighted triangle normals of the LMN (edge vectors from u)."""
+    """Thesis normal: average of the area-weighted triangle normals of the LMN (edge vectors from u); opens
+    the step too (solvers.opening)."""
     i = wp.tid()
+    open_step(i, opening)
     n = wp.vec3(0.0)
     for r in range(ring_offsets[i], ring_offsets[i + 1]):
         t = ring_triangles[r]
@@ -443,29 +450,33 @@ def thesis_bond_force_kernel(
 # Launchers
 
 
-def eval_normals(model: Model, state: State) -> None:
+def eval_normals(model: Model, state: State, opening: StepOpening | None = None) -> None:
+    """Particle normals (and, breakable, the bending stress). `opening` (solvers.opening.step_opening):
+    the step's opening done in the same launch; None leaves forces and structures alone."""
     if model.particle_count == 0:
         return
+    opening = opening if opening is not None else no_opening()
     if model.bond_model == MODEL_THESIS:
         wp.launch(
             triangle_normal_kernel, dim=model.particle_count, device=model.device,
             inputs=[model.particle_X_device, model.triangles, model.ring_offsets, model.ring_triangles,
                     state.particle_u],
-            outputs=[state.particle_normal, state.particle_normal_ok],
+            outputs=[state.particle_normal, state.particle_normal_ok, opening],
         )
         return
-    eval_lmn_normals(model, state)
+    eval_lmn_normals(model, state, opening)
     if model.breakable:
         eval_bending_stress(model, state)
 
 
-def eval_lmn_normals(model: Model, state: State) -> None:
+def eval_lmn_normals(model: Model, state: State, opening: StepOpening | None = None) -> None:
     """Default model: LMN normals and (breakable) the moment virial, one pass over the neighbours."""
     wp.launch(
         lmn_normal_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.neighbor_rest, model.neighbor_offsets, model.neighbor_index, model.neighbor_bond,
                 model.particle_moment_scale, int(model.breakable), state.particle_u, state.bond_state],
-        outputs=[state.particle_normal, state.particle_normal_ok, state.particle_moment],
+        outputs=[state.particle_normal, state.particle_normal_ok, state.particle_moment,
+                 opening if opening is not None else no_opening()],
     )
 
 

@@ -94,6 +94,28 @@ def path_state(k: int, time: float, offsets: wp.array(dtype=wp.int32), times: wp
     return p, v
 
 
+@wp.func
+def place_structure(
+    k: int,
+    clock: wp.array(dtype=wp.float64),
+    path_offsets: wp.array(dtype=wp.int32),
+    path_time: wp.array(dtype=float),
+    path_position: wp.array(dtype=wp.vec3),
+    path_extrapolate: wp.array(dtype=wp.int32),
+    ramp_time: wp.array(dtype=float),
+    structure_x: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+):
+    """Structure k to the clock's time, its per-step load zeroed (before the step's contacts add to it)."""
+    p, v = path_state(k, clock_time(clock), path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
+    structure_x[k] = p
+    structure_v[k] = v
+    structure_f[k] = wp.vec3(0.0)
+    structure_m[k] = wp.vec3(0.0)
+
+
 @wp.kernel
 def structure_motion_kernel(
     path_offsets: wp.array(dtype=wp.int32),
@@ -108,12 +130,8 @@ def structure_motion_kernel(
     structure_f: wp.array(dtype=wp.vec3),
     structure_m: wp.array(dtype=wp.vec3),
 ):
-    k = wp.tid()
-    p, v = path_state(k, clock_time(clock), path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
-    structure_x[k] = p
-    structure_v[k] = v
-    structure_f[k] = wp.vec3(0.0)
-    structure_m[k] = wp.vec3(0.0)
+    place_structure(wp.tid(), clock, path_offsets, path_time, path_position, path_extrapolate, ramp_time,
+                    structure_x, structure_v, structure_f, structure_m)
 
 
 @wp.func
@@ -268,7 +286,8 @@ def accumulate_load(
 
 
 def update_structures(structures: StructureModel, state: State) -> None:
-    """Move the structures to the clock's time and zero their per-step loads."""
+    """Move the structures to the clock's time and zero their per-step loads, as a launch of its own (the
+    step does this in its first launch instead: solvers.opening)."""
     if structures.count == 0:
         return
     wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
@@ -295,4 +314,4 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     )
 
 
-__all__ = ["update_structures", "eval_structure_forces", "accumulate_load", "LAW_LINEAR", "LAW_HERTZ"]
+__all__ = ["update_structures", "eval_structure_forces", "accumulate_load", "place_structure", "LAW_LINEAR", "LAW_HERTZ"]

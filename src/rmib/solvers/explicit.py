@@ -9,18 +9,18 @@ from __future__ import annotations
 from ..dynamic.candidates import ContactCandidates
 from ..forces.bonds import eval_bond_forces, eval_normals
 from ..forces.environment import eval_environment_forces
-from ..forces.structures import eval_structure_forces, update_structures
+from ..forces.structures import eval_structure_forces
 from ..sim.model import Model, State
 from .integrate import end_step, integrate_with_environment
+from .opening import step_opening
 
 
 def interaction_forces(model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
     """Every force but the environment's (bonds, contacts, structures) into state.particle_f."""
-    state.particle_f.zero_()
-    eval_normals(model, state)
+    # The normals launch opens the step: particle_f = 0, structures to the clock's time, loads zeroed.
+    eval_normals(model, state, step_opening(model, state))
     eval_bond_forces(model, state, dt, candidates)  # static and dynamic bonds, one launch
     if model.structures is not None and model.structures.count:
-        update_structures(model.structures, state)
         eval_structure_forces(model, model.structures, state, dt, model.contact_law, model.contact_damping_ratio)
 
 

@@ -1,0 +1,74 @@
+"""The step's opening, done by the threads of its first launch (the normals pass) instead of launches of
+their own: particle_f = 0, and every structure moved to the clock's time with its per-step load zeroed.
+
+The normals pass reads neither the forces nor the structures, and every later launch of the step that
+adds to them comes after it, so this is the order that the memset and the motion kernel gave. It saves
+two graph nodes per step (docs/gpu.md). The normals launchers take the opening as an argument:
+`no_opening()` (the default) leaves the forces and structures alone, for tests and diagnostics that call
+them on their own.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..forces.structures import place_structure
+from ..sim.model import Model, State
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.struct
+class StepOpening:
+    enabled: int  # 0: the normals pass does its own work only
+    particle_f: wp.array(dtype=wp.vec3)
+    structure_count: int
+    clock: wp.array(dtype=wp.float64)
+    path_offsets: wp.array(dtype=wp.int32)
+    path_time: wp.array(dtype=float)
+    path_position: wp.array(dtype=wp.vec3)
+    path_extrapolate: wp.array(dtype=wp.int32)
+    ramp_time: wp.array(dtype=float)
+    structure_x: wp.array(dtype=wp.vec3)
+    structure_v: wp.array(dtype=wp.vec3)
+    structure_f: wp.array(dtype=wp.vec3)
+    structure_m: wp.array(dtype=wp.vec3)
+
+
+@wp.func
+def open_step(i: int, s: StepOpening):
+    """Particle i's part of the opening; thread 0 also places the (few) structures."""
+    if s.enabled == 0:
+        return
+    s.particle_f[i] = wp.vec3(0.0)
+    if i == 0:
+        for k in range(s.structure_count):
+            place_structure(k, s.clock, s.path_offsets, s.path_time, s.path_position, s.path_extrapolate,
+                            s.ramp_time, s.structure_x, s.structure_v, s.structure_f, s.structure_m)
+
+
+def step_opening(model: Model, state: State) -> StepOpening:
+    """The opening of a step of `model` on `state` (forces zeroed, structures placed)."""
+    s = StepOpening()
+    s.enabled = 1
+    s.particle_f = state.particle_f
+    s.clock = state.clock
+    st = model.structures
+    s.structure_count = st.count if st is not None else 0
+    if s.structure_count:
+        s.path_offsets, s.path_time, s.path_position = st.path_offsets, st.path_time, st.path_position
+        s.path_extrapolate, s.ramp_time = st.path_extrapolate, st.ramp_time
+        s.structure_x, s.structure_v = state.structure_x, state.structure_v
+        s.structure_f, s.structure_m = state.structure_f, state.structure_m
+    return s
+
+
+def no_opening() -> StepOpening:
+    """An opening that does nothing (normals launched outside a step)."""
+    s = StepOpening()
+    s.enabled = 0
+    s.structure_count = 0
+    return s
+
+
+__all__ = ["StepOpening", "no_opening", "open_step", "step_opening"]
