@@ -39,3 +39,37 @@ def test_device_scripts_parse():
     for name in ("prepare.sh", "run.sh"):
         out = subprocess.run(["bash", "-n", str(ROOT / "benchmarks" / "device" / name)], capture_output=True, text=True)
         assert out.returncode == 0, out.stderr
+
+
+def test_profile_script_small_on_cpu():
+    # run.sh runs it under ncu in what is left of the GPU call: it must get through both windows.
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "device" / "profile_step.py"), "--device", "cpu",
+                          "--small"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "sphere_bow:" in out.stdout and "lattice:" in out.stdout and out.stdout.count("2 steps profiled") == 2
+
+
+def test_cuda_resources_parsing_and_occupancy():
+    """benchmarks/cuda_resources.py: cuobjdump's resource lines, and sm_90 occupancy at 256 threads as the
+    CUDA occupancy calculator gives it (registers allocated per warp in units of 256)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import cuda_resources as cr
+
+    text = """
+Resource usage:
+ Common:
+  GLOBAL:169 CONSTANT[3]:5720
+ Function bond_force_kernel_f209d542_cuda_kernel_forward:
+  REG:48 STACK:0 SHARED:0 LOCAL:0 CONSTANT[0]:2112 TEXTURE:0 SURFACE:0 SAMPLER:0
+ Function scan_kernel_0a1b2c3d_cuda_kernel_forward:
+  REG:94 STACK:16 SHARED:1024 LOCAL:8 CONSTANT[0]:1000 TEXTURE:0 SURFACE:0 SAMPLER:0
+"""
+    assert cr.parse_resource_usage(text) == {
+        "bond_force_kernel": {"REG": 48, "STACK": 0, "SHARED": 0, "LOCAL": 0},
+        "scan_kernel": {"REG": 94, "STACK": 16, "SHARED": 1024, "LOCAL": 8}}
+    expected = {26: 1.0, 32: 1.0, 40: 0.75, 48: 0.625, 53: 0.5, 64: 0.5, 76: 0.375, 94: 0.25, 128: 0.25, 255: 0.125}
+    for regs, share in expected.items():
+        assert cr.occupancy(regs)["occupancy"] == share, regs
+    assert cr.occupancy(32)["limited_by"] == "-" and cr.occupancy(48)["limited_by"] == "registers"
+    assert cr.occupancy(16, block=1024)["blocks_per_sm"] == 2  # 2048 threads per multiprocessor
+    assert cr.occupancy(32, shared=100 * 1024)["limited_by"] == "shared memory"
