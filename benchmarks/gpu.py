@@ -15,7 +15,8 @@
    with and without a graph (graph_vs_plain_50k; on the CPU the graph is forced, Warp >= 1.19 captures there).
    Then the launch floor: the step's launch count (counted on the sphere_bow run) times the per-node time
    of a replayed graph of trivial kernels over as many threads as it has particles (launch_floor: where
-   the steps/s target is missed, this says how much of the step is launch gaps).
+   the steps/s target is missed, this says how much of the step is launch gaps), and the host work between
+   two replays (host_between_replays: the read of the staleness flag that each block's tail sets).
 3. Prints a table and writes benchmarks/results/gpu-<device>-<date>.json (and a copy under $OUT when set)
    with keys device, bond_updates_per_s, sphere_bow_steps_per_s, sphere_bow_70s_projected_s,
    bandwidth_fraction, plus the details.
@@ -278,6 +279,25 @@ def main() -> None:
                               "s_per_node_dim_particles": small_kernel, "particles": sim.model.particle_count,
                               "floor_steps_per_s": 1.0 / (launches * small_kernel),
                               "share_of_step": launches * small_kernel * result["sphere_bow_steps_per_s"]}
+    # The host work between two replays: reading the staleness flag that the block's tail set (one device
+    # sync), once per CANDIDATE_CHECK_STEPS steps; the launch floor does not count it. Also the whole check
+    # launched from the host, as the first block of a step() call pays it.
+    sim.update_candidates()  # a rebuild, if one is due, outside the timing
+    sync(device)
+    checks = 100 if device != "cpu" else 10
+    t0 = time.perf_counter()
+    for _ in range(checks):
+        sim.finder.read_stale(sim.candidates)
+    per_read = (time.perf_counter() - t0) / checks
+    t0 = time.perf_counter()
+    for _ in range(checks):
+        sim.update_candidates()
+    sync(device)
+    per_check = (time.perf_counter() - t0) / checks
+    every = sim.CANDIDATE_CHECK_STEPS
+    result["host_between_replays"] = {"s_per_flag_read": per_read, "s_per_check_from_host": per_check,
+                                      "steps_per_check": every,
+                                      "share_of_step": per_read / every * result["sphere_bow_steps_per_s"]}
     result["total_wall_s"] = time.perf_counter() - t_all
 
     stamp = datetime.date.today().isoformat()
@@ -302,6 +322,10 @@ def main() -> None:
     print(f"launch floor: {lf['launches_per_step']} launches/step x {1e6 * lf['s_per_node_dim_particles']:.2f} us "
           f"(trivial kernel over {lf['particles']:,} threads; {1e6 * lf['s_per_node_dim1']:.2f} us over 1) = "
           f"{lf['floor_steps_per_s']:.3g} steps/s at most, {100 * lf['share_of_step']:.0f} % of the measured step")
+    hb = result["host_between_replays"]
+    print(f"host between replays: {1e6 * hb['s_per_flag_read']:.1f} us per staleness-flag read, every "
+          f"{hb['steps_per_check']} steps = {100 * hb['share_of_step']:.1f} % of the measured step (the whole check "
+          f"from the host: {1e6 * hb['s_per_check_from_host']:.1f} us)")
 
 
 if __name__ == "__main__":

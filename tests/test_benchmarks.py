@@ -32,6 +32,9 @@ def test_gpu_script_small_on_cpu(tmp_path):
     # The step's launches as docs/gpu.md lists them: a new launch is a cost on a GPU and belongs in that table.
     assert floor["launches_per_step"] == 6, floor
     assert floor["s_per_node_dim1"] > 0 and floor["floor_steps_per_s"] > result["sphere_bow_steps_per_s"]
+    host = result["host_between_replays"]
+    assert 0 < host["s_per_flag_read"] < host["s_per_check_from_host"] and host["steps_per_check"] == 10
+    assert 0 < host["share_of_step"] < 1
 
 
 def test_device_scripts_parse():

@@ -250,6 +250,33 @@ def test_set_time_reaches_the_kernels_and_a_host_only_write_is_caught():
         sim.check_stable()
 
 
+def test_between_replays_the_host_only_reads_the_stale_flag():
+    """A replayed block ends with the staleness check (issue 6: the only host work between replays is
+    reading flags): inside one step() call, the blocks after the first launch nothing between replays."""
+    sim = with_graph(Simulation(load_case(None, {**SHEET, "load": [], "hold": [], "run.graph": False}), device="cpu"))
+    assert sim.finder is not None
+    sim.step(30)  # warm-up and capture
+    stats = sim.candidates.stats
+    before = (stats["check_count"], stats["rebuild_count"], sim.graph.replay_count)
+    real_launch, real_zero, calls = wp.launch, wp.array.zero_, []
+
+    def counted(fn):
+        def wrapper(*args, **kwargs):
+            calls.append(fn)
+            return fn(*args, **kwargs)
+        return wrapper
+
+    wp.launch, wp.array.zero_ = counted(real_launch), counted(real_zero)
+    try:
+        sim.step(50)
+    finally:
+        wp.launch, wp.array.zero_ = real_launch, real_zero
+    after = (stats["check_count"], stats["rebuild_count"], sim.graph.replay_count)
+    assert after[2] - before[2] == 5 and after[1] == before[1]  # five replays, no rebuild (a sheet at rest)
+    assert after[0] - before[0] == 5  # a check before every block...
+    assert 0 < len(calls) <= 3  # ...but only the first launched one (a memset and its kernels)
+
+
 def test_graph_switch():
     from rmib.solvers.graph import graph_enabled
 

@@ -88,18 +88,22 @@ class Simulation:
 
     def step(self, count: int = 1) -> None:
         """Advance `count` steps. With a graph, whole check intervals are replayed as one graph; steps
-        outside them (a count or start off the interval) are launched one by one, identically. Candidate
-        updates (host work) run in the normal floating-point environment, the kernels with denormals
-        flushed (rmib.sim.fpenv)."""
+        outside them (a count or start off the interval) are launched one by one, identically. A replayed
+        block ends with the candidates' staleness check, so before the next block only its flag is read.
+        Candidate updates (host work) run in the normal floating-point environment, the kernels (the
+        staleness check's too) with denormals flushed (rmib.sim.fpenv)."""
         every = self.CANDIDATE_CHECK_STEPS
         done = 0
+        checked = False  # the last block ended with the staleness check: only its flag is left to read
         while done < count:
             on_check = self.state.step % every == 0
             if self.finder is not None and on_check:
-                self.update_candidates()
+                self._refresh_candidates(checked)
+            checked = False
             with flushed_denormals():
                 if self.graph is not None and on_check and count - done >= every:
-                    self.graph.run(self.model, self.state, self.dt, self.candidates)
+                    self.graph.run(self.model, self.state, self.dt, self.candidates, self.finder)
+                    checked = self.finder is not None
                     done += every
                 else:
                     # one by one up to the next check step (or the end of the call)
@@ -115,7 +119,17 @@ class Simulation:
         if force:
             self.candidates = self.finder.build(self.model, self.state, self.candidates)
             return True
-        if self.finder.is_stale(self.model, self.state, self.candidates):
+        return self._refresh_candidates(False)
+
+    def _refresh_candidates(self, checked: bool) -> bool:
+        """update_candidates(); `checked`: the check already ran on the device (a graph block's tail) and
+        nothing has touched the state since, so only its flag is read."""
+        if checked:
+            stale = self.finder.read_stale(self.candidates)
+        else:
+            with flushed_denormals():  # the check's kernels in the environment of a graph block's tail
+                stale = self.finder.is_stale(self.model, self.state, self.candidates)
+        if stale:
             # a finder may update stale candidates more cheaply than a rebuild (Delaunay: flip repair)
             update = getattr(self.finder, "update", self.finder.build)
             self.candidates = update(self.model, self.state, self.candidates)

@@ -231,6 +231,12 @@ class CandidateFinder(Protocol):
     def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
         """Cheap device check: must the candidates be rebuilt before the next step?"""
 
+    def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
+        """is_stale's device part: launches that set cand.stale[0] = 1 (no host read: a graph captures it)."""
+
+    def read_stale(self, cand: ContactCandidates) -> bool:
+        """is_stale's host part: the flag that launch_check left (one device sync)."""
+
 
 class SkinFinder:
     """Base of the Verlet-list finders: stale once any particle moved more than half the skin."""
@@ -242,9 +248,15 @@ class SkinFinder:
 
     def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
         cand.stale.zero_()
+        self.launch_check(model, state, cand)
+        return self.read_stale(cand)
+
+    def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
         wp.launch(moved_beyond_kernel, dim=model.particle_count, device=model.device,
                   inputs=[state.particle_u, cand.build_u, state.particle_active, (0.5 * self.skin) ** 2],
                   outputs=[cand.stale])
+
+    def read_stale(self, cand: ContactCandidates) -> bool:
         cand.stats["check_count"] += 1
         return bool(cand.stale.numpy()[0])
 

@@ -746,20 +746,11 @@ class DelaunayFinder(SkinFinder):
     def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
         """Launch the Delaunay and displacement checks into cand.stale (no host read)."""
         from .check import launch_delaunay_check
-        from .candidates import moved_beyond_kernel
 
-        wp.launch(moved_beyond_kernel, dim=model.particle_count, device=model.device,
-                  inputs=[state.particle_u, cand.build_u, state.particle_active, (0.5 * self.skin) ** 2],
-                  outputs=[cand.stale])
+        super().launch_check(model, state, cand)
         if self.check and self.facets is not None:
             launch_delaunay_check(self.facets, self.x_ref, state.particle_u, model.particle_contact_radius,
                                   state.particle_active, self.skin, self.tolerance, cand.stale, model.particle_count)
-
-    def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
-        cand.stale.zero_()
-        self.launch_check(model, state, cand)
-        cand.stats["check_count"] += 1
-        return bool(cand.stale.numpy()[0])
 
     def delaunay_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
         """Only the local Delaunay check (tests, diagnostics)."""

@@ -28,23 +28,36 @@ def graph_enabled(graph: bool, device: str) -> bool:
     return bool(graph) and (str(device).startswith("cuda") or str(device) == "cpu")
 
 
-def launch_key(model: Model, state: State, dt: float, candidates: ContactCandidates | None):
-    """(key, arrays): what a captured step depends on, and the arrays it points at.
+def launch_key(model: Model, state: State, dt: float, candidates: ContactCandidates | None, finder=None):
+    """(key, arrays): what a captured block depends on, and the arrays it points at (the finder's too:
+    the block ends with its staleness check).
 
-    The key holds ids, so the arrays are kept alive with the graph (an id is unique only while its
-    object lives)."""
-    arrays = [a for obj in (state, candidates, model.structures) if obj is not None
+    The key holds ids, so the arrays and the finder are kept alive with the graph (an id is unique only
+    while its object lives)."""
+    arrays = [a for obj in (state, candidates, model.structures, finder) if obj is not None
               for a in vars(obj).values() if isinstance(a, wp.array)]
     capacity = candidates.capacity if candidates is not None else 0
-    return (id(model), float(dt), capacity, tuple(id(a) for a in arrays)), arrays
+    return (id(model), id(finder), float(dt), capacity, tuple(id(a) for a in arrays)), [*arrays, finder]
+
+
+def launch_block(model: Model, state: State, dt: float, steps: int, candidates: ContactCandidates | None,
+                 finder) -> None:
+    """The device work of a block: `steps` steps, then the finder's staleness check (none without one)."""
+    for _ in range(steps):
+        explicit.launch_step(model, state, dt, candidates)
+    if finder is not None:
+        candidates.stale.zero_()
+        finder.launch_check(model, state, candidates)
 
 
 class StepGraph:
     """`steps` explicit steps as one graph; `run` advances the State by that many steps.
 
-    The first `run` launches the steps one by one (a warm-up that loads the kernel modules outside any
-    capture), later ones replay the graph, capturing it first when the launch key changed. If capture
-    fails, a warning is given once and the steps are launched one by one from then on."""
+    Given the contact finder, a block ends with its staleness check (`finder.launch_check` into
+    `candidates.stale`), so that between two replays the host only reads that flag (`finder.read_stale`).
+    The first `run` launches the block kernel by kernel (a warm-up that loads the kernel modules outside
+    any capture), later ones replay the graph, capturing it first when the launch key changed. If capture
+    fails, a warning is given once and the blocks are launched kernel by kernel from then on."""
 
     def __init__(self, device: str, steps: int):
         self.device = device
@@ -57,28 +70,30 @@ class StepGraph:
         self.capture_count = 0
         self.replay_count = 0
 
-    def run(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None) -> None:
+    def run(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
+            finder=None) -> None:
+        """Advance `steps` steps, then (given the finder and candidates) launch the staleness check."""
+        finder = finder if candidates is not None else None
         if self.warm and self.failed is None:
-            key, arrays = launch_key(model, state, dt, candidates)
+            key, arrays = launch_key(model, state, dt, candidates, finder)
             if key != self.key:
-                self._capture(model, state, dt, candidates, key, arrays)
+                self._capture(model, state, dt, candidates, finder, key, arrays)
             if self.graph is not None:
                 wp.capture_launch(self.graph)
                 self.replay_count += 1
                 explicit.advance_host(state, dt, self.steps)
                 return
-        for _ in range(self.steps):
-            explicit.step(model, state, dt, candidates)
+        launch_block(model, state, dt, self.steps, candidates, finder)
+        explicit.advance_host(state, dt, self.steps)
         self.warm = True
 
-    def _capture(self, model, state, dt, candidates, key, arrays) -> None:
+    def _capture(self, model, state, dt, candidates, finder, key, arrays) -> None:
         # Drop the old graph first: its arrays may be the ones that were replaced.
         self.graph, self.key, self.held = None, None, []
         try:
             # Modules are loaded by the warm-up; force-loading every module would compile unrelated kernels.
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                for _ in range(self.steps):
-                    explicit.launch_step(model, state, dt, candidates)
+                launch_block(model, state, dt, self.steps, candidates, finder)
         except Exception as exc:  # e.g. a driver without graph support: the captured work never ran
             self.failed = exc
             warnings.warn(f"graph capture failed on {self.device} ({type(exc).__name__}: {exc}); "
@@ -88,4 +103,4 @@ class StepGraph:
         self.capture_count += 1
 
 
-__all__ = ["StepGraph", "graph_enabled", "launch_key"]
+__all__ = ["StepGraph", "graph_enabled", "launch_block", "launch_key"]
