@@ -16,7 +16,8 @@
    Then the launch floor: the step's launch count (counted on the sphere_bow run) times the per-node time
    of a replayed graph of trivial kernels over as many threads as it has particles (launch_floor: where
    the steps/s target is missed, this says how much of the step is launch gaps), and the host work between
-   two replays (host_between_replays: the read of the staleness flag that each block's tail sets).
+   two replays (host_between_replays: replays and blocks in the timed sphere_bow window, whether the graph
+   is a device loop, and the read of the loop's counters and staleness flag after a replay).
 3. Prints a table and writes benchmarks/results/gpu-<device>-<date>.json (and a copy under $OUT when set)
    with keys device, bond_updates_per_s, sphere_bow_steps_per_s, sphere_bow_70s_projected_s,
    bandwidth_fraction, plus the details.
@@ -127,6 +128,8 @@ def check_against_cpu(device: str, small: bool) -> dict:
     rel = float(np.linalg.norm(g.displacements - p.displacements) / max(np.linalg.norm(p.displacements), 1e-30))
     out["graph_vs_plain_rel_l2"] = rel
     out["graph_replays"] = g.graph.replay_count
+    out["graph_blocks"] = g.graph.replayed_blocks
+    out["graph_looped"] = g.graph.looped  # a device loop over blocks (CUDA: conditional graph nodes)
     out["graph_ok"] = rel < 1e-4 and g.graph.replay_count > 0 and g.graph.failed is None
     out["clock_equals_time"] = all(float(s.state.clock.numpy()[0]) == s.state.time for s in (g, p))
 
@@ -268,7 +271,11 @@ def main() -> None:
     sim = Simulation("sphere_bow", device=device, overrides=overrides)
     sim.advance(0.5)  # into contact
     steps = 2000 if device != "cpu" else 200
+    graph = sim.graph
+    replays0 = (graph.replay_count, graph.replayed_blocks) if graph is not None else (0, 0)
     wall = time_steps(sim, steps)
+    replays = ((graph.replay_count - replays0[0], graph.replayed_blocks - replays0[1]) if graph is not None
+               else (0, 0))
     result["sphere_bow_steps_per_s"] = steps / wall
     result["sphere_bow_70s_projected_s"] = 7.0e6 * wall / steps
     result["sphere_bow_bonds"] = sim.model.bond_count
@@ -295,9 +302,12 @@ def main() -> None:
     sync(device)
     per_check = (time.perf_counter() - t0) / checks
     every = sim.CANDIDATE_CHECK_STEPS
+    # Replays in the timed window (warm-up included): a device loop runs many blocks per replay.
+    per_step = replays[0] / (steps + 2 * every)
     result["host_between_replays"] = {"s_per_flag_read": per_read, "s_per_check_from_host": per_check,
-                                      "steps_per_check": every,
-                                      "share_of_step": per_read / every * result["sphere_bow_steps_per_s"]}
+                                      "steps_per_check": every, "looped": bool(graph is not None and graph.looped),
+                                      "replays": replays[0], "blocks_replayed": replays[1],
+                                      "share_of_step": per_read * per_step * result["sphere_bow_steps_per_s"]}
     result["total_wall_s"] = time.perf_counter() - t_all
 
     stamp = datetime.date.today().isoformat()
@@ -323,9 +333,10 @@ def main() -> None:
           f"(trivial kernel over {lf['particles']:,} threads; {1e6 * lf['s_per_node_dim1']:.2f} us over 1) = "
           f"{lf['floor_steps_per_s']:.3g} steps/s at most, {100 * lf['share_of_step']:.0f} % of the measured step")
     hb = result["host_between_replays"]
-    print(f"host between replays: {1e6 * hb['s_per_flag_read']:.1f} us per staleness-flag read, every "
-          f"{hb['steps_per_check']} steps = {100 * hb['share_of_step']:.1f} % of the measured step (the whole check "
-          f"from the host: {1e6 * hb['s_per_check_from_host']:.1f} us)")
+    print(f"host between replays: {hb['replays']} replays ran {hb['blocks_replayed']} blocks of "
+          f"{hb['steps_per_check']} steps (device loop: {hb['looped']}); {1e6 * hb['s_per_flag_read']:.1f} us per "
+          f"flag read = {100 * hb['share_of_step']:.2f} % of the measured step (the whole check from the host: "
+          f"{1e6 * hb['s_per_check_from_host']:.1f} us)")
 
 
 if __name__ == "__main__":

@@ -34,7 +34,7 @@ def test_gpu_script_small_on_cpu(tmp_path):
     assert floor["s_per_node_dim1"] > 0 and floor["floor_steps_per_s"] > result["sphere_bow_steps_per_s"]
     host = result["host_between_replays"]
     assert 0 < host["s_per_flag_read"] < host["s_per_check_from_host"] and host["steps_per_check"] == 10
-    assert 0 < host["share_of_step"] < 1
+    assert 0 < host["share_of_step"] < 1 and host["looped"] and host["blocks_replayed"] > host["replays"] > 0
 
 
 def test_device_scripts_parse():

@@ -143,7 +143,8 @@ def test_graph_path_equals_step_loop(name):
         step_loop(a, count)
         b.step(count)
     assert_same(arrays(a), arrays(b))
-    assert b.graph.capture_count >= 1 and b.graph.replay_count >= 140
+    assert b.graph.capture_count >= 1 and b.graph.replayed_blocks >= 140
+    assert b.graph.looped and b.graph.replay_count < b.graph.replayed_blocks  # a replay runs several blocks
     assert a.broken_bond_count > 0
     if name == "sheet":  # rebuilds into the same buffers between replays (the graph is kept)
         assert b.candidates.stats["rebuild_count"] >= 5 and b.candidates.pair_count() > 0
@@ -250,31 +251,34 @@ def test_set_time_reaches_the_kernels_and_a_host_only_write_is_caught():
         sim.check_stable()
 
 
-def test_between_replays_the_host_only_reads_the_stale_flag():
-    """A replayed block ends with the staleness check (issue 6: the only host work between replays is
-    reading flags): inside one step() call, the blocks after the first launch nothing between replays."""
+def test_one_replay_runs_the_blocks_of_a_step_call():
+    """Issue 6: many steps per replay, host work between replays only reading flags. One step() call on a
+    sheet at rest is one replay of all its blocks (each ending with the staleness check, counted), and the
+    host launches only the first check and the loop's start."""
     sim = with_graph(Simulation(load_case(None, {**SHEET, "load": [], "hold": [], "run.graph": False}), device="cpu"))
     assert sim.finder is not None
     sim.step(30)  # warm-up and capture
     stats = sim.candidates.stats
-    before = (stats["check_count"], stats["rebuild_count"], sim.graph.replay_count)
+    before = (stats["check_count"], stats["rebuild_count"], sim.graph.replay_count, sim.graph.replayed_blocks)
     real_launch, real_zero, calls = wp.launch, wp.array.zero_, []
 
     def counted(fn):
         def wrapper(*args, **kwargs):
-            calls.append(fn)
+            calls.append(args[0] if args else fn)
             return fn(*args, **kwargs)
         return wrapper
 
     wp.launch, wp.array.zero_ = counted(real_launch), counted(real_zero)
     try:
-        sim.step(50)
+        sim.step(500)
     finally:
         wp.launch, wp.array.zero_ = real_launch, real_zero
-    after = (stats["check_count"], stats["rebuild_count"], sim.graph.replay_count)
-    assert after[2] - before[2] == 5 and after[1] == before[1]  # five replays, no rebuild (a sheet at rest)
-    assert after[0] - before[0] == 5  # a check before every block...
-    assert 0 < len(calls) <= 3  # ...but only the first launched one (a memset and its kernels)
+    after = (stats["check_count"], stats["rebuild_count"], sim.graph.replay_count, sim.graph.replayed_blocks)
+    assert after[1] == before[1]  # no rebuild: a sheet at rest
+    assert after[2] - before[2] == 1 and after[3] - before[3] == 50  # one replay, fifty blocks
+    assert after[0] - before[0] == 51  # the host's check before the call, then one after every block
+    assert 0 < len(calls) <= 4  # that first check (a memset and its kernels) and the loop's start
+    assert sim.state.clock.numpy()[0] == sim.state.time and sim.state.step == 530
 
 
 def test_graph_switch():

@@ -21,6 +21,7 @@ KERNEL_MODULES = [
     "rmib.forces.contacts",
     "rmib.forces.environment",
     "rmib.forces.structures",
+    "rmib.solvers.graph",
     "rmib.solvers.integrate",
 ]
 ARCH = 90

@@ -88,8 +88,9 @@ class Simulation:
 
     def step(self, count: int = 1) -> None:
         """Advance `count` steps. With a graph, whole check intervals are replayed as one graph; steps
-        outside them (a count or start off the interval) are launched one by one, identically. A replayed
-        block ends with the candidates' staleness check, so before the next block only its flag is read.
+        outside them (a count or start off the interval) are launched one by one, identically. A block ends
+        with the candidates' staleness check; a replay runs blocks on the device until the count is done or
+        a check finds the candidates stale (rmib.solvers.graph), and then only that flag is read.
         Candidate updates (host work) run in the normal floating-point environment, the kernels (the
         staleness check's too) with denormals flushed (rmib.sim.fpenv)."""
         every = self.CANDIDATE_CHECK_STEPS
@@ -102,9 +103,10 @@ class Simulation:
             checked = False
             with flushed_denormals():
                 if self.graph is not None and on_check and count - done >= every:
-                    self.graph.run(self.model, self.state, self.dt, self.candidates, self.finder)
+                    blocks = self.graph.run(self.model, self.state, self.dt, self.candidates, self.finder,
+                                            blocks=(count - done) // every)
                     checked = self.finder is not None
-                    done += every
+                    done += blocks * every
                 else:
                     # one by one up to the next check step (or the end of the call)
                     chunk = min(count - done, every - self.state.step % every)

@@ -235,7 +235,8 @@ class CandidateFinder(Protocol):
         """is_stale's device part: launches that set cand.stale[0] = 1 (no host read: a graph captures it)."""
 
     def read_stale(self, cand: ContactCandidates) -> bool:
-        """is_stale's host part: the flag that launch_check left (one device sync)."""
+        """is_stale's host part: the flag that launch_check left (one device sync; the launcher counts the
+        check in cand.stats)."""
 
 
 class SkinFinder:
@@ -249,6 +250,7 @@ class SkinFinder:
     def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
         cand.stale.zero_()
         self.launch_check(model, state, cand)
+        cand.stats["check_count"] += 1
         return self.read_stale(cand)
 
     def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
@@ -257,7 +259,6 @@ class SkinFinder:
                   outputs=[cand.stale])
 
     def read_stale(self, cand: ContactCandidates) -> bool:
-        cand.stats["check_count"] += 1
         return bool(cand.stale.numpy()[0])
 
     def _mark_built(self, state: State, cand: ContactCandidates, wall_s: float) -> None:

@@ -1,4 +1,5 @@
-"""Low-overhead stepping: a block of explicit steps captured once as a graph and replayed.
+"""Low-overhead stepping: blocks of explicit steps captured once as a graph (a device loop over blocks
+where the graph can hold one) and replayed.
 
 A captured graph replays its launches with their arguments frozen at capture: array pointers, launch
 dims and scalars (dt, the damping factor, the candidate capacity). Time is no such argument: the kernels
@@ -50,14 +51,37 @@ def launch_block(model: Model, state: State, dt: float, steps: int, candidates: 
         finder.launch_check(model, state, candidates)
 
 
+# The device loop's state, one int32 array: [go on, blocks done, blocks wanted]; capture_while reads [0].
+GO, DONE, WANTED = 0, 1, 2
+
+
+@wp.kernel
+def loop_start_kernel(blocks: int, loop: wp.array(dtype=wp.int32)):
+    loop[GO] = 1
+    loop[DONE] = 0
+    loop[WANTED] = blocks
+
+
+@wp.kernel
+def block_done_kernel(stale: wp.array(dtype=wp.int32), loop: wp.array(dtype=wp.int32)):
+    """After a block: go on while blocks are wanted and the candidates are not stale (the host updates
+    stale candidates before the next block)."""
+    loop[DONE] = loop[DONE] + 1
+    if stale[0] != 0 or loop[DONE] >= loop[WANTED]:
+        loop[GO] = 0
+
+
 class StepGraph:
-    """`steps` explicit steps as one graph; `run` advances the State by that many steps.
+    """Blocks of `steps` explicit steps, replayed as one graph; `run` advances the State by whole blocks.
 
     Given the contact finder, a block ends with its staleness check (`finder.launch_check` into
-    `candidates.stale`), so that between two replays the host only reads that flag (`finder.read_stale`).
-    The first `run` launches the block kernel by kernel (a warm-up that loads the kernel modules outside
-    any capture), later ones replay the graph, capturing it first when the launch key changed. If capture
-    fails, a warning is given once and the blocks are launched kernel by kernel from then on."""
+    `candidates.stale`). Where graphs may hold a device loop (the CPU; CUDA with conditional nodes, driver
+    12.4+), the graph is that loop (`wp.capture_while`): it runs blocks until the wanted count is done or
+    the check finds the candidates stale, so one replay is up to a whole `Simulation.step` call and the host
+    reads one small array after it. Elsewhere one replay is one block. The first `run` launches a block
+    kernel by kernel (a warm-up that loads the kernel modules outside any capture), later ones replay the
+    graph, capturing it first when the launch key changed. If capture fails, a warning is given once and
+    the blocks are launched kernel by kernel from then on."""
 
     def __init__(self, device: str, steps: int):
         self.device = device
@@ -69,23 +93,45 @@ class StepGraph:
         self.failed: Exception | None = None
         self.capture_count = 0
         self.replay_count = 0
+        self.replayed_blocks = 0  # blocks run by replays (several per replay when looped)
+        self.looped = str(device) == "cpu" or wp.is_conditional_graph_supported()
+        self.loop = wp.zeros(3, dtype=wp.int32, device=device)
+        self.never_stale = wp.zeros(1, dtype=wp.int32, device=device)  # the check flag of a run without finder
 
     def run(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
-            finder=None) -> None:
-        """Advance `steps` steps, then (given the finder and candidates) launch the staleness check."""
+            finder=None, blocks: int = 1) -> int:
+        """Advance up to `blocks` blocks (each followed, given the finder and candidates, by the staleness
+        check; a stale check ends the call); returns the number of blocks done, at least 1."""
         finder = finder if candidates is not None else None
         if self.warm and self.failed is None:
             key, arrays = launch_key(model, state, dt, candidates, finder)
             if key != self.key:
                 self._capture(model, state, dt, candidates, finder, key, arrays)
             if self.graph is not None:
+                if self.looped:
+                    wp.launch(loop_start_kernel, dim=1, inputs=[int(blocks)], outputs=[self.loop], device=self.device)
                 wp.capture_launch(self.graph)
+                done = int(self.loop.numpy()[DONE]) if self.looped else 1  # one device sync
                 self.replay_count += 1
-                explicit.advance_host(state, dt, self.steps)
-                return
+                self.replayed_blocks += done
+                self._count_checks(candidates, finder, done)
+                explicit.advance_host(state, dt, self.steps * done)
+                return done
         launch_block(model, state, dt, self.steps, candidates, finder)
+        self._count_checks(candidates, finder, 1)
         explicit.advance_host(state, dt, self.steps)
         self.warm = True
+        return 1
+
+    @staticmethod
+    def _count_checks(candidates, finder, blocks: int) -> None:
+        if finder is not None:
+            candidates.stats["check_count"] += blocks
+
+    def _block(self, model, state, dt, candidates, finder) -> None:
+        launch_block(model, state, dt, self.steps, candidates, finder)
+        stale = candidates.stale if finder is not None else self.never_stale
+        wp.launch(block_done_kernel, dim=1, inputs=[stale], outputs=[self.loop], device=self.device)
 
     def _capture(self, model, state, dt, candidates, finder, key, arrays) -> None:
         # Drop the old graph first: its arrays may be the ones that were replaced.
@@ -93,7 +139,11 @@ class StepGraph:
         try:
             # Modules are loaded by the warm-up; force-loading every module would compile unrelated kernels.
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                launch_block(model, state, dt, self.steps, candidates, finder)
+                if self.looped:
+                    wp.capture_while(self.loop, self._block, model=model, state=state, dt=dt,
+                                     candidates=candidates, finder=finder)
+                else:
+                    launch_block(model, state, dt, self.steps, candidates, finder)
         except Exception as exc:  # e.g. a driver without graph support: the captured work never ran
             self.failed = exc
             warnings.warn(f"graph capture failed on {self.device} ({type(exc).__name__}: {exc}); "
@@ -103,4 +153,4 @@ class StepGraph:
         self.capture_count += 1
 
 
-__all__ = ["StepGraph", "graph_enabled", "launch_block", "launch_key"]
+__all__ = ["StepGraph", "block_done_kernel", "graph_enabled", "launch_block", "launch_key", "loop_start_kernel"]
