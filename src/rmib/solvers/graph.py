@@ -117,7 +117,11 @@ class StepGraph:
                 self._count_checks(candidates, finder, done)
                 explicit.advance_host(state, dt, self.steps * done)
                 return done
-        launch_block(model, state, dt, self.steps, candidates, finder)
+        if self.looped:  # the loop's kernels too, so that every module is loaded before a capture
+            wp.launch(loop_start_kernel, dim=1, inputs=[1], outputs=[self.loop], device=self.device)
+            self._block(model, state, dt, candidates, finder)
+        else:
+            launch_block(model, state, dt, self.steps, candidates, finder)
         self._count_checks(candidates, finder, 1)
         explicit.advance_host(state, dt, self.steps)
         self.warm = True
