@@ -272,10 +272,11 @@ def main() -> None:
     sim.advance(0.5)  # into contact
     steps = 2000 if device != "cpu" else 200
     graph = sim.graph
-    replays0 = (graph.replay_count, graph.replayed_blocks) if graph is not None else (0, 0)
+    def replay_counts():
+        return (graph.replay_count, graph.replayed_blocks) if graph is not None else (0, 0)
+    before = replay_counts()
     wall = time_steps(sim, steps)
-    replays = ((graph.replay_count - replays0[0], graph.replayed_blocks - replays0[1]) if graph is not None
-               else (0, 0))
+    replays = [b - a for a, b in zip(before, replay_counts())]
     result["sphere_bow_steps_per_s"] = steps / wall
     result["sphere_bow_70s_projected_s"] = 7.0e6 * wall / steps
     result["sphere_bow_bonds"] = sim.model.bond_count
@@ -286,9 +287,9 @@ def main() -> None:
                               "s_per_node_dim_particles": small_kernel, "particles": sim.model.particle_count,
                               "floor_steps_per_s": 1.0 / (launches * small_kernel),
                               "share_of_step": launches * small_kernel * result["sphere_bow_steps_per_s"]}
-    # The host work between two replays: reading the staleness flag that the block's tail set (one device
-    # sync), once per CANDIDATE_CHECK_STEPS steps; the launch floor does not count it. Also the whole check
-    # launched from the host, as the first block of a step() call pays it.
+    # The host work between two replays: reading the loop's counters and the staleness flag that the last
+    # block's tail set (one device sync each), once per replay; the launch floor does not count it. Also the
+    # whole check launched from the host, as the first block of a step() call pays it.
     sim.update_candidates()  # a rebuild, if one is due, outside the timing
     sync(device)
     checks = 100 if device != "cpu" else 10
