@@ -171,6 +171,21 @@ def test_graph_recaptured_when_launch_arguments_change():
     for s in (a, b):
         s.step(100)
     assert b.graph.capture_count == 3  # nothing changed: replayed, not captured again
+    # Flip repairs refill the candidate and checked-facet buffers in place: no re-capture.
+    rows = b.finder.facet_rows
+    for _ in range(3):
+        for s in (a, b):
+            s.candidates = s.finder.update(s.model, s.state, s.candidates)
+            s.step(100)
+    assert b.candidates.stats["repair_count"] >= 3 and b.finder.facet_rows is rows
+    assert b.graph.capture_count == 3
+    assert int(b.finder.facet_count.numpy()[0]) == len(b.finder.facets)
+    # Checked facets that outgrow their buffer get a new one: the graph must follow. (All five corners one
+    # particle: a tie, never violated, so the rows change no decision.)
+    for s in (a, b):
+        s.finder._store_facets(s.model, np.zeros((rows.shape[0] + 1, 5), np.int32))
+        s.step(100)
+    assert b.graph.capture_count == 4
     assert_same(arrays(a), arrays(b))
 
 

@@ -92,6 +92,7 @@ def facet_violation(a: wp.vec3d, b: wp.vec3d, c: wp.vec3d, d: wp.vec3d, e: wp.ve
 def delaunay_check_kernel(
     # Check data:
     facets: wp.array2d(dtype=wp.int32),
+    facet_count: wp.array(dtype=wp.int32),
     x_ref: wp.array(dtype=wp.vec3d),
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
@@ -104,6 +105,8 @@ def delaunay_check_kernel(
     stale_out: wp.array(dtype=wp.int32),
 ):
     f = wp.tid()
+    if f >= facet_count[0]:  # the buffer has spare rows (a repair refills it without a new array)
+        return
     id_ = facets[f, 3]
     ie = facets[f, 4]
     if particle_active[id_] == 0 or particle_active[ie] == 0:
@@ -121,14 +124,15 @@ def delaunay_check_kernel(
         stale_out[0] = 1
 
 
-def launch_delaunay_check(facets: wp.array, x_ref: wp.array, particle_u: wp.array, radius: wp.array,
-                          particle_active: wp.array, skin: float, tolerance: float, stale_out: wp.array,
-                          particle_count: int) -> None:
-    """Launch the facet check; sets stale_out[0] = 1 on a violation within reach (no host read)."""
+def launch_delaunay_check(facets: wp.array, facet_count: wp.array, x_ref: wp.array, particle_u: wp.array,
+                          radius: wp.array, particle_active: wp.array, skin: float, tolerance: float,
+                          stale_out: wp.array, particle_count: int) -> None:
+    """Launch the facet check over the first facet_count[0] rows of `facets` (a thread per row of the
+    buffer); sets stale_out[0] = 1 on a violation within reach (no host read)."""
     if facets.shape[0] == 0:
         return
     wp.launch(delaunay_check_kernel, dim=facets.shape[0], device=facets.device,
-              inputs=[facets, x_ref, particle_u, radius, particle_active, float(skin), wp.float64(tolerance),
+              inputs=[facets, facet_count, x_ref, particle_u, radius, particle_active, float(skin), wp.float64(tolerance),
                       int(particle_count)],
               outputs=[stale_out])
 

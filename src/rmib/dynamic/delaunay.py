@@ -45,6 +45,9 @@ from .candidates import ContactCandidates, SkinFinder, host_positions, pair_bond
 MIN_PARTICLES = 8
 "Below this many particles the finder takes all pairs (a 3D triangulation of so few may be degenerate)."
 
+MIN_FACET_CAPACITY = 256
+"Rows of the checked-facet buffer at least (DelaunayFinder._store_facets); a repair seldom needs more."
+
 RING_POINTS = 8
 "Far points on a ring around the sheet when the finder repairs by flips (see far_points)."
 
@@ -493,8 +496,10 @@ class DelaunayFinder(SkinFinder):
         self._far = None  # the far points of the complex (fixed between full rebuilds)
         self._dynamic_keys = np.zeros(0, np.int64)  # dynamic bonds (edge_keys), kept through repairs
         self.flipper = None  # flips.FlipTriangulation of the complex, made at the first repair
-        self.facets = None  # device (f, 5) int32
-        self.x_ref = None  # device (n + 2,) vec3d: reference positions, then the far points
+        self.facet_rows = None  # device (capacity, 5) int32: the checked facets, the first facet_count[0] rows
+        self.facet_count = None  # device (1,) int32
+        self._facet_n = 0  # host mirror of facet_count
+        self.x_ref = None  # device (n + far,) vec3d: reference positions, then the far points
         self.last: dict = {}
         "Counts of the last build: dynamic_count, in_range_count, closure_count, facet_count, tet_count, ..."
 
@@ -565,8 +570,7 @@ class DelaunayFinder(SkinFinder):
         cand = self._select(model, state, cand, dynamic, x, r, state.particle_active.numpy() != 0,
                             state.bond_state.numpy())
         facets = self._gate(res.stored, model) if self.check else np.zeros((0, 5), np.int32)
-        self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32,
-                               device=model.device)
+        self._store_facets(model, facets)
         st["bytes_moved"] += int(facets.nbytes)
         wall = time.perf_counter() - t0
         fin, hull = ft.counts()
@@ -702,7 +706,8 @@ class DelaunayFinder(SkinFinder):
 
         pairs, bond = pair_bond_ids(model, all_pairs_within(x, r, self.skin, active), bond_state)
         cand = store_pairs(cand, pairs, bond, model.particle_count)
-        self.complex, self.facets = None, None
+        self.complex = None
+        self._store_facets(model, np.zeros((0, 5), np.int32))
         self.last = {"dynamic_count": int(len(pairs)), "in_range_count": int(len(pairs)), "closure_count": 0,
                      "candidate_count": int(len(pairs)), "static_count": int(model.bond_count), "tet_count": 0,
                      "interior_facet_count": 0, "facet_count": 0, "backend": "none (too few particles)",
@@ -720,7 +725,8 @@ class DelaunayFinder(SkinFinder):
         diagonal.)"""
         n = model.particle_count
         if n < MIN_PARTICLES:
-            self.complex, self.facets = None, None
+            self.complex = None
+            self._store_facets(model, np.zeros((0, 5), np.int32))
             return
         x = model.particle_X + cand.build_u.numpy().astype(np.float64)
         pairs = cand.pairs()
@@ -736,10 +742,34 @@ class DelaunayFinder(SkinFinder):
         return None if self._far is None else self._far.copy()
 
     def _upload_check(self, model: Model, cx: ExtendedComplex, facets: np.ndarray) -> None:
-        dev, n = model.device, model.particle_count
-        ref = np.concatenate([model.particle_X, cx.points[n:]])
-        self.x_ref = wp.array(ref, dtype=wp.vec3d, device=dev)
-        self.facets = wp.array(np.ascontiguousarray(facets, np.int32).reshape(-1, 5), dtype=wp.int32, device=dev)
+        ref = np.concatenate([model.particle_X, cx.points[model.particle_count:]])
+        if self.x_ref is None or self.x_ref.shape[0] != len(ref):
+            self.x_ref = wp.array(ref, dtype=wp.vec3d, device=model.device)
+        else:  # same far-point count: the same buffer, so a captured graph stays valid
+            self.x_ref.assign(ref)
+        self._store_facets(model, facets)
+
+    def _store_facets(self, model: Model, facets: np.ndarray) -> None:
+        """Write the checked facets into the device buffer; a new, larger buffer only when they do not fit.
+
+        A captured graph holds the buffer's pointer and launch size, so refilling it keeps the graph: a
+        flip repair then costs no re-capture (on the CPU a re-capture of a 10-step block cost about as
+        much as the repair itself)."""
+        rows = np.ascontiguousarray(facets, np.int32).reshape(-1, 5)
+        m = len(rows)
+        if self.facet_rows is None or m > self.facet_rows.shape[0]:
+            capacity = max(MIN_FACET_CAPACITY, int(1.5 * m))
+            self.facet_rows = wp.zeros((capacity, 5), dtype=wp.int32, device=model.device)
+            self.facet_count = wp.zeros(1, dtype=wp.int32, device=model.device)
+        if m:
+            self.facet_rows[:m].assign(rows)
+        self.facet_count.assign(np.array([m], np.int32))
+        self._facet_n = m
+
+    @property
+    def facets(self) -> wp.array | None:
+        """The checked facets (a view of the first facet_count rows of the buffer), or None before a build."""
+        return None if self.facet_rows is None else self.facet_rows[:self._facet_n]
 
     # -- staleness --------------------------------------------------------------------------------
 
@@ -748,18 +778,20 @@ class DelaunayFinder(SkinFinder):
         from .check import launch_delaunay_check
 
         super().launch_check(model, state, cand)
-        if self.check and self.facets is not None:
-            launch_delaunay_check(self.facets, self.x_ref, state.particle_u, model.particle_contact_radius,
-                                  state.particle_active, self.skin, self.tolerance, cand.stale, model.particle_count)
+        if self.check and self.x_ref is not None:
+            launch_delaunay_check(self.facet_rows, self.facet_count, self.x_ref, state.particle_u,
+                                  model.particle_contact_radius, state.particle_active, self.skin, self.tolerance,
+                                  cand.stale, model.particle_count)
 
     def delaunay_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
         """Only the local Delaunay check (tests, diagnostics)."""
         from .check import launch_delaunay_check
 
         cand.stale.zero_()
-        if self.facets is not None:
-            launch_delaunay_check(self.facets, self.x_ref, state.particle_u, model.particle_contact_radius,
-                                  state.particle_active, self.skin, self.tolerance, cand.stale, model.particle_count)
+        if self.x_ref is not None:
+            launch_delaunay_check(self.facet_rows, self.facet_count, self.x_ref, state.particle_u,
+                                  model.particle_contact_radius, state.particle_active, self.skin, self.tolerance,
+                                  cand.stale, model.particle_count)
         return bool(cand.stale.numpy()[0])
 
 

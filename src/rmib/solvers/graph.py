@@ -5,8 +5,8 @@ A captured graph replays its launches with their arguments frozen at capture: ar
 dims and scalars (dt, the damping factor, the candidate capacity). Time is no such argument: the kernels
 read the device clock (rmib.solvers.clock). The graph is captured again whenever what it holds changes:
 dt, the Model, or any array of the State, the contact candidates or the structures replaced by another
-(a rebuild that grows the candidate buffers, a checkpoint restore). A rebuild that fits the capacity
-writes into the same buffers and keeps the graph.
+(a rebuild that grows the candidate buffers, a checkpoint restore). A rebuild or flip repair that fits
+the capacity (candidates, checked facets) writes into the same buffers and keeps the graph.
 
 Warp captures CUDA graphs, and since 1.19 also CPU graphs (a recorded operation stream replayed in C++),
 which is how the tests exercise this path without a GPU. Simulation uses it on both (run.graph).
