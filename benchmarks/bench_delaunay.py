@@ -141,13 +141,13 @@ def worker_finder(n_target: int, backend: str = "auto") -> dict:
         out[key] = {"build_s": round(build, 3), "check_s": round(check, 5), "stale_at_build": bool(f.is_stale(model, state, cand)),
                     "bytes_moved": int(cand.stats["bytes_moved"]), "contact_count": contacts, **{k: (round(v, 3) if isinstance(v, float) else v)
                                                                     for k, v in f.last.items()}}
-    from rmib.dynamic.candidates import moved_beyond_kernel
+    from rmib.dynamic.candidates import SkinFinder
 
+    skin_check = SkinFinder(0.15)
     wp.synchronize()
     t0 = time.perf_counter()
     for _ in range(5):
-        wp.launch(moved_beyond_kernel, dim=len(X), device="cpu",
-                  inputs=[state.particle_u, cand.build_u, state.particle_active, 0.01], outputs=[cand.stale])
+        skin_check.launch_check(model, state, cand)
         cand.stale.numpy()
     out["displacement_check_s"] = round((time.perf_counter() - t0) / 5, 5)
     out["peak_rss_mib"] = round(peak_rss_mib(), 1)

@@ -70,7 +70,7 @@ def section(grid: list[dict]) -> str:
             delaunay[row["particles"]] = (d.get("build_s"), d.get("check_s"))
     lines = [SECTION, "", "Same synthetic broken sheets (bench_delaunay.py), this 2-core CPU, one Warp thread. Grid = "
              "`HashGridFinder.build` (device hash grid, pair kernel, host sort, upload; best of 3) and its staleness "
-             "check (half-skin displacement kernel + flag read). Delaunay = `DelaunayFinder.build` and its check "
+             "check (displacement kernels + flag read). Delaunay = `DelaunayFinder.build` and its check "
              "(from delaunay_results.json, measured under load: upper bounds).", "",
              "| particles | grid rebuild [s] | grid check [ms] | candidates | Delaunay rebuild [s] | Delaunay check [ms] | "
              "Delaunay / grid rebuild |", "|---:|---:|---:|---:|---:|---:|---:|"]

@@ -292,7 +292,8 @@ def test_one_replay_runs_the_blocks_of_a_step_call():
     assert after[1] == before[1]  # no rebuild: a sheet at rest
     assert after[2] - before[2] == 1 and after[3] - before[3] == 50  # one replay, fifty blocks
     assert after[0] - before[0] == 51  # the host's check before the call, then one after every block
-    assert 0 < len(calls) <= 4  # that first check (a memset and its kernels) and the loop's start
+    # that first check (the flag's memset, three displacement kernels, the facet check) and the loop's start
+    assert 0 < len(calls) <= 6
     assert sim.state.clock.numpy()[0] == sim.state.time and sim.state.step == 530
 
 

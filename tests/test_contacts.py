@@ -405,6 +405,53 @@ def test_grid_finder_matches_brute_force(device):
     assert np.all(state[pb[pb >= 0]] == BOND_BROKEN)
 
 
+def pair_moved_reference(du: np.ndarray, active: np.ndarray, skin: float) -> bool:
+    """The displacement check in numpy: the two largest |du| of the active particles add up to more than
+    the skin (a pair beyond reach + skin at the build cannot touch before)."""
+    d = np.sort(np.linalg.norm(du[active].astype(np.float64), axis=1))[::-1]
+    return bool(len(d) and d[0] + (d[1] if len(d) > 1 else 0.0) > skin)
+
+
+def test_displacement_check_on_pairs_matches_reference(device):
+    """Stale once two particles may have closed the skin between them: one particle alone may move up to
+    the skin, two must do it together (ties, inactive particles), and random sets agree with the reference."""
+    sim = free_particles(device, spacing=0.7, width=8.0, height=5.0)
+    n, skin = sim.model.particle_count, 0.15
+    finder = HashGridFinder(skin)
+    cand = finder.build(sim.model, sim.state, allocate_candidates(n, 8, device))
+    base = cand.build_u.numpy()
+
+    def stale(du, active=None):
+        active = np.ones(n, bool) if active is None else active
+        sim.state.particle_u.assign((base + du).astype(np.float32))
+        sim.state.particle_active.assign(active.astype(np.int32))
+        got = finder.is_stale(sim.model, sim.state, cand)
+        assert got == pair_moved_reference(du, active, skin)
+        return got
+
+    def moved(*sizes, direction=(0.6, 0.0, 0.8)):
+        du = np.zeros((n, 3))
+        for k, size in enumerate(sizes):
+            du[3 * k + 1] = size * np.asarray(direction)
+        return du
+
+    assert not stale(moved())
+    assert not stale(moved(0.9 * skin))  # alone: up to the skin (the half-skin rule fired at 0.5)
+    assert stale(moved(1.1 * skin))
+    assert not stale(moved(0.49 * skin, 0.49 * skin))
+    assert stale(moved(0.51 * skin, 0.51 * skin))  # a tie at the largest: the second is as large
+    assert stale(moved(0.7 * skin, 0.35 * skin, 0.1 * skin))
+    assert not stale(moved(0.45 * skin, 0.45 * skin, 0.45 * skin))
+    far = moved(5.0 * skin, 0.3 * skin)
+    active = np.ones(n, bool)
+    active[1] = False  # the far mover left the sheet: not counted
+    assert not stale(far, active)
+    rng = np.random.default_rng(5)
+    outcomes = [stale(rng.exponential(0.008, (n, 1)) * rng.normal(size=(n, 3)), rng.random(n) > 0.1)
+                for _ in range(20)]
+    assert 0 < sum(outcomes) < len(outcomes)  # the random sets fall on both sides
+
+
 def test_rebuild_keeps_tangential_springs_of_persisting_pairs(device):
     sim = free_particles(device, ["contact.detection=grid"], spacing=0.7)
     n = sim.model.particle_count

@@ -128,7 +128,7 @@ def test_check_predicate_signs():
 
 
 def test_check_flags_delaunay_break_not_rigid_motion(device):
-    """Built state: not stale. Rigid translation (below half the skin): neither check fires. A particle
+    """Built state: not stale. Rigid translation (twice its length below the skin): neither check fires. A particle
     pushed into its neighbour's pile: the device Delaunay check fires."""
     m, s = broken_sheet(device)
     f = DelaunayFinder(SKIN)

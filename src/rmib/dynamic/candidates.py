@@ -12,7 +12,8 @@ A pair is a candidate when |x_j - x_i| < r_i + r_j + skin (r = particle contact 
 an intact static bond are left out; pairs whose bond is broken but not yet released carry that bond's id
 so the contact kernel can skip them until the bond record is deleted (the broken-bond law handles them).
 Correctness of the skin: a bond is released only once pulled apart by h, so with skin <= h a released
-pair cannot come back into contact before some particle has moved skin/2 and forced a rebuild.
+pair cannot come back into contact before its two particles have moved the skin between them, which
+forces a rebuild.
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ class ContactCandidates:
     "Displacements at the last build [m], shape (n,) vec3 (the skin check)."
     stale: wp.array
     "Set to 1 by the staleness check, shape (1,) int32: the one flag the run loop reads."
+    moved: wp.array
+    "The displacement check's scratch: largest and second largest |u - build_u|^2 [m^2], count at the largest; (3,) float32."
     stats: dict = field(default_factory=lambda: {"rebuild_count": 0, "rebuild_wall_s": 0.0, "bytes_moved": 0,
                                                  "check_count": 0, "max_count": 0, "repair_count": 0,
                                                  "flip_count": 0, "repair_wall_s": 0.0, "fallback_count": 0,
@@ -84,6 +87,7 @@ def allocate_candidates(particle_count: int, capacity: int, device: str) -> Cont
         overflow=wp.zeros(1, dtype=wp.int32, device=device),
         build_u=wp.zeros(particle_count, dtype=wp.vec3, device=device),
         stale=wp.zeros(1, dtype=wp.int32, device=device),
+        moved=wp.zeros(3, dtype=float, device=device),
     )
 
 
@@ -149,20 +153,58 @@ def current_positions_kernel(
     x_out[i] = particle_X[i] + particle_u[i]
 
 
+# The displacement check (the Verlet-list criterion on pairs): a pair that was beyond reach at the build,
+# |x_j - x_i| >= r_i + r_j + skin, can touch only after |du_i| + |du_j| >= skin, so the candidates are stale
+# once the two largest displacements since the build add up to more than the skin. Three launches: the
+# largest squared displacement, then the largest below it and how many particles reach the largest (a
+# tie makes the second as large), then the decision, which also zeroes moved = (largest^2, second^2, count
+# at the largest) for the next check.
+
+
+@wp.func
+def displacement_sq(i: int, particle_u: wp.array(dtype=wp.vec3), build_u: wp.array(dtype=wp.vec3)):
+    d = particle_u[i] - build_u[i]
+    return wp.dot(d, d)
+
+
 @wp.kernel
-def moved_beyond_kernel(
+def largest_displacement_kernel(
     particle_u: wp.array(dtype=wp.vec3),
     build_u: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
-    limit_sq: float,
-    stale_out: wp.array(dtype=wp.int32),
+    moved: wp.array(dtype=float),
 ):
-    """Flag when any particle moved more than half the skin since the last build."""
     i = wp.tid()
     if particle_active[i] != 0:
-        d = particle_u[i] - build_u[i]
-        if wp.dot(d, d) > limit_sq:
-            stale_out[0] = 1
+        wp.atomic_max(moved, 0, displacement_sq(i, particle_u, build_u))
+
+
+@wp.kernel
+def second_displacement_kernel(
+    particle_u: wp.array(dtype=wp.vec3),
+    build_u: wp.array(dtype=wp.vec3),
+    particle_active: wp.array(dtype=wp.int32),
+    moved: wp.array(dtype=float),
+):
+    i = wp.tid()
+    if particle_active[i] != 0:
+        dd = displacement_sq(i, particle_u, build_u)
+        if dd < moved[0]:
+            wp.atomic_max(moved, 1, dd)
+        else:
+            wp.atomic_add(moved, 2, 1.0)
+
+
+@wp.kernel
+def pair_moved_beyond_kernel(moved: wp.array(dtype=float), skin: float, stale_out: wp.array(dtype=wp.int32)):
+    """Flag when the two largest displacements since the build add up to more than the skin."""
+    second = moved[1]
+    if moved[2] > 1.5:
+        second = moved[0]
+    if wp.sqrt(moved[0]) + wp.sqrt(second) > skin:
+        stale_out[0] = 1
+    for k in range(3):  # ready for the next check (saves a memset node per block in a graph)
+        moved[k] = 0.0
 
 
 @wp.kernel
@@ -240,7 +282,8 @@ class CandidateFinder(Protocol):
 
 
 class SkinFinder:
-    """Base of the Verlet-list finders: stale once any particle moved more than half the skin."""
+    """Base of the Verlet-list finders: stale once two particles may have closed the skin between them (the two
+    largest displacements since the build add up to more than the skin)."""
 
     name = "skin"
 
@@ -254,9 +297,13 @@ class SkinFinder:
         return self.read_stale(cand)
 
     def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
-        wp.launch(moved_beyond_kernel, dim=model.particle_count, device=model.device,
-                  inputs=[state.particle_u, cand.build_u, state.particle_active, (0.5 * self.skin) ** 2],
-                  outputs=[cand.stale])
+        """The displacement check into cand.stale (no host read): the two largest displacements since the
+        build add up to more than the skin."""
+        n, dev, moved = model.particle_count, model.device, cand.moved  # zero: allocated so, reset by the last kernel
+        for kernel in (largest_displacement_kernel, second_displacement_kernel):
+            wp.launch(kernel, dim=n, device=dev, inputs=[state.particle_u, cand.build_u, state.particle_active],
+                      outputs=[moved])
+        wp.launch(pair_moved_beyond_kernel, dim=1, device=dev, inputs=[moved, self.skin], outputs=[cand.stale])
 
     def read_stale(self, cand: ContactCandidates) -> bool:
         return bool(cand.stale.numpy()[0])

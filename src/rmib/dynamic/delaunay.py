@@ -467,8 +467,8 @@ class DelaunayFinder(SkinFinder):
     when a third particle sits inside the pair's diametral sphere, e.g. in a pile).
 
     Staleness (one flag): the device local-Delaunay check (check.py) on the facets whose flip could create
-    an edge within reach, plus the half-skin displacement check, which the range filter needs (a dynamic
-    bond left out as too long may come within reach only after some particle moved skin/2)."""
+    an edge within reach, plus the displacement check, which the range filter needs (a dynamic bond left
+    out as too long may come within reach only after its two particles moved the skin between them)."""
 
     name = "delaunay"
 
@@ -671,7 +671,7 @@ class DelaunayFinder(SkinFinder):
                 sel = (d < n) & (e < n)
                 if not self.all_facets:
                     # Facets whose flip would create an edge d-e beyond reach + skin now can pass the device
-                    # range gate only after some particle moved skin/2, which the displacement check sees.
+                    # range gate only after d and e moved the skin between them, which the displacement check sees.
                     de = np.stack([np.where(sel, d, 0), np.where(sel, e, 0)], axis=1)
                     sel &= within_reach(de, x, r, 2.0 * self.skin)
                 return sel
