@@ -26,7 +26,8 @@ HISTORY_FIELDS = ["time", "step", "broken_bond_count", "kinetic_energy", "elasti
 
 
 LOAD_COMPONENTS = ["fx", "fy", "fz", "mx", "my", "mz"]
-DYNAMIC_FIELDS = ["time", "dynamic_count", "in_range_count", "contact_count", "static_bond_count", "rebuild_count"]
+DYNAMIC_FIELDS = ["time", "dynamic_count", "in_range_count", "contact_count", "static_bond_count", "rebuild_count",
+                  "repair_count", "fallback_count"]
 
 
 def _csv_text(fields: list[str], rows: list[dict]) -> str:
