@@ -9,8 +9,11 @@
    Also checks the CUDA-graph path against kernel-by-kernel stepping on the device (same sheet, relative
    L2 < 1e-4) and that the device clock equals the host time bitwise after both.
 2. Times the full step at ~50k, ~600k and ~3M bonds (regular lattices, calibration off: the factors
-   do not change the cost), the sphere_bow preset at dt = 1e-5 s (steps/s and the projected 7e6-step,
-   70 s run), and a device-to-device copy (the bandwidth ceiling). Timings use the default stepping:
+   do not change the cost), the sphere_bow preset at dt = 1e-5 s from 1.5 s (in contact, cracking:
+   steps/s), and a device-to-device copy (the bandwidth ceiling). The projected 7e6-step, 70 s run is the
+   stepping of that window plus the contact candidates' host work of a whole run: the repairs and rebuilds
+   that a CPU run of the preset made (benchmarks/results/sphere_bow-host-work.json, from its checkpoints by
+   benchmarks/host_work_rates.py) times one repair and one rebuild timed here at the window's state. Timings use the default stepping:
    CUDA graphs on a GPU (run.graph = true), kernel by kernel on the CPU. The 50k size is also timed
    with and without a graph (graph_vs_plain_50k; on the CPU the graph is forced, Warp >= 1.19 captures there).
    Then the launch floor: the step's launch count (counted on the sphere_bow run) times the per-node time
@@ -46,6 +49,8 @@ sys.path.insert(0, str(HERE.parent / "src"))
 
 SIZES = {"50k": 128.0, "600k": 444.0, "3M": 992.0}  # lattice side [m] at 1 m spacing -> bonds ~ 3 side^2
 SMALL = {"50k": 40.0, "600k": 60.0, "3M": 80.0}
+SPHERE_INTO_S = 1.5  # the sphere_bow window starts here: past first contact (0.95 s) and first radial crack (1.41 s)
+HOST_WORK_RATES = HERE / "results" / "sphere_bow-host-work.json"  # candidate updates per simulated second (CPU run)
 
 
 @wp.kernel
@@ -191,6 +196,47 @@ def node_cost_s(device: str, dim: int, nodes: int = 200) -> float:
     return (time.perf_counter() - t0) / (5 * nodes)
 
 
+def candidate_counters(sim) -> dict:
+    st = sim.candidates.stats
+    return {k: st[k] for k in ("repair_count", "rebuild_count", "fallback_count", "repair_wall_s", "rebuild_wall_s")}
+
+
+def host_update_costs(sim, repeats: int = 5) -> dict:
+    """The Delaunay finder's host work at the current state, timed on this machine: a flip repair (median of
+    `repeats`, each after one block of steps moved the ice a little) and a full rebuild (the fallback when
+    a repair fails). These run on the host whatever the device: downloads, the flips, the candidate
+    selection, uploads."""
+    finder = sim.finder
+    sim.candidates = finder.update(sim.model, sim.state, sim.candidates)  # the first one also builds the flipper
+    repairs = []
+    for _ in range(repeats):
+        sim.step(sim.CANDIDATE_CHECK_STEPS)
+        sync(sim.device)
+        before = sim.candidates.stats["repair_count"]
+        t0 = time.perf_counter()
+        sim.candidates = finder.update(sim.model, sim.state, sim.candidates)
+        sync(sim.device)
+        if sim.candidates.stats["repair_count"] > before:  # not a fallback
+            repairs.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    sim.candidates = finder.build(sim.model, sim.state, sim.candidates)
+    sync(sim.device)
+    rebuild = time.perf_counter() - t0
+    return {"repair_s": float(np.median(repairs)) if repairs else None, "repairs_timed": len(repairs),
+            "rebuild_s": rebuild, "backend": finder.last.get("backend"), "particles": sim.model.particle_count}
+
+
+def projected_host_s(costs: dict, rates_path: Path = HOST_WORK_RATES) -> dict | None:
+    """The whole 70 s run's candidate host work: the repairs and rebuilds a CPU run of the preset made
+    (rates_path, benchmarks/host_work_rates.py) times this machine's cost of one."""
+    if not rates_path.exists() or costs["repair_s"] is None:
+        return None
+    rates = json.loads(rates_path.read_text())
+    repairs, rebuilds = rates["projected_70s"]["repairs"], rates["projected_70s"]["rebuilds"]
+    return {"repairs": repairs, "rebuilds": rebuilds, "source": rates_path.name,
+            "host_s": repairs * costs["repair_s"] + rebuilds * costs["rebuild_s"]}
+
+
 def copy_bandwidth(device: str, small: bool) -> float:
     n = (64 if small else 1024) * 2**20 // 4
     a = wp.zeros(n, dtype=float, device=device)
@@ -269,17 +315,29 @@ def main() -> None:
     overrides = ["run.dt=1e-5"] + (["mesh.width=40", "mesh.height=40", "mesh.origin=[-20,0]",
                                     "mesh.refine=[]", "mesh.spacing=1.5"] if args.small else [])
     sim = Simulation("sphere_bow", device=device, overrides=overrides)
-    sim.advance(0.5)  # into contact
+    sim.advance(0.5 if args.small else SPHERE_INTO_S)  # into contact, cracking
     steps = 2000 if device != "cpu" else 200
     graph = sim.graph
     def replay_counts():
         return (graph.replay_count, graph.replayed_blocks) if graph is not None else (0, 0)
-    before = replay_counts()
+    before, counters = replay_counts(), candidate_counters(sim)
     wall = time_steps(sim, steps)
     replays = [b - a for a, b in zip(before, replay_counts())]
+    window = {k: v - counters[k] for k, v in candidate_counters(sim).items()}
+    window_host = window["repair_wall_s"] + window["rebuild_wall_s"]
     result["sphere_bow_steps_per_s"] = steps / wall
-    result["sphere_bow_70s_projected_s"] = 7.0e6 * wall / steps
     result["sphere_bow_bonds"] = sim.model.bond_count
+    result["sphere_bow_window"] = {"t_start_s": float(sim.state.time) - steps * sim.dt, "steps": steps,
+                                   "wall_s": wall, "candidate_host_s": window_host, **window}
+    # The 70 s run = stepping (the window without its candidate updates) + the candidate updates a whole run
+    # makes (most come later than a short window: cracks, rubble), at this machine's cost of one.
+    stepping = 7.0e6 * (wall - window_host) / steps
+    costs = host_update_costs(sim)
+    host = projected_host_s(costs)
+    result["sphere_bow_host_update_costs"] = costs
+    result["sphere_bow_70s_stepping_s"] = stepping
+    result["sphere_bow_70s_host"] = host
+    result["sphere_bow_70s_projected_s"] = stepping + (host["host_s"] if host else 0.0)
     # The launch floor: what the step's launches cost with empty kernels (explains a missed steps/s target).
     launches = launches_per_step(sim)
     empty, small_kernel = node_cost_s(device, 1), node_cost_s(device, sim.model.particle_count)
@@ -328,8 +386,12 @@ def main() -> None:
     c = result["graph_vs_plain_50k"]
     print(f"50k graph vs plain: {c['graph']:.4g} vs {c['plain']:.4g} steps/s (x{c['speedup']:.2f})")
     lf = result["launch_floor"]
-    print(f"sphere_bow dt=1e-5: {result['sphere_bow_steps_per_s']:.3g} steps/s, 7e6 steps projected "
-          f"{result['sphere_bow_70s_projected_s']:.0f} s; copy {ceiling / 1e9:.0f} GB/s; wrote {target}")
+    hc = result["sphere_bow_host_update_costs"]
+    print(f"sphere_bow dt=1e-5: {result['sphere_bow_steps_per_s']:.3g} steps/s; 7e6 steps projected "
+          f"{result['sphere_bow_70s_projected_s']:.0f} s = stepping {result['sphere_bow_70s_stepping_s']:.0f} s + "
+          f"candidate updates {(result['sphere_bow_70s_host'] or {}).get('host_s', float('nan')):.0f} s "
+          f"(a repair {1e3 * (hc['repair_s'] or float('nan')):.1f} ms, a rebuild {hc['rebuild_s']:.2f} s, {hc['backend']}); "
+          f"copy {ceiling / 1e9:.0f} GB/s; wrote {target}")
     print(f"launch floor: {lf['launches_per_step']} launches/step x {1e6 * lf['s_per_node_dim_particles']:.2f} us "
           f"(trivial kernel over {lf['particles']:,} threads; {1e6 * lf['s_per_node_dim1']:.2f} us over 1) = "
           f"{lf['floor_steps_per_s']:.3g} steps/s at most, {100 * lf['share_of_step']:.0f} % of the measured step")

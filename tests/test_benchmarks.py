@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -76,3 +78,32 @@ Resource usage:
     assert cr.occupancy(32)["limited_by"] == "-" and cr.occupancy(48)["limited_by"] == "registers"
     assert cr.occupancy(16, block=1024)["blocks_per_sm"] == 2  # 2048 threads per multiprocessor
     assert cr.occupancy(32, shared=100 * 1024)["limited_by"] == "shared memory"
+
+
+def test_host_work_rates_from_checkpoint_counters(tmp_path):
+    """benchmarks/host_work_rates.py: the candidate updates per interval from the counters of a run's
+    checkpoints (a restart's repeated checkpoint counted once), and the tail rate carried to 70 s."""
+    import h5py
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import host_work_rates as hw
+
+    run = tmp_path / "run" / "checkpoints"
+    run.mkdir(parents=True)
+    # time, rebuilds, repairs, fallbacks; 10 -> 20 s: 2 rebuilds and 30 repairs; 20 -> 30 s: 1 and 50
+    for k, (t, rebuilds, repairs, fallbacks) in enumerate([(0.0, 1, 0, 0), (10.0, 1, 5, 0), (10.0000001, 1, 5, 0),
+                                                           (20.0, 3, 35, 1), (30.0, 4, 85, 1)]):
+        with h5py.File(run / f"checkpoint_{k:010d}.h5", "w") as f:
+            f["state/clock"] = np.array([t])
+            f["extra/candidates/stats"] = np.array([rebuilds, 100 * k, 0, 0, repairs, 7 * repairs, fallbacks])
+            f.attrs["dt"] = 1e-5
+    rows = hw.collect([str(tmp_path / "run")])
+    assert [round(r["time"], 3) for r in rows] == [0.0, 10.0, 20.0, 30.0]
+    out = hw.rates(rows, duration=70.0, tail=20.0)
+    assert [(i["repair_count"], i["rebuild_count"], i["fallback_count"]) for i in out["intervals"]] == \
+        [(5, 0, 0), (30, 2, 1), (50, 1, 0)]
+    tail = out["tail_rates_per_s"]
+    assert abs(tail["repairs"] - 4.0) < 1e-6 and abs(tail["rebuilds"] - 0.15) < 1e-6
+    p = out["projected_70s"]
+    assert abs(p["repairs"] - (85 + 40 * 4.0)) < 1e-5 and abs(p["rebuilds"] - (4 + 40 * 0.15)) < 1e-5
+    assert abs(p["extrapolated_share_repairs"] - 160 / 245) < 1e-6

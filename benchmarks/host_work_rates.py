@@ -1,0 +1,100 @@
+"""How often a run updates its contact candidates on the host, from the counters its checkpoints keep.
+
+    python benchmarks/host_work_rates.py RUN_DIR_OR_CHECKPOINT ... [--duration 70] [--tail 10] [--out JSON]
+
+Every checkpoint stores the candidate counters (rebuilds, flip repairs, fallbacks, checks; see
+Simulation.CANDIDATE_COUNTERS) at its time, so the checkpoints of one run (or of a run and its restarts)
+give the updates per interval of simulated time. These counts are the device-independent part of the
+candidate host work: benchmarks/gpu.py times one repair and one rebuild on the machine it runs on and
+multiplies (`sphere_bow_70s_host`). Counts past the last checkpoint, up to --duration, are extrapolated at
+the mean rate of the last --tail seconds measured; the JSON says how much of the total that is.
+Default output: benchmarks/results/sphere_bow-host-work.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from pathlib import Path
+
+import h5py
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "src"))
+
+COUNTERS = ("rebuild_count", "check_count", "bytes_moved", "max_count", "repair_count", "flip_count", "fallback_count")
+"The order of a checkpoint's extra/candidates/stats (Simulation.CANDIDATE_COUNTERS)."
+
+
+def checkpoint_counters(path: Path) -> dict:
+    with h5py.File(path, "r") as f:
+        values = f["extra/candidates/stats"][()].tolist()
+        row = {"time": float(f["state/clock"][0]), **dict(zip(COUNTERS, values))}
+        row["dt"] = float(f.attrs["dt"])
+    return row
+
+
+def collect(sources: list[str]) -> list[dict]:
+    paths = []
+    for src in map(Path, sources):
+        paths += sorted(src.glob("checkpoints/checkpoint_*.h5")) if src.is_dir() else [src]
+    rows = {}
+    for p in paths:
+        row = checkpoint_counters(p)
+        rows[round(row["time"], 3)] = row  # a restart's first checkpoint repeats the last one's time
+    return [rows[t] for t in sorted(rows)]
+
+
+def rates(rows: list[dict], duration: float, tail: float) -> dict:
+    intervals = []
+    for a, b in zip(rows, rows[1:]):
+        span = b["time"] - a["time"]
+        if span <= 0:
+            continue
+        d = {k: b[k] - a[k] for k in ("repair_count", "rebuild_count", "fallback_count", "flip_count", "check_count")}
+        intervals.append({"t0": a["time"], "t1": b["time"], **d})
+    last = rows[-1]
+    recent = [r for r in intervals if r["t0"] >= last["time"] - tail - 1e-3]  # whole intervals in the tail
+    span = sum(r["t1"] - r["t0"] for r in recent)
+    per_s = {k: sum(r[k] for r in recent) / span for k in ("repair_count", "rebuild_count")} if span else None
+    rest = max(duration - last["time"], 0.0)
+    measured = {"repairs": last["repair_count"], "rebuilds": last["rebuild_count"], "to_s": last["time"]}
+    extra = {k: rest * per_s[f"{k[:-1]}_count"] for k in ("repairs", "rebuilds")} if per_s else {"repairs": 0, "rebuilds": 0}
+    return {"intervals": intervals, "measured": measured,
+            "tail_rates_per_s": {"repairs": per_s["repair_count"], "rebuilds": per_s["rebuild_count"],
+                                 "from_s": last["time"] - span, "to_s": last["time"]} if per_s else None,
+            "projected_70s" if duration == 70 else f"projected_{duration:g}s": {
+                "repairs": measured["repairs"] + extra["repairs"], "rebuilds": measured["rebuilds"] + extra["rebuilds"],
+                "extrapolated_share_repairs": extra["repairs"] / max(measured["repairs"] + extra["repairs"], 1e-300),
+                "extrapolated_from_s": last["time"]}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("sources", nargs="+", help="run directories (their checkpoints/) or checkpoint files, one run")
+    ap.add_argument("--duration", type=float, default=70.0)
+    ap.add_argument("--tail", type=float, default=10.0)
+    ap.add_argument("--note", default="", help="what the run was (backend, dt, machine), kept in the JSON")
+    ap.add_argument("--out", type=Path, default=HERE / "results" / "sphere_bow-host-work.json")
+    args = ap.parse_args()
+    rows = collect(args.sources)
+    if len(rows) < 2:
+        sys.exit(f"host_work_rates: need at least two checkpoints of one run, found {len(rows)}")
+    result = {"sources": args.sources, "note": args.note, "machine": platform.processor() or platform.machine(),
+              "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "checkpoints": rows,
+              **rates(rows, args.duration, args.tail)}
+    from rmib.io import write_json_atomic
+
+    write_json_atomic(args.out, result)
+    for r in result["intervals"]:
+        print(f"{r['t0']:6.2f}-{r['t1']:6.2f} s: {r['repair_count']:5d} repairs, {r['rebuild_count']:3d} rebuilds "
+              f"({r['fallback_count']} after a failed repair), {r['flip_count']:6d} flips")
+    key = next(k for k in result if k.startswith("projected_"))
+    print(f"{key}: {result[key]['repairs']:.0f} repairs, {result[key]['rebuilds']:.0f} rebuilds "
+          f"({100 * result[key]['extrapolated_share_repairs']:.0f} % of the repairs extrapolated); wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
