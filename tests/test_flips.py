@@ -54,6 +54,27 @@ def test_repair_equals_fresh_triangulation(seed, sigma):
     assert len(pairs[0]) == len(t) // 2
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_repair_of_a_flat_sheet_moved_in_its_plane(seed):
+    """An exactly flat sheet (the undisturbed part of a floating one) moved in its plane: a quad whose 2D
+    Delaunay diagonal changes needs the 4-4 flip (its 2-3 flip would make the flat tetrahedron of the four
+    coplanar points; before the 4-4 flip, every such repair failed as 'degenerate' and fell back to a
+    rebuild). The repair is Delaunay and has the edges of a fresh triangulation."""
+    rng = np.random.default_rng(seed)
+    n = 300
+    x = np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 8, n), np.zeros(n)])
+    cx = extended_complex(x, BACKEND, ring=8)
+    q = cx.points.copy()
+    q[:n, :2] += rng.normal(0, 0.01, (n, 2))
+    ft = FlipTriangulation.from_complex(cx)
+    res = ft.repair(q, verify=True)
+    assert res.ok, res.reason
+    assert res.flips44 > 10 and res.flips44 == res.flips  # in the plane every flip is a 4-4 flip
+    assert ft.validate() == ""
+    tets, _, _ = ft.finite()
+    assert edge_set(tets, len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
+
+
 def five_points(e_z: float) -> np.ndarray:
     """Triangle abc in z = 0, d above, e below at depth e_z (plus nothing else)."""
     return np.array([[0, 0, 0], [1, 0, 0], [0.3, 1, 0], [0.4, 0.35, 0.5], [0.45, 0.3, e_z]], float)

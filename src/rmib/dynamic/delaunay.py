@@ -576,7 +576,7 @@ class DelaunayFinder(SkinFinder):
         fin, hull = ft.counts()
         self.last.update(tet_count=fin, interior_facet_count=(4 * fin - hull) // 2, facet_count=int(len(facets)),
                          backend="flips", triangulate_s=t1 - t0, neighbors_s=0.0, build_s=wall, kind="repair",
-                         flips=res.flips, flips23=res.flips23, flips32=res.flips32,
+                         flips=res.flips, flips23=res.flips23, flips32=res.flips32, flips44=res.flips44,
                          untangle_flips=res.untangle_flips, violated=res.violated, repair_steps=res.steps)
         st["last_build"] = self.last
         wp.copy(cand.build_u, state.particle_u)  # the range filter was applied at these positions

@@ -13,7 +13,9 @@ triangulating again, `FlipTriangulation.repair(points)` restores the Delaunay pr
 3. a queue flips the violated facets: 2-3 when the two tetrahedra's union is convex across the facet
    (all three new tetrahedra strictly positive), 3-2 when an edge of the facet has degree 3 and both new
    tetrahedra are positive; each flip queues the faces on the boundary of its cavity;
-4. a facet that can be neither (non-convex with degree > 3, or degenerate: coplanar points, the 4-4 case)
+   When the 2-3 flip would make a flat tetrahedron (d, e and an edge uv of the facet coplanar, as in the
+   flat, undisturbed part of a floating sheet), a 4-4 flip swaps uv for de if uv has degree 4;
+4. a facet that can be none of these (non-convex with degree > 3, or coplanar with uv of degree > 4)
    waits; if it is still violated when the queue has drained, the repair fails ('unflippable' /
    'degenerate') and the caller rebuilds. So do a flip count over budget and a particle outside the hull.
 
@@ -337,6 +339,8 @@ class RepairResult:
     flips: int = 0
     flips23: int = 0
     flips32: int = 0
+    flips44: int = 0
+    "4-4 flips: the 2-2 flip of four coplanar points (an edge of degree 4), where a 2-3 flip would be flat."
     steps: int = 0
     "Sub-steps along the motion path (1 when nothing turned over on the way)."
     halvings: int = 0
@@ -723,8 +727,40 @@ class FlipTriangulation:
             if ids:
                 return "32", ids
         new = [tuple(e if q == w else q for q in tet_t) for w in face]
-        degenerate = any(self._orient0(n) for n in new)
-        return ("degenerate" if degenerate else "stuck"), []
+        flat = [w for w, n in zip(face, new) if self._orient0(n)]
+        for w in flat:
+            ids = self._flip44(t, d, e, [q for q in face if q != w])
+            if ids:
+                return "44", ids
+        return ("degenerate" if flat else "stuck"), []
+
+    def _flip44(self, t: int, d: int, e: int, uv: list[int]) -> list[int]:
+        """4-4 flip: d, e and the facet's edge uv are coplanar, so the 2-3 flip of the facet would make the
+        flat tetrahedron uvde. When uv has degree 4 (ring d, c, e, z), its four tetrahedra are replaced by
+        the four around de: the 2-2 flip of the planar quad u-d-v-e, with c and z off the plane. The new
+        ones are those of t and of the other tetrahedron of the ring that holds d, with u, then v, replaced
+        by e (each keeps a face and its side); all must be positive. Ids, or []."""
+        u, v = uv
+        star = self._edge_star(t, u, v, limit=4)
+        if len(star) != 4:
+            return []
+        link = set()
+        for x in star:
+            link.update(int(w) for w in self.tets[x] if w != u and w != v)
+        if self.inf in link or len(link) != 4:
+            return []
+        other = [x for x in star if x != t and d in self.tets[x].tolist()]
+        if len(other) != 1:
+            return []
+        new = [tuple(e if q == w else q for q in [int(y) for y in self.tets[x]]) for x in (t, other[0]) for w in (u, v)]
+        if not all(self._positive(n) for n in new):
+            return []
+        ids = self._replace(star, new)
+        if ids:
+            self.edge_log += [(1, d, e), (-1, u, v)]
+            # Unlike a 2-3 or 3-2 flip, the faces between the new tetrahedra need not be Delaunay: test them too.
+            self.last_outer += [(i, k) for i in ids for k in range(4) if int(self.nbr[i, k]) in ids]
+        return ids
 
     def _untangle(self, res: "RepairResult", scanned: tuple, radius=None, store_extra: float = -1.0):
         """Remove inverted tetrahedra by flips whose new tetrahedra are all positive (a sliver of four
@@ -851,6 +887,7 @@ class FlipTriangulation:
             res.flips += 1
             res.flips23 += kind == "23"
             res.flips32 += kind == "32"
+            res.flips44 += kind == "44"
             if res.flips > max_flips:
                 return "budget"
             # The faces between new tetrahedra are Delaunay (of five points in convex position exactly one
