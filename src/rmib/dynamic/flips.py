@@ -508,7 +508,7 @@ class FlipTriangulation:
         m = self.size
         dev = "cpu"
         extra = float(store_extra) if radius is not None else -1.0
-        base = self._codes if only_new and self._codes is not None and self._codes[3] == extra else None
+        base = self._codes if only_new and self._codes is not None and self._codes[4] == extra else None
         if base is not None:
             new = np.arange(base[0], m)[self.alive[base[0]:m]]
             around = self.nbr[new].ravel()
@@ -531,27 +531,36 @@ class FlipTriangulation:
                               self._face_in, pts, self.inf, self.particle_count,
                               wp.array(rad, dtype=wp.float64, device=dev), wp.float64(extra)], outputs=[face, tet])
         face, tet = face.numpy(), tet.numpy()
+        # Only the few tetrahedra with a code matter: keep them as (sorted ids, their codes), so that the
+        # passes below, and an only_new scan's merge, touch those rather than all m.
         if base is not None:  # the untouched tetrahedra keep the codes of the full scan (dead ones: none)
-            face_all, tet_all = np.zeros_like(face), np.zeros_like(tet)
-            keep = np.nonzero(self.alive[:base[0]])[0]
-            face_all[keep], tet_all[keep] = base[1][keep], base[2][keep]
-            face_all[ids], tet_all[ids] = face[ids], tet[ids]
-            face, tet = face_all, tet_all
+            _, hit0, face0, tet0, _ = base
+            keep = self.alive[hit0] & ~np.isin(hit0, ids)
+            coded = ids[(tet[ids] != 0) | face[ids].any(axis=1)]
+            hit = np.concatenate([hit0[keep], coded])
+            order = np.argsort(hit, kind="stable")
+            hit = hit[order]
+            face = np.concatenate([face0[keep], face[coded]])[order]
+            tet = np.concatenate([tet0[keep], tet[coded]])[order]
         else:
-            self._codes = (m, face, tet, extra)
-        inv = np.nonzero(tet == 1)[0].tolist()
-        for t in np.nonzero(tet == 2)[0].tolist():
+            hit = np.flatnonzero((tet != 0) | face.any(axis=1))
+            face, tet = face[hit], tet[hit]
+            self._codes = (m, hit, face, tet, extra)
+        inv = hit[tet == 1].tolist()
+        for t in hit[tet == 2].tolist():
             if not self._positive(self.tets[t].tolist()):
                 inv.append(t)
         bt, bk = np.nonzero(face & 1)
+        bt = hit[bt]
         ut, uk = np.nonzero(face & 2)
-        sure = [(int(t), int(k)) for t, k in zip(ut, uk) if self._facet_violated_cached(int(t), int(k))]
+        sure = [(int(t), int(k)) for t, k in zip(hit[ut], uk) if self._facet_violated_cached(int(t), int(k))]
         if sure:
             st, sk = np.array(sure).T
             bt, bk = np.concatenate([bt, st]), np.concatenate([bk, sk])
         stored = None
         if radius is not None:
             ft, fk = np.nonzero(face & 4)
+            ft = hit[ft]
             d = self.tets[ft, fk]
             nb = self.nbr[ft, fk]
             e = self.tets[nb].sum(axis=1) - self.tets[ft].sum(axis=1) + d
