@@ -47,7 +47,9 @@ def test_repair_equals_fresh_triangulation(seed, sigma):
     tets, nb, pairs = ft.finite()
     fresh = triangulate_points(q, BACKEND)
     assert edge_set(tets, len(q)) == edge_set(fresh, len(q))
-    assert len(tets) == len(fresh)
+    assert len(tets) == len(fresh) == ft.counts()[0]
+    live = ft.tets[:ft.size][ft.alive[:ft.size]]
+    assert ft.counts()[1] == int((live == ft.inf).any(axis=1).sum())  # the hull count kept through the flips
     # the adjacency handed to the finder is closed: neighbour of neighbour is self
     t, k = np.nonzero(nb >= 0)
     assert (nb[nb[t, k]] == t[:, None]).any(axis=1).all()

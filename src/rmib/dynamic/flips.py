@@ -397,6 +397,7 @@ class FlipTriangulation:
         # INF tetrahedron (f1, f0, f2, INF): the hull facet reversed, so INF sits on its outer side.
         inf_tets = np.column_stack([hull[:, 1], hull[:, 0], hull[:, 2], np.full(len(hull), self.inf)])
         all_tets = np.concatenate([tets, inf_tets])
+        self.hull_count = len(inf_tets)
         self.nbr = face_neighbors(all_tets.astype(np.int32)).astype(np.int64)
         if (self.nbr < 0).any():
             raise ValueError("the triangulation's hull is not closed")
@@ -933,10 +934,9 @@ class FlipTriangulation:
     # -- output ----------------------------------------------------------------------------------
 
     def counts(self) -> tuple[int, int]:
-        """(finite tetrahedra, INF tetrahedra = hull facets)."""
-        live = self.tets[:self.size][self.alive[:self.size]]
-        hull = int((live == self.inf).any(axis=1).sum())
-        return len(live) - hull, hull
+        """(finite tetrahedra, INF tetrahedra = hull facets). No flip involves INF, so the hull count is
+        the one the complex was made with."""
+        return int(self.alive[:self.size].sum()) - self.hull_count, self.hull_count
 
     def finite(self) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """(tets (t, 4) int32, neighbors (t, 4) int32 with -1 on the hull, face_pairs) of the finite part,
