@@ -549,6 +549,7 @@ class DelaunayFinder(SkinFinder):
         x = host_positions(model, state)
         if self.flipper is None:  # the complex as triangulated by the backend at the last rebuild
             self.flipper = FlipTriangulation.from_complex(self._complex)
+            self.flipper.device = model.device
         ft = self.flipper
         ft.edge_log = []
         r = np.asarray(model.host["contact_radius"], np.float64)

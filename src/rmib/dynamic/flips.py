@@ -3,7 +3,7 @@
 When the device check flags, the particles have moved a little since the last triangulation. Instead of
 triangulating again, `FlipTriangulation.repair(points)` restores the Delaunay property by Lawson flips:
 
-1. one full pass (`scan`, a Warp kernel on the CPU) finds every facet that is not locally Delaunay at the
+1. one full pass (`scan`, a Warp kernel on the simulation's device) finds every facet that is not locally Delaunay at the
    new positions and every tetrahedron that turned over;
 2. turned-over tetrahedra (slivers of four nearly co-circular sheet particles pass through flat quickly)
    are taken out by a 3-2 flip on one of their edges of degree 3 or a 2-3 flip with a neighbour, when all
@@ -409,6 +409,9 @@ class FlipTriangulation:
         self.last_outer: list[tuple[int, int]] = []
         self.dirty = True  # changed since the last scan
         self._face_in = None
+        self.device = "cpu"
+        """Where `scan`'s kernel runs; the finder sets the simulation's device (on a GPU the pass over every
+        tetrahedron costs a few megabytes each way instead of milliseconds of one CPU core)."""
         self._exact_cache: dict = {}
         self._codes = None
         "(size, face codes, tet codes, store_extra) of the last full scan, for `scan(only_new=True)`."
@@ -498,7 +501,7 @@ class FlipTriangulation:
         return fin[s <= 0]
 
     def scan(self, radius: np.ndarray | None = None, store_extra: float = -1.0, only_new: bool = False):
-        """The full pass (Warp CPU kernel, exact on the host where float64 cannot decide): (inverted finite
+        """The full pass (a Warp kernel on `device`, exact on the host where float64 cannot decide): (inverted finite
         tetrahedra, violated faces as (t, k) arrays, stored facets (m, 5) int32 or None). Stored facets
         (with radius, store_extra >= 0): interior facets between finite tetrahedra whose apexes d, e are
         particles with |x_d - x_e| < r_d + r_e + store_extra, as rows (a, b, c, d, e).
@@ -507,7 +510,7 @@ class FlipTriangulation:
         happened: evaluate just the tetrahedra made since then and their neighbours (a face is evaluated
         by its lower id, and the new ones have the highest) and keep the rest of that scan's codes."""
         m = self.size
-        dev = "cpu"
+        dev = self.device
         extra = float(store_extra) if radius is not None else -1.0
         base = self._codes if only_new and self._codes is not None and self._codes[4] == extra else None
         if base is not None:
