@@ -17,7 +17,7 @@ grep -qx '/.whl/' .git/info/exclude || echo '/.whl/' >>.git/info/exclude
 rm -rf .whl
 # The versions this project's tests pass with (pip freeze here); --no-deps: each needed one is named.
 # tetgen (rmib[delaunay], numpy only): the Delaunay backend a user of the presets installs; without it a
-# rebuild falls back to scipy's Qhull, ~4x slower at the preset's 19k particles, and gpu.py times rebuilds.
+# rebuild falls back to scipy's Qhull, ~15x slower at the preset's 19k particles (5.9 s against 0.37 s), and gpu.py times rebuilds.
 python3 -m pip download -q --no-deps --only-binary=:all: --python-version "$py" --implementation cp \
   --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 -d .whl \
   triangle==20250106 meshio==5.3.5 pydantic==2.13.4 pydantic-core==2.46.4 annotated-types==0.7.0 \
