@@ -201,40 +201,57 @@ def candidate_counters(sim) -> dict:
     return {k: st[k] for k in ("repair_count", "rebuild_count", "fallback_count", "repair_wall_s", "rebuild_wall_s")}
 
 
-def host_update_costs(sim, repeats: int = 5) -> dict:
-    """The Delaunay finder's host work at the current state, timed on this machine: a flip repair (median of
-    `repeats`, each after one block of steps moved the ice a little) and a full rebuild (the fallback when
-    a repair fails). These run on the host whatever the device: downloads, the flips, the candidate
-    selection, uploads."""
+def host_update_costs(sim, repeats: int = 5, long_steps: int = 2000) -> dict:
+    """The Delaunay finder's host work at the current state, timed on this machine: a flip repair after one
+    block of steps (median of `repeats`), one after `long_steps` (more flips: the late part of a run repairs
+    after hundreds of steps of motion, with ~1,000 flips each), and a full rebuild (the fallback when a
+    repair fails). A repair is fitted as fixed + per-flip cost from the two. This work runs on the host
+    whatever the device: downloads, the flips, the candidate selection, uploads."""
     finder = sim.finder
-    sim.candidates = finder.update(sim.model, sim.state, sim.candidates)  # the first one also builds the flipper
-    repairs = []
-    for _ in range(repeats):
-        sim.step(sim.CANDIDATE_CHECK_STEPS)
+
+    def repair() -> tuple[float, int] | None:
         sync(sim.device)
         before = sim.candidates.stats["repair_count"]
         t0 = time.perf_counter()
         sim.candidates = finder.update(sim.model, sim.state, sim.candidates)
         sync(sim.device)
-        if sim.candidates.stats["repair_count"] > before:  # not a fallback
-            repairs.append(time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        return (wall, int(finder.last.get("flips", 0))) if sim.candidates.stats["repair_count"] > before else None
+
+    sim.candidates = finder.update(sim.model, sim.state, sim.candidates)  # the first one also builds the flipper
+    short = []
+    for _ in range(repeats):
+        sim.step(sim.CANDIDATE_CHECK_STEPS)
+        short.append(repair())
+    short = [r for r in short if r is not None]  # a fallback is timed as the rebuild below
+    sim.step(long_steps)
+    long = repair()
     t0 = time.perf_counter()
     sim.candidates = finder.build(sim.model, sim.state, sim.candidates)
     sync(sim.device)
-    rebuild = time.perf_counter() - t0
-    return {"repair_s": float(np.median(repairs)) if repairs else None, "repairs_timed": len(repairs),
-            "rebuild_s": rebuild, "backend": finder.last.get("backend"), "particles": sim.model.particle_count}
+    out = {"rebuild_s": time.perf_counter() - t0, "backend": finder.last.get("backend"),
+           "particles": sim.model.particle_count, "repairs_timed": len(short),
+           "repair_s": float(np.median([w for w, _ in short])) if short else None,
+           "repair_flips": float(np.median([f for _, f in short])) if short else None,
+           "long_repair_s": long[0] if long else None, "long_repair_flips": long[1] if long else None}
+    if short and long and long[1] > out["repair_flips"]:
+        per_flip = max((long[0] - out["repair_s"]) / (long[1] - out["repair_flips"]), 0.0)
+    else:
+        per_flip = 0.0
+    out["s_per_flip"] = per_flip
+    out["s_per_repair_fixed"] = max(out["repair_s"] - per_flip * out["repair_flips"], 0.0) if short else None
+    return out
 
 
 def projected_host_s(costs: dict, rates_path: Path = HOST_WORK_RATES) -> dict | None:
-    """The whole 70 s run's candidate host work: the repairs and rebuilds a CPU run of the preset made
-    (rates_path, benchmarks/host_work_rates.py) times this machine's cost of one."""
-    if not rates_path.exists() or costs["repair_s"] is None:
+    """The whole 70 s run's candidate host work: the repairs, their flips and the rebuilds a CPU run of the
+    preset made (rates_path, benchmarks/host_work_rates.py) at this machine's cost of each."""
+    if not rates_path.exists() or costs["s_per_repair_fixed"] is None:
         return None
-    rates = json.loads(rates_path.read_text())
-    repairs, rebuilds = rates["projected_70s"]["repairs"], rates["projected_70s"]["rebuilds"]
-    return {"repairs": repairs, "rebuilds": rebuilds, "source": rates_path.name,
-            "host_s": repairs * costs["repair_s"] + rebuilds * costs["rebuild_s"]}
+    p = json.loads(rates_path.read_text())["projected_70s"]
+    host = p["repairs"] * costs["s_per_repair_fixed"] + p["flips"] * costs["s_per_flip"] + p["rebuilds"] * costs["rebuild_s"]
+    return {"repairs": p["repairs"], "flips": p["flips"], "rebuilds": p["rebuilds"], "source": rates_path.name,
+            "host_s": host}
 
 
 def copy_bandwidth(device: str, small: bool) -> float:
@@ -332,7 +349,7 @@ def main() -> None:
     # The 70 s run = stepping (the window without its candidate updates) + the candidate updates a whole run
     # makes (most come later than a short window: cracks, rubble), at this machine's cost of one.
     stepping = 7.0e6 * (wall - window_host) / steps
-    costs = host_update_costs(sim)
+    costs = host_update_costs(sim, long_steps=200 if args.small else 20000)  # 0.2 s of ice: more flips than one block
     host = projected_host_s(costs)
     result["sphere_bow_host_update_costs"] = costs
     result["sphere_bow_70s_stepping_s"] = stepping
@@ -390,7 +407,8 @@ def main() -> None:
     print(f"sphere_bow dt=1e-5: {result['sphere_bow_steps_per_s']:.3g} steps/s; 7e6 steps projected "
           f"{result['sphere_bow_70s_projected_s']:.0f} s = stepping {result['sphere_bow_70s_stepping_s']:.0f} s + "
           f"candidate updates {(result['sphere_bow_70s_host'] or {}).get('host_s', float('nan')):.0f} s "
-          f"(a repair {1e3 * (hc['repair_s'] or float('nan')):.1f} ms, a rebuild {hc['rebuild_s']:.2f} s, {hc['backend']}); "
+          f"(a repair {1e3 * (hc['s_per_repair_fixed'] or float('nan')):.1f} ms + {1e3 * hc['s_per_flip']:.2f} ms per flip, "
+          f"a rebuild {hc['rebuild_s']:.2f} s, {hc['backend']}); "
           f"copy {ceiling / 1e9:.0f} GB/s; wrote {target}")
     print(f"launch floor: {lf['launches_per_step']} launches/step x {1e6 * lf['s_per_node_dim_particles']:.2f} us "
           f"(trivial kernel over {lf['particles']:,} threads; {1e6 * lf['s_per_node_dim1']:.2f} us over 1) = "

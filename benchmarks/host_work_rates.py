@@ -58,16 +58,16 @@ def rates(rows: list[dict], duration: float, tail: float) -> dict:
     last = rows[-1]
     recent = [r for r in intervals if r["t0"] >= last["time"] - tail - 1e-3]  # whole intervals in the tail
     span = sum(r["t1"] - r["t0"] for r in recent)
-    per_s = {k: sum(r[k] for r in recent) / span for k in ("repair_count", "rebuild_count")} if span else None
+    kinds = {"repairs": "repair_count", "flips": "flip_count", "rebuilds": "rebuild_count"}
+    per_s = {k: sum(r[c] for r in recent) / span for k, c in kinds.items()} if span else None
     rest = max(duration - last["time"], 0.0)
-    measured = {"repairs": last["repair_count"], "rebuilds": last["rebuild_count"], "to_s": last["time"]}
-    extra = {k: rest * per_s[f"{k[:-1]}_count"] for k in ("repairs", "rebuilds")} if per_s else {"repairs": 0, "rebuilds": 0}
-    return {"intervals": intervals, "measured": measured,
-            "tail_rates_per_s": {"repairs": per_s["repair_count"], "rebuilds": per_s["rebuild_count"],
-                                 "from_s": last["time"] - span, "to_s": last["time"]} if per_s else None,
+    measured = {k: last[c] for k, c in kinds.items()}
+    extra = {k: rest * per_s[k] if per_s else 0.0 for k in kinds}
+    total = {k: measured[k] + extra[k] for k in kinds}
+    return {"intervals": intervals, "measured": {**measured, "to_s": last["time"]},
+            "tail_rates_per_s": {**per_s, "from_s": last["time"] - span, "to_s": last["time"]} if per_s else None,
             "projected_70s" if duration == 70 else f"projected_{duration:g}s": {
-                "repairs": measured["repairs"] + extra["repairs"], "rebuilds": measured["rebuilds"] + extra["rebuilds"],
-                "extrapolated_share_repairs": extra["repairs"] / max(measured["repairs"] + extra["repairs"], 1e-300),
+                **total, "extrapolated_share_repairs": extra["repairs"] / max(total["repairs"], 1e-300),
                 "extrapolated_from_s": last["time"]}}
 
 

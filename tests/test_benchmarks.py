@@ -107,3 +107,4 @@ def test_host_work_rates_from_checkpoint_counters(tmp_path):
     p = out["projected_70s"]
     assert abs(p["repairs"] - (85 + 40 * 4.0)) < 1e-5 and abs(p["rebuilds"] - (4 + 40 * 0.15)) < 1e-5
     assert abs(p["extrapolated_share_repairs"] - 160 / 245) < 1e-6
+    assert abs(p["flips"] - (7 * 85 + 40 * 7 * 4.0)) < 1e-4  # the flips go with the repairs (7 each here)
