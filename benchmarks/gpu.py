@@ -11,10 +11,11 @@
 2. Times the full step at ~50k, ~600k and ~3M bonds (regular lattices, calibration off: the factors
    do not change the cost), the sphere_bow preset at dt = 1e-5 s from 1.5 s (in contact, cracking:
    steps/s), and a device-to-device copy (the bandwidth ceiling). The projected 7e6-step, 70 s run is the
-   stepping of that window plus the contact candidates' host work of a whole run: the repairs and rebuilds
-   that a CPU run of the preset made (benchmarks/results/sphere_bow-host-work.json, from its checkpoints by
-   benchmarks/host_work_rates.py) times one repair and one rebuild timed here at the window's state. Timings use the default stepping:
-   CUDA graphs on a GPU (run.graph = true), kernel by kernel on the CPU. The 50k size is also timed
+   stepping of that window plus the contact candidates' host work of a whole run: the repairs, flips and
+   rebuilds that a CPU run of the preset made (benchmarks/results/sphere_bow-host-work.json, from its
+   checkpoints by benchmarks/host_work_rates.py) at this machine's cost of each, timed at the window's
+   state (a repair as fixed + per-flip cost, from a repair after one block and one after 0.2 s of ice; a
+   full rebuild). Timings use the default stepping: CUDA graphs on a GPU (run.graph = true), kernel by kernel on the CPU. The 50k size is also timed
    with and without a graph (graph_vs_plain_50k; on the CPU the graph is forced, Warp >= 1.19 captures there).
    Then the launch floor: the step's launch count (counted on the sphere_bow run) times the per-node time
    of a replayed graph of trivial kernels over as many threads as it has particles (launch_floor: where
@@ -50,7 +51,7 @@ sys.path.insert(0, str(HERE.parent / "src"))
 SIZES = {"50k": 128.0, "600k": 444.0, "3M": 992.0}  # lattice side [m] at 1 m spacing -> bonds ~ 3 side^2
 SMALL = {"50k": 40.0, "600k": 60.0, "3M": 80.0}
 SPHERE_INTO_S = 1.5  # the sphere_bow window starts here: past first contact (0.95 s) and first radial crack (1.41 s)
-HOST_WORK_RATES = HERE / "results" / "sphere_bow-host-work.json"  # candidate updates per simulated second (CPU run)
+HOST_WORK_RATES = HERE / "results" / "sphere_bow-host-work.json"  # a whole CPU run's candidate updates
 
 
 @wp.kernel

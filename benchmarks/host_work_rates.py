@@ -24,14 +24,12 @@ import h5py
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
-COUNTERS = ("rebuild_count", "check_count", "bytes_moved", "max_count", "repair_count", "flip_count", "fallback_count")
-"The order of a checkpoint's extra/candidates/stats (Simulation.CANDIDATE_COUNTERS)."
-
-
 def checkpoint_counters(path: Path) -> dict:
+    from rmib.simulation import Simulation  # the order of a checkpoint's extra/candidates/stats
+
     with h5py.File(path, "r") as f:
         values = f["extra/candidates/stats"][()].tolist()
-        row = {"time": float(f["state/clock"][0]), **dict(zip(COUNTERS, values))}
+        row = {"time": float(f["state/clock"][0]), **dict(zip(Simulation.CANDIDATE_COUNTERS, values))}
         row["dt"] = float(f.attrs["dt"])
     return row
 
@@ -66,7 +64,7 @@ def rates(rows: list[dict], duration: float, tail: float) -> dict:
     total = {k: measured[k] + extra[k] for k in kinds}
     return {"intervals": intervals, "measured": {**measured, "to_s": last["time"]},
             "tail_rates_per_s": {**per_s, "from_s": last["time"] - span, "to_s": last["time"]} if per_s else None,
-            "projected_70s" if duration == 70 else f"projected_{duration:g}s": {
+            f"projected_{duration:g}s": {
                 **total, "extrapolated_share_repairs": extra["repairs"] / max(total["repairs"], 1e-300),
                 "extrapolated_from_s": last["time"]}}
 

@@ -761,6 +761,7 @@ class DelaunayFinder(SkinFinder):
         if self.facet_rows is None or m > self.facet_rows.shape[0]:
             capacity = max(MIN_FACET_CAPACITY, int(1.5 * m))
             self.facet_rows = wp.zeros((capacity, 5), dtype=wp.int32, device=model.device)
+        if self.facet_count is None:
             self.facet_count = wp.zeros(1, dtype=wp.int32, device=model.device)
         if m:
             self.facet_rows[:m].assign(rows)
@@ -776,24 +777,23 @@ class DelaunayFinder(SkinFinder):
 
     def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
         """Launch the Delaunay and displacement checks into cand.stale (no host read)."""
-        from .check import launch_delaunay_check
-
         super().launch_check(model, state, cand)
-        if self.check and self.x_ref is not None:
-            launch_delaunay_check(self.facet_rows, self.facet_count, self.x_ref, state.particle_u,
-                                  model.particle_contact_radius, state.particle_active, self.skin, self.tolerance,
-                                  cand.stale, model.particle_count)
+        if self.check:
+            self._launch_facet_check(model, state, cand)
 
     def delaunay_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
         """Only the local Delaunay check (tests, diagnostics)."""
+        cand.stale.zero_()
+        self._launch_facet_check(model, state, cand)
+        return bool(cand.stale.numpy()[0])
+
+    def _launch_facet_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
         from .check import launch_delaunay_check
 
-        cand.stale.zero_()
         if self.x_ref is not None:
             launch_delaunay_check(self.facet_rows, self.facet_count, self.x_ref, state.particle_u,
                                   model.particle_contact_radius, state.particle_active, self.skin, self.tolerance,
                                   cand.stale, model.particle_count)
-        return bool(cand.stale.numpy()[0])
 
 
 __all__ = ["BACKENDS", "DelaunayFinder", "ExtendedComplex", "available_backends", "choose_backend", "dynamic_bonds",

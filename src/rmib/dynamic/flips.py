@@ -414,7 +414,7 @@ class FlipTriangulation:
         tetrahedron costs a few megabytes each way instead of milliseconds of one CPU core)."""
         self._exact_cache: dict = {}
         self._codes = None
-        "(size, face codes, tet codes, store_extra) of the last full scan, for `scan(only_new=True)`."
+        "(size, ids of the tetrahedra with a code, their face codes, their tet codes, store_extra) of the last\n        full scan, for `scan(only_new=True)`."
 
     @classmethod
     def from_complex(cls, cx) -> "FlipTriangulation":
