@@ -48,7 +48,7 @@ def test_repair_equals_fresh_triangulation(seed, sigma):
     fresh = triangulate_points(q, BACKEND)
     assert edge_set(tets, len(q)) == edge_set(fresh, len(q))
     assert len(tets) == len(fresh) == ft.counts()[0]
-    live = ft.tets[:ft.size][ft.alive[:ft.size]]
+    live = ft.tets[:ft.size][ft.alive[:ft.size] != 0]
     assert ft.counts()[1] == int((live == ft.inf).any(axis=1).sum())  # the hull count kept through the flips
     # the adjacency handed to the finder is closed: neighbour of neighbour is self
     t, k = np.nonzero(nb >= 0)
@@ -75,6 +75,29 @@ def test_repair_of_a_flat_sheet_moved_in_its_plane(seed):
     assert ft.validate() == ""
     tets, _, _ = ft.finite()
     assert edge_set(tets, len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
+
+
+def test_repair_decides_ties_exactly_on_the_host(monkeypatch):
+    """Eight particles moved onto the corners of a cube: co-spherical, so insphere determinants are exactly
+    0, which float64 cannot tell from a small value. The compiled flip loop then asks the host, which
+    decides in integers (a tie is no violation), and resumes; every repair is Delaunay."""
+    asked = []
+    answer = FlipTriangulation._answer
+    monkeypatch.setattr(FlipTriangulation, "_answer", lambda self, req: (asked.append(req[0]), answer(self, req)))
+    cube = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float) * 0.75 + [4.0, 3.0, -0.25]
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        n = 300
+        x = np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 8, n), rng.normal(0, 0.5, n)])
+        x[:8] = cube + rng.normal(0, 0.02, (8, 3))
+        cx = extended_complex(x, BACKEND, ring=8)
+        q = cx.points.copy()
+        q[8:n] += rng.normal(0, 0.01, (n - 8, 3))
+        q[:8] = cube
+        res = FlipTriangulation.from_complex(cx).repair(q, verify=True)
+        assert res.ok, (seed, res.reason)
+        assert res.flips > 20
+    assert asked and set(asked) <= {0, 1, 2}  # some questions reached the host
 
 
 def five_points(e_z: float) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Local flip repair of a slightly stale extended complex (host, float64 with an exact fallback).
+"""Local flip repair of a slightly stale extended complex (float64 with an exact fallback).
 
 When the device check flags, the particles have moved a little since the last triangulation. Instead of
 triangulating again, `FlipTriangulation.repair(points)` restores the Delaunay property by Lawson flips:
@@ -7,10 +7,10 @@ triangulating again, `FlipTriangulation.repair(points)` restores the Delaunay pr
    new positions and every tetrahedron that turned over;
 2. turned-over tetrahedra (slivers of four nearly co-circular sheet particles pass through flat quickly)
    are taken out by a 3-2 flip on one of their edges of degree 3 or a 2-3 flip with a neighbour, when all
-   new tetrahedra are positive (`_untangle`); if that fails the points are moved along the straight path
+   new tetrahedra are positive (`_untangle`, flip_kernels.untangle_kernel); if that fails the points are moved along the straight path
    in halved steps, so that the Delaunay flips come before the inversion (a Delaunay tetrahedron becomes
    non-Delaunay before it flattens unless it is exactly co-circular);
-3. a queue flips the violated facets: 2-3 when the two tetrahedra's union is convex across the facet
+3. a queue flips the violated facets (flip_kernels.lawson_kernel, compiled, one CPU thread): 2-3 when the two tetrahedra's union is convex across the facet
    (all three new tetrahedra strictly positive), 3-2 when an edge of the facet has degree 3 and both new
    tetrahedra are positive; each flip queues the faces on the boundary of its cavity;
    When the 2-3 flip would make a flat tetrahedron (d, e and an edge uv of the facet coplanar, as in the
@@ -34,7 +34,7 @@ hull; positive tetrahedra then tile it exactly once, and locally Delaunay everyw
 
 Predicates: orientation and insphere in float64 with a static error bound (Shewchuk's bounds, x50); the
 few values within the bound are decided in exact integer arithmetic (`_ints`: float64 inputs are exact
-binary fractions). An exact zero is a tie: a co-spherical facet is not violated (either diagonal is
+binary fractions); the compiled flip loop asks the host for those (flip_kernels.py). An exact zero is a tie: a co-spherical facet is not violated (either diagonal is
 Delaunay), a zero orientation makes a flip invalid (degenerate).
 """
 
@@ -47,15 +47,12 @@ from fractions import Fraction
 import numpy as np
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
+from . import flip_kernels as fk
+from .flip_kernels import INSPHERE_ERR, ORIENT_ERR
 
 FACE_IN = np.array([[3, 2, 1], [2, 3, 0], [3, 1, 0], [1, 2, 0]])
 "Face opposite vertex k of a positive tetrahedron, ordered so that orient(face, v_k) > 0."
 
-ORIENT_ERR = 1e-13
-"Relative error bound of the float64 orientation, times its permanent (Shewchuk's ~1.6e-15, x60)."
-INSPHERE_ERR = 2e-13
-"Relative error bound of the float64 insphere determinant, times its permanent (Shewchuk's ~3.6e-15, x55)."
 
 
 # ----------------------------------------------------------------------------------------------
@@ -202,130 +199,6 @@ def _folded(a, b, d, e) -> bool:
 
 
 # ----------------------------------------------------------------------------------------------
-# The full pass as a (CPU) Warp kernel: compiled, ~10x faster than the numpy version
-
-
-@wp.func
-def _orient_w(a: wp.vec3d, b: wp.vec3d, c: wp.vec3d, d: wp.vec3d):
-    """+1 / -1, or 2 when within the float64 error bound (the host decides exactly)."""
-    u = b - a
-    v = c - a
-    w = d - a
-    m1 = v[1] * w[2]
-    m2 = v[2] * w[1]
-    m3 = v[0] * w[2]
-    m4 = v[2] * w[0]
-    m5 = v[0] * w[1]
-    m6 = v[1] * w[0]
-    det = u[0] * (m1 - m2) - u[1] * (m3 - m4) + u[2] * (m5 - m6)
-    perm = (wp.abs(u[0]) * (wp.abs(m1) + wp.abs(m2)) + wp.abs(u[1]) * (wp.abs(m3) + wp.abs(m4))
-            + wp.abs(u[2]) * (wp.abs(m5) + wp.abs(m6)))
-    if wp.abs(det) <= wp.float64(ORIENT_ERR) * perm:
-        return 2
-    if det > wp.float64(0.0):
-        return 1
-    return -1
-
-
-@wp.func
-def _det3p(p: wp.vec3d, q: wp.vec3d, r: wp.vec3d):
-    """(det [p; q; r], its permanent of absolute values)."""
-    qr = q[0] * r[1] - r[0] * q[1]
-    pr = p[0] * r[1] - r[0] * p[1]
-    pq = p[0] * q[1] - q[0] * p[1]
-    qr_p = wp.abs(q[0] * r[1]) + wp.abs(r[0] * q[1])
-    pr_p = wp.abs(p[0] * r[1]) + wp.abs(r[0] * p[1])
-    pq_p = wp.abs(p[0] * q[1]) + wp.abs(q[0] * p[1])
-    return wp.vec2d(p[2] * qr - q[2] * pr + r[2] * pq, wp.abs(p[2]) * qr_p + wp.abs(q[2]) * pr_p + wp.abs(r[2]) * pq_p)
-
-
-@wp.func
-def _insphere_w(a: wp.vec3d, b: wp.vec3d, c: wp.vec3d, d: wp.vec3d, e: wp.vec3d):
-    """Sign of the insphere determinant (as insphere_sign), or 2 within the error bound."""
-    va = a - e
-    vb = b - e
-    vc = c - e
-    vd = d - e
-    la = wp.dot(va, va)
-    lb = wp.dot(vb, vb)
-    lc = wp.dot(vc, vc)
-    ld = wp.dot(vd, vd)
-    bcd = _det3p(vb, vc, vd)
-    acd = _det3p(va, vc, vd)
-    abd = _det3p(va, vb, vd)
-    abc = _det3p(va, vb, vc)
-    det = -la * bcd[0] + lb * acd[0] - lc * abd[0] + ld * abc[0]
-    perm = la * bcd[1] + lb * acd[1] + lc * abd[1] + ld * abc[1]
-    if wp.abs(det) <= wp.float64(INSPHERE_ERR) * perm:
-        return 2
-    if det > wp.float64(0.0):
-        return 1
-    return -1
-
-
-@wp.kernel
-def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32),
-                alive: wp.array(dtype=wp.int32), face_in: wp.array2d(dtype=wp.int32),
-                p: wp.array(dtype=wp.vec3d), inf: int, n: int, radius: wp.array(dtype=wp.float64),
-                store_extra: wp.float64,
-                face_out: wp.array2d(dtype=wp.int32), tet_out: wp.array(dtype=wp.int32)):
-    """Per tetrahedron: tet_out = 0 positive, 1 not, 2 uncertain (finite ones). Per face (once, from the
-    lower tetrahedron id): face_out bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
-    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none). One thread per
-    tetrahedron id in `ids` (all of them, or those a flip pass touched)."""
-    t = ids[wp.tid()]
-    if alive[t] == 0:
-        return
-    v0 = tets[t, 0]
-    v1 = tets[t, 1]
-    v2 = tets[t, 2]
-    v3 = tets[t, 3]
-    if v0 != inf and v1 != inf and v2 != inf and v3 != inf:
-        o = _orient_w(p[v0], p[v1], p[v2], p[v3])
-        if o == 2:
-            tet_out[t] = 2
-        elif o < 0:
-            tet_out[t] = 1
-    for k in range(4):
-        nb = nbr[t, k]
-        if nb > t:
-            d = tets[t, k]
-            e = tets[nb, 0] + tets[nb, 1] + tets[nb, 2] + tets[nb, 3] - (v0 + v1 + v2 + v3) + d
-            ia = tets[t, face_in[k, 0]]
-            ib = tets[t, face_in[k, 1]]
-            ic = tets[t, face_in[k, 2]]
-            code = int(0)
-            if d != inf and e != inf:
-                if ia == inf or ib == inf or ic == inf:
-                    # rotate so that INF is last: (a, b, INF); violated when e is beyond hull facet (a, d, b)
-                    a = ia
-                    b = ib
-                    if ia == inf:
-                        a = ib
-                        b = ic
-                    elif ib == inf:
-                        a = ic
-                        b = ia
-                    o = _orient_w(p[a], p[d], p[b], p[e])
-                    if o == 2:
-                        code = 2
-                    elif o > 0:
-                        code = 1
-                else:
-                    s = _insphere_w(p[ia], p[ib], p[ic], p[d], p[e])
-                    if s == 2:
-                        code = 2
-                    elif s < 0:
-                        code = 1
-                    if store_extra >= wp.float64(0.0) and d < n and e < n:
-                        reach = radius[d] + radius[e] + store_extra
-                        de = p[d] - p[e]
-                        if wp.dot(de, de) < reach * reach:
-                            code = code | 4
-            face_out[t, k] = code
-
-
-# ----------------------------------------------------------------------------------------------
 # The mutable triangulation
 
 
@@ -380,13 +253,15 @@ class FlipTriangulation:
     @points.setter
     def points(self, value: np.ndarray) -> None:
         self._points = np.asarray(value, np.float64)
-        self._pl = _PointRows(self._points)  # plain floats for the scalar predicates of the flip loop
+        self._pl = _PointRows(self._points)  # plain floats for the exact predicates
+        # the flip kernels' view: float64 rows + a dummy row for INF (its values are never used)
+        self._pw = wp.array(np.concatenate([self._points, np.zeros((1, 3))]), dtype=wp.vec3d, device="cpu")
 
     def __init__(self, points: np.ndarray, tets: np.ndarray, particle_count: int):
         self.points = np.asarray(points, np.float64)
         self.particle_count = int(particle_count)
         self.inf = len(self.points)
-        tets = np.asarray(tets, np.int64).copy()
+        tets = np.asarray(tets, np.int32).copy()
         neg = orient_sign(*(self.points[tets[:, k]] for k in range(4))) < 0
         tets[neg, 0], tets[neg, 1] = tets[neg, 1].copy(), tets[neg, 0].copy()  # TetGen's are positive already
         from .delaunay import face_neighbors
@@ -398,17 +273,25 @@ class FlipTriangulation:
         inf_tets = np.column_stack([hull[:, 1], hull[:, 0], hull[:, 2], np.full(len(hull), self.inf)])
         all_tets = np.concatenate([tets, inf_tets])
         self.hull_count = len(inf_tets)
-        self.nbr = face_neighbors(all_tets.astype(np.int32)).astype(np.int64)
+        # int32 throughout: the flip kernels work on these arrays in place
+        self.nbr = face_neighbors(all_tets.astype(np.int32)).astype(np.int32)
         if (self.nbr < 0).any():
             raise ValueError("the triangulation's hull is not closed")
-        self.tets = all_tets
-        self.alive = np.ones(len(all_tets), bool)
+        self.tets = all_tets.astype(np.int32)
+        self.alive = np.ones(len(all_tets), np.int32)
+        "1 for a tetrahedron in the complex, 0 for one a flip replaced (its slot is not reused)."
         self.size = len(all_tets)
         self.edge_log: list[tuple[int, int, int]] = []
         "Edges the flips made (+1, i, j) and removed (-1, i, j), in order (the caller clears it)."
-        self.last_outer: list[tuple[int, int]] = []
         self.dirty = True  # changed since the last scan
         self._face_in = None
+        self._face_in_cpu = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device="cpu")
+        # the flip kernels' state, scratch, exact answers, edge log and face queue (flip_kernels.py)
+        self._state = np.zeros(fk.STATE_SIZE, np.int32)
+        self._work = np.zeros(fk.WORK_SIZE, np.int32)
+        self._answers = np.zeros((64, fk.ANSWER_COLUMNS), np.int32)
+        self._log = np.zeros((1024, 3), np.int32)
+        self._queue = np.zeros((2, 0), np.int32)
         self.device = "cpu"
         """Where `scan`'s kernel runs; the finder sets the simulation's device (on a GPU the pass over every
         tetrahedron costs a few megabytes each way instead of milliseconds of one CPU core)."""
@@ -429,10 +312,10 @@ class FlipTriangulation:
         cap = max(need, int(1.5 * len(self.tets)) + 16)
         for name, fill in (("tets", 0), ("nbr", -1)):
             old = getattr(self, name)
-            new = np.full((cap, 4), fill, np.int64)
+            new = np.full((cap, 4), fill, np.int32)
             new[:len(old)] = old
             setattr(self, name, new)
-        alive = np.zeros(cap, bool)
+        alive = np.zeros(cap, np.int32)
         alive[:len(self.alive)] = self.alive
         self.alive = alive
 
@@ -446,8 +329,8 @@ class FlipTriangulation:
         remap[keep] = np.arange(len(keep))
         self.tets = self.tets[keep]
         nb = self.nbr[keep]
-        self.nbr = np.where(nb >= 0, remap[np.maximum(nb, 0)], -1)
-        self.alive = np.ones(len(keep), bool)
+        self.nbr = np.where(nb >= 0, remap[np.maximum(nb, 0)], -1).astype(np.int32)
+        self.alive = np.ones(len(keep), np.int32)
         self.size = len(keep)
         self._codes = None  # tetrahedron ids changed
 
@@ -514,15 +397,15 @@ class FlipTriangulation:
         extra = float(store_extra) if radius is not None else -1.0
         base = self._codes if only_new and self._codes is not None and self._codes[4] == extra else None
         if base is not None:
-            new = np.arange(base[0], m)[self.alive[base[0]:m]]
+            new = np.arange(base[0], m)[self.alive[base[0]:m] != 0]
             around = self.nbr[new].ravel()
             ids = np.unique(np.concatenate([new, around[(around >= 0) & (around < base[0])]]))
-            ids = ids[self.alive[ids]]
+            ids = ids[self.alive[ids] != 0]
         else:
             ids = np.arange(m)
-        tets = wp.array(self.tets[:m].astype(np.int32), dtype=wp.int32, device=dev)
-        nbr = wp.array(self.nbr[:m].astype(np.int32), dtype=wp.int32, device=dev)
-        alive = wp.array(self.alive[:m].astype(np.int32), dtype=wp.int32, device=dev)
+        tets = wp.array(self.tets[:m], dtype=wp.int32, device=dev)
+        nbr = wp.array(self.nbr[:m], dtype=wp.int32, device=dev)
+        alive = wp.array(self.alive[:m], dtype=wp.int32, device=dev)
         pts = wp.array(np.concatenate([self._points, np.zeros((1, 3))]), dtype=wp.vec3d, device=dev)
         rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
         face = wp.zeros((m, 4), dtype=wp.int32, device=dev)
@@ -530,7 +413,7 @@ class FlipTriangulation:
         if self._face_in is None:
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
         if len(ids):
-            wp.launch(scan_kernel, dim=len(ids), device=dev,
+            wp.launch(fk.scan_kernel, dim=len(ids), device=dev,
                       inputs=[wp.array(ids.astype(np.int32), dtype=wp.int32, device=dev), tets, nbr, alive,
                               self._face_in, pts, self.inf, self.particle_count,
                               wp.array(rad, dtype=wp.float64, device=dev), wp.float64(extra)], outputs=[face, tet])
@@ -539,7 +422,7 @@ class FlipTriangulation:
         # passes below, and an only_new scan's merge, touch those rather than all m.
         if base is not None:  # the untouched tetrahedra keep the codes of the full scan (dead ones: none)
             _, hit0, face0, tet0, _ = base
-            keep = self.alive[hit0] & ~np.isin(hit0, ids)
+            keep = (self.alive[hit0] != 0) & ~np.isin(hit0, ids)
             coded = ids[(tet[ids] != 0) | face[ids].any(axis=1)]
             hit = np.concatenate([hit0[keep], coded])
             order = np.argsort(hit, kind="stable")
@@ -563,12 +446,12 @@ class FlipTriangulation:
             bt, bk = np.concatenate([bt, st]), np.concatenate([bk, sk])
         stored = None
         if radius is not None:
-            ft, fk = np.nonzero(face & 4)
-            ft = hit[ft]
-            d = self.tets[ft, fk]
-            nb = self.nbr[ft, fk]
-            e = self.tets[nb].sum(axis=1) - self.tets[ft].sum(axis=1) + d
-            abc = self.tets[ft[:, None], FACE_IN[fk]]
+            ftt, fkk = np.nonzero(face & 4)
+            ftt = hit[ftt]
+            d = self.tets[ftt, fkk]
+            nb = self.nbr[ftt, fkk]
+            e = self.tets[nb].sum(axis=1) - self.tets[ftt].sum(axis=1) + d
+            abc = self.tets[ftt[:, None], FACE_IN[fkk]]
             stored = np.column_stack([abc, d, e]).astype(np.int32)
         self.dirty = False
         return np.array(sorted(inv), np.int64), (bt, bk), stored
@@ -613,167 +496,62 @@ class FlipTriangulation:
         P = self._pl
         return orient1(P[tet[0]], P[tet[1]], P[tet[2]], P[tet[3]]) > 0
 
-    def _replace(self, old: list[int], new: list[tuple]) -> list[int]:
-        """Replace tetrahedra `old` by `new` (vertex tuples covering the same region) and relink faces;
-        [] (nothing changed) when the new faces do not close up with the old boundary."""
-        olds = set(old)
-        outer = {}
-        for t in old:
-            row = self.tets[t].tolist()
-            for k in range(4):
-                nb = int(self.nbr[t, k])
-                if nb not in olds:
-                    outer[tuple(sorted(row[i] for i in FACE_IN[k]))] = nb
-        links, inner = [], {}
-        for j, tet in enumerate(new):
-            for k in range(4):
-                key = tuple(sorted(tet[i] for i in FACE_IN[k]))
-                if key in outer:
-                    links.append((j, k, outer.pop(key)))
-                elif key in inner:
-                    links.append((j, k, inner.pop(key)))
-                else:
-                    inner[key] = (j, k)
-        if outer or inner:
-            return []  # e.g. a 2-3 flip next to an edge of degree 3: it would duplicate a tetrahedron
-        self._grow(len(new))
-        ids = list(range(self.size, self.size + len(new)))
-        self.size += len(new)
-        self.dirty = True
-        self.alive[old] = False
-        for tid, tet in zip(ids, new):
-            self.tets[tid] = tet
-            self.alive[tid] = True
-        self.last_outer = []  # faces of the new tetrahedra on the cavity's boundary: the ones to test next
-        for j, k, other in links:
-            tid = ids[j]
-            if isinstance(other, tuple):  # a face between two new tetrahedra
-                jo, ko = other
-                self.nbr[tid, k] = ids[jo]
-                self.nbr[ids[jo], ko] = tid
-            else:
-                self.last_outer.append((tid, k))
-                self.nbr[tid, k] = other
-                key = set(new[j][i] for i in FACE_IN[k])
-                kk = next(i for i, w in enumerate(self.tets[other].tolist()) if w not in key)
-                self.nbr[other, kk] = tid
-        return ids
+    # -- the compiled flip loop (flip_kernels.py) ---------------------------------------------------
 
-    def _edge_star(self, t: int, u: int, v: int, limit: int = 4) -> list[int]:
-        """Tetrahedra around edge uv, starting at t (which contains it), in order; [] beyond `limit`."""
-        tet = [int(w) for w in self.tets[t]]
-        p, q = (w for w in tet if w != u and w != v)
-        star, cur = [t], t
+    def _run_loop(self, kernel, last_input, counters: dict) -> int:
+        """Run one of the flip kernels (on the CPU, in place on the host arrays) to its end, deciding the
+        predicates it asks about exactly and growing the arrays when it asks; returns its final status.
+        counters: state fields to start from (the others start at 0)."""
+        st = self._state
+        st[:] = 0
+        st[fk.S_SIZE], st[fk.S_CAP], st[fk.S_LOG_CAP] = self.size, len(self.tets), len(self._log)
+        for key, value in counters.items():
+            st[key] = value
+        size0 = self.size
         while True:
-            nxt = int(self.nbr[cur, tet.index(p)])
-            if nxt == t:
-                return star
-            if len(star) >= limit:
-                return []
-            star.append(nxt)
-            tet = [int(w) for w in self.tets[nxt]]
-            r = next(w for w in tet if w not in (u, v, q))
-            p, q, cur = q, r, nxt
+            wp.launch(kernel, dim=1, device="cpu",
+                      inputs=[self._wrap(self.tets), self._wrap(self.nbr), self._wrap(self.alive), self._pw,
+                              self.inf, self._face_in_cpu, self._wrap(self._answers), self._wrap(st),
+                              self._wrap(self._work), self._wrap(self._log), last_input])
+            status = int(st[fk.S_STATUS])
+            if status == fk.ST_NEED_EXACT:
+                self._answer(st[fk.S_REQ:fk.S_REQ + 6].tolist())
+            elif status == fk.ST_GROW:
+                self.size = int(st[fk.S_SIZE])
+                self._grow(64)
+                if st[fk.S_NLOG] + 2 > len(self._log):
+                    self._log = np.concatenate([self._log, np.zeros_like(self._log)])
+                st[fk.S_CAP], st[fk.S_LOG_CAP] = len(self.tets), len(self._log)
+            else:
+                break
+            st[fk.S_STATUS] = fk.ST_RUNNING
+        self.size = int(st[fk.S_SIZE])
+        n_log = int(st[fk.S_NLOG])
+        self.edge_log += [tuple(row) for row in self._log[:n_log].tolist()]
+        if self.size != size0:
+            self.dirty = True
+        return status
 
-    def _flip23(self, t: int, k: int) -> list[int]:
-        """2-3 flip of facet k of t if every new finite tetrahedron is positive: new ids, or []."""
-        nb = int(self.nbr[t, k])
-        tet_t = [int(v) for v in self.tets[t]]
-        d = tet_t[k]
-        e = int(self.tets[nb].sum() - self.tets[t].sum() + d)
-        if self.inf in tet_t or self.inf == e:
-            return []  # no flips with INF (the hull stays as the far points make it)
-        # Replace each facet vertex of t by e in turn (keeps the orientation of the faces it keeps).
-        new = [tuple(e if q == w else q for q in tet_t) for w in tet_t if w != d]
-        if all(self._positive(n) for n in new):
-            ids = self._replace([t, nb], new)
-            if ids:
-                self.edge_log.append((1, d, e))
-            return ids
-        return []
+    @staticmethod
+    def _wrap(a: np.ndarray) -> wp.array:
+        """A host array as a Warp array without a copy (the kernels write into it)."""
+        return wp.array(a, dtype=wp.int32, device="cpu", copy=False)
 
-    def _flip32(self, t: int, u: int, v: int) -> list[int]:
-        """3-2 flip removing edge uv of t if it has degree 3 and both new tetrahedra are valid: ids, or []."""
-        star = self._edge_star(t, u, v, limit=3)
-        if len(star) != 3:
-            return []
-        tet_t = [int(w) for w in self.tets[t]]
-        link = set()
-        for x in star:
-            link.update(int(w) for w in self.tets[x] if w != u and w != v)
-        r = next(w for w in link if w not in tet_t)
-        if self.inf in link or self.inf in (u, v):
-            return []  # no flips with INF (the hull stays as the far points make it)
-        new = [tuple(r if q == u else q for q in tet_t), tuple(r if q == v else q for q in tet_t)]
-        if all(self._positive(n) for n in new):
-            ids = self._replace(star, new)
-            if ids:
-                self.edge_log.append((-1, u, v))
-            return ids
-        return []
-
-    def _try_flip(self, t: int, k: int) -> tuple[str, list[int]]:
-        """Flip the violated facet k of t if possible: ('23' | '32', new ids) or ('hull' | 'stuck' |
-        'degenerate', [])."""
-        nb = int(self.nbr[t, k])
-        tet_t = [int(v) for v in self.tets[t]]
-        d = tet_t[k]
-        e = int(self.tets[nb].sum() - self.tets[t].sum() + d)
-        face = [v for v in tet_t if v != d]
-        if self.inf in face:
-            # The hull is not convex any more: some particle left the far points' hull. Hull flips are
-            # not local (a nearly flat hull face can fold over itself unseen), so: rebuild.
-            return "hull", []
-        # An edge of the facet with degree 3 (third tetrahedron uvde): the 2-3 flip would duplicate that
-        # tetrahedron, the 3-2 flip removing the edge is the move.
-        deg3 = []
-        for u, v in ((face[0], face[1]), (face[1], face[2]), (face[2], face[0])):
-            star = self._edge_star(t, u, v, limit=3)
-            if len(star) == 3 and nb in star:
-                deg3.append((u, v))
-        if not deg3:
-            ids = self._flip23(t, k)
-            if ids:
-                return "23", ids
-        for u, v in deg3:
-            ids = self._flip32(t, u, v)
-            if ids:
-                return "32", ids
-        new = [tuple(e if q == w else q for q in tet_t) for w in face]
-        flat = [w for w, n in zip(face, new) if self._orient0(n)]
-        for w in flat:
-            ids = self._flip44(t, d, e, [q for q in face if q != w])
-            if ids:
-                return "44", ids
-        return ("degenerate" if flat else "stuck"), []
-
-    def _flip44(self, t: int, d: int, e: int, uv: list[int]) -> list[int]:
-        """4-4 flip: d, e and the facet's edge uv are coplanar, so the 2-3 flip of the facet would make the
-        flat tetrahedron uvde. When uv has degree 4 (ring d, c, e, z), its four tetrahedra are replaced by
-        the four around de: the 2-2 flip of the planar quad u-d-v-e, with c and z off the plane. The new
-        ones are those of t and of the other tetrahedron of the ring that holds d, with u, then v, replaced
-        by e (each keeps a face and its side); all must be positive. Ids, or []."""
-        u, v = uv
-        star = self._edge_star(t, u, v, limit=4)
-        if len(star) != 4:
-            return []
-        link = set()
-        for x in star:
-            link.update(int(w) for w in self.tets[x] if w != u and w != v)
-        if self.inf in link or len(link) != 4:
-            return []
-        other = [x for x in star if x != t and d in self.tets[x].tolist()]
-        if len(other) != 1:
-            return []
-        new = [tuple(e if q == w else q for q in [int(y) for y in self.tets[x]]) for x in (t, other[0]) for w in (u, v)]
-        if not all(self._positive(n) for n in new):
-            return []
-        ids = self._replace(star, new)
-        if ids:
-            self.edge_log += [(1, d, e), (-1, u, v)]
-            # Unlike a 2-3 or 3-2 flip, the faces between the new tetrahedra need not be Delaunay: test them too.
-            self.last_outer += [(i, k) for i in ids for k in range(4) if int(self.nbr[i, k]) in ids]
-        return ids
+    def _answer(self, request: list[int]) -> None:
+        """Decide the kernel's question exactly (Python integers) and add it to its answers."""
+        kind, ids = request[0], request[1:]
+        P = self._pl
+        if kind == fk.Q_ORIENT:
+            sign = _orient_exact(*(P[i] for i in ids[:4]))
+        elif kind == fk.Q_INSPHERE:
+            sign = _insphere_exact(*(P[i] for i in ids))
+        else:  # Q_FOLDED: ids a, b, d, e
+            sign = int(_folded(*(P[i] for i in ids[:4])))
+        n = int(self._state[fk.S_NANSWERS])
+        if n == len(self._answers):
+            self._answers = np.concatenate([self._answers, np.zeros_like(self._answers)])
+        self._answers[n] = [kind, *ids, sign]
+        self._state[fk.S_NANSWERS] = n + 1
 
     def _untangle(self, res: "RepairResult", scanned: tuple, radius=None, store_extra: float = -1.0):
         """Remove inverted tetrahedra by flips whose new tetrahedra are all positive (a sliver of four
@@ -784,36 +562,13 @@ class FlipTriangulation:
             inv = scanned[0]
             if not len(inv):
                 return scanned
-            progress = False
-            for t in inv.tolist():
-                if not self.alive[t] or self._positive(self.tets[t].tolist()):
-                    continue
-                tet = [int(w) for w in self.tets[t]]
-                ids = []
-                for i in range(4):
-                    for j in range(i + 1, 4):
-                        ids = self._flip32(t, tet[i], tet[j])
-                        if ids:
-                            break
-                    if ids:
-                        break
-                for k in range(4) if not ids else ():
-                    ids = self._flip23(t, k)
-                    if ids:
-                        break
-                if ids:
-                    progress = True
-                    res.untangle_flips += 1
-            if not progress:
+            status = self._run_loop(fk.untangle_kernel, wp.array(inv.astype(np.int32), dtype=wp.int32, device="cpu"), {})
+            made = int(self._state[fk.S_UNTANGLED])
+            res.untangle_flips += made
+            if status != fk.ST_DONE or not made:
                 return None
             scanned = self.scan(radius, store_extra)
         return None if len(scanned[0]) else scanned
-
-    def _orient0(self, tet) -> bool:
-        P = self._pl
-        return orient1(P[tet[0]], P[tet[1]], P[tet[2]], P[tet[3]]) == 0
-
-    # -- repair ----------------------------------------------------------------------------------
 
     def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8,
                verify: bool = False, radius: np.ndarray | None = None, store_extra: float = -1.0) -> RepairResult:
@@ -876,39 +631,22 @@ class FlipTriangulation:
 
     def _lawson(self, res: RepairResult, bad: tuple[np.ndarray, np.ndarray], max_flips: int) -> str:
         """Flip until every facet is locally Delaunay at the current points (all tetrahedra positive),
-        starting from the violated faces `bad` of a full pass. Returns '' or why it could not."""
+        starting from the violated faces `bad` of a full pass (flip_kernels.lawson_kernel). Returns '' or
+        why it could not."""
         res.violated = max(res.violated, len(bad[0]))
-        queue = list(zip(bad[0].tolist(), bad[1].tolist()))
-        waiting: list[tuple[int, int]] = []
-        progress = True
-        why_stuck = "unflippable"
-        while queue or (waiting and progress):
-            if not queue:  # retry the facets that could not flip, now that others did
-                queue, waiting, progress = waiting, [], False
-            ti, ki = queue.pop()
-            if not self.alive[ti] or not self._facet_violated(ti, ki):
-                continue
-            kind, ids = self._try_flip(ti, ki)
-            if kind == "hull":
-                return "hull"
-            if not ids:
-                waiting.append((ti, ki))
-                if kind == "degenerate":
-                    why_stuck = "degenerate"
-                continue
-            progress = True
-            res.flips += 1
-            res.flips23 += kind == "23"
-            res.flips32 += kind == "32"
-            res.flips44 += kind == "44"
-            if res.flips > max_flips:
-                return "budget"
-            # The faces between new tetrahedra are Delaunay (of five points in convex position exactly one
-            # of the two triangulations is, and the old one was not); test the cavity's boundary.
-            queue.extend(self.last_outer)
-        if any(self.alive[ti] and self._facet_violated(ti, ki) for ti, ki in waiting):
-            return why_stuck
-        return ""
+        faces = (4 * np.asarray(bad[0], np.int64) + np.asarray(bad[1], np.int64)).astype(np.int32)
+        # Each flip queues at most 16 faces (a 4-4 flip: 8 on its cavity's boundary, 8 between its new ones).
+        need = len(faces) + 16 * (max_flips + 2)
+        if self._queue.shape[1] < need:
+            self._queue = np.zeros((2, need), np.int32)
+        self._queue[0, :len(faces)] = faces
+        status = self._run_loop(fk.lawson_kernel, self._wrap(self._queue),
+                                {fk.S_QLEN: len(faces), fk.S_PROGRESS: 1, fk.S_MAX_FLIPS: max_flips,
+                                 fk.S_FLIPS: res.flips, fk.S_F23: res.flips23, fk.S_F32: res.flips32,
+                                 fk.S_F44: res.flips44})
+        st = self._state
+        res.flips, res.flips23, res.flips32, res.flips44 = (int(st[i]) for i in (fk.S_FLIPS, fk.S_F23, fk.S_F32, fk.S_F44))
+        return "" if status == fk.ST_DONE else fk.STATUS_REASON[status]
 
     def validate(self) -> str:
         """'' when this is the Delaunay triangulation of its points, else what is wrong."""
