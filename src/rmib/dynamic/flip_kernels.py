@@ -1,6 +1,7 @@
-"""The flip repair's compiled parts (Warp): the float64 predicates, the full pass over every tetrahedron
-(`scan_kernel`, one thread per tetrahedron) and the flip loop itself (`lawson_kernel`, `untangle_kernel`:
-one thread, since every flip depends on the ones before it).
+"""The flip repair's compiled parts (Warp): the float64 predicates (also used by flips.scan_kernel, the
+full pass over every tetrahedron) and the flip loop itself (`lawson_kernel`, `untangle_kernel`: one
+thread, since every flip depends on the ones before it). The full pass lives in flips.py so that a run
+on a GPU compiles only it, not the loop, for the GPU.
 
 The flip loop runs on the CPU whatever the simulation's device: it is serial and latency-bound, and its
 data (the complex) lives on the host. In Python it cost ~0.56 ms a flip, ~125 s of the thesis' 70 s run.
@@ -206,72 +207,6 @@ def _positive(p: wp.array(dtype=wp.vec3d), answers: wp.array2d(dtype=wp.int32), 
     """The new tetrahedron in work slot `slot` is strictly positive."""
     o = W_NEW + 4 * slot
     return _orient(p, answers, state, work[o], work[o + 1], work[o + 2], work[o + 3]) > 0
-
-
-# ----------------------------------------------------------------------------------------------
-# The full pass (one thread per tetrahedron)
-
-
-@wp.kernel
-def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32),
-                alive: wp.array(dtype=wp.int32), face_in: wp.array2d(dtype=wp.int32),
-                p: wp.array(dtype=wp.vec3d), inf: int, n: int, radius: wp.array(dtype=wp.float64),
-                store_extra: wp.float64,
-                face_out: wp.array2d(dtype=wp.int32), tet_out: wp.array(dtype=wp.int32)):
-    """Per tetrahedron: tet_out = 0 positive, 1 not, 2 uncertain (finite ones). Per face (once, from the
-    lower tetrahedron id): face_out bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
-    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none). One thread per
-    tetrahedron id in `ids` (all of them, or those a flip pass touched)."""
-    t = ids[wp.tid()]
-    if alive[t] == 0:
-        return
-    v0 = tets[t, 0]
-    v1 = tets[t, 1]
-    v2 = tets[t, 2]
-    v3 = tets[t, 3]
-    if v0 != inf and v1 != inf and v2 != inf and v3 != inf:
-        o = _orient_w(p[v0], p[v1], p[v2], p[v3])
-        if o == 2:
-            tet_out[t] = 2
-        elif o < 0:
-            tet_out[t] = 1
-    for k in range(4):
-        nb = nbr[t, k]
-        if nb > t:
-            d = tets[t, k]
-            e = tets[nb, 0] + tets[nb, 1] + tets[nb, 2] + tets[nb, 3] - (v0 + v1 + v2 + v3) + d
-            ia = tets[t, face_in[k, 0]]
-            ib = tets[t, face_in[k, 1]]
-            ic = tets[t, face_in[k, 2]]
-            code = int(0)
-            if d != inf and e != inf:
-                if ia == inf or ib == inf or ic == inf:
-                    # rotate so that INF is last: (a, b, INF); violated when e is beyond hull facet (a, d, b)
-                    a = ia
-                    b = ib
-                    if ia == inf:
-                        a = ib
-                        b = ic
-                    elif ib == inf:
-                        a = ic
-                        b = ia
-                    o = _orient_w(p[a], p[d], p[b], p[e])
-                    if o == 2:
-                        code = 2
-                    elif o > 0:
-                        code = 1
-                else:
-                    s = _insphere_w(p[ia], p[ib], p[ic], p[d], p[e])
-                    if s == 2:
-                        code = 2
-                    elif s < 0:
-                        code = 1
-                    if store_extra >= wp.float64(0.0) and d < n and e < n:
-                        reach = radius[d] + radius[e] + store_extra
-                        de = p[d] - p[e]
-                        if wp.dot(de, de) < reach * reach:
-                            code = code | 4
-            face_out[t, k] = code
 
 
 # ----------------------------------------------------------------------------------------------

@@ -48,7 +48,9 @@ import numpy as np
 import warp as wp
 
 from . import flip_kernels as fk
-from .flip_kernels import INSPHERE_ERR, ORIENT_ERR
+from .flip_kernels import INSPHERE_ERR, ORIENT_ERR, _insphere_w, _orient_w
+
+wp.set_module_options({"enable_backward": False})
 
 FACE_IN = np.array([[3, 2, 1], [2, 3, 0], [3, 1, 0], [1, 2, 0]])
 "Face opposite vertex k of a positive tetrahedron, ordered so that orient(face, v_k) > 0."
@@ -196,6 +198,72 @@ def _folded(a, b, d, e) -> bool:
 
     sd, se = o2(d), o2(e)
     return not ((sd > 0 and se < 0) or (sd < 0 and se > 0))
+
+
+# ----------------------------------------------------------------------------------------------
+# The full pass (one thread per tetrahedron, on the simulation's device)
+
+
+@wp.kernel
+def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32),
+                alive: wp.array(dtype=wp.int32), face_in: wp.array2d(dtype=wp.int32),
+                p: wp.array(dtype=wp.vec3d), inf: int, n: int, radius: wp.array(dtype=wp.float64),
+                store_extra: wp.float64,
+                face_out: wp.array2d(dtype=wp.int32), tet_out: wp.array(dtype=wp.int32)):
+    """Per tetrahedron: tet_out = 0 positive, 1 not, 2 uncertain (finite ones). Per face (once, from the
+    lower tetrahedron id): face_out bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
+    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none). One thread per
+    tetrahedron id in `ids` (all of them, or those a flip pass touched)."""
+    t = ids[wp.tid()]
+    if alive[t] == 0:
+        return
+    v0 = tets[t, 0]
+    v1 = tets[t, 1]
+    v2 = tets[t, 2]
+    v3 = tets[t, 3]
+    if v0 != inf and v1 != inf and v2 != inf and v3 != inf:
+        o = _orient_w(p[v0], p[v1], p[v2], p[v3])
+        if o == 2:
+            tet_out[t] = 2
+        elif o < 0:
+            tet_out[t] = 1
+    for k in range(4):
+        nb = nbr[t, k]
+        if nb > t:
+            d = tets[t, k]
+            e = tets[nb, 0] + tets[nb, 1] + tets[nb, 2] + tets[nb, 3] - (v0 + v1 + v2 + v3) + d
+            ia = tets[t, face_in[k, 0]]
+            ib = tets[t, face_in[k, 1]]
+            ic = tets[t, face_in[k, 2]]
+            code = int(0)
+            if d != inf and e != inf:
+                if ia == inf or ib == inf or ic == inf:
+                    # rotate so that INF is last: (a, b, INF); violated when e is beyond hull facet (a, d, b)
+                    a = ia
+                    b = ib
+                    if ia == inf:
+                        a = ib
+                        b = ic
+                    elif ib == inf:
+                        a = ic
+                        b = ia
+                    o = _orient_w(p[a], p[d], p[b], p[e])
+                    if o == 2:
+                        code = 2
+                    elif o > 0:
+                        code = 1
+                else:
+                    s = _insphere_w(p[ia], p[ib], p[ic], p[d], p[e])
+                    if s == 2:
+                        code = 2
+                    elif s < 0:
+                        code = 1
+                    if store_extra >= wp.float64(0.0) and d < n and e < n:
+                        reach = radius[d] + radius[e] + store_extra
+                        de = p[d] - p[e]
+                        if wp.dot(de, de) < reach * reach:
+                            code = code | 4
+            face_out[t, k] = code
 
 
 # ----------------------------------------------------------------------------------------------
@@ -413,7 +481,7 @@ class FlipTriangulation:
         if self._face_in is None:
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
         if len(ids):
-            wp.launch(fk.scan_kernel, dim=len(ids), device=dev,
+            wp.launch(scan_kernel, dim=len(ids), device=dev,
                       inputs=[wp.array(ids.astype(np.int32), dtype=wp.int32, device=dev), tets, nbr, alive,
                               self._face_in, pts, self.inf, self.particle_count,
                               wp.array(rad, dtype=wp.float64, device=dev), wp.float64(extra)], outputs=[face, tet])
