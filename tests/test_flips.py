@@ -100,6 +100,26 @@ def test_repair_decides_ties_exactly_on_the_host(monkeypatch):
     assert asked and set(asked) <= {0, 1, 2}  # some questions reached the host
 
 
+@pytest.mark.parametrize("seed, sigma", [(7, 0.05), (2, 0.1), (5, 0.1)])
+def test_repair_through_slivers_that_turn_over(seed, sigma):
+    """A thin sheet moved by a good fraction of its spacing: nearly flat tetrahedra turn over on the way,
+    the repair halves its steps and undoes the untangle flips that did not help. Before session 9 these
+    repairs failed as 'inverted' (halvings counted over the whole path, failed untangle flips kept, their
+    tetrahedra inverted at the shorter step). The result is Delaunay with a fresh triangulation's edges."""
+    rng = np.random.default_rng(seed)
+    n = 400
+    x = np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 8, n), rng.normal(0, 0.05, n)])
+    cx = extended_complex(x, BACKEND, ring=8)
+    q = cx.points.copy()
+    q[:n] += rng.normal(0, sigma, (n, 3)) * [1, 1, 0.3]
+    ft = FlipTriangulation.from_complex(cx)
+    res = ft.repair(q, verify=True)
+    assert res.ok, res.reason
+    assert res.halvings > 0 and res.untangle_flips > 0
+    tets, _, _ = ft.finite()
+    assert edge_set(tets, len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
+
+
 def five_points(e_z: float) -> np.ndarray:
     """Triangle abc in z = 0, d above, e below at depth e_z (plus nothing else)."""
     return np.array([[0, 0, 0], [1, 0, 0], [0.3, 1, 0], [0.4, 0.35, 0.5], [0.45, 0.3, e_z]], float)

@@ -621,6 +621,22 @@ class FlipTriangulation:
         self._answers[n] = [kind, *ids, sign]
         self._state[fk.S_NANSWERS] = n + 1
 
+    def _snapshot(self, res: "RepairResult") -> tuple:
+        m = self.size
+        return m, self.tets[:m].copy(), self.nbr[:m].copy(), self.alive[:m].copy(), len(self.edge_log), res.untangle_flips
+
+    def _restore(self, snap: tuple, res: "RepairResult") -> None:
+        """Back to a `_snapshot` (the slots made since are dropped; slots are never reused, so the
+        snapshot's rows are all that changed below its size)."""
+        m, tets, nbr, alive, n_log, untangled = snap
+        self.tets[:m], self.nbr[:m], self.alive[:m] = tets, nbr, alive
+        self.alive[m:self.size] = 0
+        self.size = m
+        del self.edge_log[n_log:]
+        res.untangle_flips = untangled
+        self._codes = None
+        self.dirty = True
+
     def _untangle(self, res: "RepairResult", scanned: tuple, radius=None, store_extra: float = -1.0):
         """Remove inverted tetrahedra by flips whose new tetrahedra are all positive (a sliver of four
         nearly co-circular points can pass through flat between two checks: then the 3-2 flip on its edge
@@ -638,15 +654,18 @@ class FlipTriangulation:
             scanned = self.scan(radius, store_extra)
         return None if len(scanned[0]) else scanned
 
-    def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8,
+    def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8, max_substeps: int = 64,
                verify: bool = False, radius: np.ndarray | None = None, store_extra: float = -1.0) -> RepairResult:
         """Move the vertices to `points` (same count) and restore the Delaunay property by flips.
 
         A thin tetrahedron (a sliver of four nearly coplanar sheet particles) can turn over within one
         check interval. Moving the points along the straight path in smaller steps, a Delaunay sliver
         becomes non-Delaunay (its circumsphere swallows a neighbour) before it flattens, so the flips come
-        first: when some tetrahedron would be inverted at the target, the step is halved (up to
-        `max_halvings` times), then doubled again after each successful step.
+        first: when some tetrahedron would be inverted at the end of a step and the untangle flips cannot
+        take it out, those flips are undone and the step is halved (up to `max_halvings` times in a row),
+        then doubled again after each successful step; `max_substeps` bounds the scans of one repair.
+        (Before session 9 the halvings were counted over the whole path and the failed untangle flips
+        kept: about one repair in 15 on the sphere_bow preset failed as 'inverted' and rebuilt.)
         On failure (result.ok False) the triangulation is left in an unspecified state: rebuild it.
 
         radius, store_extra: also return the stored facets of `scan` at the end (result.stored).
@@ -659,21 +678,27 @@ class FlipTriangulation:
         res = RepairResult(ok=False)
         start = self.points.copy()
         target = np.asarray(points, np.float64)
-        s, step, halvings, steps = 0.0, 1.0, 0, 0
+        s, step, halvings, steps, run = 0.0, 1.0, 0, 0, 0
         while s < 1.0:
             s1 = min(1.0, s + step)
             self.points = target if s1 >= 1.0 else start + s1 * (target - start)
             scanned = self.scan(radius, store_extra)
             if len(scanned[0]):
+                # Untangle flips made at s1 that do not clear every inversion are undone: their tetrahedra
+                # are positive at s1 but can be inverted at the shorter step tried next.
+                before = self._snapshot(res)
                 scanned = self._untangle(res, scanned, radius, store_extra)
                 if scanned is None:
+                    self._restore(before, res)
                     self.points = start + s * (target - start) if s > 0 else start
                     halvings += 1
+                    run += 1
                     step *= 0.5
-                    if halvings > max_halvings:
+                    if run > max_halvings or steps + halvings >= max_substeps:
                         res.reason = "inverted"
                         break
                     continue
+            run = 0
             _, bad, stored = scanned
             steps += 1
             why = self._lawson(res, bad, max_flips)
