@@ -471,9 +471,10 @@ class FlipTriangulation:
             ids = ids[self.alive[ids] != 0]
         else:
             ids = np.arange(m)
-        tets = wp.array(self.tets[:m], dtype=wp.int32, device=dev)
-        nbr = wp.array(self.nbr[:m], dtype=wp.int32, device=dev)
-        alive = wp.array(self.alive[:m], dtype=wp.int32, device=dev)
+        on_host = wp.get_device(dev).is_cpu  # the host arrays as they are, else copied to the device
+        tets = wp.array(self.tets[:m], dtype=wp.int32, device=dev, copy=not on_host)
+        nbr = wp.array(self.nbr[:m], dtype=wp.int32, device=dev, copy=not on_host)
+        alive = wp.array(self.alive[:m], dtype=wp.int32, device=dev, copy=not on_host)
         pts = wp.array(np.concatenate([self._points, np.zeros((1, 3))]), dtype=wp.vec3d, device=dev)
         rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
         face = wp.zeros((m, 4), dtype=wp.int32, device=dev)
@@ -651,7 +652,7 @@ class FlipTriangulation:
             res.untangle_flips += made
             if status != fk.ST_DONE or not made:
                 return None
-            scanned = self.scan(radius, store_extra)
+            scanned = self.scan(radius, store_extra, only_new=True)  # same points: only the flips' tetrahedra
         return None if len(scanned[0]) else scanned
 
     def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8, max_substeps: int = 64,
