@@ -594,10 +594,11 @@ class DelaunayFinder(SkinFinder):
 
     def _apply_edge_log(self, log: list, model: Model) -> None:
         """Dynamic bonds after flips: + the particle edges made, - those removed, static edges never."""
-        if not log:
+        rows = np.concatenate(log).astype(np.int64) if log else np.zeros((0, 3), np.int64)
+        if not len(rows):
             return
         n = np.int64(model.particle_count)
-        sign, i, j = (np.array(c, np.int64) for c in zip(*log))
+        sign, i, j = rows.T
         sel = (i < n) & (j < n)
         sign, i, j = sign[sel], i[sel], j[sel]
         if not len(sign):

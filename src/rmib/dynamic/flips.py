@@ -349,8 +349,8 @@ class FlipTriangulation:
         self.alive = np.ones(len(all_tets), np.int32)
         "1 for a tetrahedron in the complex, 0 for one a flip replaced (its slot is not reused)."
         self.size = len(all_tets)
-        self.edge_log: list[tuple[int, int, int]] = []
-        "Edges the flips made (+1, i, j) and removed (-1, i, j), in order (the caller clears it)."
+        self.edge_log: list[np.ndarray] = []
+        "Edges the flips made (+1, i, j) and removed (-1, i, j): (m, 3) int32 rows, in order, one array per\n        kernel run (the caller clears it)."
         self.dirty = True  # changed since the last scan
         self._face_in = None
         self._face_in_cpu = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device="cpu")
@@ -596,7 +596,7 @@ class FlipTriangulation:
             st[fk.S_STATUS] = fk.ST_RUNNING
         self.size = int(st[fk.S_SIZE])
         n_log = int(st[fk.S_NLOG])
-        self.edge_log += [tuple(row) for row in self._log[:n_log].tolist()]
+        self.edge_log.append(self._log[:n_log].copy())
         if self.size != size0:
             self.dirty = True
         return status
