@@ -120,6 +120,24 @@ def test_repair_through_slivers_that_turn_over(seed, sigma):
     assert edge_set(tets, len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
 
 
+def test_repair_gives_up_cleanly():
+    """Over the flip budget the repair stops as 'budget' (one flip past it); a particle thrown outside the
+    far points' hull cannot be repaired and the repair gives up within its bound on sub-steps. Either
+    way the finder rebuilds."""
+    rng = np.random.default_rng(1)
+    x = sheet_points(400, rng)
+    cx = extended_complex(x, BACKEND, ring=8)
+    q = cx.points.copy()
+    q[:400] += rng.normal(0, 0.01, (400, 3))
+    res = FlipTriangulation.from_complex(cx).repair(q, max_flips=5)
+    assert (res.ok, res.reason, res.flips) == (False, "budget", 6)
+    q = cx.points.copy()
+    q[0, 0] = 3 * cx.points[400:, 0].max()
+    res = FlipTriangulation.from_complex(cx).repair(q, max_substeps=32)
+    assert not res.ok and res.reason in ("hull", "inverted")
+    assert res.steps + res.halvings <= 32
+
+
 def five_points(e_z: float) -> np.ndarray:
     """Triangle abc in z = 0, d above, e below at depth e_z (plus nothing else)."""
     return np.array([[0, 0, 0], [1, 0, 0], [0.3, 1, 0], [0.4, 0.35, 0.5], [0.45, 0.3, e_z]], float)

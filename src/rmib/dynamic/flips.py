@@ -655,7 +655,7 @@ class FlipTriangulation:
             scanned = self.scan(radius, store_extra, only_new=True)  # same points: only the flips' tetrahedra
         return None if len(scanned[0]) else scanned
 
-    def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8, max_substeps: int = 64,
+    def repair(self, points: np.ndarray, max_flips: int = 20000, max_halvings: int = 8, max_substeps: int = 32,
                verify: bool = False, radius: np.ndarray | None = None, store_extra: float = -1.0) -> RepairResult:
         """Move the vertices to `points` (same count) and restore the Delaunay property by flips.
 
@@ -664,7 +664,8 @@ class FlipTriangulation:
         becomes non-Delaunay (its circumsphere swallows a neighbour) before it flattens, so the flips come
         first: when some tetrahedron would be inverted at the end of a step and the untangle flips cannot
         take it out, those flips are undone and the step is halved (up to `max_halvings` times in a row),
-        then doubled again after each successful step; `max_substeps` bounds the scans of one repair.
+        then doubled again after each successful step; `max_substeps` bounds the sub-steps of one repair
+        (60 synthetic repairs of large motion needed at most 28, the preset's at most 7).
         (Before session 9 the halvings were counted over the whole path and the failed untangle flips
         kept: about one repair in 15 on the sphere_bow preset failed as 'inverted' and rebuilt.)
         On failure (result.ok False) the triangulation is left in an unspecified state: rebuild it.
