@@ -193,12 +193,39 @@ def triangulate_points(q: np.ndarray, backend: str, faces_out: list | None = Non
                 faces_out.append(_pairs_from_face2tet(tets, tri, f2t))
         return tets
     if backend == "scipy":
-        from scipy.spatial import Delaunay
+        from scipy.spatial import Delaunay, QhullError
 
-        return np.asarray(Delaunay(q, qhull_options="Qbb Qc Qz Q12").simplices, np.int32)
+        # Qhull's merging of nearly coplanar facets is what makes it slow on a sheet (6 s at 19k points
+        # against 0.3 s without, Q0). Without merging, float rounding can leave a few facets not locally
+        # Delaunay: exact flips (flips.py) fix those and check the result; only if that fails, merge.
+        try:
+            tets = _exact_by_flips(q, Delaunay(q, qhull_options="Qbb Qc Qz Q12 Q0").simplices, faces_out)
+        except QhullError:
+            tets = None
+        if tets is None:
+            tets = Delaunay(q, qhull_options="Qbb Qc Qz Q12").simplices
+        return np.asarray(tets, np.int32)
     if backend == "cgal":
         return _cgal_tets(q)
     raise ValueError(f"unknown Delaunay backend '{backend}'")
+
+
+def _exact_by_flips(q: np.ndarray, tets: np.ndarray, faces_out: list | None) -> np.ndarray | None:
+    """The Delaunay tetrahedra of q by exact predicates, from a triangulation that is nearly Delaunay (flip
+    repair in place, then `validate`: positive tetrahedra, locally Delaunay, volume of the convex hull);
+    None when that fails."""
+    from .flips import FlipTriangulation
+
+    try:
+        ft = FlipTriangulation(q, tets, len(q))
+    except ValueError:  # not a closed complex
+        return None
+    if not ft.repair(q, verify=True).ok:
+        return None
+    out, _, pairs = ft.finite()
+    if faces_out is not None:
+        faces_out.append(pairs)
+    return out
 
 
 def _pairs_from_face2tet(tets: np.ndarray, tri: np.ndarray, f2t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
