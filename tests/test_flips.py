@@ -138,6 +138,28 @@ def test_repair_gives_up_cleanly():
     assert res.steps + res.halvings <= 32
 
 
+def test_scipy_backend_is_exactly_delaunay(monkeypatch):
+    """The scipy backend runs Qhull without its merging of nearly coplanar facets (20x faster on a sheet)
+    and corrects the result by exact flips. On a sheet whose half is exactly flat (the undisturbed part of
+    a floating one), with the far points: the tetrahedra validate (positive, locally Delaunay by exact
+    predicates, the hull's volume) and are as many as merged Qhull's; when the flips cannot make the
+    result exact, merged Qhull's tetrahedra are returned."""
+    import rmib.dynamic.delaunay as delaunay
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(3)
+    n = 600
+    flat = rng.random(n) < 0.5
+    x = np.column_stack([rng.uniform(0, 30, n), rng.uniform(0, 20, n), np.where(flat, 0.0, rng.normal(0, 0.1, n))])
+    q = extended_complex(x, "scipy", ring=8).points
+    tets = triangulate_points(q, "scipy")
+    assert FlipTriangulation(q, tets, len(q)).validate() == ""
+    merged = Delaunay(q, qhull_options="Qbb Qc Qz Q12").simplices
+    assert len(tets) == len(merged)
+    monkeypatch.setattr(delaunay, "_exact_by_flips", lambda q, tets, faces_out: None)
+    assert edge_set(triangulate_points(q, "scipy"), len(q)) == edge_set(merged, len(q))
+
+
 def five_points(e_z: float) -> np.ndarray:
     """Triangle abc in z = 0, d above, e below at depth e_z (plus nothing else)."""
     return np.array([[0, 0, 0], [1, 0, 0], [0.3, 1, 0], [0.4, 0.35, 0.5], [0.45, 0.3, e_z]], float)
