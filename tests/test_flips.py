@@ -160,6 +160,31 @@ def test_scipy_backend_is_exactly_delaunay(monkeypatch):
     assert edge_set(triangulate_points(q, "scipy"), len(q)) == edge_set(merged, len(q))
 
 
+def test_edge_log_accounts_for_every_edge_change():
+    """The dynamic bonds are updated from the flips' edge log alone: the edges before, plus those logged as
+    made, minus those logged as removed (netted in order), are the edges after. The kernel starts with
+    room for 2 log rows and 0 spare tetrahedra, so it asks the host to grow both many times."""
+    rng = np.random.default_rng(2)
+    x = sheet_points(400, rng)
+    cx = extended_complex(x, BACKEND, ring=8)
+    q = cx.points.copy()
+    q[:400] += rng.normal(0, 0.01, (400, 3))
+    ft = FlipTriangulation.from_complex(cx)
+    ft._log = np.zeros((2, 3), np.int32)
+    before = edge_set(ft.finite()[0], len(q))
+    res = ft.repair(q)
+    assert res.ok and res.flips > 50 and len(ft._log) > 2
+    edges = set(before)
+    for sign, i, j in np.concatenate(ft.edge_log).tolist():
+        key = (min(i, j), max(i, j))
+        if sign > 0:
+            assert key not in edges
+            edges.add(key)
+        else:
+            edges.remove(key)
+    assert edges == edge_set(ft.finite()[0], len(q))
+
+
 def five_points(e_z: float) -> np.ndarray:
     """Triangle abc in z = 0, d above, e below at depth e_z (plus nothing else)."""
     return np.array([[0, 0, 0], [1, 0, 0], [0.3, 1, 0], [0.4, 0.35, 0.5], [0.45, 0.3, e_z]], float)
