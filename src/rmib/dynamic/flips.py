@@ -325,27 +325,36 @@ class FlipTriangulation:
         # the flip kernels' view: float64 rows + a dummy row for INF (its values are never used)
         self._pw = wp.array(np.concatenate([self._points, np.zeros((1, 3))]), dtype=wp.vec3d, device="cpu")
 
-    def __init__(self, points: np.ndarray, tets: np.ndarray, particle_count: int):
+    def __init__(self, points: np.ndarray, tets: np.ndarray, particle_count: int, neighbors: np.ndarray | None = None):
+        """neighbors: the tetrahedra's face adjacency (-1 on the hull) when known (a complex has it)."""
         self.points = np.asarray(points, np.float64)
         self.particle_count = int(particle_count)
         self.inf = len(self.points)
         tets = np.asarray(tets, np.int32).copy()
-        neg = orient_sign(*(self.points[tets[:, k]] for k in range(4))) < 0
-        tets[neg, 0], tets[neg, 1] = tets[neg, 1].copy(), tets[neg, 0].copy()  # TetGen's are positive already
         from .delaunay import face_neighbors
 
-        nb = face_neighbors(tets.astype(np.int32)).astype(np.int64)
+        nb = face_neighbors(tets) if neighbors is None else np.asarray(neighbors, np.int32).copy()
+        neg = orient_sign(*(self.points[tets[:, k]] for k in range(4))) < 0
+        # TetGen's are positive already; swapping vertices 0 and 1 swaps the faces opposite them
+        tets[neg, 0], tets[neg, 1] = tets[neg, 1].copy(), tets[neg, 0].copy()
+        nb[neg, 0], nb[neg, 1] = nb[neg, 1].copy(), nb[neg, 0].copy()
         t, k = np.nonzero(nb < 0)
         hull = tets[t[:, None], FACE_IN[k]]  # orient(hull facet, interior vertex) > 0
         # INF tetrahedron (f1, f0, f2, INF): the hull facet reversed, so INF sits on its outer side.
-        inf_tets = np.column_stack([hull[:, 1], hull[:, 0], hull[:, 2], np.full(len(hull), self.inf)])
-        all_tets = np.concatenate([tets, inf_tets])
+        inf_tets = np.column_stack([hull[:, 1], hull[:, 0], hull[:, 2], np.full(len(hull), self.inf)]).astype(np.int32)
+        # Their faces with INF meet each other (a small face sort); the one opposite INF is the hull facet.
+        inf_nb = face_neighbors(inf_tets)
+        if (inf_nb[:, :3] < 0).any() or (inf_nb[:, 3] >= 0).any():
+            raise ValueError("the triangulation's hull is not closed")
+        ids = len(tets) + np.arange(len(inf_tets), dtype=np.int32)
+        inf_nb[:, :3] += len(tets)
+        inf_nb[:, 3] = t
+        nb[t, k] = ids
         self.hull_count = len(inf_tets)
         # int32 throughout: the flip kernels work on these arrays in place
-        self.nbr = face_neighbors(all_tets.astype(np.int32)).astype(np.int32)
-        if (self.nbr < 0).any():
-            raise ValueError("the triangulation's hull is not closed")
-        self.tets = all_tets.astype(np.int32)
+        self.nbr = np.concatenate([nb, inf_nb]).astype(np.int32)
+        self.tets = np.concatenate([tets, inf_tets]).astype(np.int32)
+        all_tets = self.tets
         self.alive = np.ones(len(all_tets), np.int32)
         "1 for a tetrahedron in the complex, 0 for one a flip replaced (its slot is not reused)."
         self.size = len(all_tets)
@@ -369,7 +378,7 @@ class FlipTriangulation:
 
     @classmethod
     def from_complex(cls, cx) -> "FlipTriangulation":
-        return cls(cx.points, cx.tets, cx.particle_count)
+        return cls(cx.points, cx.tets, cx.particle_count, cx.neighbors)
 
     # -- storage -------------------------------------------------------------------------------
 
