@@ -14,9 +14,9 @@ its queue where it stopped. ST_GROW asks for more tetrahedron or log capacity in
 mutation goes through `_replace`, which refuses while a request is pending, so a facet is either flipped
 with all its predicates decided or not touched.
 
-The loop mirrors the reference order of the original Python implementation: a LIFO queue of faces, the
-faces that could not flip wait and are retried once others flipped, 2-3, 3-2, 4-4 flips as described in
-flips.py.
+The loop keeps the order of the Python loop it replaced in session 9 (a LIFO queue of faces; the faces
+that could not flip wait and are retried once others flipped; 2-3, 3-2 and 4-4 flips as described in
+flips.py), which gave identical flips, tetrahedra and edge logs on every input compared.
 """
 
 from __future__ import annotations
@@ -84,7 +84,6 @@ F_DEGENERATE = wp.constant(6)
 W_STAR = wp.constant(0)  # 4: tetrahedra around an edge
 W_OLD = wp.constant(4)  # 2: a 2-3 flip's old pair
 W_NEW = wp.constant(8)  # 16: new tetrahedra, 4 ids each
-W_IDS = wp.constant(24)  # unused slot kept for alignment
 W_DEG3 = wp.constant(28)  # 6: edges (u, v) of degree 3
 W_OKEY = wp.constant(40)  # 48: outer face keys (sorted triples)
 W_ONB = wp.constant(88)  # 16: their outer neighbours
