@@ -24,6 +24,9 @@ KERNEL_MODULES = [
     "rmib.solvers.graph",
     "rmib.solvers.integrate",
 ]
+CPU_ONLY_MODULES = ["rmib.dynamic.flip_kernels"]
+"""Kernels launched on the CPU whatever the device (the serial flip loop, flips.py): a GPU run never
+loads them, and NVRTC takes ~1 min over their one large kernel."""
 ARCH = 90
 
 
@@ -62,4 +65,4 @@ def test_the_list_is_complete():
     src = Path(importlib.import_module("rmib").__file__).parent
     found = sorted("rmib." + ".".join(p.relative_to(src).with_suffix("").parts)
                    for p in src.rglob("*.py") if "@wp.kernel" in p.read_text())
-    assert found == sorted(KERNEL_MODULES)
+    assert found == sorted(KERNEL_MODULES + CPU_ONLY_MODULES)
