@@ -163,7 +163,7 @@ def test_scipy_backend_is_exactly_delaunay(monkeypatch):
 def test_edge_log_accounts_for_every_edge_change():
     """The dynamic bonds are updated from the flips' edge log alone: the edges before, plus those logged as
     made, minus those logged as removed (netted in order), are the edges after. The kernel starts with
-    room for 2 log rows and 0 spare tetrahedra, so it asks the host to grow both many times."""
+    room for 2 log rows, 0 spare tetrahedra and no spare queue, so it asks the host to grow all three."""
     rng = np.random.default_rng(2)
     x = sheet_points(400, rng)
     cx = extended_complex(x, BACKEND, ring=8)
@@ -171,9 +171,10 @@ def test_edge_log_accounts_for_every_edge_change():
     q[:400] += rng.normal(0, 0.01, (400, 3))
     ft = FlipTriangulation.from_complex(cx)
     ft._log = np.zeros((2, 3), np.int32)
+    ft.queue_spare = 0
     before = edge_set(ft.finite()[0], len(q))
     res = ft.repair(q)
-    assert res.ok and res.flips > 50 and len(ft._log) > 2
+    assert res.ok and res.flips > 50 and len(ft._log) > 2 and ft._queue.shape[1] > res.violated
     edges = set(before)
     for sign, i, j in np.concatenate(ft.edge_log).tolist():
         key = (min(i, j), max(i, j))

@@ -60,6 +60,8 @@ S_ITEM = wp.constant(24)
 S_UNTANGLED = wp.constant(25)
 S_LOG_CAP = wp.constant(26)
 STATE_SIZE = 32
+QUEUE_MARGIN = wp.constant(16)
+"Room a flip needs in its queue row: it queues at most 16 faces (a 4-4 flip: 8 on its cavity's boundary, 8\nbetween its new tetrahedra); the loop asks for more (ST_GROW) before a flip that might not fit."
 
 # state[S_STATUS]
 ST_RUNNING = wp.constant(0)
@@ -645,6 +647,9 @@ def lawson_kernel(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int
             if not violated:
                 state[S_QLEN + cur] = n - 1
                 continue
+            if n - 1 + QUEUE_MARGIN > queue.shape[1] or state[S_QLEN + 1 - cur] >= queue.shape[1]:
+                state[S_STATUS] = ST_GROW  # room for what this face may queue, before it flips
+                return
             kind = _try_flip(tets, nbr, alive, p, inf, face_in, answers, state, work, edge_log, t, k)
             if state[S_STATUS] != ST_RUNNING:
                 return
@@ -703,15 +708,16 @@ def untangle_kernel(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.i
                     p: wp.array(dtype=wp.vec3d), inf: int, face_in: wp.array2d(dtype=wp.int32),
                     answers: wp.array2d(dtype=wp.int32), state: wp.array(dtype=wp.int32),
                     work: wp.array(dtype=wp.int32), edge_log: wp.array2d(dtype=wp.int32),
-                    inverted: wp.array(dtype=wp.int32)):
-    """One round over the inverted tetrahedra: take each out by the 3-2 flip of one of its edges of degree 3
-    or a 2-3 flip with a neighbour, when the new tetrahedra are positive; S_UNTANGLED counts them."""
+                    queue: wp.array2d(dtype=wp.int32)):
+    """One round over the inverted tetrahedra queue[0, :S_QLEN]: take each out by the 3-2 flip of one of its
+    edges of degree 3 or a 2-3 flip with a neighbour, when the new tetrahedra are positive; S_UNTANGLED
+    counts them."""
     while state[S_STATUS] == ST_RUNNING:
         i = state[S_ITEM]
-        if i >= inverted.shape[0]:
+        if i >= state[S_QLEN]:
             state[S_STATUS] = ST_DONE
             return
-        t = inverted[i]
+        t = queue[0, i]
         if alive[t] == 1:
             v0 = tets[t, 0]
             v1 = tets[t, 1]

@@ -576,13 +576,21 @@ class FlipTriangulation:
 
     # -- the compiled flip loop (flip_kernels.py) ---------------------------------------------------
 
-    def _run_loop(self, kernel, last_input, counters: dict) -> int:
+    queue_spare = 1024
+    "Queue room beyond the faces a flip loop starts from (it grows when the loop asks)."
+
+    def _run_loop(self, kernel, faces: np.ndarray, counters: dict) -> int:
         """Run one of the flip kernels (on the CPU, in place on the host arrays) to its end, deciding the
         predicates it asks about exactly and growing the arrays when it asks; returns its final status.
+        faces: the first row of its queue (faces 4 t + k, or tetrahedra for the untangle round);
         counters: state fields to start from (the others start at 0)."""
+        if self._queue.shape[1] < len(faces) + self.queue_spare:
+            self._queue = np.zeros((2, len(faces) + self.queue_spare), np.int32)
+        self._queue[0, :len(faces)] = faces
         st = self._state
         st[:] = 0
         st[fk.S_SIZE], st[fk.S_CAP], st[fk.S_LOG_CAP] = self.size, len(self.tets), len(self._log)
+        st[fk.S_QLEN] = len(faces)
         for key, value in counters.items():
             st[key] = value
         size0 = self.size
@@ -590,7 +598,7 @@ class FlipTriangulation:
             wp.launch(kernel, dim=1, device="cpu",
                       inputs=[self._wrap(self.tets), self._wrap(self.nbr), self._wrap(self.alive), self._pw,
                               self.inf, self._face_in_cpu, self._wrap(self._answers), self._wrap(st),
-                              self._wrap(self._work), self._wrap(self._log), last_input])
+                              self._wrap(self._work), self._wrap(self._log), self._wrap(self._queue)])
             status = int(st[fk.S_STATUS])
             if status == fk.ST_NEED_EXACT:
                 self._answer(st[fk.S_REQ:fk.S_REQ + 6].tolist())
@@ -599,6 +607,8 @@ class FlipTriangulation:
                 self._grow(64)
                 if st[fk.S_NLOG] + 2 > len(self._log):
                     self._log = np.concatenate([self._log, np.zeros_like(self._log)])
+                if max(st[fk.S_QLEN], st[fk.S_QLEN + 1]) + fk.QUEUE_MARGIN > self._queue.shape[1]:
+                    self._queue = np.concatenate([self._queue, np.zeros_like(self._queue)], axis=1)
                 st[fk.S_CAP], st[fk.S_LOG_CAP] = len(self.tets), len(self._log)
             else:
                 break
@@ -656,7 +666,7 @@ class FlipTriangulation:
             inv = scanned[0]
             if not len(inv):
                 return scanned
-            status = self._run_loop(fk.untangle_kernel, wp.array(inv.astype(np.int32), dtype=wp.int32, device="cpu"), {})
+            status = self._run_loop(fk.untangle_kernel, inv.astype(np.int32), {})
             made = int(self._state[fk.S_UNTANGLED])
             res.untangle_flips += made
             if status != fk.ST_DONE or not made:
@@ -739,13 +749,8 @@ class FlipTriangulation:
         why it could not."""
         res.violated = max(res.violated, len(bad[0]))
         faces = (4 * np.asarray(bad[0], np.int64) + np.asarray(bad[1], np.int64)).astype(np.int32)
-        # Each flip queues at most 16 faces (a 4-4 flip: 8 on its cavity's boundary, 8 between its new ones).
-        need = len(faces) + 16 * (max_flips + 2)
-        if self._queue.shape[1] < need:
-            self._queue = np.zeros((2, need), np.int32)
-        self._queue[0, :len(faces)] = faces
-        status = self._run_loop(fk.lawson_kernel, self._wrap(self._queue),
-                                {fk.S_QLEN: len(faces), fk.S_PROGRESS: 1, fk.S_MAX_FLIPS: max_flips,
+        status = self._run_loop(fk.lawson_kernel, faces,
+                                {fk.S_PROGRESS: 1, fk.S_MAX_FLIPS: max_flips,
                                  fk.S_FLIPS: res.flips, fk.S_F23: res.flips23, fk.S_F32: res.flips32,
                                  fk.S_F44: res.flips44})
         st = self._state
