@@ -1,6 +1,6 @@
 """How often a run updates its contact candidates on the host, from the counters its checkpoints keep.
 
-    python benchmarks/host_work_rates.py RUN_DIR_OR_CHECKPOINT ... [--duration 70] [--tail 10] [--out JSON]
+    python benchmarks/host_work_rates.py RUN_DIR_OR_CHECKPOINT ... [BASE,RUN_DIR ...] [--duration 70] [--tail 10] [--out JSON]
 
 Every checkpoint stores the candidate counters (rebuilds, flip repairs, fallbacks, checks; see
 Simulation.CANDIDATE_COUNTERS) at its time, so the checkpoints of one run (or of a run and its restarts)
@@ -8,6 +8,8 @@ give the updates per interval of simulated time. These counts are the device-ind
 candidate host work: benchmarks/gpu.py times one repair and one rebuild on the machine it runs on and
 multiplies (`sphere_bow_70s_host`). Counts past the last checkpoint, up to --duration, are extrapolated at
 the mean rate of the last --tail seconds measured; the JSON says how much of the total that is.
+BASE,RUN_DIR: the part after checkpoint BASE rerun (RUN_DIR restarted from BASE, e.g. with newer code)
+replaces the rows after BASE's time (`collect`).
 Default output: benchmarks/results/sphere_bow-host-work.json.
 """
 
@@ -34,15 +36,39 @@ def checkpoint_counters(path: Path) -> dict:
     return row
 
 
-def collect(sources: list[str]) -> list[dict]:
-    paths = []
-    for src in map(Path, sources):
-        paths += sorted(src.glob("checkpoints/checkpoint_*.h5")) if src.is_dir() else [src]
+CUMULATIVE = ("repair_count", "rebuild_count", "fallback_count", "flip_count", "check_count", "bytes_moved")
+"Counters that add up over a run (max_count does not): the ones a segment's rebase shifts."
+
+
+def _run_rows(paths: list[Path]) -> list[dict]:
+    files = []
+    for src in paths:
+        files += sorted(src.glob("checkpoints/checkpoint_*.h5")) if src.is_dir() else [src]
     rows = {}
-    for p in paths:
+    for p in files:
         row = checkpoint_counters(p)
         rows[round(row["time"], 3)] = row  # a restart's first checkpoint repeats the last one's time
     return [rows[t] for t in sorted(rows)]
+
+
+def collect(sources: list[str]) -> list[dict]:
+    """The checkpoints' counters in time order. Plain sources (run directories or checkpoint files) are
+    one run. A comma-joined source "BASE,RUN..." is a segment: a run restarted from checkpoint BASE (say
+    with newer code) that replaces everything after BASE's time, its counters shifted to continue from
+    where the rows so far stood at that time (so the rows read as one run made of the segments)."""
+    plain = [Path(s) for s in sources if "," not in s]
+    rows = _run_rows(plain) if plain else []
+    for seg in (s for s in sources if "," in s):
+        base, *runs = (Path(p) for p in seg.split(","))
+        b = _run_rows([base])[0]
+        before = [r for r in rows if r["time"] <= b["time"] + 1e-3]
+        if rows and (not before or abs(before[-1]["time"] - b["time"]) > 1e-3):
+            sys.exit(f"host_work_rates: segment {seg}: no row at its base time {b['time']:.3f} s to continue from")
+        at = before[-1] if before else b
+        shift = {k: at[k] - b[k] for k in CUMULATIVE}
+        later = [r for r in _run_rows(runs) if r["time"] > b["time"] + 1e-3]
+        rows = before + [{**r, **{k: r[k] + shift[k] for k in CUMULATIVE}} for r in later]
+    return rows
 
 
 def rates(rows: list[dict], duration: float, tail: float) -> dict:
@@ -71,7 +97,8 @@ def rates(rows: list[dict], duration: float, tail: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("sources", nargs="+", help="run directories (their checkpoints/) or checkpoint files, one run")
+    ap.add_argument("sources", nargs="+", help="run directories (their checkpoints/) or checkpoint files, one run; "
+                    "BASE,RUN...: a segment restarted from checkpoint BASE (collect)")
     ap.add_argument("--duration", type=float, default=70.0)
     ap.add_argument("--tail", type=float, default=10.0)
     ap.add_argument("--note", default="", help="what the run was (backend, dt, machine), kept in the JSON")

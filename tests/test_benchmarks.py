@@ -108,3 +108,25 @@ def test_host_work_rates_from_checkpoint_counters(tmp_path):
     assert abs(p["repairs"] - (85 + 40 * 4.0)) < 1e-5 and abs(p["rebuilds"] - (4 + 40 * 0.15)) < 1e-5
     assert abs(p["extrapolated_share_repairs"] - 160 / 245) < 1e-6
     assert abs(p["flips"] - (7 * 85 + 40 * 7 * 4.0)) < 1e-4  # the flips go with the repairs (7 each here)
+
+    # Reruns with other code: one from the 10 s checkpoint to 20 s (12 repairs), one from the original 20 s
+    # checkpoint to 30 s (25 repairs, 1 rebuild). A restart's counters continue from its base checkpoint's;
+    # each rerun replaces the rows after its base, shifted to continue from the rows so far.
+    def rerun(name, rows_):
+        d = tmp_path / name / "checkpoints"
+        d.mkdir(parents=True)
+        for k, (t, rebuilds, repairs) in enumerate(rows_):
+            with h5py.File(d / f"checkpoint_{k:010d}.h5", "w") as f:
+                f["state/clock"] = np.array([t])
+                f["extra/candidates/stats"] = np.array([rebuilds, 0, 0, 0, repairs, 0, 0])
+                f.attrs["dt"] = 1e-5
+        return tmp_path / name
+
+    first = rerun("rerun1", [(10.0, 1, 5), (20.0, 1, 17)])
+    second = rerun("rerun2", [(20.0, 3, 35), (30.0, 4, 60)])
+    base10, base20 = sorted(run.glob("*.h5"))[1], sorted(run.glob("*.h5"))[3]
+    rows = hw.collect([str(tmp_path / "run"), f"{base10},{first}", f"{base20},{second}"])
+    assert [round(r["time"], 3) for r in rows] == [0.0, 10.0, 20.0, 30.0]
+    out = hw.rates(rows, duration=70.0, tail=20.0)
+    assert [(i["repair_count"], i["rebuild_count"]) for i in out["intervals"]] == [(5, 0), (12, 0), (25, 1)]
+    assert out["measured"]["repairs"] == 42 and out["measured"]["rebuilds"] == 2
