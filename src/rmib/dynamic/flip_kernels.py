@@ -61,7 +61,8 @@ S_UNTANGLED = wp.constant(25)
 S_LOG_CAP = wp.constant(26)
 STATE_SIZE = 32
 QUEUE_MARGIN = wp.constant(16)
-"Room a flip needs in its queue row: it queues at most 16 faces (a 4-4 flip: 8 on its cavity's boundary, 8\nbetween its new tetrahedra); the loop asks for more (ST_GROW) before a flip that might not fit."
+"""Room a flip needs in its queue row: it queues at most 16 faces (a 4-4 flip: 8 on its cavity's boundary, 8
+between its new tetrahedra); the loop asks for more (ST_GROW) before a flip that might not fit."""
 
 # state[S_STATUS]
 ST_RUNNING = wp.constant(0)
@@ -232,6 +233,17 @@ def _sorted3(a: int, b: int, c: int):
 
 
 @wp.func
+def _hull_edge(a: int, b: int, c: int, inf: int):
+    """A face (a, b, c) that holds INF, rotated cyclically so that INF is last: its (a, b). The face of an
+    INF tetrahedron (a, b, INF, d) is violated when the apex beyond lies outside hull facet (a, d, b)."""
+    if a == inf:
+        return wp.vec2i(b, c)
+    if b == inf:
+        return wp.vec2i(c, a)
+    return wp.vec2i(a, b)
+
+
+@wp.func
 def _put(work: wp.array(dtype=wp.int32), slot: int, tets: wp.array2d(dtype=wp.int32), t: int, w: int, e: int):
     """New tetrahedron in work slot `slot`: t with vertex w replaced by e (keeps its orientation)."""
     for i in range(4):
@@ -256,19 +268,12 @@ def _facet_violated(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.i
     b = tets[t, face_in[k, 1]]
     c = tets[t, face_in[k, 2]]
     if a == inf or b == inf or c == inf:
-        aa = a
-        bb = b
-        if a == inf:
-            aa = b
-            bb = c
-        elif b == inf:
-            aa = c
-            bb = a
-        o = _orient(p, answers, state, aa, d, bb, e)
+        ab = _hull_edge(a, b, c, inf)
+        o = _orient(p, answers, state, ab[0], d, ab[1], e)
         if o > 0:
             return True
         if o == 0:
-            return _answer(answers, state, Q_FOLDED, aa, bb, d, e, -1) == 1
+            return _answer(answers, state, Q_FOLDED, ab[0], ab[1], d, e, -1) == 1
         return False
     s = _insphere_w(p[a], p[b], p[c], p[d], p[e])
     if s == 2:
@@ -317,6 +322,25 @@ def _edge_star(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32)
 
 
 @wp.func
+def _put_key(work: wp.array(dtype=wp.int32), keys_at: int, used_at: int, i: int, key: wp.vec3i):
+    """Store face key i (a sorted triple) of a list in work, not yet used."""
+    for c in range(3):
+        work[keys_at + 3 * i + c] = key[c]
+    work[used_at + i] = 0
+
+
+@wp.func
+def _take_key(work: wp.array(dtype=wp.int32), keys_at: int, used_at: int, count: int, key: wp.vec3i):
+    """The first unused key equal to `key` among the `count` of a list in work, marked used; or -1."""
+    for o in range(count):
+        if (work[used_at + o] == 0 and work[keys_at + 3 * o] == key[0] and work[keys_at + 3 * o + 1] == key[1]
+                and work[keys_at + 3 * o + 2] == key[2]):
+            work[used_at + o] = 1
+            return o
+    return -1
+
+
+@wp.func
 def _replace(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32), alive: wp.array(dtype=wp.int32),
              face_in: wp.array2d(dtype=wp.int32), state: wp.array(dtype=wp.int32), work: wp.array(dtype=wp.int32),
              old_at: int, n_old: int, n_new: int):
@@ -337,10 +361,8 @@ def _replace(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32), 
                     inside = True
             if not inside:
                 key = _sorted3(tets[t, face_in[k, 0]], tets[t, face_in[k, 1]], tets[t, face_in[k, 2]])
-                for i in range(3):
-                    work[W_OKEY + 3 * n_outer + i] = key[i]
+                _put_key(work, W_OKEY, W_OUSED, n_outer, key)
                 work[W_ONB + n_outer] = nb
-                work[W_OUSED + n_outer] = 0
                 n_outer += 1
     n_inner = int(0)
     n_link = int(0)
@@ -348,34 +370,21 @@ def _replace(tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32), 
         for k in range(4):
             key = _sorted3(work[W_NEW + 4 * j + face_in[k, 0]], work[W_NEW + 4 * j + face_in[k, 1]],
                            work[W_NEW + 4 * j + face_in[k, 2]])
-            found = int(-1)
-            for o in range(n_outer):
-                if (found == -1 and work[W_OUSED + o] == 0 and work[W_OKEY + 3 * o] == key[0]
-                        and work[W_OKEY + 3 * o + 1] == key[1] and work[W_OKEY + 3 * o + 2] == key[2]):
-                    found = o
+            # an outer face first (kind 0), else a face of an earlier new tetrahedron (kind 1), else keep it
+            kind = int(0)
+            found = _take_key(work, W_OKEY, W_OUSED, n_outer, key)
+            if found < 0:
+                kind = 1
+                found = _take_key(work, W_IKEY, W_IUSED, n_inner, key)
             if found >= 0:
-                work[W_OUSED + found] = 1
                 work[W_LINK + 3 * n_link] = 4 * j + k
-                work[W_LINK + 3 * n_link + 1] = 0
+                work[W_LINK + 3 * n_link + 1] = kind
                 work[W_LINK + 3 * n_link + 2] = found
                 n_link += 1
             else:
-                for o in range(n_inner):
-                    if (found == -1 and work[W_IUSED + o] == 0 and work[W_IKEY + 3 * o] == key[0]
-                            and work[W_IKEY + 3 * o + 1] == key[1] and work[W_IKEY + 3 * o + 2] == key[2]):
-                        found = o
-                if found >= 0:
-                    work[W_IUSED + found] = 1
-                    work[W_LINK + 3 * n_link] = 4 * j + k
-                    work[W_LINK + 3 * n_link + 1] = 1
-                    work[W_LINK + 3 * n_link + 2] = found
-                    n_link += 1
-                else:
-                    for i in range(3):
-                        work[W_IKEY + 3 * n_inner + i] = key[i]
-                    work[W_IJK + n_inner] = 4 * j + k
-                    work[W_IUSED + n_inner] = 0
-                    n_inner += 1
+                _put_key(work, W_IKEY, W_IUSED, n_inner, key)
+                work[W_IJK + n_inner] = 4 * j + k
+                n_inner += 1
     for o in range(n_outer):
         if work[W_OUSED + o] == 0:
             return 0  # e.g. a 2-3 flip next to an edge of degree 3: it would duplicate a tetrahedron

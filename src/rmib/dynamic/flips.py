@@ -3,16 +3,17 @@
 When the device check flags, the particles have moved a little since the last triangulation. Instead of
 triangulating again, `FlipTriangulation.repair(points)` restores the Delaunay property by Lawson flips:
 
-1. one full pass (`scan`, a Warp kernel on the simulation's device) finds every facet that is not locally Delaunay at the
-   new positions and every tetrahedron that turned over;
+1. one full pass (`scan`, a Warp kernel on the simulation's device) finds every facet that is not locally
+   Delaunay at the new positions and every tetrahedron that turned over;
 2. turned-over tetrahedra (slivers of four nearly co-circular sheet particles pass through flat quickly)
    are taken out by a 3-2 flip on one of their edges of degree 3 or a 2-3 flip with a neighbour, when all
-   new tetrahedra are positive (`_untangle`, flip_kernels.untangle_kernel); if that fails the points are moved along the straight path
-   in halved steps, so that the Delaunay flips come before the inversion (a Delaunay tetrahedron becomes
-   non-Delaunay before it flattens unless it is exactly co-circular);
-3. a queue flips the violated facets (flip_kernels.lawson_kernel, compiled, one CPU thread): 2-3 when the two tetrahedra's union is convex across the facet
-   (all three new tetrahedra strictly positive), 3-2 when an edge of the facet has degree 3 and both new
-   tetrahedra are positive; each flip queues the faces on the boundary of its cavity;
+   new tetrahedra are positive (`_untangle`, flip_kernels.untangle_kernel); if that fails the points are
+   moved along the straight path in halved steps, so that the Delaunay flips come before the inversion (a
+   Delaunay tetrahedron becomes non-Delaunay before it flattens unless it is exactly co-circular);
+3. a queue flips the violated facets (flip_kernels.lawson_kernel, compiled, one CPU thread): 2-3 when the
+   two tetrahedra's union is convex across the facet (all three new tetrahedra strictly positive), 3-2 when
+   an edge of the facet has degree 3 and both new tetrahedra are positive; each flip queues the faces on
+   the boundary of its cavity;
    When the 2-3 flip would make a flat tetrahedron (d, e and an edge uv of the facet coplanar, as in the
    flat, undisturbed part of a floating sheet), a 4-4 flip swaps uv for de if uv has degree 4;
 4. a facet that can be none of these (non-convex with degree > 3, or coplanar with uv of degree > 4)
@@ -34,8 +35,9 @@ hull; positive tetrahedra then tile it exactly once, and locally Delaunay everyw
 
 Predicates: orientation and insphere in float64 with a static error bound (Shewchuk's bounds, x50); the
 few values within the bound are decided in exact integer arithmetic (`_ints`: float64 inputs are exact
-binary fractions); the compiled flip loop asks the host for those (flip_kernels.py). An exact zero is a tie: a co-spherical facet is not violated (either diagonal is
-Delaunay), a zero orientation makes a flip invalid (degenerate).
+binary fractions); the compiled flip loop asks the host for those (flip_kernels.py). An exact zero is a
+tie: a co-spherical facet is not violated (either diagonal is Delaunay), a zero orientation makes a flip
+invalid (degenerate).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ import numpy as np
 import warp as wp
 
 from . import flip_kernels as fk
-from .flip_kernels import INSPHERE_ERR, ORIENT_ERR, _insphere_w, _orient_w
+from .flip_kernels import INSPHERE_ERR, ORIENT_ERR, _hull_edge, _insphere_w, _orient_w
 
 wp.set_module_options({"enable_backward": False})
 
@@ -238,16 +240,8 @@ def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32),
             code = int(0)
             if d != inf and e != inf:
                 if ia == inf or ib == inf or ic == inf:
-                    # rotate so that INF is last: (a, b, INF); violated when e is beyond hull facet (a, d, b)
-                    a = ia
-                    b = ib
-                    if ia == inf:
-                        a = ib
-                        b = ic
-                    elif ib == inf:
-                        a = ic
-                        b = ia
-                    o = _orient_w(p[a], p[d], p[b], p[e])
+                    ab = _hull_edge(ia, ib, ic, inf)  # violated when e is beyond hull facet (a, d, b)
+                    o = _orient_w(p[ab[0]], p[d], p[ab[1]], p[e])
                     if o == 2:
                         code = 2
                     elif o > 0:
@@ -359,7 +353,8 @@ class FlipTriangulation:
         "1 for a tetrahedron in the complex, 0 for one a flip replaced (its slot is not reused)."
         self.size = len(all_tets)
         self.edge_log: list[np.ndarray] = []
-        "Edges the flips made (+1, i, j) and removed (-1, i, j): (m, 3) int32 rows, in order, one array per\n        kernel run (the caller clears it)."
+        """Edges the flips made (+1, i, j) and removed (-1, i, j): (m, 3) int32 rows, in order, one array per
+        kernel run (the caller clears it)."""
         self.dirty = True  # changed since the last scan
         self._face_in = None
         self._face_in_cpu = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device="cpu")
@@ -374,7 +369,8 @@ class FlipTriangulation:
         tetrahedron costs a few megabytes each way instead of milliseconds of one CPU core)."""
         self._exact_cache: dict = {}
         self._codes = None
-        "(size, ids of the tetrahedra with a code, their face codes, their tet codes, store_extra) of the last\n        full scan, for `scan(only_new=True)`."
+        """(size, ids of the tetrahedra with a code, their face codes, their tet codes, store_extra) of the last
+        full scan, for `scan(only_new=True)`."""
 
     @classmethod
     def from_complex(cls, cx) -> "FlipTriangulation":
