@@ -346,12 +346,11 @@ class FlipTriangulation:
         nb[t, k] = ids
         self.hull_count = len(inf_tets)
         # int32 throughout: the flip kernels work on these arrays in place
-        self.nbr = np.concatenate([nb, inf_nb]).astype(np.int32)
-        self.tets = np.concatenate([tets, inf_tets]).astype(np.int32)
-        all_tets = self.tets
-        self.alive = np.ones(len(all_tets), np.int32)
+        self.nbr = np.concatenate([nb, inf_nb])
+        self.tets = np.concatenate([tets, inf_tets])
+        self.alive = np.ones(len(self.tets), np.int32)
         "1 for a tetrahedron in the complex, 0 for one a flip replaced (its slot is not reused)."
-        self.size = len(all_tets)
+        self.size = len(self.tets)
         self.edge_log: list[np.ndarray] = []
         """Edges the flips made (+1, i, j) and removed (-1, i, j): (m, 3) int32 rows, in order, one array per
         kernel run (the caller clears it)."""
@@ -394,7 +393,7 @@ class FlipTriangulation:
 
     def _ext_points(self) -> np.ndarray:
         """Points with a dummy row for INF (so index arrays can include it; its values are never used)."""
-        return np.concatenate([self.points, np.zeros((1, 3))])
+        return self._pw.numpy()
 
     def compact(self) -> None:
         keep = np.nonzero(self.alive[:self.size])[0]
@@ -480,7 +479,7 @@ class FlipTriangulation:
         tets = wp.array(self.tets[:m], dtype=wp.int32, device=dev, copy=not on_host)
         nbr = wp.array(self.nbr[:m], dtype=wp.int32, device=dev, copy=not on_host)
         alive = wp.array(self.alive[:m], dtype=wp.int32, device=dev, copy=not on_host)
-        pts = wp.array(np.concatenate([self._points, np.zeros((1, 3))]), dtype=wp.vec3d, device=dev)
+        pts = self._pw if on_host else self._pw.to(dev)
         rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
         face = wp.zeros((m, 4), dtype=wp.int32, device=dev)
         tet = wp.zeros(m, dtype=wp.int32, device=dev)
