@@ -255,6 +255,22 @@ def projected_host_s(costs: dict, rates_path: Path = HOST_WORK_RATES) -> dict | 
             "host_s": host}
 
 
+def overlap_compare(sim, device: str, duration: float) -> dict:
+    """bench_overlap.run_mode both ways from a checkpoint of `sim`; the speedup of the overlapped wall."""
+    import tempfile
+
+    from bench_overlap import run_mode
+    from rmib.io.checkpoint import write_checkpoint
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_checkpoint(Path(tmp) / "overlap.h5", sim)
+        runs = {("overlap" if on else "serial"): run_mode(str(path), on, duration, None, device) for on in (False, True)}
+    for r in runs.values():
+        r["steps_per_s"] = r["steps"] / r["wall_s"]
+    return {**runs, "speedup": runs["serial"]["wall_s"] / runs["overlap"]["wall_s"],
+            "same_state": runs["serial"]["state_sha256"] == runs["overlap"]["state_sha256"]}
+
+
 def copy_bandwidth(device: str, small: bool) -> float:
     n = (64 if small else 1024) * 2**20 // 4
     a = wp.zeros(n, dtype=float, device=device)
@@ -356,6 +372,10 @@ def main() -> None:
     result["sphere_bow_70s_stepping_s"] = stepping
     result["sphere_bow_70s_host"] = host
     result["sphere_bow_70s_projected_s"] = stepping + (host["host_s"] if host else 0.0)
+    # Candidate updates overlapped with stepping (contact.overlap_updates) against serial ones, from the same
+    # state (a checkpoint of this one, restarted twice) in the runner's calls (a load row apart): the wall of each and
+    # how many blocks the device stepped while the host repaired (benchmarks/bench_overlap.py).
+    result["sphere_bow_overlap"] = overlap_compare(sim, device, 0.05 if args.small else 1.0)
     # The launch floor: what the step's launches cost with empty kernels (explains a missed steps/s target).
     launches = launches_per_step(sim)
     empty, small_kernel = node_cost_s(device, 1), node_cost_s(device, sim.model.particle_count)
@@ -414,6 +434,11 @@ def main() -> None:
     print(f"launch floor: {lf['launches_per_step']} launches/step x {1e6 * lf['s_per_node_dim_particles']:.2f} us "
           f"(trivial kernel over {lf['particles']:,} threads; {1e6 * lf['s_per_node_dim1']:.2f} us over 1) = "
           f"{lf['floor_steps_per_s']:.3g} steps/s at most, {100 * lf['share_of_step']:.0f} % of the measured step")
+    ov = result["sphere_bow_overlap"]
+    print(f"overlapped candidate updates: {ov['overlap']['steps_per_s']:.3g} against {ov['serial']['steps_per_s']:.3g} "
+          f"steps/s serial (x{ov['speedup']:.2f}) over {ov['serial']['steps']:,} steps; "
+          f"{ov['overlap']['overlap_count']} updates overlapped, {ov['overlap']['overlap_blocks']} blocks stepped "
+          f"meanwhile, {ov['overlap']['overlap_stops']} stopped by the margin", flush=True)
     hb = result["host_between_replays"]
     print(f"host between replays: {hb['replays']} replays ran {hb['blocks_replayed']} blocks of "
           f"{hb['steps_per_check']} steps (device loop: {hb['looped']}); {1e6 * hb['s_per_flag_read']:.1f} us per "

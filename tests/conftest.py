@@ -27,13 +27,13 @@ def rafting_pieces(device):
     from rmib.sim.model import BOND_RELEASED
     from rmib.simulation import Simulation
 
-    def make(detection: str = "grid"):
+    def make(detection: str = "grid", extra: tuple = ()):
         sim = Simulation("default", device=device, overrides=[
             "load=[]", "mesh.refine=[]", "bond.calibrate=false", "mesh.lloyd_iterations=3",
             "mesh.width=10", "mesh.height=3", "mesh.origin=[0,0]", "mesh.spacing=0.5",
             f"contact.detection={detection}", "bond.breakable=false", "contact.ice_ice_friction=0.05",
             "hold=[{shape='edge', side='left', fix=['x','y'], velocity=[0.5,0,0]}, "
-            "{shape='edge', side='right', fix=['x','y']}]"])
+            "{shape='edge', side='right', fix=['x','y']}]", *extra])
         X = sim.model.particle_X
         left = X[:, 0] < 5.0
         bonds = sim.mesh.bonds

@@ -34,6 +34,9 @@ def test_gpu_script_small_on_cpu(tmp_path):
     # The step's launches as docs/gpu.md lists them: a new launch is a cost on a GPU and belongs in that table.
     assert floor["launches_per_step"] == 6, floor
     assert floor["s_per_node_dim1"] > 0 and floor["floor_steps_per_s"] > result["sphere_bow_steps_per_s"]
+    ov = result["sphere_bow_overlap"]  # same start, serial and overlapped candidate updates
+    assert ov["serial"]["missed_contacts"] == ov["overlap"]["missed_contacts"] == 0
+    assert ov["same_state"] and ov["serial"]["steps"] == ov["overlap"]["steps"] > 0 and ov["speedup"] > 0
     host = result["host_between_replays"]
     assert 0 < host["s_per_flag_read"] < host["s_per_check_from_host"] and host["steps_per_check"] == 10
     assert 0 < host["share_of_step"] < 1 and host["looped"] and host["blocks_replayed"] > host["replays"] > 0

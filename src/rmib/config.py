@@ -142,6 +142,10 @@ class Contact(_Section):
     "Candidate search skin [m]: pairs within r_i + r_j + skin are candidates; default h/2 (at most h keeps released bonds safe)."
     delaunay_gate: Literal["known", "static", "range"] = "known"
     "Which violated facets make the Delaunay finder repair: 'known' = those whose flip makes a pair within reach that is neither a static bond nor a current candidate; 'static' = not a static bond; 'range' = every one within reach (docs/dynamic-bonds.md)."
+    overlap_updates: bool = False
+    "Update stale candidates on the host while the device steps on with the old ones (Delaunay flip repairs, graph stepping with a device loop): an update starts at early_trigger, and the device waits only where the old candidates could miss a contact (docs/gpu.md)."
+    early_trigger: Annotated[float, Field(gt=0, lt=1)] = 0.75
+    "With overlap_updates: the fraction of the skin the check lets pass before an update starts; the rest is the margin the device steps in meanwhile [-]."
     check_missed: bool = False
     "At every output frame count ice-ice contacts the candidates missed, by brute force (O(n^2): checks only)."
     crushing_pressure: Positive | Literal["iso", "off"] = "iso"

@@ -12,7 +12,7 @@ from .config import Case, load_case
 from .sim.builder import build_model, choose_device, initial_state, mesh_case
 from .sim.fpenv import flushed_denormals
 from .sim.model import BOND_BROKEN, BOND_INTACT, MODEL_THESIS
-from .dynamic.candidates import allocate_candidates, make_finder
+from .dynamic.candidates import STALE_SOON, STALE_NOW, allocate_candidates, make_finder
 from .sim.structures import host_position
 from .solvers import explicit
 from .solvers.graph import StepGraph, graph_enabled
@@ -53,7 +53,10 @@ class Simulation:
         self.state = initial_state(self.model)
         self.structures = self.model.structures
         self.skin = case.contact.skin if case.contact.skin is not None else 0.5 * case.ice.thickness
-        self.finder = make_finder(case.contact.detection, self.skin, case.contact.delaunay_gate)
+        # Overlapped updates need a finder whose update is host work and a device loop to step on in.
+        overlap = case.contact.overlap_updates
+        self.finder = make_finder(case.contact.detection, self.skin, case.contact.delaunay_gate,
+                                  case.contact.early_trigger if overlap else 1.0)
         self.candidates = None
         if self.finder is not None:
             self.candidates = allocate_candidates(self.model.particle_count, 2 * self.model.particle_count + 64,
@@ -79,6 +82,9 @@ class Simulation:
         # One graph per candidate-check interval: between replays the host only reads the stale flag.
         self.graph = (StepGraph(self.device, self.CANDIDATE_CHECK_STEPS)
                       if graph_enabled(case.run.graph, self.device) else None)
+        self._overlap = bool(overlap and self.finder is not None and self.finder.overlaps
+                             and self.graph is not None and self.graph.looped)
+        "Whether stale candidates are updated while the device steps (contact.overlap_updates, where it can)."
 
     # --- stepping -------------------------------------------------------------------------------
 
@@ -91,6 +97,8 @@ class Simulation:
         outside them (a count or start off the interval) are launched one by one, identically. A block ends
         with the candidates' staleness check; a replay runs blocks on the device until the count is done or
         a check finds the candidates stale (rmib.solvers.graph), and then only that flag is read.
+        With contact.overlap_updates, a check past the early trigger (STALE_SOON) starts the update while
+        the device steps on (`_update_while_stepping`).
         Candidate updates (host work) run in the normal floating-point environment, the kernels (the
         staleness check's too) with denormals flushed (rmib.sim.fpenv)."""
         every = self.CANDIDATE_CHECK_STEPS
@@ -98,13 +106,20 @@ class Simulation:
         checked = False  # the last block ended with the staleness check: only its flag is left to read
         while done < count:
             on_check = self.state.step % every == 0
+            blocks = (count - done) // every if self.graph is not None and on_check else 0
             if self.finder is not None and on_check:
-                self._refresh_candidates(checked)
+                level = self._stale_level(checked)
+                if level == STALE_SOON and blocks and self._overlap:
+                    done += self._update_while_stepping(blocks) * every
+                    checked = False  # the new candidates get the whole check before the next block
+                    continue
+                if level:
+                    self.candidates = self.finder.update(self.model, self.state, self.candidates)
             checked = False
             with flushed_denormals():
-                if self.graph is not None and on_check and count - done >= every:
+                if blocks:
                     blocks = self.graph.run(self.model, self.state, self.dt, self.candidates, self.finder,
-                                            blocks=(count - done) // every)
+                                            blocks=blocks)
                     checked = self.finder is not None
                     done += blocks * every
                 else:
@@ -114,6 +129,27 @@ class Simulation:
                         explicit.step(self.model, self.state, self.dt, self.candidates)
                     done += chunk
 
+    def _update_while_stepping(self, blocks: int) -> int:
+        """Update the candidates from the state now while the device runs up to `blocks` blocks with the
+        old ones; returns the blocks run. The old candidates stay valid until a check says STALE_NOW
+        (a particle pair has closed the whole skin, or a violated facet's pair is within the margin of
+        touching), which stops the device loop there. On a GPU the replay runs while the host repairs;
+        on the CPU the replay returns first, so the same sequence runs serially, with the same results."""
+        f, model, state = self.finder, self.model, self.state
+        job = f.begin_update(model, state, self.candidates, overlapped=True)  # the positions now
+        with flushed_denormals():
+            self.graph.start(model, state, self.dt, self.candidates, f, blocks=blocks, stop=STALE_NOW)
+        job = f.compute_update(model, job)  # host work, while the device steps
+        with flushed_denormals():
+            done = self.graph.finish(state, self.dt)
+        waited = f.read_level(self.candidates) >= STALE_NOW  # the old candidates' margin ran out first
+        self.candidates = f.finish_update(model, state, self.candidates, job)
+        st = self.candidates.stats
+        st["overlap_count"] += 1
+        st["overlap_blocks"] += done
+        st["overlap_stops"] += int(waited)
+        return done
+
     def update_candidates(self, force: bool = False) -> bool:
         """Rebuild the contact candidates when the finder says they are stale; True if rebuilt."""
         if self.finder is None:
@@ -121,22 +157,18 @@ class Simulation:
         if force:
             self.candidates = self.finder.build(self.model, self.state, self.candidates)
             return True
-        return self._refresh_candidates(False)
-
-    def _refresh_candidates(self, checked: bool) -> bool:
-        """update_candidates(); `checked`: the check already ran on the device (a graph block's tail) and
-        nothing has touched the state since, so only its flag is read."""
-        if checked:
-            stale = self.finder.read_stale(self.candidates)
-        else:
-            with flushed_denormals():  # the check's kernels in the environment of a graph block's tail
-                stale = self.finder.is_stale(self.model, self.state, self.candidates)
-        if stale:
-            # a finder may update stale candidates more cheaply than a rebuild (Delaunay: flip repair)
-            update = getattr(self.finder, "update", self.finder.build)
-            self.candidates = update(self.model, self.state, self.candidates)
+        if self._stale_level(False):
+            self.candidates = self.finder.update(self.model, self.state, self.candidates)
             return True
         return False
+
+    def _stale_level(self, checked: bool) -> int:
+        """The staleness level (candidates.py); `checked`: the check already ran on the device (a graph
+        block's tail) and nothing has touched the state since, so only its flag is read."""
+        if checked:
+            return self.finder.read_level(self.candidates)
+        with flushed_denormals():  # the check's kernels in the environment of a graph block's tail
+            return self.finder.stale_level(self.model, self.state, self.candidates)
 
     def advance(self, duration: float, check_every: int = 2000) -> None:
         """Step for `duration` simulated seconds, checking stability every `check_every` steps."""
@@ -252,7 +284,7 @@ class Simulation:
                 **({} if far is None else {"candidates/far_points": far})}
 
     CANDIDATE_COUNTERS = ("rebuild_count", "check_count", "bytes_moved", "max_count", "repair_count", "flip_count",
-                          "fallback_count")
+                          "fallback_count", "overlap_count", "overlap_blocks", "overlap_stops")
     "Integer cand.stats a checkpoint keeps (older checkpoints hold the first four)."
 
     def restore_extra_state(self, data: dict) -> None:

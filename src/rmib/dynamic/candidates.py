@@ -58,9 +58,12 @@ class ContactCandidates:
     stats: dict = field(default_factory=lambda: {"rebuild_count": 0, "rebuild_wall_s": 0.0, "bytes_moved": 0,
                                                  "check_count": 0, "max_count": 0, "repair_count": 0,
                                                  "flip_count": 0, "repair_wall_s": 0.0, "fallback_count": 0,
-                                                 "fallback_reasons": {}})
+                                                 "fallback_reasons": {}, "overlap_count": 0, "overlap_blocks": 0,
+                                                 "overlap_stops": 0})
     """rebuild_*: full rebuilds; repair_*, flip_count, fallback_*: the Delaunay finder's flip repairs (a
-    fallback is a failed repair followed by a rebuild; fallback_reasons counts why)."""
+    fallback is a failed repair followed by a rebuild; fallback_reasons counts why); overlap_*: updates
+    made while the device stepped on (contact.overlap_updates), the blocks it stepped meanwhile, and how
+    many of those replays the old candidates' margin ended (STALE_NOW) rather than the step call's end."""
 
     @property
     def device(self) -> str:
@@ -159,6 +162,14 @@ def current_positions_kernel(
 # largest squared displacement, then the largest below it and how many particles reach the largest (a
 # tie makes the second as large), then the decision, which also zeroes moved = (largest^2, second^2, count
 # at the largest) for the next check.
+#
+# The flag has two levels (atomic max, so the checks of one block combine): STALE_NOW, the candidates
+# could miss a contact in the next step; STALE_SOON, past the early trigger (a fraction `early` of the
+# skin), where an update may start on the host while the device steps on with these candidates until
+# STALE_NOW (Simulation, contact.overlap_updates). With early = 1 every stale check is STALE_NOW.
+
+STALE_SOON = 1
+STALE_NOW = 2
 
 
 @wp.func
@@ -196,13 +207,18 @@ def second_displacement_kernel(
 
 
 @wp.kernel
-def pair_moved_beyond_kernel(moved: wp.array(dtype=float), skin: float, stale_out: wp.array(dtype=wp.int32)):
-    """Flag when the two largest displacements since the build add up to more than the skin."""
+def pair_moved_beyond_kernel(moved: wp.array(dtype=float), skin: float, early: float,
+                             stale_out: wp.array(dtype=wp.int32)):
+    """Flag when the two largest displacements since the build add up to more than the skin (STALE_NOW),
+    or to more than early x skin (STALE_SOON)."""
     second = moved[1]
     if moved[2] > 1.5:
         second = moved[0]
-    if wp.sqrt(moved[0]) + wp.sqrt(second) > skin:
-        stale_out[0] = 1
+    total = wp.sqrt(moved[0]) + wp.sqrt(second)
+    if total > skin:
+        wp.atomic_max(stale_out, 0, 2)
+    elif total > early * skin:
+        wp.atomic_max(stale_out, 0, 1)
     for k in range(3):  # ready for the next check (saves a memset node per block in a graph)
         moved[k] = 0.0
 
@@ -287,14 +303,25 @@ class SkinFinder:
 
     name = "skin"
 
-    def __init__(self, skin: float):
+    overlaps = False
+    "Whether compute_update is host work that can run while the device steps (the Delaunay repair)."
+
+    def __init__(self, skin: float, early: float = 1.0):
         self.skin = float(skin)
+        if not 0.0 < early <= 1.0:
+            raise ValueError(f"contact.early_trigger = {early}: allowed 0 < early_trigger <= 1")
+        self.early = float(early)
+        "Fraction of the skin at which the check says STALE_SOON (1: never before STALE_NOW)."
 
     def is_stale(self, model: Model, state: State, cand: ContactCandidates) -> bool:
+        return self.stale_level(model, state, cand) != 0
+
+    def stale_level(self, model: Model, state: State, cand: ContactCandidates) -> int:
+        """The whole check from the host: 0, STALE_SOON or STALE_NOW."""
         cand.stale.zero_()
         self.launch_check(model, state, cand)
         cand.stats["check_count"] += 1
-        return self.read_stale(cand)
+        return self.read_level(cand)
 
     def launch_check(self, model: Model, state: State, cand: ContactCandidates) -> None:
         """The displacement check into cand.stale (no host read): the two largest displacements since the
@@ -303,10 +330,34 @@ class SkinFinder:
         for kernel in (largest_displacement_kernel, second_displacement_kernel):
             wp.launch(kernel, dim=n, device=dev, inputs=[state.particle_u, cand.build_u, state.particle_active],
                       outputs=[moved])
-        wp.launch(pair_moved_beyond_kernel, dim=1, device=dev, inputs=[moved, self.skin], outputs=[cand.stale])
+        wp.launch(pair_moved_beyond_kernel, dim=1, device=dev, inputs=[moved, self.skin, self.early],
+                  outputs=[cand.stale])
 
     def read_stale(self, cand: ContactCandidates) -> bool:
-        return bool(cand.stale.numpy()[0])
+        return self.read_level(cand) != 0
+
+    def read_level(self, cand: ContactCandidates) -> int:
+        """The level launch_check left: 0, STALE_SOON or STALE_NOW (one device sync)."""
+        return int(cand.stale.numpy()[0])
+
+    # An update in three parts, so that the host work can run while the device steps on with the old
+    # candidates (Simulation, contact.overlap_updates): begin_update reads what it needs from the device,
+    # compute_update touches no device array of the simulation, finish_update installs the result at the
+    # state then current. Here (device finders) everything is done by finish_update, as a rebuild.
+
+    def begin_update(self, model: Model, state: State, cand: ContactCandidates, overlapped: bool = False):
+        return None
+
+    def compute_update(self, model: Model, job):
+        return job
+
+    def finish_update(self, model: Model, state: State, cand: ContactCandidates, job) -> ContactCandidates:
+        return self.build(model, state, cand)
+
+    def update(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
+        """Stale candidates updated at the current state (the three parts in a row)."""
+        job = self.compute_update(model, self.begin_update(model, state, cand))
+        return self.finish_update(model, state, cand, job)
 
     def _mark_built(self, state: State, cand: ContactCandidates, wall_s: float) -> None:
         wp.copy(cand.build_u, state.particle_u)
@@ -363,8 +414,8 @@ class HashGridFinder(SkinFinder):
 
     name = "grid"
 
-    def __init__(self, skin: float):
-        super().__init__(skin)
+    def __init__(self, skin: float, early: float = 1.0):
+        super().__init__(skin, early)
         self.grid = None
 
     def build(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
@@ -402,19 +453,20 @@ class HashGridFinder(SkinFinder):
         return cand
 
 
-def make_finder(detection: str, skin: float, delaunay_gate: str = "known") -> CandidateFinder | None:
+def make_finder(detection: str, skin: float, delaunay_gate: str = "known", early: float = 1.0
+                ) -> CandidateFinder | None:
     if detection == "none":
         return None
     if detection == "brute":
-        return BruteForceFinder(skin)
+        return BruteForceFinder(skin, early)
     if detection == "grid":
-        return HashGridFinder(skin)
+        return HashGridFinder(skin, early)
     if detection == "delaunay":
         from .delaunay import DelaunayFinder
 
-        return DelaunayFinder(skin, gate=delaunay_gate)
+        return DelaunayFinder(skin, gate=delaunay_gate, early=early)
     raise ValueError(f"contact.detection = '{detection}': allowed 'grid', 'brute', 'delaunay', 'none'")
 
 
-__all__ = ["ContactCandidates", "CandidateFinder", "BruteForceFinder", "HashGridFinder", "SkinFinder",
+__all__ = ["STALE_NOW", "STALE_SOON", "ContactCandidates", "CandidateFinder", "BruteForceFinder", "HashGridFinder", "SkinFinder",
            "allocate_candidates", "all_pairs_within", "make_finder", "pair_bond_ids", "store_pairs"]

@@ -99,6 +99,7 @@ def delaunay_check_kernel(
     radius: wp.array(dtype=float),
     particle_active: wp.array(dtype=wp.int32),
     skin: float,
+    early: float,
     tol: wp.float64,
     n: int,
     # Out:
@@ -113,27 +114,36 @@ def delaunay_check_kernel(
         return
     d = point_at(id_, x_ref, particle_u, n)
     e = point_at(ie, x_ref, particle_u, n)
-    reach = wp.float64(radius[id_] + radius[ie] + skin)
+    touch = wp.float64(radius[id_] + radius[ie])
+    reach = touch + wp.float64(skin)
     de = d - e
-    if wp.dot(de, de) >= reach * reach:
+    de2 = wp.dot(de, de)
+    if de2 >= reach * reach:
         return
     a = point_at(facets[f, 0], x_ref, particle_u, n)
     b = point_at(facets[f, 1], x_ref, particle_u, n)
     c = point_at(facets[f, 2], x_ref, particle_u, n)
     if facet_violation(a, b, c, d, e, tol) != 0:
-        stale_out[0] = 1
+        # STALE_NOW once d, e are within (1 - early) skin of touching: the margin an update that started at
+        # STALE_SOON keeps while the device steps on (candidates.py); with early = 1, only when touching
+        near = touch + wp.float64((1.0 - early) * skin)
+        level = 1
+        if de2 < near * near:
+            level = 2
+        wp.atomic_max(stale_out, 0, level)
 
 
 def launch_delaunay_check(facets: wp.array, facet_count: wp.array, x_ref: wp.array, particle_u: wp.array,
                           radius: wp.array, particle_active: wp.array, skin: float, tolerance: float,
-                          stale_out: wp.array, particle_count: int) -> None:
+                          stale_out: wp.array, particle_count: int, early: float = 1.0) -> None:
     """Launch the facet check over the first facet_count[0] rows of `facets` (a thread per row of the
-    buffer); sets stale_out[0] = 1 on a violation within reach (no host read)."""
+    buffer); raises stale_out[0] on a violation within reach, to STALE_NOW when d, e are within
+    (1 - early) skin of touching, else to STALE_SOON (no host read)."""
     if facets.shape[0] == 0:
         return
     wp.launch(delaunay_check_kernel, dim=facets.shape[0], device=facets.device,
-              inputs=[facets, facet_count, x_ref, particle_u, radius, particle_active, float(skin), wp.float64(tolerance),
-                      int(particle_count)],
+              inputs=[facets, facet_count, x_ref, particle_u, radius, particle_active, float(skin), float(early),
+                      wp.float64(tolerance), int(particle_count)],
               outputs=[stale_out])
 
 

@@ -485,6 +485,28 @@ GATES = ("known", "static", "range")
 "DelaunayFinder gates: which violated facets are left out of the device check (DelaunayFinder._gate)."
 
 
+@dataclass
+class PendingUpdate:
+    """A flip repair taken at one state (DelaunayFinder.begin_update) and installed later (finish_update)."""
+
+    x: np.ndarray
+    "Positions the repair is made at [m], (n, 3) float64."
+    u: wp.array
+    "The displacements then, on the device: the displacement check's reference once installed."
+    active: np.ndarray
+    bond_state: np.ndarray
+    overlapped: bool = False
+    "The device steps while compute_update runs (its full passes then stay on the CPU)."
+    begin_s: float = 0.0
+    host_s: float = 0.0
+    "Wall time of begin_update and compute_update [s]."
+    flips_s: float = 0.0
+    repair: object = None
+    "flips.RepairResult"
+    pairs: tuple | None = None
+    "_select_pairs' result"
+
+
 class DelaunayFinder(SkinFinder):
     """Contact candidates from the thesis' dynamic bonds.
 
@@ -501,8 +523,8 @@ class DelaunayFinder(SkinFinder):
 
     def __init__(self, skin: float, backend: str = "auto", jitter: float = 0.0, tolerance: float = 1e-9,
                  closure: bool = True, check: bool = True, all_facets: bool = False, repair: bool = True,
-                 max_flips: int = 20000, ring: int | None = None, gate: str = "known"):
-        super().__init__(skin)
+                 max_flips: int = 20000, ring: int | None = None, gate: str = "known", early: float = 1.0):
+        super().__init__(skin, early)
         self.backend = backend
         self.jitter = float(jitter)
         self.tolerance = float(tolerance)
@@ -561,53 +583,87 @@ class DelaunayFinder(SkinFinder):
         self._mark_built(state, cand, wall)
         return cand
 
-    def update(self, model: Model, state: State, cand: ContactCandidates) -> ContactCandidates:
-        """The candidates are stale: repair the triangulation by local flips (flips.py), update the dynamic
-        bonds by the edges the flips made and removed, select the candidates again; a full rebuild when
-        the repair fails (tangled mesh, unflippable or degenerate facet, a particle outside the far
-        points' hull, flip budget; counted by reason in cand.stats['fallback_reasons'])."""
+    @property
+    def overlaps(self) -> bool:
+        """The update is a flip repair on the host, which can run while the device steps."""
+        return self.repair
+
+    def begin_update(self, model: Model, state: State, cand: ContactCandidates,
+                     overlapped: bool = False) -> "PendingUpdate | None":
+        """The first part of an update (candidates.py): read the state it is made at from the device.
+        None when the candidates can only be rebuilt (finish_update then rebuilds at the state then).
+        `overlapped`: the device steps while compute_update runs."""
         n = model.particle_count
         if not self.repair or self._far is None or self.jitter > 0 or n < MIN_PARTICLES:
-            return self.build(model, state, cand)
+            return None
+        t0 = time.perf_counter()
+        job = PendingUpdate(x=host_positions(model, state), u=wp.clone(state.particle_u),
+                            active=state.particle_active.numpy() != 0, bond_state=state.bond_state.numpy(),
+                            overlapped=overlapped)
+        job.begin_s = time.perf_counter() - t0
+        return job
+
+    def compute_update(self, model: Model, job: "PendingUpdate | None") -> "PendingUpdate | None":
+        """The host part: repair the triangulation of the positions in `job` by local flips (flips.py),
+        update the dynamic bonds by the edges the flips made and removed, and select the candidate pairs.
+        Touches no device array of the simulation: the flips' full passes run on the CPU (a GPU is busy
+        stepping meanwhile)."""
+        if job is None:
+            return None
         from .flips import FlipTriangulation
 
         t0 = time.perf_counter()
-        st = cand.stats
-        x = host_positions(model, state)
         if self.flipper is None:  # the complex as triangulated by the backend at the last rebuild
             self.flipper = FlipTriangulation.from_complex(self._complex)
-            self.flipper.device = model.device
         ft = self.flipper
+        ft.device = "cpu" if job.overlapped else model.device  # a GPU stepping meanwhile would queue the pass
         ft.edge_log = []
         r = np.asarray(model.host["contact_radius"], np.float64)
         # The check data by the rule of _prepare_check, from the kernel pass (all_facets: no distance limit).
         extra = (1e300 if self.all_facets else 2.0 * self.skin) if self.check else -1.0
-        res = ft.repair(np.concatenate([x, self._far]), max_flips=self.max_flips, radius=r, store_extra=extra)
+        job.repair = ft.repair(np.concatenate([job.x, self._far]), max_flips=self.max_flips, radius=r,
+                               store_extra=extra)
+        job.flips_s = time.perf_counter() - t0
+        if job.repair.ok:
+            self._complex = None  # the flipped complex is made on demand (`complex`)
+            self._apply_edge_log(ft.edge_log, model)
+            n_key = np.int64(model.particle_count)
+            dynamic = np.stack([self._dynamic_keys // n_key, self._dynamic_keys % n_key], axis=1)
+            job.pairs = self._select_pairs(model, dynamic, job.x, r, job.active, job.bond_state)
+        job.host_s = time.perf_counter() - t0
+        return job
+
+    def finish_update(self, model: Model, state: State, cand: ContactCandidates,
+                      job: "PendingUpdate | None") -> ContactCandidates:
+        """Install the update: the pairs with the bond states now (a bond may have broken meanwhile),
+        uploaded with the tangential springs now, the checked facets, and the positions the pairs were
+        selected at as the displacement check's reference. A failed repair (tangled mesh, unflippable or
+        degenerate facet, a particle outside the far points' hull, flip budget; counted by reason in
+        cand.stats['fallback_reasons']) or a job of None: a full rebuild at the current state."""
+        if job is None:
+            return self.build(model, state, cand)
+        st = cand.stats
+        res = job.repair
         st["flip_count"] += res.flips
         if not res.ok:
             reason = res.reason.split(":")[0]
             st["fallback_count"] += 1
             st["fallback_reasons"][reason] = st["fallback_reasons"].get(reason, 0) + 1
-            st["repair_wall_s"] += time.perf_counter() - t0
+            st["repair_wall_s"] += job.begin_s + job.host_s
             return self.build(model, state, cand)
-        t1 = time.perf_counter()
-        self._complex = None  # the flipped complex is made on demand (`complex`)
-        self._apply_edge_log(ft.edge_log, model)
-        n_key = np.int64(n)
-        dynamic = np.stack([self._dynamic_keys // n_key, self._dynamic_keys % n_key], axis=1)
-        cand = self._select(model, state, cand, dynamic, x, r, state.particle_active.numpy() != 0,
-                            state.bond_state.numpy())
+        t0 = time.perf_counter()
+        cand = self._store(model, cand, job.pairs, state.bond_state.numpy())
         facets = self._gate(res.stored, model) if self.check else np.zeros((0, 5), np.int32)
         self._store_facets(model, facets)
         st["bytes_moved"] += int(facets.nbytes)
-        wall = time.perf_counter() - t0
-        fin, hull = ft.counts()
+        wp.copy(cand.build_u, job.u)  # the range filter was applied at these positions
+        fin, hull = self.flipper.counts()
+        wall = job.begin_s + job.host_s + (time.perf_counter() - t0)  # host time, not the steps in between
         self.last.update(tet_count=fin, interior_facet_count=(4 * fin - hull) // 2, facet_count=int(len(facets)),
-                         backend="flips", triangulate_s=t1 - t0, neighbors_s=0.0, build_s=wall, kind="repair",
+                         backend="flips", triangulate_s=job.flips_s, neighbors_s=0.0, build_s=wall, kind="repair",
                          flips=res.flips, flips23=res.flips23, flips32=res.flips32, flips44=res.flips44,
                          untangle_flips=res.untangle_flips, violated=res.violated, repair_steps=res.steps)
         st["last_build"] = self.last
-        wp.copy(cand.build_u, state.particle_u)  # the range filter was applied at these positions
         st["repair_count"] += 1
         st["repair_wall_s"] += wall
         return cand
@@ -643,6 +699,12 @@ class DelaunayFinder(SkinFinder):
                 r: np.ndarray, active: np.ndarray, bond_state: np.ndarray) -> ContactCandidates:
         """Candidates from the dynamic bonds (Delaunay edges that are not static edges, (e, 2) i < j) at
         positions x: range filter, loose static bonds, closure; uploaded. Shared by rebuild and repair."""
+        return self._store(model, cand, self._select_pairs(model, dynamic, x, r, active, bond_state), bond_state)
+
+    def _select_pairs(self, model: Model, dynamic: np.ndarray, x: np.ndarray, r: np.ndarray, active: np.ndarray,
+                      bond_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """_select's host part: (the pairs, sorted, intact bonds not yet left out; the keys of those that
+        are not closure pairs)."""
         n = model.particle_count
         static = model.host["mesh"].bonds.astype(np.int64)
         reach_dyn = within_reach(dynamic, x, r, self.skin) & active[dynamic[:, 0]] & active[dynamic[:, 1]]
@@ -650,7 +712,6 @@ class DelaunayFinder(SkinFinder):
         loose = np.sort(loose, axis=1)
         loose = loose[within_reach(loose, x, r, self.skin) & active[loose[:, 0]] & active[loose[:, 1]]]
         pairs = np.concatenate([dynamic[reach_dyn], loose])
-        closure = np.zeros((0, 2), np.int64)
         base_keys = unique_int(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
         if self.closure:
             seeds = np.zeros(n, bool)
@@ -663,14 +724,20 @@ class DelaunayFinder(SkinFinder):
         if len(pairs):
             key = unique_int(edge_keys(pairs, n))
             pairs = np.stack([key // n, key % n], axis=1)
+        self.last = {"dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum())}
+        return pairs, base_keys
+
+    def _store(self, model: Model, cand: ContactCandidates, selected: tuple[np.ndarray, np.ndarray],
+               bond_state: np.ndarray) -> ContactCandidates:
+        """_select's device part: leave out the pairs of intact bonds (by `bond_state`) and upload."""
+        n = model.particle_count
+        pairs, base_keys = selected
         pairs, bond = pair_bond_ids(model, pairs, bond_state)
         cand = store_pairs(cand, pairs, bond, n)
         self._candidate_keys = edge_keys(pairs, n) if len(pairs) else np.zeros(0, np.int64)  # sorted, as pairs are
-        self.last = {
-            "dynamic_count": int(len(dynamic)), "in_range_count": int(reach_dyn.sum()),
-            "closure_count": int((~in_sorted(edge_keys(pairs, n), base_keys)).sum()) if len(pairs) else 0,
-            "candidate_count": int(len(pairs)), "static_count": int(model.bond_count),
-        }
+        self.last.update(
+            closure_count=int((~in_sorted(self._candidate_keys, base_keys)).sum()) if len(pairs) else 0,
+            candidate_count=int(len(pairs)), static_count=int(model.bond_count))
         return cand
 
     @property
@@ -821,7 +888,7 @@ class DelaunayFinder(SkinFinder):
         if self.x_ref is not None:
             launch_delaunay_check(self.facet_rows, self.facet_count, self.x_ref, state.particle_u,
                                   model.particle_contact_radius, state.particle_active, self.skin, self.tolerance,
-                                  cand.stale, model.particle_count)
+                                  cand.stale, model.particle_count, self.early)
 
 
 __all__ = ["BACKENDS", "DelaunayFinder", "ExtendedComplex", "available_backends", "choose_backend", "dynamic_bonds",

@@ -483,7 +483,7 @@ class FlipTriangulation:
         rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
         face = wp.zeros((m, 4), dtype=wp.int32, device=dev)
         tet = wp.zeros(m, dtype=wp.int32, device=dev)
-        if self._face_in is None:
+        if self._face_in is None or self._face_in.device != wp.get_device(dev):  # the finder may move the pass
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
         if len(ids):
             wp.launch(scan_kernel, dim=len(ids), device=dev,

@@ -163,7 +163,7 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     return Checkpoint(path, case, points, triangles, bonds, state, scalars, extra, rng, run, meta)
 
 
-RESTART_KEYS = ("contact.delaunay_gate", "contact.check_missed")
+RESTART_KEYS = ("contact.delaunay_gate", "contact.check_missed", "contact.overlap_updates", "contact.early_trigger")
 "Non-run keys a restart may change: they choose how candidates are checked, not the physics or the stored state."
 
 

@@ -18,7 +18,7 @@ import warnings
 
 import warp as wp
 
-from ..dynamic.candidates import ContactCandidates
+from ..dynamic.candidates import STALE_SOON, ContactCandidates
 from ..sim.model import Model, State
 from . import explicit
 
@@ -51,23 +51,25 @@ def launch_block(model: Model, state: State, dt: float, steps: int, candidates: 
         finder.launch_check(model, state, candidates)
 
 
-# The device loop's state, one int32 array: [go on, blocks done, blocks wanted]; capture_while reads [0].
-GO, DONE, WANTED = 0, 1, 2
+# The device loop's state, one int32 array: [go on, blocks done, blocks wanted, the stale level that stops
+# it]; capture_while reads [0].
+GO, DONE, WANTED, STOP = 0, 1, 2, 3
 
 
 @wp.kernel
-def loop_start_kernel(blocks: int, loop: wp.array(dtype=wp.int32)):
+def loop_start_kernel(blocks: int, stop: int, loop: wp.array(dtype=wp.int32)):
     loop[GO] = 1
     loop[DONE] = 0
     loop[WANTED] = blocks
+    loop[STOP] = stop
 
 
 @wp.kernel
 def block_done_kernel(stale: wp.array(dtype=wp.int32), loop: wp.array(dtype=wp.int32)):
-    """After a block: go on while blocks are wanted and the candidates are not stale (the host updates
-    stale candidates before the next block)."""
+    """After a block: go on while blocks are wanted and the check's level is below the stop level (the host
+    updates stale candidates before the next block; candidates.py for the levels)."""
     loop[DONE] = loop[DONE] + 1
-    if stale[0] != 0 or loop[DONE] >= loop[WANTED]:
+    if stale[0] >= loop[STOP] or loop[DONE] >= loop[WANTED]:
         loop[GO] = 0
 
 
@@ -95,37 +97,53 @@ class StepGraph:
         self.replay_count = 0
         self.replayed_blocks = 0  # blocks run by replays (several per replay when looped)
         self.looped = str(device) == "cpu" or wp.is_conditional_graph_supported()
-        self.loop = wp.zeros(3, dtype=wp.int32, device=device)
+        self.loop = wp.zeros(4, dtype=wp.int32, device=device)
+        self._pending = (None, None)  # (candidates, finder) of the blocks start() launched
+        self._replayed = False
         self.never_stale = wp.zeros(1, dtype=wp.int32, device=device)  # the check flag of a run without finder
 
     def run(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
-            finder=None, blocks: int = 1) -> int:
+            finder=None, blocks: int = 1, stop: int = STALE_SOON) -> int:
         """Advance up to `blocks` blocks (each followed, given the finder and candidates, by the staleness
-        check; a stale check ends the call); returns the number of blocks done, at least 1."""
+        check; a check at level `stop` or above ends the call); returns the number of blocks done, at least 1."""
+        self.start(model, state, dt, candidates, finder, blocks=blocks, stop=stop)
+        return self.finish(state, dt)
+
+    def start(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
+              finder=None, blocks: int = 1, stop: int = STALE_SOON) -> None:
+        """run()'s launch: on a GPU the replay runs on while the host goes on, until finish(). The host must
+        not touch the State, the candidates or the finder's device arrays in between."""
         finder = finder if candidates is not None else None
+        self._pending = (candidates, finder)
         if self.warm and self.failed is None:
             key, arrays = launch_key(model, state, dt, candidates, finder)
             if key != self.key:
                 self._capture(model, state, dt, candidates, finder, key, arrays)
             if self.graph is not None:
                 if self.looped:
-                    wp.launch(loop_start_kernel, dim=1, inputs=[int(blocks)], outputs=[self.loop], device=self.device)
+                    wp.launch(loop_start_kernel, dim=1, inputs=[int(blocks), int(stop)], outputs=[self.loop],
+                              device=self.device)
                 wp.capture_launch(self.graph)
-                done = int(self.loop.numpy()[DONE]) if self.looped else 1  # one device sync
-                self.replay_count += 1
-                self.replayed_blocks += done
-                self._count_checks(candidates, finder, done)
-                explicit.advance_host(state, dt, self.steps * done)
-                return done
+                self._replayed = True
+                return
         if self.looped:  # the loop's kernels too, so that every module is loaded before a capture
-            wp.launch(loop_start_kernel, dim=1, inputs=[1], outputs=[self.loop], device=self.device)
+            wp.launch(loop_start_kernel, dim=1, inputs=[1, int(stop)], outputs=[self.loop], device=self.device)
             self._block(model, state, dt, candidates, finder)
         else:
             launch_block(model, state, dt, self.steps, candidates, finder)
-        self._count_checks(candidates, finder, 1)
-        explicit.advance_host(state, dt, self.steps)
+        self._replayed = False
         self.warm = True
-        return 1
+
+    def finish(self, state: State, dt: float) -> int:
+        """Wait for start()'s blocks (one device sync), advance the host's time mirror; the blocks done."""
+        candidates, finder = self._pending
+        done = int(self.loop.numpy()[DONE]) if self._replayed and self.looped else 1
+        if self._replayed:
+            self.replay_count += 1
+            self.replayed_blocks += done
+        self._count_checks(candidates, finder, done)
+        explicit.advance_host(state, dt, self.steps * done)
+        return done
 
     @staticmethod
     def _count_checks(candidates, finder, blocks: int) -> None:
