@@ -264,7 +264,7 @@ def overlap_compare(sim, device: str, duration: float) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         path = write_checkpoint(Path(tmp) / "overlap.h5", sim)
-        runs = {("overlap" if on else "serial"): run_mode(str(path), on, duration, None, device) for on in (False, True)}
+        runs = {mode: run_mode(str(path), mode, duration, None, device) for mode in ("serial", "overlap")}
     for r in runs.values():
         r["steps_per_s"] = r["steps"] / r["wall_s"]
     return {**runs, "speedup": runs["serial"]["wall_s"] / runs["overlap"]["wall_s"],
@@ -438,7 +438,7 @@ def main() -> None:
     print(f"overlapped candidate updates: {ov['overlap']['steps_per_s']:.3g} against {ov['serial']['steps_per_s']:.3g} "
           f"steps/s serial (x{ov['speedup']:.2f}) over {ov['serial']['steps']:,} steps; "
           f"{ov['overlap']['overlap_count']} updates overlapped, {ov['overlap']['overlap_blocks']} blocks stepped "
-          f"meanwhile, {ov['overlap']['overlap_stops']} stopped by the margin", flush=True)
+          f"meanwhile, {ov['overlap']['overlap_waits']} waited for by the device", flush=True)
     hb = result["host_between_replays"]
     print(f"host between replays: {hb['replays']} replays ran {hb['blocks_replayed']} blocks of "
           f"{hb['steps_per_check']} steps (device loop: {hb['looped']}); {1e6 * hb['s_per_flag_read']:.1f} us per "

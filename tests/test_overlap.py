@@ -79,6 +79,7 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
     loop), and at every replay's end, before the new candidates are installed, no contact is missed."""
     sim, _ = rafting_pieces("delaunay", ("contact.overlap_updates=true",))
     assert sim._overlap
+    sim.install_when_ready = False  # each update waits for the margin to run out: that is what is tested
     graph, start, finish, replays = sim.graph, sim.graph.start, sim.graph.finish, []
 
     def recorded_start(*args, blocks=1, stop=STALE_SOON):
@@ -97,10 +98,11 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
 
     graph.start, graph.finish = recorded_start, checked_finish
     sim.step(8000)
+    sim.settle()
     st = sim.candidates.stats
-    assert st["overlap_count"] >= 2 and st["overlap_stops"] >= 1
+    assert st["overlap_count"] >= 2
     overlapped = [r for r in replays if r["stop"] == STALE_NOW]
-    assert len(overlapped) == st["overlap_count"] and sum(r["done"] for r in overlapped) == st["overlap_blocks"]
+    assert sum(r["done"] for r in overlapped) == st["overlap_blocks"] == sum(u["blocks"] for u in sim.overlap_log)
     for r in replays:  # a loop ends early only on a check at its stop level, and the device agrees
         if r["replayed"] and r["done"] < r["blocks"]:
             assert r["level"] >= r["stop"]
@@ -138,3 +140,25 @@ def test_overlapped_updates_give_the_serial_state():
             if isinstance(v, np.ndarray):
                 assert np.array_equal(got[k], v), k
     assert serial.broken_bond_count > 0 and np.abs(ref["structure_f_sum"]).max() > 0  # in contact, cracking
+
+
+def test_update_in_flight_across_calls_and_checkpoints(rafting_pieces, tmp_path):
+    """An overlapped update may still be computing when step() returns; a checkpoint installs it first
+    (settle), and the restart continues to the same state as the run that wrote it."""
+    from rmib.io.checkpoint import restore_simulation, write_checkpoint
+
+    sim, _ = rafting_pieces("delaunay", ("contact.overlap_updates=true",))
+    sim.install_when_ready = False  # keep the update in flight until the margin runs out
+    while sim._pending is None:
+        sim.step(50)
+    path = write_checkpoint(tmp_path / "ckpt.h5", sim)
+    assert sim._pending is None  # installed before the candidates were written
+    restarted = restore_simulation(path, device="cpu")
+    for s in (sim, restarted):
+        s.step(3000)
+        s.settle()
+    assert restarted.candidates.stats["overlap_count"] >= 1
+    a, b = sim.state.numpy(), restarted.state.numpy()
+    for k, v in a.items():
+        if isinstance(v, np.ndarray):
+            assert np.array_equal(b[k], v), k

@@ -160,6 +160,7 @@ class Recorder:
         sim = self.sim
         if sim.candidates is None:
             return
+        sim.settle()  # the finder's counts, not those of an update still computing
         row = dynamic_bond_stats(sim.model, sim.state, sim.candidates, sim.finder)
         row = {k: row[k] for k in DYNAMIC_FIELDS if k in row}
         row["static_bond_count"] = sim.model.bond_count
@@ -171,6 +172,7 @@ class Recorder:
 
     def dynamic_summary(self, wall_s: float) -> dict:
         sim = self.sim
+        sim.settle()
         if sim.candidates is None:
             return {"contact_detection": "none"}
         st = sim.candidates.stats

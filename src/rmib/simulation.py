@@ -85,6 +85,12 @@ class Simulation:
         self._overlap = bool(overlap and self.finder is not None and self.finder.overlaps
                              and self.graph is not None and self.graph.looped)
         "Whether stale candidates are updated while the device steps (contact.overlap_updates, where it can)."
+        self._pending = None  # (job, future, record) of an update computing on the worker thread
+        self._worker = None  # that thread (a one-thread pool), made at the first overlapped update
+        self.install_when_ready = True
+        "False: an overlapped update waits for the old candidates' margin to run out (measures the margin)."
+        self.overlap_log: list[dict] = []
+        "Per overlapped update: blocks stepped meanwhile, whether the host had to wait for it, its host time [s]."
 
     # --- stepping -------------------------------------------------------------------------------
 
@@ -92,13 +98,19 @@ class Simulation:
     # steps of 1e-4 s travels 0.5 mm, far inside the half skin.
     CANDIDATE_CHECK_STEPS = 10
 
+    # Blocks per replay while an update is computing on the worker thread: the host looks for its result
+    # between replays (at the GPU target, 50 blocks are ~6 ms).
+    OVERLAP_POLL_BLOCKS = 50
+
     def step(self, count: int = 1) -> None:
         """Advance `count` steps. With a graph, whole check intervals are replayed as one graph; steps
         outside them (a count or start off the interval) are launched one by one, identically. A block ends
         with the candidates' staleness check; a replay runs blocks on the device until the count is done or
         a check finds the candidates stale (rmib.solvers.graph), and then only that flag is read.
-        With contact.overlap_updates, a check past the early trigger (STALE_SOON) starts the update while
-        the device steps on (`_update_while_stepping`).
+        With contact.overlap_updates, a check past the early trigger (STALE_SOON) starts the update on a
+        worker thread from the state then, and the device steps on with the old candidates until the
+        update is ready (installed between replays) or the old candidates could miss a contact
+        (STALE_NOW: the host waits for it); an update may go on past this call (`settle`).
         Candidate updates (host work) run in the normal floating-point environment, the kernels (the
         staleness check's too) with denormals flushed (rmib.sim.fpenv)."""
         every = self.CANDIDATE_CHECK_STEPS
@@ -107,21 +119,28 @@ class Simulation:
         while done < count:
             on_check = self.state.step % every == 0
             blocks = (count - done) // every if self.graph is not None and on_check else 0
+            stop = STALE_SOON
             if self.finder is not None and on_check:
                 level = self._stale_level(checked)
-                if level == STALE_SOON and blocks and self._overlap:
-                    done += self._update_while_stepping(blocks) * every
-                    checked = False  # the new candidates get the whole check before the next block
-                    continue
-                if level:
+                if self._pending is not None and (level >= STALE_NOW or
+                                                  (self.install_when_ready and self._pending[1].done())):
+                    self._install()  # waits for the worker when the old candidates ran out of margin
+                    level = self._stale_level(False)  # the new candidates get the whole check
+                if self._pending is None and level == STALE_SOON and blocks and self._overlap:
+                    self._start_update()
+                if self._pending is not None:  # step on with the old candidates while they hold
+                    stop, blocks = STALE_NOW, min(blocks, self.OVERLAP_POLL_BLOCKS)
+                elif level:
                     self.candidates = self.finder.update(self.model, self.state, self.candidates)
             checked = False
             with flushed_denormals():
                 if blocks:
                     blocks = self.graph.run(self.model, self.state, self.dt, self.candidates, self.finder,
-                                            blocks=blocks)
+                                            blocks=blocks, stop=stop)
                     checked = self.finder is not None
                     done += blocks * every
+                    if self._pending is not None:
+                        self._pending[2]["blocks"] += blocks
                 else:
                     # one by one up to the next check step (or the end of the call)
                     chunk = min(count - done, every - self.state.step % every)
@@ -129,31 +148,44 @@ class Simulation:
                         explicit.step(self.model, self.state, self.dt, self.candidates)
                     done += chunk
 
-    def _update_while_stepping(self, blocks: int) -> int:
-        """Update the candidates from the state now while the device runs up to `blocks` blocks with the
-        old ones; returns the blocks run. The old candidates stay valid until a check says STALE_NOW
-        (a particle pair has closed the whole skin, or a violated facet's pair is within the margin of
-        touching), which stops the device loop there. On a GPU the replay runs while the host repairs;
-        on the CPU the replay returns first, so the same sequence runs serially, with the same results."""
-        f, model, state = self.finder, self.model, self.state
-        job = f.begin_update(model, state, self.candidates, overlapped=True)  # the positions now
-        with flushed_denormals():
-            self.graph.start(model, state, self.dt, self.candidates, f, blocks=blocks, stop=STALE_NOW)
-        job = f.compute_update(model, job)  # host work, while the device steps
-        with flushed_denormals():
-            done = self.graph.finish(state, self.dt)
-        waited = f.read_level(self.candidates) >= STALE_NOW  # the old candidates' margin ran out first
-        self.candidates = f.finish_update(model, state, self.candidates, job)
+    def _start_update(self) -> None:
+        """Take the state now (a device read) and compute the candidate update from it on the worker thread.
+        The graph is captured first if it must be: no capture while the worker launches kernels."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        f = self.finder
+        self.graph.prepare(self.model, self.state, self.dt, self.candidates, f)
+        job = f.begin_update(self.model, self.state, self.candidates, overlapped=True)
+        if self._worker is None:
+            self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rmib-candidates")
+        self._pending = (job, self._worker.submit(f.compute_update, self.model, job), {"blocks": 0})
+
+    def _install(self) -> None:
+        """Install the pending update (waiting for the worker if it is not done: the device waits too)."""
+        job, future, record = self._pending
+        waited = not future.done()
+        job = future.result()
+        self._pending = None
+        self.candidates = self.finder.finish_update(self.model, self.state, self.candidates, job)
         st = self.candidates.stats
         st["overlap_count"] += 1
-        st["overlap_blocks"] += done
-        st["overlap_stops"] += int(waited)
-        return done
+        st["overlap_blocks"] += record["blocks"]
+        st["overlap_waits"] += int(waited)
+        self.overlap_log.append({**record, "waited": waited,
+                                 "host_s": None if job is None else job.begin_s + job.host_s})
+
+    def settle(self) -> None:
+        """Install a candidate update still computing on the worker thread (contact.overlap_updates).
+        Whatever reads the candidates or the finder (outputs, checkpoints) calls this first; stepping does
+        not need it."""
+        if self._pending is not None:
+            self._install()
 
     def update_candidates(self, force: bool = False) -> bool:
         """Rebuild the contact candidates when the finder says they are stale; True if rebuilt."""
         if self.finder is None:
             return False
+        self.settle()
         if force:
             self.candidates = self.finder.build(self.model, self.state, self.candidates)
             return True
@@ -266,6 +298,7 @@ class Simulation:
         """Current ice-ice contact candidates (m, 2)."""
         if self.candidates is None:
             return np.zeros((0, 2), np.int64)
+        self.settle()
         return self.candidates.pairs()
 
     # --- restart --------------------------------------------------------------------------------
@@ -274,6 +307,7 @@ class Simulation:
         """State outside `State` that a checkpoint must hold to restart exactly: the contact candidates."""
         if self.candidates is None:
             return {}
+        self.settle()
         c = self.candidates
         m = c.pair_count()
         far = self.finder.far_points() if hasattr(self.finder, "far_points") else None
@@ -284,12 +318,13 @@ class Simulation:
                 **({} if far is None else {"candidates/far_points": far})}
 
     CANDIDATE_COUNTERS = ("rebuild_count", "check_count", "bytes_moved", "max_count", "repair_count", "flip_count",
-                          "fallback_count", "overlap_count", "overlap_blocks", "overlap_stops")
+                          "fallback_count", "overlap_count", "overlap_blocks", "overlap_waits")
     "Integer cand.stats a checkpoint keeps (older checkpoints hold the first four)."
 
     def restore_extra_state(self, data: dict) -> None:
         if self.candidates is None or "candidates/pair_i" not in data:
             return
+        self.settle()  # an update in flight would be installed over the restored candidates
         m = len(data["candidates/pair_i"])
         c = allocate_candidates(self.model.particle_count, max(m, self.candidates.capacity), self.device)
         for name in ("pair_i", "pair_j", "pair_bond", "pair_slip"):

@@ -59,11 +59,11 @@ class ContactCandidates:
                                                  "check_count": 0, "max_count": 0, "repair_count": 0,
                                                  "flip_count": 0, "repair_wall_s": 0.0, "fallback_count": 0,
                                                  "fallback_reasons": {}, "overlap_count": 0, "overlap_blocks": 0,
-                                                 "overlap_stops": 0})
+                                                 "overlap_waits": 0})
     """rebuild_*: full rebuilds; repair_*, flip_count, fallback_*: the Delaunay finder's flip repairs (a
     fallback is a failed repair followed by a rebuild; fallback_reasons counts why); overlap_*: updates
     made while the device stepped on (contact.overlap_updates), the blocks it stepped meanwhile, and how
-    many of those replays the old candidates' margin ended (STALE_NOW) rather than the step call's end."""
+    many of them the host had to wait for (the old candidates ran out of margin before the update was ready)."""
 
     @property
     def device(self) -> str:

@@ -116,9 +116,7 @@ class StepGraph:
         finder = finder if candidates is not None else None
         self._pending = (candidates, finder)
         if self.warm and self.failed is None:
-            key, arrays = launch_key(model, state, dt, candidates, finder)
-            if key != self.key:
-                self._capture(model, state, dt, candidates, finder, key, arrays)
+            self.prepare(model, state, dt, candidates, finder)
             if self.graph is not None:
                 if self.looped:
                     wp.launch(loop_start_kernel, dim=1, inputs=[int(blocks), int(stop)], outputs=[self.loop],
@@ -133,6 +131,15 @@ class StepGraph:
             launch_block(model, state, dt, self.steps, candidates, finder)
         self._replayed = False
         self.warm = True
+
+    def prepare(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
+                finder=None) -> None:
+        """Capture the graph now if the next start() would (its launch key changed since the last capture)."""
+        finder = finder if candidates is not None else None
+        if self.warm and self.failed is None:
+            key, arrays = launch_key(model, state, dt, candidates, finder)
+            if key != self.key:
+                self._capture(model, state, dt, candidates, finder, key, arrays)
 
     def finish(self, state: State, dt: float) -> int:
         """Wait for start()'s blocks (one device sync), advance the host's time mirror; the blocks done."""
