@@ -11,7 +11,8 @@ Each mode restarts the checkpoint (the overlap keys are restart keys) and steps 
   so the blocks stepped meanwhile measure the margin, in ice time.
 It reports what decides the gain on a GPU, where the device steps while the host repairs:
 - the updates each mode made (repairs, rebuilds, flips) and their host time;
-- per overlapped update, the host time and the blocks stepped meanwhile. At `rate` steps/s and time step `dt`
+- per overlapped update, the host time on the worker, that of the install (on the main thread, never
+  hidden) and the blocks stepped meanwhile. At `rate` steps/s and time step `dt`
   a margin run's blocks are `blocks x 10 x dt_run / dt / rate` seconds of device work (the margin is a
   distance: its ice time does not depend on the time step the checkpoint ran at), so an update's hidden part
   is min(host time, that) and the rest is exposed ("at_rate");
@@ -78,7 +79,7 @@ def at_rate(run: dict, rate: float, dt: float) -> dict:
     for u in run["updates"]:
         device_s = u["blocks"] * 10 * run["dt"] / dt / rate  # a block is 10 steps
         hidden += min(u["host_s"] or 0.0, device_s)
-        exposed += max((u["host_s"] or 0.0) - device_s, 0.0)
+        exposed += max((u["host_s"] or 0.0) - device_s, 0.0) + u.get("finish_s", 0.0)  # the install: never hidden
     total = hidden + exposed
     return {"steps_per_s": rate, "dt": dt, "hidden_s": hidden, "exposed_s": exposed,
             "hidden_fraction": hidden / total if total else None}

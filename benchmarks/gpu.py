@@ -375,7 +375,14 @@ def main() -> None:
     # Candidate updates overlapped with stepping (contact.overlap_updates) against serial ones, from the same
     # state (a checkpoint of this one, restarted twice) in the runner's calls (a load row apart): the wall of each and
     # how many blocks the device stepped while the host repaired (benchmarks/bench_overlap.py).
-    result["sphere_bow_overlap"] = overlap_compare(sim, device, 0.05 if args.small else 1.0)
+    ov = result["sphere_bow_overlap"] = overlap_compare(sim, device, 0.05 if args.small else 1.0)
+    # The same projection with overlapped updates: the share of the serial run's candidate host time that the
+    # overlapped run did not add to its wall (its extra updates included) carried to the whole run's host work.
+    serial_host = ov["serial"]["repair_wall_s"] + ov["serial"]["rebuild_wall_s"]
+    hidden = (ov["serial"]["wall_s"] - ov["overlap"]["wall_s"]) / serial_host if serial_host > 0 else 0.0
+    ov["hidden_fraction"] = hidden
+    result["sphere_bow_70s_projected_overlap_s"] = stepping + (host["host_s"] * (1.0 - min(max(hidden, 0.0), 1.0))
+                                                               if host else 0.0)
     # The launch floor: what the step's launches cost with empty kernels (explains a missed steps/s target).
     launches = launches_per_step(sim)
     empty, small_kernel = node_cost_s(device, 1), node_cost_s(device, sim.model.particle_count)
@@ -438,7 +445,8 @@ def main() -> None:
     print(f"overlapped candidate updates: {ov['overlap']['steps_per_s']:.3g} against {ov['serial']['steps_per_s']:.3g} "
           f"steps/s serial (x{ov['speedup']:.2f}) over {ov['serial']['steps']:,} steps; "
           f"{ov['overlap']['overlap_count']} updates overlapped, {ov['overlap']['overlap_blocks']} blocks stepped "
-          f"meanwhile, {ov['overlap']['overlap_waits']} waited for by the device", flush=True)
+          f"meanwhile, {ov['overlap']['overlap_waits']} waited for by the device; {100 * ov['hidden_fraction']:.0f} % of "
+          f"the serial host time hidden: 7e6 steps projected {result['sphere_bow_70s_projected_overlap_s']:.0f} s", flush=True)
     hb = result["host_between_replays"]
     print(f"host between replays: {hb['replays']} replays ran {hb['blocks_replayed']} blocks of "
           f"{hb['steps_per_check']} steps (device loop: {hb['looped']}); {1e6 * hb['s_per_flag_read']:.1f} us per "

@@ -37,6 +37,7 @@ def test_gpu_script_small_on_cpu(tmp_path):
     ov = result["sphere_bow_overlap"]  # same start, serial and overlapped candidate updates
     assert ov["serial"]["missed_contacts"] == ov["overlap"]["missed_contacts"] == 0
     assert ov["same_state"] and ov["serial"]["steps"] == ov["overlap"]["steps"] > 0 and ov["speedup"] > 0
+    assert result["sphere_bow_70s_projected_overlap_s"] > 0 and "hidden_fraction" in ov
     host = result["host_between_replays"]
     assert 0 < host["s_per_flag_read"] < host["s_per_check_from_host"] and host["steps_per_check"] == 10
     assert 0 < host["share_of_step"] < 1 and host["looped"] and host["blocks_replayed"] > host["replays"] > 0

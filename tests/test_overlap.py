@@ -12,6 +12,7 @@ from rmib.config import CaseError, load_case
 from rmib.dynamic.candidates import STALE_NOW, STALE_SOON, HashGridFinder, allocate_candidates
 from rmib.dynamic.check import facet_violations, launch_delaunay_check
 from rmib.dynamic.stats import missed_contacts
+from rmib.sim.fpenv import denormals_flushed
 from rmib.simulation import Simulation
 
 SKIN, EARLY = 0.15, 0.75
@@ -96,11 +97,17 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
                            moved=displacement_level(u, sim.skin, EARLY))
         return done
 
-    graph.start, graph.finish = recorded_start, checked_finish
+    compute, envs = sim.finder.compute_update, []
+
+    def compute_recorded(model, job):  # on the worker thread
+        envs.append(denormals_flushed())
+        return compute(model, job)
+
+    graph.start, graph.finish, sim.finder.compute_update = recorded_start, checked_finish, compute_recorded
     sim.step(8000)
     sim.settle()
     st = sim.candidates.stats
-    assert st["overlap_count"] >= 2
+    assert st["overlap_count"] >= 2 and len(envs) == st["overlap_count"] and not any(envs)  # IEEE host work
     overlapped = [r for r in replays if r["stop"] == STALE_NOW]
     assert sum(r["done"] for r in overlapped) == st["overlap_blocks"] == sum(u["blocks"] for u in sim.overlap_log)
     for r in replays:  # a loop ends early only on a check at its stop level, and the device agrees

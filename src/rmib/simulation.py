@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 import warnings
 from dataclasses import dataclass
 
@@ -90,7 +91,8 @@ class Simulation:
         self.install_when_ready = True
         "False: an overlapped update waits for the old candidates' margin to run out (measures the margin)."
         self.overlap_log: list[dict] = []
-        "Per overlapped update: blocks stepped meanwhile, whether the host had to wait for it, its host time [s]."
+        "Per overlapped update: blocks stepped meanwhile, whether the host had to wait for it, its host time on the
+        worker (host_s) and of its install (finish_s) [s]."
 
     # --- stepping -------------------------------------------------------------------------------
 
@@ -123,7 +125,10 @@ class Simulation:
             if self.finder is not None and on_check:
                 level = self._stale_level(checked)
                 if self._pending is not None and (level >= STALE_NOW or
-                                                  (self.install_when_ready and self._pending[1].done())):
+                                                  (self.install_when_ready and self._pending[1].done()) or
+                                                  not self.graph.is_current(self.model, self.state, self.dt,
+                                                                            self.candidates, self.finder)):
+                    # (a capture must not run beside the worker's kernel launches: install first)
                     self._install()  # waits for the worker when the old candidates ran out of margin
                     level = self._stale_level(False)  # the new candidates get the whole check
                 if self._pending is None and level == STALE_SOON and blocks and self._overlap:
@@ -150,7 +155,9 @@ class Simulation:
 
     def _start_update(self) -> None:
         """Take the state now (a device read) and compute the candidate update from it on the worker thread.
-        The graph is captured first if it must be: no capture while the worker launches kernels."""
+        The graph is captured first if it must be: no capture while the worker launches kernels. Called
+        outside flushed_denormals, so the worker thread, which inherits the floating-point environment
+        when it is made, computes with IEEE denormals like a serial update (tests/test_overlap.py)."""
         from concurrent.futures import ThreadPoolExecutor
 
         f = self.finder
@@ -163,10 +170,12 @@ class Simulation:
     def _install(self) -> None:
         """Install the pending update (waiting for the worker if it is not done: the device waits too)."""
         job, future, record = self._pending
+        self._pending = None  # cleared first: a failed update raises here once, not at every later check
         waited = not future.done()
         job = future.result()
-        self._pending = None
+        t0 = time.perf_counter()
         self.candidates = self.finder.finish_update(self.model, self.state, self.candidates, job)
+        record["finish_s"] = time.perf_counter() - t0  # host time the device does not overlap
         st = self.candidates.stats
         st["overlap_count"] += 1
         st["overlap_blocks"] += record["blocks"]

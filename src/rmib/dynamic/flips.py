@@ -210,12 +210,15 @@ def _folded(a, b, d, e) -> bool:
 def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32),
                 alive: wp.array(dtype=wp.int32), face_in: wp.array2d(dtype=wp.int32),
                 p: wp.array(dtype=wp.vec3d), inf: int, n: int, radius: wp.array(dtype=wp.float64),
-                store_extra: wp.float64,
-                face_out: wp.array2d(dtype=wp.int32), tet_out: wp.array(dtype=wp.int32)):
-    """Per tetrahedron: tet_out = 0 positive, 1 not, 2 uncertain (finite ones). Per face (once, from the
-    lower tetrahedron id): face_out bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
+                store_extra: wp.float64, count: wp.array(dtype=wp.int32),
+                hit_out: wp.array(dtype=wp.int32), face_out: wp.array2d(dtype=wp.int32),
+                tet_out: wp.array(dtype=wp.int32)):
+    """Per tetrahedron: a tetrahedron code 0 positive, 1 not, 2 uncertain (finite ones). Per face (once,
+    from the lower tetrahedron id): bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
     (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none). One thread per
-    tetrahedron id in `ids` (all of them, or those a flip pass touched)."""
+    tetrahedron id in `ids` (all of them, or those a flip pass touched). Only the few tetrahedra with a
+    code are written, as rows (hit_out, face_out, tet_out) counted by count[0], in no particular order:
+    the host reads those rows instead of a code per tetrahedron."""
     t = ids[wp.tid()]
     if alive[t] == 0:
         return
@@ -223,12 +226,14 @@ def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32),
     v1 = tets[t, 1]
     v2 = tets[t, 2]
     v3 = tets[t, 3]
+    tcode = int(0)
     if v0 != inf and v1 != inf and v2 != inf and v3 != inf:
         o = _orient_w(p[v0], p[v1], p[v2], p[v3])
         if o == 2:
-            tet_out[t] = 2
+            tcode = 2
         elif o < 0:
-            tet_out[t] = 1
+            tcode = 1
+    codes = wp.vec4i(0, 0, 0, 0)
     for k in range(4):
         nb = nbr[t, k]
         if nb > t:
@@ -257,7 +262,13 @@ def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32),
                         de = p[d] - p[e]
                         if wp.dot(de, de) < reach * reach:
                             code = code | 4
-            face_out[t, k] = code
+            codes[k] = code
+    if tcode != 0 or codes[0] != 0 or codes[1] != 0 or codes[2] != 0 or codes[3] != 0:
+        row = wp.atomic_add(count, 0, 1)
+        hit_out[row] = t
+        tet_out[row] = tcode
+        for k in range(4):
+            face_out[row, k] = codes[k]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -365,7 +376,8 @@ class FlipTriangulation:
         self._queue = np.zeros((2, 0), np.int32)
         self.device = "cpu"
         """Where `scan`'s kernel runs; the finder sets the simulation's device (on a GPU the pass over every
-        tetrahedron costs a few megabytes each way instead of milliseconds of one CPU core)."""
+        tetrahedron costs a few megabytes up and the coded rows down instead of milliseconds of one CPU
+        core), or the CPU for an update computed while the GPU steps."""
         self._exact_cache: dict = {}
         self._codes = None
         """(size, ids of the tetrahedra with a code, their face codes, their tet codes, store_extra) of the last
@@ -481,30 +493,32 @@ class FlipTriangulation:
         alive = wp.array(self.alive[:m], dtype=wp.int32, device=dev, copy=not on_host)
         pts = self._pw if on_host else self._pw.to(dev)
         rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
-        face = wp.zeros((m, 4), dtype=wp.int32, device=dev)
-        tet = wp.zeros(m, dtype=wp.int32, device=dev)
+        rows = max(len(ids), 1)
+        count = wp.zeros(1, dtype=wp.int32, device=dev)
+        hit, face, tet = (wp.empty(rows, dtype=wp.int32, device=dev), wp.empty((rows, 4), dtype=wp.int32, device=dev),
+                          wp.empty(rows, dtype=wp.int32, device=dev))
         if self._face_in is None or self._face_in.device != wp.get_device(dev):  # the finder may move the pass
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
         if len(ids):
             wp.launch(scan_kernel, dim=len(ids), device=dev,
                       inputs=[wp.array(ids.astype(np.int32), dtype=wp.int32, device=dev), tets, nbr, alive,
                               self._face_in, pts, self.inf, self.particle_count,
-                              wp.array(rad, dtype=wp.float64, device=dev), wp.float64(extra)], outputs=[face, tet])
-        face, tet = face.numpy(), tet.numpy()
-        # Only the few tetrahedra with a code matter: keep them as (sorted ids, their codes), so that the
+                              wp.array(rad, dtype=wp.float64, device=dev), wp.float64(extra)],
+                      outputs=[count, hit, face, tet])
+        c = int(count.numpy()[0])
+        hit, face, tet = (a[:c].numpy() for a in (hit, face, tet))  # only the coded rows cross from a GPU
+        order = np.argsort(hit, kind="stable")  # rows come in thread order on the CPU, in any order on a GPU
+        hit, face, tet = hit[order].astype(np.int64), face[order], tet[order]
+        # Only the few tetrahedra with a code matter, kept as (sorted ids, their codes), so that the
         # passes below, and an only_new scan's merge, touch those rather than all m.
         if base is not None:  # the untouched tetrahedra keep the codes of the full scan (dead ones: none)
             _, hit0, face0, tet0, _ = base
             keep = (self.alive[hit0] != 0) & ~np.isin(hit0, ids)
-            coded = ids[(tet[ids] != 0) | face[ids].any(axis=1)]
-            hit = np.concatenate([hit0[keep], coded])
-            order = np.argsort(hit, kind="stable")
-            hit = hit[order]
-            face = np.concatenate([face0[keep], face[coded]])[order]
-            tet = np.concatenate([tet0[keep], tet[coded]])[order]
+            order = np.argsort(np.concatenate([hit0[keep], hit]), kind="stable")
+            hit = np.concatenate([hit0[keep], hit])[order]
+            face = np.concatenate([face0[keep], face])[order]
+            tet = np.concatenate([tet0[keep], tet])[order]
         else:
-            hit = np.flatnonzero((tet != 0) | face.any(axis=1))
-            face, tet = face[hit], tet[hit]
             self._codes = (m, hit, face, tet, extra)
         inv = hit[tet == 1].tolist()
         for t in hit[tet == 2].tolist():

@@ -132,6 +132,12 @@ class StepGraph:
         self._replayed = False
         self.warm = True
 
+    def is_current(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
+                   finder=None) -> bool:
+        """Whether the next start() replays without capturing first."""
+        finder = finder if candidates is not None else None
+        return not self.warm or self.failed is not None or launch_key(model, state, dt, candidates, finder)[0] == self.key
+
     def prepare(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
                 finder=None) -> None:
         """Capture the graph now if the next start() would (its launch key changed since the last capture)."""
