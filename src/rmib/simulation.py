@@ -91,8 +91,8 @@ class Simulation:
         self.install_when_ready = True
         "False: an overlapped update waits for the old candidates' margin to run out (measures the margin)."
         self.overlap_log: list[dict] = []
-        "Per overlapped update: blocks stepped meanwhile, whether the host had to wait for it, its host time on the
-        worker (host_s) and of its install (finish_s) [s]."
+        """Per overlapped update: blocks stepped meanwhile, whether the host had to wait for it, its host time
+        on the worker (host_s) and that of its install (finish_s) [s]."""
 
     # --- stepping -------------------------------------------------------------------------------
 
