@@ -74,6 +74,15 @@ def test_early_trigger_is_checked():
         load_case("default", ["contact.early_trigger=1.0"])
 
 
+def test_overlap_where_it_cannot_work_says_so():
+    small = ["mesh.width=6", "mesh.height=4", "mesh.origin=[0,0]", "mesh.refine=[]", "mesh.spacing=1.0", "load=[]",
+             "contact.overlap_updates=true"]
+    with pytest.warns(RuntimeWarning, match="overlap_updates = true has no effect"):
+        sim = Simulation("default", device="cpu", overrides=[*small, "contact.detection=grid"])
+    assert not sim._overlap
+    assert Simulation("default", device="cpu", overrides=[*small, "contact.detection=delaunay"])._overlap
+
+
 def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
     """Rafting pieces pushed together with overlapped updates in one long step call: the device steps
     past the early trigger with the old candidates until their margin runs out (STALE_NOW stops the

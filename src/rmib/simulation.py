@@ -86,6 +86,11 @@ class Simulation:
         self._overlap = bool(overlap and self.finder is not None and self.finder.overlaps
                              and self.graph is not None and self.graph.looped)
         "Whether stale candidates are updated while the device steps (contact.overlap_updates, where it can)."
+        if overlap and not self._overlap:
+            warnings.warn("contact.overlap_updates = true has no effect here: it needs contact.detection = "
+                          "'delaunay' and graph stepping with a device loop (run.graph = true on the CPU, or a "
+                          "CUDA driver with conditional graph nodes); candidates are updated in the step loop",
+                          RuntimeWarning, stacklevel=2)
         self._pending = None  # (job, future, record) of an update computing on the worker thread
         self._worker = None  # that thread (a one-thread pool), made at the first overlapped update
         self.install_when_ready = True
@@ -131,8 +136,8 @@ class Simulation:
                     # (a capture must not run beside the worker's kernel launches: install first)
                     self._install()  # waits for the worker when the old candidates ran out of margin
                     level = self._stale_level(False)  # the new candidates get the whole check
-                if self._pending is None and level == STALE_SOON and blocks and self._overlap:
-                    self._start_update()
+                if self._pending is None and level == STALE_SOON and blocks and self._overlap and self.graph.warm:
+                    self._start_update()  # (before the warm-up block the next replay would capture: serial)
                 if self._pending is not None:  # step on with the old candidates while they hold
                     stop, blocks = STALE_NOW, min(blocks, self.OVERLAP_POLL_BLOCKS)
                 elif level:
