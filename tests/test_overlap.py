@@ -178,3 +178,18 @@ def test_update_in_flight_across_calls_and_checkpoints(rafting_pieces, tmp_path)
     for k, v in a.items():
         if isinstance(v, np.ndarray):
             assert np.array_equal(b[k], v), k
+
+
+def test_run_reports_overlapped_updates(tmp_path):
+    """Through the runner (outputs, dynamic rows, summary): the overlapped updates are counted in
+    summary.json and no contact is missed at any frame (contact.check_missed)."""
+    from rich.console import Console
+
+    from rmib import run_case
+
+    case = load_case("sphere_bow", [*SPHERE, "run.duration=1.2", "run.output_interval=0.3",
+                                    "contact.overlap_updates=true", "contact.check_missed=true"], quick=True)
+    s = run_case(case, tmp_path / "run", device="cpu", console=Console(stderr=True, quiet=True), progress=False,
+                 crack_map=False)
+    assert s["status"] == "completed"
+    assert s["overlap_update_count"] >= 1 and s["missed_contacts"] == 0 and s["repair_fallback_count"] == 0

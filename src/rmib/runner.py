@@ -197,6 +197,8 @@ class Recorder:
             "repair_wall_fraction": float(st.get("repair_wall_s", 0.0)) / wall_s if wall_s > 0 else None,
             "repair_fallback_count": int(st.get("fallback_count", 0)),
             "repair_fallback_reasons": dict(st.get("fallback_reasons", {})),
+            "overlap_update_count": int(st.get("overlap_count", 0)),
+            "overlap_update_waits": int(st.get("overlap_waits", 0)),
             "candidate_checks": int(st["check_count"]),
         }
         if sim.case.contact.check_missed:
