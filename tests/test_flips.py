@@ -357,3 +357,28 @@ def test_repair_untangles_a_nearly_flat_sheet(seed):
     assert res.untangle_flips > 0
     assert edge_set(ft.finite()[0], len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
     assert sorted(map(tuple, res.stored.tolist())) == sorted(map(tuple, ft.scan(radius, 0.3)[2].tolist()))
+
+
+def test_pass_split_over_host_threads_equals_one_launch(monkeypatch):
+    """A large CPU pass is split over host threads (flips.PARALLEL_SCAN_MIN): the split pass finds the
+    same inverted tetrahedra, violated faces and stored facets as one launch over all of them, on a moved
+    sheet with inversions and violations."""
+    import rmib.dynamic.flips as flips
+
+    rng = np.random.default_rng(5)
+    x = sheet_points(1500, rng)
+    cx = extended_complex(x, BACKEND, ring=8)
+    radius = np.full(len(cx.points), 0.3)
+    q = cx.points.copy()
+    q[:1500] += rng.normal(0, 0.05, (1500, 3))
+    scans = {}
+    for split, threads in ((False, 1), (True, 3)):
+        monkeypatch.setattr(flips, "PARALLEL_SCAN_MIN", 1 if split else 10**9)
+        monkeypatch.setattr(flips, "_scan_threads", lambda: threads)
+        ft = FlipTriangulation.from_complex(cx)
+        ft.points = q  # the tetrahedra of the old points at the moved ones
+        inv, bad, stored = ft.scan(radius, 0.3)
+        scans[split] = (sorted(inv.tolist()), sorted(zip(bad[0].tolist(), bad[1].tolist())),
+                        sorted(map(tuple, stored.tolist())))
+    assert scans[True] == scans[False]
+    assert scans[False][0] and scans[False][1] and scans[False][2]  # something of each kind was found

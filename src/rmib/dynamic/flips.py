@@ -55,6 +55,28 @@ from .flip_kernels import INSPHERE_ERR, ORIENT_ERR, _hull_edge, _insphere_w, _or
 wp.set_module_options({"enable_backward": False})
 
 FACE_IN = np.array([[3, 2, 1], [2, 3, 0], [3, 1, 0], [1, 2, 0]])
+
+PARALLEL_SCAN_MIN = 20000
+"Tetrahedra from which a full pass on the CPU is split over host threads (FlipTriangulation.scan)."
+
+_POOL = None
+
+
+def _scan_threads() -> int:
+    """Host threads for a CPU pass: the cores this process may use, at most 8."""
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(8, cores))
+
+
+def _scan_pool():
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=_scan_threads(), thread_name_prefix="rmib-scan")
+    return _POOL
 "Face opposite vertex k of a positive tetrahedron, ordered so that orient(face, v_k) > 0."
 
 
@@ -492,21 +514,29 @@ class FlipTriangulation:
         nbr = wp.array(self.nbr[:m], dtype=wp.int32, device=dev, copy=not on_host)
         alive = wp.array(self.alive[:m], dtype=wp.int32, device=dev, copy=not on_host)
         pts = self._pw if on_host else self._pw.to(dev)
-        rad = np.zeros(1) if radius is None else np.asarray(radius, np.float64)
-        rows = max(len(ids), 1)
-        count = wp.zeros(1, dtype=wp.int32, device=dev)
-        hit, face, tet = (wp.empty(rows, dtype=wp.int32, device=dev), wp.empty((rows, 4), dtype=wp.int32, device=dev),
-                          wp.empty(rows, dtype=wp.int32, device=dev))
+        rad = wp.array(np.zeros(1) if radius is None else np.asarray(radius, np.float64), dtype=wp.float64, device=dev)
         if self._face_in is None or self._face_in.device != wp.get_device(dev):  # the finder may move the pass
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
-        if len(ids):
-            wp.launch(scan_kernel, dim=len(ids), device=dev,
-                      inputs=[wp.array(ids.astype(np.int32), dtype=wp.int32, device=dev), tets, nbr, alive,
-                              self._face_in, pts, self.inf, self.particle_count,
-                              wp.array(rad, dtype=wp.float64, device=dev), wp.float64(extra)],
-                      outputs=[count, hit, face, tet])
-        c = int(count.numpy()[0])
-        hit, face, tet = (a[:c].numpy() for a in (hit, face, tet))  # only the coded rows cross from a GPU
+
+        def rows_of(part: np.ndarray):
+            """Launch the pass over tetrahedra `part`; its coded rows (hit, face, tet) as host arrays."""
+            count = wp.zeros(1, dtype=wp.int32, device=dev)
+            n_rows = max(len(part), 1)
+            out = (wp.empty(n_rows, dtype=wp.int32, device=dev), wp.empty((n_rows, 4), dtype=wp.int32, device=dev),
+                   wp.empty(n_rows, dtype=wp.int32, device=dev))
+            if len(part):
+                wp.launch(scan_kernel, dim=len(part), device=dev,
+                          inputs=[wp.array(part.astype(np.int32), dtype=wp.int32, device=dev), tets, nbr, alive,
+                                  self._face_in, pts, self.inf, self.particle_count, rad, wp.float64(extra)],
+                          outputs=[count, *out])
+            c = int(count.numpy()[0])
+            return tuple(a[:c].numpy() for a in out)  # only the coded rows cross from a GPU
+
+        # On the CPU a Warp launch runs on one core: a large pass is split over host threads (each launch
+        # releases the GIL; each part has its own output rows, so no atomic is shared between threads).
+        parts = [ids] if not on_host or len(ids) < PARALLEL_SCAN_MIN else np.array_split(ids, _scan_threads())
+        found = [rows_of(parts[0])] if len(parts) == 1 else list(_scan_pool().map(rows_of, parts))
+        hit, face, tet = (np.concatenate([f[k] for f in found]) for k in range(3))
         order = np.argsort(hit, kind="stable")  # rows come in thread order on the CPU, in any order on a GPU
         hit, face, tet = hit[order].astype(np.int64), face[order], tet[order]
         # Only the few tetrahedra with a code matter, kept as (sorted ids, their codes), so that the
