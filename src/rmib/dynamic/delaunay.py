@@ -597,6 +597,11 @@ class DelaunayFinder(SkinFinder):
         if not self.repair or self._far is None or self.jitter > 0 or n < MIN_PARTICLES:
             return None
         t0 = time.perf_counter()
+        if overlapped:  # the flip kernels are loaded (compiled at the first run) here, not on the worker
+            from . import flip_kernels, flips
+
+            for module in (flip_kernels, flips):
+                wp.load_module(module, device="cpu")
         job = PendingUpdate(x=host_positions(model, state), u=wp.clone(state.particle_u),
                             active=state.particle_active.numpy() != 0, bond_state=state.bond_state.numpy(),
                             overlapped=overlapped)
