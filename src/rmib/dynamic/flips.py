@@ -55,6 +55,7 @@ from .flip_kernels import INSPHERE_ERR, ORIENT_ERR, _hull_edge, _insphere_w, _or
 wp.set_module_options({"enable_backward": False})
 
 FACE_IN = np.array([[3, 2, 1], [2, 3, 0], [3, 1, 0], [1, 2, 0]])
+"Face opposite vertex k of a positive tetrahedron, ordered so that orient(face, v_k) > 0."
 
 PARALLEL_SCAN_MIN = 20000
 "Tetrahedra from which a full pass on the CPU is split over host threads (FlipTriangulation.scan)."
@@ -77,8 +78,6 @@ def _scan_pool():
 
         _POOL = ThreadPoolExecutor(max_workers=_scan_threads(), thread_name_prefix="rmib-scan")
     return _POOL
-"Face opposite vertex k of a positive tetrahedron, ordered so that orient(face, v_k) > 0."
-
 
 
 # ----------------------------------------------------------------------------------------------
