@@ -90,20 +90,18 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
     sim, _ = rafting_pieces("delaunay", ("contact.overlap_updates=true",))
     assert sim._overlap
     sim.install_when_ready = False  # each update waits for the margin to run out: that is what is tested
-    graph, start, finish, replays = sim.graph, sim.graph.start, sim.graph.finish, []
+    graph, run, replays = sim.graph, sim.graph.run, []
 
-    def recorded_start(*args, blocks=1, stop=STALE_SOON):
-        replays.append({"blocks": blocks, "stop": stop})
-        return start(*args, blocks=blocks, stop=stop)
-
-    def checked_finish(state, dt):
+    def checked_run(*args, blocks=1, stop=STALE_SOON):
         count = graph.replay_count
-        done = finish(state, dt)
-        replays[-1]["replayed"] = graph.replay_count > count  # not the first, kernel-by-kernel block
+        done = run(*args, blocks=blocks, stop=stop)
+        state = sim.state
         assert missed_contacts(sim.model, state, sim.candidates) == 0  # the candidates the device stepped with
         u = state.particle_u.numpy() - sim.candidates.build_u.numpy()
-        replays[-1].update(done=done, level=sim.finder.read_level(sim.candidates),
-                           moved=displacement_level(u, sim.skin, EARLY))
+        replays.append({"blocks": blocks, "stop": stop, "done": done,
+                        "replayed": graph.replay_count > count,  # not the first, kernel-by-kernel block
+                        "level": sim.finder.read_level(sim.candidates),
+                        "moved": displacement_level(u, sim.skin, EARLY)})
         return done
 
     compute, envs = sim.finder.compute_update, []
@@ -112,7 +110,7 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
         envs.append(denormals_flushed())
         return compute(model, job)
 
-    graph.start, graph.finish, sim.finder.compute_update = recorded_start, checked_finish, compute_recorded
+    graph.run, sim.finder.compute_update = checked_run, compute_recorded
     sim.step(8000)
     sim.settle()
     st = sim.candidates.stats

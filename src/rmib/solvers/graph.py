@@ -98,23 +98,13 @@ class StepGraph:
         self.replayed_blocks = 0  # blocks run by replays (several per replay when looped)
         self.looped = str(device) == "cpu" or wp.is_conditional_graph_supported()
         self.loop = wp.zeros(4, dtype=wp.int32, device=device)
-        self._pending = (None, None)  # (candidates, finder) of the blocks start() launched
-        self._replayed = False
         self.never_stale = wp.zeros(1, dtype=wp.int32, device=device)  # the check flag of a run without finder
 
     def run(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
             finder=None, blocks: int = 1, stop: int = STALE_SOON) -> int:
         """Advance up to `blocks` blocks (each followed, given the finder and candidates, by the staleness
         check; a check at level `stop` or above ends the call); returns the number of blocks done, at least 1."""
-        self.start(model, state, dt, candidates, finder, blocks=blocks, stop=stop)
-        return self.finish(state, dt)
-
-    def start(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
-              finder=None, blocks: int = 1, stop: int = STALE_SOON) -> None:
-        """run()'s launch: on a GPU the replay runs on while the host goes on, until finish(). The host must
-        not touch the State, the candidates or the finder's device arrays in between."""
         finder = finder if candidates is not None else None
-        self._pending = (candidates, finder)
         if self.warm and self.failed is None:
             self.prepare(model, state, dt, candidates, finder)
             if self.graph is not None:
@@ -122,41 +112,36 @@ class StepGraph:
                     wp.launch(loop_start_kernel, dim=1, inputs=[int(blocks), int(stop)], outputs=[self.loop],
                               device=self.device)
                 wp.capture_launch(self.graph)
-                self._replayed = True
-                return
+                done = int(self.loop.numpy()[DONE]) if self.looped else 1  # one device sync
+                self.replay_count += 1
+                self.replayed_blocks += done
+                self._count_checks(candidates, finder, done)
+                explicit.advance_host(state, dt, self.steps * done)
+                return done
         if self.looped:  # the loop's kernels too, so that every module is loaded before a capture
             wp.launch(loop_start_kernel, dim=1, inputs=[1, int(stop)], outputs=[self.loop], device=self.device)
             self._block(model, state, dt, candidates, finder)
         else:
             launch_block(model, state, dt, self.steps, candidates, finder)
-        self._replayed = False
+        self._count_checks(candidates, finder, 1)
+        explicit.advance_host(state, dt, self.steps)
         self.warm = True
+        return 1
 
     def is_current(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
                    finder=None) -> bool:
-        """Whether the next start() replays without capturing first."""
+        """Whether the next run() replays without capturing first."""
         finder = finder if candidates is not None else None
         return not self.warm or self.failed is not None or launch_key(model, state, dt, candidates, finder)[0] == self.key
 
     def prepare(self, model: Model, state: State, dt: float, candidates: ContactCandidates | None = None,
                 finder=None) -> None:
-        """Capture the graph now if the next start() would (its launch key changed since the last capture)."""
+        """Capture the graph now if the next run() would (its launch key changed since the last capture)."""
         finder = finder if candidates is not None else None
         if self.warm and self.failed is None:
             key, arrays = launch_key(model, state, dt, candidates, finder)
             if key != self.key:
                 self._capture(model, state, dt, candidates, finder, key, arrays)
-
-    def finish(self, state: State, dt: float) -> int:
-        """Wait for start()'s blocks (one device sync), advance the host's time mirror; the blocks done."""
-        candidates, finder = self._pending
-        done = int(self.loop.numpy()[DONE]) if self._replayed and self.looped else 1
-        if self._replayed:
-            self.replay_count += 1
-            self.replayed_blocks += done
-        self._count_checks(candidates, finder, done)
-        explicit.advance_host(state, dt, self.steps * done)
-        return done
 
     @staticmethod
     def _count_checks(candidates, finder, blocks: int) -> None:
