@@ -13,7 +13,7 @@ It reports what decides the gain on a GPU, where the device steps while the host
 - the updates each mode made (repairs, rebuilds, flips) and their host time;
 - per overlapped update, the host time on the worker, that of the install (on the main thread, never
   hidden) and the blocks stepped meanwhile. At `rate` steps/s and time step `dt`
-  a margin run's blocks are `blocks x 10 x dt_run / dt / rate` seconds of device work (the margin is a
+  a margin run's blocks are `blocks x block_steps x dt_run / dt / rate` seconds of device work (the margin is a
   distance: its ice time does not depend on the time step the checkpoint ran at), so an update's hidden part
   is min(host time, that) and the rest is exposed ("at_rate");
 - the ice-ice contacts missed at every call's end by the candidates the device steps with (brute force),
@@ -64,7 +64,8 @@ def run_mode(checkpoint: str, mode: str, duration: float, chunk: int | None = No
     digest = hashlib.sha256(b"".join(np.ascontiguousarray(v).tobytes() for k, v in sorted(state.items())
                                      if isinstance(v, np.ndarray))).hexdigest()
     return {"mode": mode, "device": device, "t_start_s": float(sim.state.time) - duration, "duration_s": duration,
-            "chunk_steps": chunk, "dt": sim.dt, "steps": int(round(duration / sim.dt)), "wall_s": wall,
+            "chunk_steps": chunk, "block_steps": sim.CANDIDATE_CHECK_STEPS, "dt": sim.dt,
+            "steps": int(round(duration / sim.dt)), "wall_s": wall,
             "missed_contacts": int(missed), "state_sha256": digest,
             "broken_bonds": sim.broken_bond_count, "particles": sim.model.particle_count,
             **{k: int(st[k] - before[k]) for k in keys},
@@ -77,7 +78,7 @@ def at_rate(run: dict, rate: float, dt: float) -> dict:
     steps/s of time step `dt` [s]."""
     hidden = exposed = 0.0
     for u in run["updates"]:
-        device_s = u["blocks"] * 10 * run["dt"] / dt / rate  # a block is 10 steps
+        device_s = u["blocks"] * run["block_steps"] * run["dt"] / dt / rate
         hidden += min(u["host_s"] or 0.0, device_s)
         exposed += max((u["host_s"] or 0.0) - device_s, 0.0) + u.get("finish_s", 0.0)  # the install: never hidden
     total = hidden + exposed
