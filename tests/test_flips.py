@@ -120,6 +120,35 @@ def test_repair_through_slivers_that_turn_over(seed, sigma):
     assert edge_set(tets, len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
 
 
+@pytest.mark.parametrize("seed", [24, 39])
+def test_halved_step_never_repeats_a_failed_attempt(seed):
+    """A step clamped at the path's end (s + step > 1) that fails is halved from the step tried, not from
+    the nominal one: halving the nominal step could give the same end point again, the same positions
+    and the same failed pass (16 of 120 of these synthetic repairs did so before session 11, these seeds
+    among them)."""
+    rng = np.random.default_rng(seed)
+    n = 400
+    x = np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 8, n), rng.normal(0, 0.05, n)])
+    cx = extended_complex(x, BACKEND, ring=8)
+    q = cx.points.copy()
+    q[:n] += rng.normal(0, 0.05, (n, 3)) * [1, 1, 0.3]
+    ft = FlipTriangulation.from_complex(cx)
+    passes = []
+    full_scan = ft.scan
+
+    def scan(*args, **kw):
+        if not kw.get("only_new"):
+            passes.append(ft.points.tobytes())
+        return full_scan(*args, **kw)
+
+    ft.scan = scan
+    res = ft.repair(q, verify=True)
+    assert res.ok, res.reason
+    assert res.halvings > 0
+    assert all(a != b for a, b in zip(passes, passes[1:]))
+    assert edge_set(ft.finite()[0], len(q)) == edge_set(triangulate_points(q, BACKEND), len(q))
+
+
 def test_repair_gives_up_cleanly():
     """Over the flip budget the repair stops as 'budget' (one flip past it); a particle thrown outside the
     far points' hull cannot be repaired and the repair gives up within its bound on sub-steps. Either

@@ -752,7 +752,7 @@ class FlipTriangulation:
                     self.points = start + s * (target - start) if s > 0 else start
                     halvings += 1
                     run += 1
-                    step *= 0.5
+                    step = 0.5 * (s1 - s)  # of the step tried: a step clamped at the end would repeat it
                     if run > max_halvings or steps + halvings >= max_substeps:
                         res.reason = "inverted"
                         break
