@@ -20,6 +20,7 @@ def test_gpu_script_small_on_cpu(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     [path] = list((tmp_path / "results").glob("gpu-*.json"))
     result = json.loads(path.read_text())
+    assert "errors" not in result, result["errors"]
     assert (tmp_path / "out" / path.name).read_text() == path.read_text()
     for key in ("device", "bond_updates_per_s", "sphere_bow_steps_per_s", "sphere_bow_70s_projected_s",
                 "bandwidth_fraction"):
@@ -41,6 +42,35 @@ def test_gpu_script_small_on_cpu(tmp_path):
     host = result["host_between_replays"]
     assert 0 < host["s_per_flag_read"] < host["s_per_check_from_host"] and host["steps_per_check"] == 10
     assert 0 < host["share_of_step"] < 1 and host["looped"] and host["blocks_replayed"] > host["replays"] > 0
+
+
+def test_gpu_report_keeps_what_was_measured(tmp_path):
+    """A section that raises is recorded and the next ones run; the JSON on disk holds every section
+    measured so far after each one (a GPU call cut short or a late failure loses nothing)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import gpu
+
+    result = {"device": "test"}
+    paths = [tmp_path / "results" / "gpu.json", tmp_path / "out" / "gpu.json"]
+    report = gpu.Report(result, paths)
+
+    def fails():
+        result["partial"] = 1.0
+        raise RuntimeError("no graph on this device")
+
+    assert report.section("first", lambda: result.update(first=2.0))
+    assert json.loads(paths[0].read_text()) == {"device": "test", "first": 2.0}
+    assert not report.section("second", fails)
+    assert not report.section("third", lambda: result.update(third=3.0), "second")  # needs the failed one
+    assert report.section("fourth", lambda: result.update(fourth=np.float32(4.0)))
+    saved = [json.loads(p.read_text()) for p in paths]
+    assert saved[0] == saved[1]
+    assert saved[0]["first"] == 2.0 and saved[0]["partial"] == 1.0 and saved[0]["fourth"] == 4.0
+    assert "third" not in saved[0]
+    errors = saved[0]["errors"]
+    assert set(errors) == {"second", "third"}
+    assert errors["second"].startswith("RuntimeError: no graph on this device (test_benchmarks.py:")
+    assert errors["third"] == "skipped: needs second"
 
 
 def test_device_scripts_parse():
