@@ -720,7 +720,7 @@ class FlipTriangulation:
         check interval. Moving the points along the straight path in smaller steps, a Delaunay sliver
         becomes non-Delaunay (its circumsphere swallows a neighbour) before it flattens, so the flips come
         first: when some tetrahedron would be inverted at the end of a step and the untangle flips cannot
-        take it out, those flips are undone and the step is halved (up to `max_halvings` times in a row),
+        take it out, those flips are undone and the step tried is halved (up to `max_halvings` times in a row),
         then doubled again after each successful step; `max_substeps` bounds the sub-steps of one repair
         (60 synthetic repairs of large motion needed at most 28, the preset's at most 7).
         (Before session 9 the halvings were counted over the whole path and the failed untangle flips
