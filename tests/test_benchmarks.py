@@ -164,3 +164,21 @@ def test_host_work_rates_from_checkpoint_counters(tmp_path):
     out = hw.rates(rows, duration=70.0, tail=20.0)
     assert [(i["repair_count"], i["rebuild_count"]) for i in out["intervals"]] == [(5, 0), (12, 0), (25, 1)]
     assert out["measured"]["repairs"] == 42 and out["measured"]["rebuilds"] == 2
+
+
+def test_skin_benchmark_counts_the_host_work(rafting_pieces, tmp_path):
+    """benchmarks/bench_skin.py from a checkpoint: a smaller skin updates the candidates more often, and
+    every repair makes at least one full pass over the tetrahedra."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_skin import run_skin
+
+    from rmib.io.checkpoint import write_checkpoint
+
+    sim, _ = rafting_pieces("delaunay")
+    sim.step(20)
+    path = write_checkpoint(tmp_path / "ckpt.h5", sim)
+    rows = [run_skin(str(path), skin, 0.1) for skin in (0.01, 0.1)]
+    for row in rows:
+        assert row["full_passes"] >= row["repair_count"] >= 0 and row["flip_count"] >= 0
+        assert row["max_candidates"] > 0 and row["repair_wall_s"] >= 0
+    assert rows[0]["repair_count"] + rows[0]["rebuild_count"] > rows[1]["repair_count"] + rows[1]["rebuild_count"]
