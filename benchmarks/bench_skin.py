@@ -24,8 +24,6 @@ COUNTERS = ("repair_count", "rebuild_count", "flip_count", "repair_wall_s", "reb
 
 
 def run_skin(checkpoint: str, skin: float, duration: float) -> dict:
-    import numpy as np
-
     from rmib.dynamic.flips import FlipTriangulation
     from rmib.io.checkpoint import restore_simulation
 

@@ -346,6 +346,8 @@ def main() -> None:
     out = args.out or (Path(os.environ["OUT"]) if os.environ.get("OUT") else None)
     report = Report(result, [target] + ([out / target.name] if out else []))
     ctx = {}  # what one section leaves for the next ones (the sphere_bow run)
+    lattices = SMALL if args.small else SIZES
+    lattice_steps = 200 if device != "cpu" else 20
 
     def check():
         result["check"] = check_against_cpu(device, args.small)
@@ -357,33 +359,31 @@ def main() -> None:
     def sizes():
         ceiling = result["copy_bandwidth_bytes_per_s"]
         result["bond_updates_per_s"], result["sizes"] = {}, {}
-        for label, side in (SMALL if args.small else SIZES).items():
+        for label, side in lattices.items():
             sim = lattice_sim(side, device)
-            steps = 200 if device != "cpu" else 20
-            wall = time_steps(sim, steps)
+            wall = time_steps(sim, lattice_steps)
             per_step = state_bytes_per_step(sim)
-            rate = sim.model.bond_count * steps / wall
-            frac = per_step * steps / wall / ceiling
+            rate = sim.model.bond_count * lattice_steps / wall
+            frac = per_step * lattice_steps / wall / ceiling
             result["bond_updates_per_s"][label] = rate
             result["sizes"][label] = {"particles": sim.model.particle_count, "bonds": sim.model.bond_count,
-                                      "ms_per_step": 1e3 * wall / steps, "bytes_per_step": per_step,
+                                      "ms_per_step": 1e3 * wall / lattice_steps, "bytes_per_step": per_step,
                                       "bytes_per_bond_update": per_step / sim.model.bond_count,
                                       "bandwidth_fraction": frac}
             result["bandwidth_fraction"] = frac  # of the largest size, once it is timed
-            print(f"{label:5s} bonds={sim.model.bond_count:>9,} {1e3 * wall / steps:8.3f} ms/step {rate:.3g} "
+            print(f"{label:5s} bonds={sim.model.bond_count:>9,} {1e3 * wall / lattice_steps:8.3f} ms/step {rate:.3g} "
                   f"bond-updates/s {frac:.2f} of copy bandwidth", flush=True)
             del sim
             report.save()
 
     def graph_vs_plain():
         # Launch overhead: the 50k lattice with and without a graph.
-        steps = 200 if device != "cpu" else 20
         compare = {}
         for graph in (True, False):
-            sim = lattice_sim((SMALL if args.small else SIZES)["50k"], device, graph=graph)
+            sim = lattice_sim(lattices["50k"], device, graph=graph)
             if graph:
                 force_graph(sim)
-            compare["graph" if graph else "plain"] = steps / time_steps(sim, steps)
+            compare["graph" if graph else "plain"] = lattice_steps / time_steps(sim, lattice_steps)
             if graph:
                 compare["graph_failed"] = repr(sim.graph.failed) if sim.graph.failed else None
             del sim
