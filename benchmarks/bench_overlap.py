@@ -25,7 +25,6 @@ It reports what decides the gain on a GPU, where the device steps while the host
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import platform
 import time
@@ -35,8 +34,6 @@ from pathlib import Path
 def run_mode(checkpoint: str, mode: str, duration: float, chunk: int | None = None, device: str = "cpu") -> dict:
     """mode: 'serial' (updates in the step loop), 'overlap' (contact.overlap_updates: installed as soon as
     ready) or 'margin' (overlapped, installed only when the old candidates' margin runs out)."""
-    import numpy as np
-
     from rmib.dynamic.stats import missed_contacts
     from rmib.io.checkpoint import restore_simulation
 
@@ -60,9 +57,7 @@ def run_mode(checkpoint: str, mode: str, duration: float, chunk: int | None = No
         missed += missed_contacts(sim.model, sim.state, sim.candidates)  # those the device steps with
     sim.settle()
     st = sim.candidates.stats
-    state = sim.state.numpy()
-    digest = hashlib.sha256(b"".join(np.ascontiguousarray(v).tobytes() for k, v in sorted(state.items())
-                                     if isinstance(v, np.ndarray))).hexdigest()
+    digest = sim.state.sha256()
     return {"mode": mode, "device": device, "t_start_s": float(sim.state.time) - duration, "duration_s": duration,
             "chunk_steps": chunk, "block_steps": sim.CANDIDATE_CHECK_STEPS, "dt": sim.dt,
             "steps": int(round(duration / sim.dt)), "wall_s": wall,

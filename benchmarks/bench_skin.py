@@ -23,12 +23,14 @@ sys.path.insert(0, str(HERE.parent / "src"))
 COUNTERS = ("repair_count", "rebuild_count", "flip_count", "repair_wall_s", "rebuild_wall_s")
 
 
-def run_skin(checkpoint: str, skin: float, duration: float) -> dict:
+def run_skin(checkpoint: str, skin: float, duration: float, keep_candidates: bool = True) -> dict:
     from rmib.dynamic.flips import FlipTriangulation
+    from rmib.dynamic.stats import missed_contacts
     from rmib.io.checkpoint import restore_simulation
 
     sim = restore_simulation(checkpoint, device="cpu")
     sim.finder.skin = skin
+    sim.finder.keep_candidates = keep_candidates
     sim.candidates = sim.finder.build(sim.model, sim.state, sim.candidates)
     passes = [0]
     scan = FlipTriangulation.scan
@@ -41,15 +43,22 @@ def run_skin(checkpoint: str, skin: float, duration: float) -> dict:
     try:
         before = {k: sim.candidates.stats[k] for k in COUNTERS}
         t0 = time.perf_counter()
-        sim.advance(duration)
+        missed, steps = 0, int(round(duration / sim.dt))
+        chunk = max(1, int(round(sim.case.run.load_interval / sim.dt)))
+        while steps > 0:  # in load rows, checking the candidates the device steps with after each
+            sim.step(min(chunk, steps))
+            steps -= chunk
+            missed += missed_contacts(sim.model, sim.state, sim.candidates)
+        sim.settle()
         wall = time.perf_counter() - t0
     finally:
         FlipTriangulation.scan = scan
     st = sim.candidates.stats
-    return {"skin": skin, "duration_s": duration, "t_start_s": float(sim.state.time) - duration,
+    return {"skin": skin, "keep_candidates": keep_candidates, "duration_s": duration, "t_start_s": float(sim.state.time) - duration,
             **{k: st[k] - before[k] for k in COUNTERS}, "full_passes": passes[0],
             "max_candidates": int(st["max_count"]), "wall_s": wall,
-            "broken_bonds": int((sim.state.bond_state.numpy() != 0).sum()),
+            "broken_bonds": int((sim.state.bond_state.numpy() != 0).sum()), "missed_contacts": int(missed),
+            "state_sha256": sim.state.sha256(),
             "particles": int(sim.model.particle_count), "dt": float(sim.dt)}
 
 
@@ -58,6 +67,8 @@ def main() -> None:
     ap.add_argument("checkpoint")
     ap.add_argument("--skin", type=float, action="append", required=True)
     ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--no-keep-candidates", action="store_true",
+                    help="a repair selects its candidates afresh (DelaunayFinder.keep_candidates = False)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     import warp as wp
@@ -65,12 +76,13 @@ def main() -> None:
     wp.config.quiet = True
     rows = []
     for skin in args.skin:
-        row = run_skin(args.checkpoint, skin, args.duration)
+        row = run_skin(args.checkpoint, skin, args.duration, not args.no_keep_candidates)
         rows.append(row)
         print(f"skin {skin:.4g} m: {row['repair_count']} repairs, {row['rebuild_count']} rebuilds, "
               f"{row['flip_count']} flips, {row['full_passes']} full passes, host "
               f"{row['repair_wall_s'] + row['rebuild_wall_s']:.2f} s, at most {row['max_candidates']} candidates, "
-              f"{row['broken_bonds']} broken bonds, wall {row['wall_s']:.0f} s", flush=True)
+              f"{row['broken_bonds']} broken bonds, {row['missed_contacts']} missed, sha {row['state_sha256'][:12]}, "
+              f"wall {row['wall_s']:.0f} s", flush=True)
     if args.json:
         from rmib.io import write_json_atomic
 

@@ -342,6 +342,42 @@ def test_gates_skip_known_pairs_and_miss_no_contact(device):
         assert pair_set(f.update(m, s, cands[gate]).pairs()) == brute
 
 
+def test_diagonals_flipping_to_and_fro_set_off_no_repairs(device):
+    """The broken sheet bent and unbent in turn, each increment below the displacement check, with a skin of
+    0.6 x the spacing, so that the other diagonal of a bonded quad is within reach: the quads flip their
+    diagonals one way, then back. Selected afresh, with neither the sheet's diagonals nor the earlier
+    candidates, the finder repairs at 14 of the 24 increments. Keeping the earlier candidates in reach
+    leaves the flips back out of the check (1 repair); the sheet's diagonals as candidates (the default)
+    leave out every one of these flips (0). No variant misses a contact, and each one's candidates are those
+    selected afresh plus only pairs within reach."""
+    skin = 0.6
+    m, s = broken_sheet(device)
+    u0, X = s.particle_u.numpy().copy(), m.particle_X
+    variants = {"default": {}, "kept only": {"sheet_diagonals": False}, "diagonals only": {"keep_candidates": False},
+                "afresh": {"sheet_diagonals": False, "keep_candidates": False}}
+    finders = {name: DelaunayFinder(skin, **kw) for name, kw in variants.items()}
+    cands = {name: f.build(m, s, allocate_candidates(m.particle_count, 64, device)) for name, f in finders.items()}
+    rng = np.random.default_rng(5)
+    for k in range(24):
+        u = u0.copy()
+        kappa = 4e-3 * (k % 2)  # curvature [1/m], on and off: up to 0.17 m of deflection
+        u[:, 2] += 0.5 * kappa * (X[:, 0] - 8.0) ** 2 + 0.3 * kappa * (X[:, 1] - 6.0) ** 2
+        u += rng.normal(0.0, 5e-4, u.shape)
+        s.particle_u.assign(u.astype(np.float32))
+        for name, f in finders.items():
+            if f.is_stale(m, s, cands[name]):
+                cands[name] = f.update(m, s, cands[name])
+            assert missed_contacts(m, s, cands[name]) == 0, f"{name}, increment {k}"
+    repairs = {name: c.stats["repair_count"] for name, c in cands.items()}
+    assert repairs["default"] == repairs["diagonals only"] == 0, repairs
+    assert 3 * repairs["kept only"] < repairs["afresh"], repairs
+    assert all(c.stats["rebuild_count"] == 1 for c in cands.values())
+    brute = pair_set(BruteForceFinder(skin).build(m, s, allocate_candidates(m.particle_count, 64, device)).pairs())
+    pairs = {name: pair_set(f.update(m, s, cands[name]).pairs()) for name, f in finders.items()}
+    assert all(pairs["afresh"] <= p <= brute for p in pairs.values())
+    assert len(pairs["kept only"]) > len(pairs["afresh"])
+
+
 def test_incremental_final_scan_equals_full_scan():
     """The repair's last scan evaluates only the tetrahedra its flips made (and their neighbours): its
     stored facets, violated faces and inverted tetrahedra equal a full scan of the repaired complex."""
@@ -411,3 +447,5 @@ def test_pass_split_over_host_threads_equals_one_launch(monkeypatch):
                         sorted(map(tuple, stored.tolist())))
     assert scans[True] == scans[False]
     assert scans[False][0] and scans[False][1] and scans[False][2]  # something of each kind was found
+
+

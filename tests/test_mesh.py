@@ -123,6 +123,24 @@ def test_csr_consistency(holed_mesh):
 # ----------------------------------------------------------------------------- quality
 
 
+def test_quad_diagonals_are_the_apexes_opposite_each_interior_bond(holed_mesh):
+    """Against a loop over the bonds: the two triangles holding both ends of an interior bond give the pair of
+    their third vertices; boundary bonds (one triangle) give none, nor does a pair that is a bond itself."""
+    tris = [set(t) for t in holed_mesh.triangles.tolist()]
+    bonds = set(map(tuple, holed_mesh.bonds.tolist()))
+    expected = set()
+    for i, j in bonds:
+        apexes = [(t - {i, j}).pop() for t in tris if i in t and j in t]
+        if len(apexes) == 2:
+            pair = tuple(sorted(apexes))
+            if pair not in bonds:
+                expected.add(pair)
+    got = holed_mesh.quad_diagonals()
+    assert got.dtype == np.int64 and np.all(got[:, 0] < got[:, 1])
+    assert set(map(tuple, got.tolist())) == expected and len(got) == len(expected)
+    assert 0.99 * (~holed_mesh.bond_is_boundary).sum() < len(expected) <= (~holed_mesh.bond_is_boundary).sum()
+
+
 def test_mean_edge_length_matches_spacing(rect_mesh, holed_mesh):
     assert rect_mesh.stats().edge_length_mean == pytest.approx(1.0, rel=0.10)
     assert holed_mesh.stats().edge_length_mean == pytest.approx(1.2, rel=0.10)

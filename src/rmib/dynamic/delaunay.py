@@ -497,6 +497,8 @@ class PendingUpdate:
     bond_state: np.ndarray
     overlapped: bool = False
     "The device steps while compute_update runs (its full passes then stay on the CPU)."
+    kept: np.ndarray | None = None
+    "Edge keys of the candidates then, which stay candidates while in reach (DelaunayFinder.keep_candidates)."
     begin_s: float = 0.0
     host_s: float = 0.0
     "Wall time of begin_update and compute_update [s]."
@@ -523,7 +525,8 @@ class DelaunayFinder(SkinFinder):
 
     def __init__(self, skin: float, backend: str = "auto", jitter: float = 0.0, tolerance: float = 1e-9,
                  closure: bool = True, check: bool = True, all_facets: bool = False, repair: bool = True,
-                 max_flips: int = 20000, ring: int | None = None, gate: str = "known", early: float = 1.0):
+                 max_flips: int = 20000, ring: int | None = None, gate: str = "known", early: float = 1.0,
+                 keep_candidates: bool = True, sheet_diagonals: bool = True):
         super().__init__(skin, early)
         self.backend = backend
         self.jitter = float(jitter)
@@ -539,6 +542,12 @@ class DelaunayFinder(SkinFinder):
         self.gate = gate
         "Which facets the device check leaves out (see _gate): 'known', 'static' or 'range' (none)."
         self._candidate_keys = np.zeros(0, np.int64)  # edge_keys of the candidates of the last selection
+        self.sheet_diagonals = bool(sheet_diagonals)
+        "The other diagonals of the sheet's bonded quads within reach are candidates (_select_pairs)."
+        self.keep_candidates = bool(keep_candidates)
+        """A repair keeps the earlier candidates that are still within reach. A flat sheet's co-circular quad
+        flips its diagonal to and fro as it bends; with both diagonals kept, the `known` gate leaves its
+        flips out, where each would otherwise set off a repair (a superset of candidates misses nothing)."""
         self.ring = (RING_POINTS if self.repair else 0) if ring is None else int(ring)
         "Far points around the sheet (far_points): with them the hull never changes, which the repair needs."
         self._complex: ExtendedComplex | None = None
@@ -604,7 +613,7 @@ class DelaunayFinder(SkinFinder):
                 wp.load_module(module, device="cpu")
         job = PendingUpdate(x=host_positions(model, state), u=wp.clone(state.particle_u),
                             active=state.particle_active.numpy() != 0, bond_state=state.bond_state.numpy(),
-                            overlapped=overlapped)
+                            overlapped=overlapped, kept=self._candidate_keys if self.keep_candidates else None)
         job.begin_s = time.perf_counter() - t0
         return job
 
@@ -634,7 +643,7 @@ class DelaunayFinder(SkinFinder):
             self._apply_edge_log(ft.edge_log, model)
             n_key = np.int64(model.particle_count)
             dynamic = np.stack([self._dynamic_keys // n_key, self._dynamic_keys % n_key], axis=1)
-            job.pairs = self._select_pairs(model, dynamic, job.x, r, job.active, job.bond_state)
+            job.pairs = self._select_pairs(model, dynamic, job.x, r, job.active, job.bond_state, job.kept)
         job.host_s = time.perf_counter() - t0
         return job
 
@@ -673,6 +682,11 @@ class DelaunayFinder(SkinFinder):
         st["repair_wall_s"] += wall
         return cand
 
+    def _quad_diagonals(self, model: Model) -> np.ndarray:
+        if getattr(self, "_diagonal_cache", None) is None or self._diagonal_cache[0] is not model:
+            self._diagonal_cache = (model, model.host["mesh"].quad_diagonals())
+        return self._diagonal_cache[1]
+
     def _static_keys(self, model: Model) -> np.ndarray:
         if getattr(self, "_static_cache", None) is None or self._static_cache[0] is not model:
             static = model.host["mesh"].bonds.astype(np.int64)
@@ -707,9 +721,10 @@ class DelaunayFinder(SkinFinder):
         return self._store(model, cand, self._select_pairs(model, dynamic, x, r, active, bond_state), bond_state)
 
     def _select_pairs(self, model: Model, dynamic: np.ndarray, x: np.ndarray, r: np.ndarray, active: np.ndarray,
-                      bond_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                      bond_state: np.ndarray, kept: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """_select's host part: (the pairs, sorted, intact bonds not yet left out; the keys of those that
-        are not closure pairs)."""
+        are not closure pairs). `kept`: edge keys of earlier candidates, which stay candidates while in
+        reach (a repair's hysteresis, see compute_update)."""
         n = model.particle_count
         static = model.host["mesh"].bonds.astype(np.int64)
         reach_dyn = within_reach(dynamic, x, r, self.skin) & active[dynamic[:, 0]] & active[dynamic[:, 1]]
@@ -717,6 +732,12 @@ class DelaunayFinder(SkinFinder):
         loose = np.sort(loose, axis=1)
         loose = loose[within_reach(loose, x, r, self.skin) & active[loose[:, 0]] & active[loose[:, 1]]]
         pairs = np.concatenate([dynamic[reach_dyn], loose])
+        if self.sheet_diagonals:
+            diag = self._quad_diagonals(model)
+            pairs = np.concatenate([pairs, diag[within_reach(diag, x, r, self.skin) & active[diag[:, 0]] & active[diag[:, 1]]]])
+        if kept is not None and len(kept):
+            old = np.stack([kept // n, kept % n], axis=1)
+            pairs = np.concatenate([pairs, old[within_reach(old, x, r, self.skin) & active[old[:, 0]] & active[old[:, 1]]]])
         base_keys = unique_int(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
         if self.closure:
             seeds = np.zeros(n, bool)

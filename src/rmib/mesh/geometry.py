@@ -87,6 +87,24 @@ class SheetMesh:
         d = self.points[self.bonds[:, 1]] - self.points[self.bonds[:, 0]]
         return np.hypot(d[:, 0], d[:, 1])
 
+    def quad_diagonals(self) -> np.ndarray:
+        """(q, 2) sorted pairs i < j: the other diagonal of each quad of two triangles sharing a bond (the
+        apexes opposite that bond), where it is not a bond itself. A bent flat sheet flips these diagonals
+        in and out of its 3D Delaunay triangulation (rmib.dynamic)."""
+        tri = np.asarray(self.triangles, np.int64)
+        n = np.int64(max(self.node_count, 1))
+        edges = np.concatenate([tri[:, [1, 2]], tri[:, [2, 0]], tri[:, [0, 1]]])
+        apex = np.concatenate([tri[:, 0], tri[:, 1], tri[:, 2]])
+        key = edges.min(axis=1) * n + edges.max(axis=1)
+        order = np.argsort(key, kind="stable")
+        key, apex = key[order], apex[order]
+        twice = np.nonzero(key[1:] == key[:-1])[0]  # an interior bond: its two triangles, next to each other
+        pairs = np.sort(np.stack([apex[twice], apex[twice + 1]], axis=1), axis=1)
+        bond_key = self.bonds[:, 0].astype(np.int64) * n + self.bonds[:, 1]
+        pair_key = pairs[:, 0] * n + pairs[:, 1]
+        pairs = pairs[~np.isin(pair_key, bond_key)]
+        return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
+
     @property
     def triangle_area(self) -> np.ndarray:
         """(t,) triangle areas [m^2]."""

@@ -198,3 +198,10 @@ class State:
         out = {k: v.numpy() for k, v in self.__dict__.items() if isinstance(v, wp.array)}
         out["time"], out["step"] = self.time, self.step
         return out
+
+    def sha256(self) -> str:
+        """sha256 over every state array, by name: two runs end in bitwise the same state iff it is equal."""
+        import hashlib
+
+        arrays = {k: v for k, v in self.numpy().items() if isinstance(v, np.ndarray)}
+        return hashlib.sha256(b"".join(np.ascontiguousarray(v).tobytes() for _, v in sorted(arrays.items()))).hexdigest()
