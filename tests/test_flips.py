@@ -11,7 +11,7 @@ from rmib.dynamic.delaunay import (DelaunayFinder, available_backends, dynamic_b
 from rmib.dynamic.flips import FlipTriangulation, insphere_sign, orient_sign
 from rmib.dynamic.stats import dynamic_bond_stats, missed_contacts
 
-from test_dynamic import SKIN, broken_sheet, pair_set
+from test_dynamic import SKIN, broken_sheet, facet_set, pair_set
 
 BACKEND = available_backends()[0]
 
@@ -308,9 +308,10 @@ def test_fallback_on_inverted_mesh(device):
 
 def test_gates_skip_known_pairs_and_miss_no_contact(device):
     """The broken sheet bent in small increments (each below the displacement check). The gates leave out
-    only facets whose flip would make a known pair: a static bond ('static'), or also a current candidate
-    ('known', the default). So their Delaunay checks flag less often than the range gate alone; no contact
-    is missed after any increment, and a final repair gives every gate the brute-force candidates."""
+    only facets whose flip would make a known pair: a static bond ('static'), or also a current candidate or
+    a diagonal of the sheet's bonded quads ('known', the default). So their Delaunay checks flag less often
+    than the range gate alone; no contact is missed after any increment, and a final repair gives every gate
+    the brute-force candidates."""
     m, s = broken_sheet(device)
     u0, X = s.particle_u.numpy().copy(), m.particle_X
     gates = ("known", "static", "range")
@@ -321,7 +322,8 @@ def test_gates_skip_known_pairs_and_miss_no_contact(device):
     stored = {g: {tuple(sorted(f[3:])) for f in finders[g].facets.numpy().tolist()} for g in gates}
     candidates = pair_set(cands["known"].pairs())
     assert stored["static"] == stored["range"] - static and stored["range"] & static
-    assert stored["known"] == stored["static"] - candidates
+    diagonals = set(map(tuple, m.host["mesh"].quad_diagonals().tolist()))
+    assert stored["known"] == stored["static"] - candidates - diagonals
     flags = dict.fromkeys(gates, 0)
     rng = np.random.default_rng(4)
     for k in range(1, 41):
@@ -376,6 +378,31 @@ def test_diagonals_flipping_to_and_fro_set_off_no_repairs(device):
     pairs = {name: pair_set(f.update(m, s, cands[name]).pairs()) for name, f in finders.items()}
     assert all(pairs["afresh"] <= p <= brute for p in pairs.values())
     assert len(pairs["kept only"]) > len(pairs["afresh"])
+
+
+def test_repair_stores_no_facet_of_a_bond_or_sheet_diagonal(device):
+    """With a skin at which the sheet's diagonals are within the stored radius, the repair's pass stores no
+    facet whose flip would make a static bond or a sheet diagonal (its kernel's skip list), and what it
+    stores is the check data that a fresh selection at the same positions gives (the restore path, where
+    the host gate leaves them out)."""
+    m, s = broken_sheet(device)
+    f = DelaunayFinder(0.6)
+    cand = f.build(m, s, allocate_candidates(m.particle_count, 64, device))
+    rng = np.random.default_rng(11)
+    s.particle_u.assign((s.particle_u.numpy() + rng.normal(0, 0.02, (m.particle_count, 3))).astype(np.float32))
+    cand = f.update(m, s, cand)
+    assert f.last["kind"] == "repair"
+    never = set(map(tuple, np.sort(m.host["mesh"].bonds, axis=1).tolist()))
+    never |= set(map(tuple, m.host["mesh"].quad_diagonals().tolist()))
+    stored = facet_set(f.facets.numpy())
+    assert stored and not any(de in never for _, de in stored)
+    ft, r = f.flipper, np.asarray(m.host["contact_radius"], np.float64)
+    skipped = facet_set(ft.scan(r, 2 * f.skin)[2])  # the kernel's own rows, before the host gate
+    ft.never_stored = None
+    every = facet_set(ft.scan(r, 2 * f.skin)[2])
+    assert skipped == {fa for fa in every if fa[1] not in never} and len(every) > len(skipped)
+    f.restore(m, s, cand, f.far_points())
+    assert facet_set(f.facets.numpy()) == stored
 
 
 def test_incremental_final_scan_equals_full_scan():

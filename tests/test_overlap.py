@@ -87,7 +87,8 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
     """Rafting pieces pushed together with overlapped updates in one long step call: the device steps
     past the early trigger with the old candidates until their margin runs out (STALE_NOW stops the
     loop), and at every replay's end, before the new candidates are installed, no contact is missed."""
-    sim, _ = rafting_pieces("delaunay", ("contact.overlap_updates=true",))
+    # skin h/2 (the Delaunay default is h): updates often enough for two of them in these 8,000 steps
+    sim, _ = rafting_pieces("delaunay", ("contact.overlap_updates=true", "contact.skin=0.15"))
     assert sim._overlap
     sim.install_when_ready = False  # each update waits for the margin to run out: that is what is tested
     graph, run, replays = sim.graph, sim.graph.run, []
@@ -125,7 +126,8 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
     assert missed_contacts(sim.model, sim.state, sim.candidates) == 0
 
 
-SPHERE = ["structure.center=[0.0,-5.15]", "run.duration=0.2"]  # sphere_bow quick at the ice edge
+# sphere_bow quick at the ice edge, with skin h/2 (the Delaunay default is h): updates often enough to overlap
+SPHERE = ["structure.center=[0.0,-5.15]", "run.duration=0.2", "contact.skin=0.15"]
 
 
 def sphere_run(overlap: bool, call: int, steps: int = 20000):

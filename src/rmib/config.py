@@ -139,7 +139,7 @@ class Contact(_Section):
     detection: Literal["grid", "brute", "delaunay", "none"] = "grid"
     "Ice-ice contact-candidate search: 'grid' (hash grid + skin), 'brute' (all pairs, tests), 'delaunay' (thesis' dynamic bonds), 'none'."
     skin: Positive | None = None
-    "Candidate search skin [m]: pairs within r_i + r_j + skin are candidates; default h/2 (at most h keeps released bonds safe)."
+    "Candidate search skin [m]: pairs within r_i + r_j + skin are candidates; default h with detection = 'delaunay', else h/2 (at most h keeps released bonds safe)."
     delaunay_gate: Literal["known", "static", "range"] = "known"
     "Which violated facets make the Delaunay finder repair: 'known' = those whose flip makes a pair within reach that is neither a static bond nor a current candidate; 'static' = not a static bond; 'range' = every one within reach (docs/dynamic-bonds.md)."
     overlap_updates: bool = False

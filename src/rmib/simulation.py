@@ -40,6 +40,14 @@ class Energy:
         return {**self.__dict__, "total": self.total}
 
 
+def default_skin(case) -> float:
+    """contact.skin when the case leaves it unset [m]: h for the Delaunay finder, whose updates are host work
+    (the largest skin the release rule allows: a released bond was pulled apart by h; docs/dynamic-bonds.md,
+    "the contact skin"), h/2 for the others, which update on the device."""
+    h = case.ice.thickness
+    return h if case.contact.detection == "delaunay" else 0.5 * h
+
+
 class Simulation:
     """A built case: mesh, model, state and time step. `step()` advances in place."""
 
@@ -53,7 +61,7 @@ class Simulation:
         self.model = build_model(case, self.mesh, self.device)
         self.state = initial_state(self.model)
         self.structures = self.model.structures
-        self.skin = case.contact.skin if case.contact.skin is not None else 0.5 * case.ice.thickness
+        self.skin = case.contact.skin if case.contact.skin is not None else default_skin(case)
         # Overlapped updates need a finder whose update is host work and a device loop to step on in.
         overlap = case.contact.overlap_updates
         self.finder = make_finder(case.contact.detection, self.skin, case.contact.delaunay_gate,

@@ -630,6 +630,7 @@ class DelaunayFinder(SkinFinder):
         if self.flipper is None:  # the complex as triangulated by the backend at the last rebuild
             self.flipper = FlipTriangulation.from_complex(self._complex)
         ft = self.flipper
+        ft.never_stored = None if self.gate == "range" else self._never_checked(model)[:2]  # left out by _gate anyway
         ft.device = "cpu" if job.overlapped else model.device  # a GPU stepping meanwhile would queue the pass
         ft.edge_log = []
         r = np.asarray(model.host["contact_radius"], np.float64)
@@ -818,10 +819,30 @@ class DelaunayFinder(SkinFinder):
         if self.gate == "range" or not len(facets):
             return facets
         keys = edge_keys(facets[:, 3:5].astype(np.int64), model.particle_count)
-        drop = in_sorted(keys, self._static_keys(model))
+        drop = in_sorted(keys, self._never_checked(model)[2])
         if self.gate == "known" and len(self._candidate_keys):
             drop |= in_sorted(keys, self._candidate_keys)
         return facets[~drop]
+
+    def _never_checked(self, model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs whose flips the gate always leaves out: the static bonds, and with the `known` gate the
+        sheet's diagonals (a candidate while within reach, else covered by the displacement check). As a CSR
+        list over the particles (offsets, index: FlipTriangulation.never_stored) and as sorted edge keys."""
+        key = (model, self.gate, self.sheet_diagonals)
+        if getattr(self, "_never_cache", None) is None or self._never_cache[0] != key:
+            n = model.particle_count
+            pairs = [np.sort(model.host["mesh"].bonds.astype(np.int64), axis=1)]
+            if self.gate == "known" and self.sheet_diagonals:
+                pairs.append(self._quad_diagonals(model))
+            pairs = np.concatenate(pairs) if n else np.zeros((0, 2), np.int64)
+            keys = unique_int(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
+            i, j = keys // max(n, 1), keys % max(n, 1)
+            rows = np.concatenate([i, j])
+            order = np.argsort(rows, kind="stable")
+            index = np.concatenate([j, i])[order].astype(np.int32)
+            offsets = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))]).astype(np.int32)
+            self._never_cache = (key, (offsets, index, keys))
+        return self._never_cache[1]
 
     def _build_tiny(self, model, state, cand, x, r, active, bond_state, t0):
         from .candidates import all_pairs_within

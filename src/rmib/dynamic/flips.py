@@ -227,16 +227,27 @@ def _folded(a, b, d, e) -> bool:
 # The full pass (one thread per tetrahedron, on the simulation's device)
 
 
+@wp.func
+def _listed(d: int, e: int, offsets: wp.array(dtype=wp.int32), index: wp.array(dtype=wp.int32)):
+    """1 when e is in d's row of the CSR list (offsets, index), else 0."""
+    for k in range(offsets[d], offsets[d + 1]):
+        if index[k] == e:
+            return 1
+    return 0
+
+
 @wp.kernel
 def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32),
                 alive: wp.array(dtype=wp.int32), face_in: wp.array2d(dtype=wp.int32),
                 p: wp.array(dtype=wp.vec3d), inf: int, n: int, radius: wp.array(dtype=wp.float64),
-                store_extra: wp.float64, count: wp.array(dtype=wp.int32),
+                store_extra: wp.float64, skip_offsets: wp.array(dtype=wp.int32), skip_index: wp.array(dtype=wp.int32),
+                count: wp.array(dtype=wp.int32),
                 hit_out: wp.array(dtype=wp.int32), face_out: wp.array2d(dtype=wp.int32),
                 tet_out: wp.array(dtype=wp.int32)):
     """Per tetrahedron: a tetrahedron code 0 positive, 1 not, 2 uncertain (finite ones). Per face (once,
     from the lower tetrahedron id): bit 0 violated, bit 1 uncertain (host decides), bit 2 stored facet
-    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra; store_extra < 0: none). One thread per
+    (d, e particles with |x_d - x_e| < r_d + r_e + store_extra, e not in d's row of the skip list; store_extra
+    < 0: none). One thread per
     tetrahedron id in `ids` (all of them, or those a flip pass touched). Only the few tetrahedra with a
     code are written, as rows (hit_out, face_out, tet_out) counted by count[0], in no particular order:
     the host reads those rows instead of a code per tetrahedron."""
@@ -281,7 +292,7 @@ def scan_kernel(ids: wp.array(dtype=wp.int32), tets: wp.array2d(dtype=wp.int32),
                     if store_extra >= wp.float64(0.0) and d < n and e < n:
                         reach = radius[d] + radius[e] + store_extra
                         de = p[d] - p[e]
-                        if wp.dot(de, de) < reach * reach:
+                        if wp.dot(de, de) < reach * reach and _listed(d, e, skip_offsets, skip_index) == 0:
                             code = code | 4
             codes[k] = code
     if tcode != 0 or codes[0] != 0 or codes[1] != 0 or codes[2] != 0 or codes[3] != 0:
@@ -400,6 +411,9 @@ class FlipTriangulation:
         tetrahedron costs a few megabytes up and the coded rows down instead of milliseconds of one CPU
         core), or the CPU for an update computed while the GPU steps."""
         self._exact_cache: dict = {}
+        self.never_stored: tuple[np.ndarray, np.ndarray] | None = None
+        """Pairs d-e whose facets `scan` never stores, as a CSR list over the particles (offsets (n + 1,),
+        index; int32, each pair in both rows): the finder's pairs that need no check (DelaunayFinder._gate)."""
         self._codes = None
         """(size, ids of the tetrahedra with a code, their face codes, their tet codes, store_extra) of the last
         full scan, for `scan(only_new=True)`."""
@@ -516,6 +530,7 @@ class FlipTriangulation:
         rad = wp.array(np.zeros(1) if radius is None else np.asarray(radius, np.float64), dtype=wp.float64, device=dev)
         if self._face_in is None or self._face_in.device != wp.get_device(dev):  # the finder may move the pass
             self._face_in = wp.array(FACE_IN.astype(np.int32), dtype=wp.int32, device=dev)
+        skip = self._skip_arrays(dev, on_host)
 
         def rows_of(part: np.ndarray):
             """Launch the pass over tetrahedra `part`; its coded rows (hit, face, tet) as host arrays."""
@@ -526,7 +541,8 @@ class FlipTriangulation:
             if len(part):
                 wp.launch(scan_kernel, dim=len(part), device=dev,
                           inputs=[wp.array(part.astype(np.int32), dtype=wp.int32, device=dev), tets, nbr, alive,
-                                  self._face_in, pts, self.inf, self.particle_count, rad, wp.float64(extra)],
+                                  self._face_in, pts, self.inf, self.particle_count, rad, wp.float64(extra),
+                                  *skip],
                           outputs=[count, *out])
             c = int(count.numpy()[0])
             return tuple(a[:c].numpy() for a in out)  # only the coded rows cross from a GPU
@@ -571,6 +587,16 @@ class FlipTriangulation:
             stored = np.column_stack([abc, d, e]).astype(np.int32)
         self.dirty = False
         return np.array(sorted(inv), np.int64), (bt, bk), stored
+
+    def _skip_arrays(self, dev, on_host: bool) -> list:
+        """never_stored as the scan kernel's two arrays on `dev` (copied to a GPU once per list)."""
+        lists = self.never_stored if self.never_stored is not None else (
+            np.zeros(self.particle_count + 1, np.int32), np.zeros(1, np.int32))
+        key = (id(lists[0]), id(lists[1]), str(dev))
+        if getattr(self, "_skip_cache", None) is None or self._skip_cache[0] != key:
+            arrays = [wp.array(a, dtype=wp.int32, device=dev, copy=not on_host) for a in lists]
+            self._skip_cache = (key, arrays, lists)  # the lists are held so that their ids stay theirs
+        return self._skip_cache[1]
 
     def _facet_violated_cached(self, t: int, k: int) -> bool:
         """_facet_violated for a face the float pass could not decide: near-ties recur at every pass where
