@@ -1,12 +1,14 @@
 """The contact skin against the Delaunay finder's host work, from a checkpoint.
 
-    python benchmarks/bench_skin.py CHECKPOINT --skin 0.15 [--skin 0.225 ...] [--duration 2] [--json OUT]
+    python benchmarks/bench_skin.py CHECKPOINT --skin 0.15 [--skin 0.225 ...] [--duration 2]
+        [--no-keep-candidates] [--json OUT]
 
 For each skin (`contact.skin` [m]; a restart may not change it, so it is set on the restored finder and the
 candidates are rebuilt): the run goes on for `--duration` s of ice, and the script reports the repairs, the
 rebuilds, the flips, the full passes over every tetrahedron (one per attempted sub-step), the candidate
-updates' host time and the most candidate pairs. The skin is a search margin, so the physics is the same
-(the broken-bond count is printed as a check). Numbers in benchmarks/RESULTS.md ("Session 11").
+updates' host time, the most candidate pairs, the contacts the candidates missed after each load row and
+a sha256 of the end state. The skin is a search margin, so the physics is the same (the state hash is the
+check). Numbers in benchmarks/RESULTS.md ("Session 11", "Session 12").
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ def run_skin(checkpoint: str, skin: float, duration: float, keep_candidates: boo
     finally:
         FlipTriangulation.scan = scan
     st = sim.candidates.stats
-    return {"skin": skin, "keep_candidates": keep_candidates, "duration_s": duration, "t_start_s": float(sim.state.time) - duration,
+    return {"skin": skin, "keep_candidates": keep_candidates, "duration_s": duration,
+            "t_start_s": float(sim.state.time) - duration,
             **{k: st[k] - before[k] for k in COUNTERS}, "full_passes": passes[0],
             "max_candidates": int(st["max_count"]), "wall_s": wall,
             "broken_bonds": int((sim.state.bond_state.numpy() != 0).sum()), "missed_contacts": int(missed),

@@ -141,7 +141,7 @@ class Contact(_Section):
     skin: Positive | None = None
     "Candidate search skin [m]: pairs within r_i + r_j + skin are candidates; default h with detection = 'delaunay', else h/2 (at most h keeps released bonds safe)."
     delaunay_gate: Literal["known", "static", "range"] = "known"
-    "Which violated facets make the Delaunay finder repair: 'known' = those whose flip makes a pair within reach that is neither a static bond nor a current candidate; 'static' = not a static bond; 'range' = every one within reach (docs/dynamic-bonds.md)."
+    "Which violated facets make the Delaunay finder repair: 'known' = those whose flip makes a pair within reach that is neither a static bond, a current candidate nor a diagonal of the sheet's bonded quads; 'static' = not a static bond; 'range' = every one within reach (docs/dynamic-bonds.md)."
     overlap_updates: bool = False
     "Update stale candidates on the host while the device steps on with the old ones (Delaunay flip repairs, graph stepping with a device loop): an update starts at early_trigger, and the device waits only where the old candidates could miss a contact (docs/gpu.md)."
     early_trigger: Annotated[float, Field(gt=0, lt=1)] = 0.75

@@ -545,9 +545,9 @@ class DelaunayFinder(SkinFinder):
         self.sheet_diagonals = bool(sheet_diagonals)
         "The other diagonals of the sheet's bonded quads within reach are candidates (_select_pairs)."
         self.keep_candidates = bool(keep_candidates)
-        """A repair keeps the earlier candidates that are still within reach. A flat sheet's co-circular quad
-        flips its diagonal to and fro as it bends; with both diagonals kept, the `known` gate leaves its
-        flips out, where each would otherwise set off a repair (a superset of candidates misses nothing)."""
+        """A repair keeps the earlier candidates that are still within reach (a superset of candidates misses
+        nothing): a pair whose Delaunay edge flipped away and back is then still known to the `known` gate,
+        where it would otherwise set off a repair each time (the sheet's diagonals are covered above)."""
         self.ring = (RING_POINTS if self.repair else 0) if ring is None else int(ring)
         "Far points around the sheet (far_points): with them the hull never changes, which the repair needs."
         self._complex: ExtendedComplex | None = None
@@ -727,18 +727,22 @@ class DelaunayFinder(SkinFinder):
         are not closure pairs). `kept`: edge keys of earlier candidates, which stay candidates while in
         reach (a repair's hysteresis, see compute_update)."""
         n = model.particle_count
+
+        def in_reach(p: np.ndarray) -> np.ndarray:
+            return within_reach(p, x, r, self.skin) & active[p[:, 0]] & active[p[:, 1]]
+
         static = model.host["mesh"].bonds.astype(np.int64)
-        reach_dyn = within_reach(dynamic, x, r, self.skin) & active[dynamic[:, 0]] & active[dynamic[:, 1]]
+        reach_dyn = in_reach(dynamic)
         loose = static[bond_state != BOND_INTACT] if len(static) else np.zeros((0, 2), np.int64)
         loose = np.sort(loose, axis=1)
-        loose = loose[within_reach(loose, x, r, self.skin) & active[loose[:, 0]] & active[loose[:, 1]]]
-        pairs = np.concatenate([dynamic[reach_dyn], loose])
+        found = [dynamic[reach_dyn], loose[in_reach(loose)]]
         if self.sheet_diagonals:
             diag = self._quad_diagonals(model)
-            pairs = np.concatenate([pairs, diag[within_reach(diag, x, r, self.skin) & active[diag[:, 0]] & active[diag[:, 1]]]])
+            found.append(diag[in_reach(diag)])
         if kept is not None and len(kept):
             old = np.stack([kept // n, kept % n], axis=1)
-            pairs = np.concatenate([pairs, old[within_reach(old, x, r, self.skin) & active[old[:, 0]] & active[old[:, 1]]]])
+            found.append(old[in_reach(old)])
+        pairs = np.concatenate(found)
         base_keys = unique_int(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
         if self.closure:
             seeds = np.zeros(n, bool)
@@ -834,7 +838,7 @@ class DelaunayFinder(SkinFinder):
             pairs = [np.sort(model.host["mesh"].bonds.astype(np.int64), axis=1)]
             if self.gate == "known" and self.sheet_diagonals:
                 pairs.append(self._quad_diagonals(model))
-            pairs = np.concatenate(pairs) if n else np.zeros((0, 2), np.int64)
+            pairs = np.concatenate(pairs)
             keys = unique_int(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
             i, j = keys // max(n, 1), keys % max(n, 1)
             rows = np.concatenate([i, j])

@@ -411,9 +411,8 @@ class FlipTriangulation:
         tetrahedron costs a few megabytes up and the coded rows down instead of milliseconds of one CPU
         core), or the CPU for an update computed while the GPU steps."""
         self._exact_cache: dict = {}
-        self.never_stored: tuple[np.ndarray, np.ndarray] | None = None
-        """Pairs d-e whose facets `scan` never stores, as a CSR list over the particles (offsets (n + 1,),
-        index; int32, each pair in both rows): the finder's pairs that need no check (DelaunayFinder._gate)."""
+        self._never_stored = None
+        self._skip_cache: dict = {}  # never_stored as the scan kernel's arrays, by device
         self._codes = None
         """(size, ids of the tetrahedra with a code, their face codes, their tet codes, store_extra) of the last
         full scan, for `scan(only_new=True)`."""
@@ -588,15 +587,24 @@ class FlipTriangulation:
         self.dirty = False
         return np.array(sorted(inv), np.int64), (bt, bk), stored
 
+    @property
+    def never_stored(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Pairs d-e whose facets `scan` never stores, as a CSR list over the particles (offsets (n + 1,),
+        index; int32, each pair in both rows): the finder's pairs that need no check (DelaunayFinder._gate)."""
+        return self._never_stored
+
+    @never_stored.setter
+    def never_stored(self, lists: tuple[np.ndarray, np.ndarray] | None) -> None:
+        if lists is not self._never_stored:
+            self._never_stored, self._skip_cache = lists, {}
+
     def _skip_arrays(self, dev, on_host: bool) -> list:
         """never_stored as the scan kernel's two arrays on `dev` (copied to a GPU once per list)."""
-        lists = self.never_stored if self.never_stored is not None else (
-            np.zeros(self.particle_count + 1, np.int32), np.zeros(1, np.int32))
-        key = (id(lists[0]), id(lists[1]), str(dev))
-        if getattr(self, "_skip_cache", None) is None or self._skip_cache[0] != key:
-            arrays = [wp.array(a, dtype=wp.int32, device=dev, copy=not on_host) for a in lists]
-            self._skip_cache = (key, arrays, lists)  # the lists are held so that their ids stay theirs
-        return self._skip_cache[1]
+        if str(dev) not in self._skip_cache:
+            lists = self._never_stored if self._never_stored is not None else (
+                np.zeros(self.particle_count + 1, np.int32), np.zeros(1, np.int32))
+            self._skip_cache[str(dev)] = [wp.array(a, dtype=wp.int32, device=dev, copy=not on_host) for a in lists]
+        return self._skip_cache[str(dev)]
 
     def _facet_violated_cached(self, t: int, k: int) -> bool:
         """_facet_violated for a face the float pass could not decide: near-ties recur at every pass where

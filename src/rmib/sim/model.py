@@ -203,5 +203,5 @@ class State:
         """sha256 over every state array, by name: two runs end in bitwise the same state iff it is equal."""
         import hashlib
 
-        arrays = {k: v for k, v in self.numpy().items() if isinstance(v, np.ndarray)}
-        return hashlib.sha256(b"".join(np.ascontiguousarray(v).tobytes() for _, v in sorted(arrays.items()))).hexdigest()
+        arrays = sorted(((k, v) for k, v in self.numpy().items() if isinstance(v, np.ndarray)), key=lambda kv: kv[0])
+        return hashlib.sha256(b"".join(np.ascontiguousarray(v).tobytes() for _, v in arrays)).hexdigest()
