@@ -66,6 +66,43 @@ def test_restart_is_bit_identical_cpu(tmp_path, overrides):
         assert np.array_equal(a[k], b[k]), k
 
 
+@pytest.mark.parametrize("detection", ["grid", "delaunay"])
+def test_restart_with_another_skin_selects_the_candidates_afresh(tmp_path, detection):
+    """Candidates selected with one skin do not cover a wider skin's reach, so a restart that changes
+    contact.skin, or restores a checkpoint that does not say its skin (before session 13), selects them
+    afresh; at the same skin the stored candidates are kept as they are."""
+    from rmib.dynamic.stats import missed_contacts
+
+    case = load_case(None, {**TINY_STRUCTURE, "contact.detection": detection, "contact.skin": 0.1})
+    first = Simulation(case, device="cpu")
+    first.step(350)
+    path = write_checkpoint(tmp_path / "c.h5", first)
+    rebuilds = first.candidates.stats["rebuild_count"]
+
+    same = restore_simulation(path)
+    assert np.array_equal(same.candidates.pairs(), first.candidates.pairs())
+    assert same.candidates.stats["rebuild_count"] == rebuilds
+
+    wider = restore_simulation(path, run_overrides=["contact.skin=0.8"])
+    assert wider.finder.skin == 0.8 and wider.candidates.stats["rebuild_count"] == rebuilds + 1
+    narrow, wide = ({tuple(p) for p in s.candidates.pairs()} for s in (first, wider))
+    assert narrow < wide  # the wider reach holds more pairs, and every pair the narrow one had
+    x, r = wider.positions, wider.model.host["contact_radius"]
+    pairs = np.array(sorted(wide))
+    assert np.all(np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1) < r[pairs[:, 0]] + r[pairs[:, 1]] + 0.8)
+
+    with h5py.File(path, "a") as h:
+        del h["extra/candidates/skin"]
+    unknown = restore_simulation(path)
+    assert unknown.candidates.stats["rebuild_count"] == rebuilds + 1
+    # The skin is a search margin: the run goes on as the stored one does, missing no contact.
+    first.step(350)
+    unknown.step(350)
+    assert missed_contacts(unknown.model, unknown.state, unknown.candidates) == 0
+    np.testing.assert_allclose(unknown.positions, first.positions, atol=1e-5)
+    assert unknown.broken_bond_count == first.broken_bond_count
+
+
 def test_checkpoint_contents(tmp_path):
     sim = Simulation(load_case(None, TINY), device="cpu")
     sim.step(50)
@@ -98,8 +135,9 @@ def test_checkpoint_errors(tmp_path):
     with pytest.raises(CaseError, match="only change run"):
         restore_simulation(path, run_overrides=["ice.thickness=0.5"])
     assert restore_simulation(path, run_overrides=["run.duration=3"]).case.run.duration == 3
-    # how candidates are checked may change too (not the physics or the stored state)
+    # how candidates are found and checked may change too (not the physics or the stored state)
     assert restore_simulation(path, run_overrides=["contact.delaunay_gate=range"]).case.contact.delaunay_gate == "range"
+    assert restore_simulation(path, run_overrides=["contact.skin=0.4"]).finder.skin == 0.4
 
 
 def test_cli_checkpoints_rotate_and_restart_bit_identical(tmp_path):

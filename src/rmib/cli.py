@@ -30,7 +30,8 @@ def run(
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
     quick: bool = typer.Option(False, "--quick", help="The case's short, coarse variant (demos, CI)."),
     restart: Optional[Path] = typer.Option(None, "--restart", help="Continue from a checkpoint file (or a run "
-                                           "directory: its latest checkpoint); --set may change run.* keys only."),
+                                           "directory: its latest checkpoint); --set may change run.* keys and "
+                                           "how contact candidates are found (contact.skin, ...)."),
 ):
     """Run a case and write summary.json, history.csv, loads.csv and particles.pvd into OUT.
 

@@ -337,6 +337,7 @@ class Simulation:
                 "candidates/pair_bond": c.pair_bond.numpy()[:m], "candidates/pair_slip": c.pair_slip.numpy()[:m],
                 "candidates/build_u": c.build_u.numpy(),
                 "candidates/stats": np.array([c.stats[k] for k in self.CANDIDATE_COUNTERS], np.int64),
+                "candidates/skin": np.float64(self.finder.skin),
                 **({} if far is None else {"candidates/far_points": far})}
 
     CANDIDATE_COUNTERS = ("rebuild_count", "check_count", "bytes_moved", "max_count", "repair_count", "flip_count",
@@ -360,7 +361,12 @@ class Simulation:
         for k in ("rebuild_wall_s", "repair_wall_s", "fallback_reasons"):
             c.stats[k] = self.candidates.stats.get(k, c.stats[k])
         self.candidates = c
-        if hasattr(self.finder, "restore"):
+        skin = data.get("candidates/skin")  # absent in checkpoints before session 13
+        if skin is None or float(np.asarray(skin)) != self.finder.skin:
+            # Candidates selected with another skin (or an unknown one: the default changed in session 12)
+            # do not cover this skin's reach: select afresh. The friction slip of pairs kept carries over.
+            self.candidates = self.finder.build(self.model, self.state, c)
+        elif hasattr(self.finder, "restore"):
             far = data.get("candidates/far_points")
             self.finder.restore(self.model, self.state, c, None if far is None else np.asarray(far, np.float64))
 

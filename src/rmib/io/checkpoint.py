@@ -163,8 +163,10 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     return Checkpoint(path, case, points, triangles, bonds, state, scalars, extra, rng, run, meta)
 
 
-RESTART_KEYS = ("contact.delaunay_gate", "contact.check_missed", "contact.overlap_updates", "contact.early_trigger")
-"Non-run keys a restart may change: they choose how candidates are checked, not the physics or the stored state."
+RESTART_KEYS = ("contact.skin", "contact.delaunay_gate", "contact.check_missed", "contact.overlap_updates",
+                "contact.early_trigger")
+"""Non-run keys a restart may change: they choose how candidates are found and checked, not the physics or the
+stored state (a changed skin selects the candidates afresh at the restart)."""
 
 
 def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None, run_overrides=None):
