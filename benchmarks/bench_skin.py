@@ -3,8 +3,8 @@
     python benchmarks/bench_skin.py CHECKPOINT --skin 0.15 [--skin 0.225 ...] [--duration 2]
         [--no-keep-candidates] [--json OUT]
 
-For each skin (`contact.skin` [m]; a restart may not change it, so it is set on the restored finder and the
-candidates are rebuilt): the run goes on for `--duration` s of ice, and the script reports the repairs, the
+For each skin (`contact.skin` [m], changed at the restart, which selects the candidates afresh where the
+checkpoint's skin differs or is not stored): the run goes on for `--duration` s of ice, and the script reports the repairs, the
 rebuilds, the flips, the full passes over every tetrahedron (one per attempted sub-step), the candidate
 updates' host time, the most candidate pairs, the contacts the candidates missed after each load row and
 a sha256 of the end state. The skin is a search margin, so the physics is the same (the state hash is the
@@ -30,10 +30,8 @@ def run_skin(checkpoint: str, skin: float, duration: float, keep_candidates: boo
     from rmib.dynamic.stats import missed_contacts
     from rmib.io.checkpoint import restore_simulation
 
-    sim = restore_simulation(checkpoint, device="cpu")
-    sim.finder.skin = skin
+    sim = restore_simulation(checkpoint, device="cpu", run_overrides={"contact.skin": skin})
     sim.finder.keep_candidates = keep_candidates
-    sim.candidates = sim.finder.build(sim.model, sim.state, sim.candidates)
     passes = [0]
     scan = FlipTriangulation.scan
 
