@@ -4,8 +4,8 @@
         [--no-keep-candidates] [--json OUT]
 
 For each skin (`contact.skin` [m], changed at the restart, which selects the candidates afresh where the
-checkpoint's skin differs or is not stored): the run goes on for `--duration` s of ice, and the script reports the repairs, the
-rebuilds, the flips, the full passes over every tetrahedron (one per attempted sub-step), the candidate
+checkpoint's skin differs or is not stored): the run goes on for `--duration` s of ice, and the script
+reports the repairs, the rebuilds, the flips, the full passes over every tetrahedron (one per attempted sub-step), the candidate
 updates' host time, the most candidate pairs, the contacts the candidates missed after each load row and
 a sha256 of the end state. The skin is a search margin, so the physics is the same (the state hash is the
 check). Numbers in benchmarks/RESULTS.md ("Session 11", "Session 12").

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
+from ..mesh.geometry import neighbor_csr
 from ..sim.model import BOND_INTACT, Model, State
 from .candidates import ContactCandidates, SkinFinder, host_positions, pair_bond_ids, store_pairs
 
@@ -840,11 +841,7 @@ class DelaunayFinder(SkinFinder):
                 pairs.append(self._quad_diagonals(model))
             pairs = np.concatenate(pairs)
             keys = unique_int(edge_keys(pairs, n)) if len(pairs) else np.zeros(0, np.int64)
-            i, j = keys // max(n, 1), keys % max(n, 1)
-            rows = np.concatenate([i, j])
-            order = np.argsort(rows, kind="stable")
-            index = np.concatenate([j, i])[order].astype(np.int32)
-            offsets = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))]).astype(np.int32)
+            offsets, index, _ = neighbor_csr(np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1), n)
             self._never_cache = (key, (offsets, index, keys))
         return self._never_cache[1]
 
