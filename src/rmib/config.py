@@ -7,7 +7,9 @@ Errors are reported as one line naming the key, the value and what is allowed (`
 from __future__ import annotations
 
 import copy
+import difflib
 import json
+import typing
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -366,6 +368,33 @@ def apply_overrides(data: dict, overrides: list[str] | dict | None) -> dict:
     return data
 
 
+def _section_models(annotation) -> list[type[BaseModel]]:
+    """The section models a field's annotation holds (through Optional, list, Annotated and unions)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _section_models(arg)]
+
+
+def _unknown_key_message(loc: tuple) -> str:
+    """'unknown key', with the nearest known key and the keys the section allows (an error names what is
+    allowed). The section is found by walking the Case model along the error's location: a field name
+    enters its section, a list index stays, and a tagged union's tag (`mesh.refine.0.disk`) picks its kind."""
+    models: list[type[BaseModel]] = [Case]
+    for part in loc[:-1]:
+        inner = [m for model in models if part in model.model_fields
+                 for m in _section_models(model.model_fields[part].annotation)]
+        tagged = [m for m in models if "kind" in m.model_fields and m.model_fields["kind"].default == part]
+        models = inner or tagged or models
+    allowed = sorted({name for model in models for name in model.model_fields})
+    if not allowed:
+        return "unknown key"
+    section = ".".join(str(p) for p in loc[:-1] if isinstance(p, str) and not p[:1].isdigit())
+    close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+    hint = f"did you mean '{close[0]}'? " if close else ""
+    where = f"[{section}]" if section else "the top level"
+    return f"unknown key ({hint}{where} allows: {', '.join(allowed)})"
+
+
 def _format_error(exc: ValidationError) -> str:
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"])
@@ -375,7 +404,7 @@ def _format_error(exc: ValidationError) -> str:
         shown = shown[:57] + "..."
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
-        msg = "unknown key"
+        msg = _unknown_key_message(err["loc"])
     more = f" (+{len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
     return f"{loc or 'case'} = {shown}: {msg}{more}"
 
