@@ -56,7 +56,7 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     kind = case.structure[k].kind
     if kind == "plane":
         out += ride_up_rows(rd, case, k, cyc, t[start:], h[start:], friction)
-    elif kind == "sphere":
+    else:  # a sphere or a cylinder: the crushing bound of its water-line circle
         out += crushing_rows(case, k, t, h, start)
     c = s.get("cracks") or {}
     if c:
@@ -65,7 +65,9 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
                               f"{c['circumferential_count']} circumferential branches ({c['radial_length']:.0f} m / "
                               f"{c['circumferential_length']:.0f} m); {s['broken_bond_count']:,} broken bonds"))
     p = s.get("pieces") or {}
-    if p:
+    if p and not p.get("piece_count"):
+        out.append(("pieces", "none: the parent sheet is whole (crushed particles leave the ice, they are no piece)"))
+    elif p:
         out.append(("pieces", f"{p['piece_count']} ({p['piece_count_multi_particle']} of several particles), median "
                               f"{p.get('piece_diameter_median', 0):.2f} m, largest {p.get('piece_diameter_max', 0):.2f} m"))
     D = rd.dynamic
@@ -115,18 +117,24 @@ def ride_up_rows(rd: RunDir, case: Case, k: int, cyc: dict, t: np.ndarray, h: np
 
 
 def crushing_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:
-    """The largest H against the crushing bound p_c h w(t) of sphere k (analysis.crushing)."""
+    """The largest H against the crushing bound p_c h w(t) of sphere or cylinder k (analysis.crushing)."""
     sphere, level, thickness = case.structure[k], case.water.level, case.ice.thickness
     p_c = crushing_pressure(case, sphere)
     if p_c <= 0.0 or sphere.path is not None or not isinstance(sphere.velocity, (int, float)):
         return []  # no cap, or not the straight, constant-speed push the envelope assumes
     contact_start = t[start - 1] if start > 0 else 0.0  # the last load-free row
     centre = reference_point(sphere, level)[2] - level
+    mu = sphere.friction if sphere.friction is not None else case.contact.ice_structure_friction
     env = crushing_envelope(t, contact_start, sphere.velocity, sphere.radius, centre, p_c, thickness)
+    env_mu = crushing_envelope(t, contact_start, sphere.velocity, sphere.radius, centre, p_c, thickness, mu)
     i = int(np.argmax(h))
+    after = t >= contact_start + 1.0  # from 0.5 m of indentation at 0.5 m/s, where the chord spans particles
+    mean = (f"; mean H/bound from {contact_start + 1.0:.1f} s: {np.mean(h[after] / env[after]):.2f} (normal), "
+            f"{np.mean(h[after] / env_mu[after]):.2f} (with friction)" if after.sum() > 10 else "")
     return [("largest H against the crushing bound p_c h w(t)",
              f"{h[i] / 1e3:.0f} kN at {t[i]:.2f} s = {100 * h[i] / env[i]:.1f} % of {env[i] / 1e3:.0f} kN "
-             f"(p_c {p_c / 1e6:.2f} MPa, chord {env[i] / (p_c * thickness):.2f} m)")]
+             f"(p_c {p_c / 1e6:.2f} MPa, chord {env[i] / (p_c * thickness):.2f} m), {100 * h[i] / env_mu[i]:.1f} % "
+             f"of p_c h (w + 2 mu delta) = {env_mu[i] / 1e3:.0f} kN (mu {mu:g}){mean}")]
 
 
 def main() -> None:

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import warp as wp
 
+from rmib.analysis.crushing import crushing_envelope
 from rmib.config import CaseError, load_case
 from rmib.dynamic.candidates import BruteForceFinder, HashGridFinder, allocate_candidates
 from rmib.forces.bonds import eval_bond_forces, eval_normals
@@ -54,7 +55,7 @@ def set_state(sim, u=None, v=None):
 def struct_dict(sim, k=0):
     s = sim.structures
     get = lambda a: a.numpy()[k].astype(np.float64)  # noqa: E731
-    return {"kind": "sphere" if int(s.kind.numpy()[k]) == 0 else "plane",
+    return {"kind": ["sphere", "plane", "cylinder"][int(s.kind.numpy()[k])],
             "centre": sim.state.structure_x.numpy()[k].astype(np.float64),
             "velocity": sim.state.structure_v.numpy()[k].astype(np.float64),
             "radius": float(get(s.radius)), "normal": get(s.plane_normal), "up": get(s.plane_up),
@@ -74,13 +75,18 @@ SPHERE = ["structure.kind='sphere'", "structure.radius=10.0", "structure.center=
           "structure.velocity=[0.0,0.0,-0.2]"]
 PLANE = ["structure.kind='plane'", "structure.center=[3.0,2.0]", "structure.slope_deg=30", "structure.width=3.0",
          "structure.length_below=1.5", "structure.length_above=1.5", "structure.velocity=0.3"]
+# A cylinder whose wall crosses the sheet, with its bottom 0.1 m under the sheet's mid-plane: particles pushed
+# down by more than that (and their contact points) pass under it.
+CYLINDER = ["structure.kind='cylinder'", "structure.radius=2.0", "structure.center=[3.0,2.0]",
+            "structure.length_below=0.1", "structure.length_above=2.0", "structure.velocity=[0.2,-0.1,0.0]"]
 
 
 # ----------------------------------------------------------------------------------------------
 # Kernels vs the numpy oracle
 
 
-@pytest.mark.parametrize("geometry,law", [(SPHERE, LAW_LINEAR), (SPHERE, LAW_HERTZ), (PLANE, LAW_LINEAR)])
+@pytest.mark.parametrize("geometry,law", [(SPHERE, LAW_LINEAR), (SPHERE, LAW_HERTZ), (PLANE, LAW_LINEAR),
+                                          (CYLINDER, LAW_LINEAR), (CYLINDER, LAW_HERTZ)])
 def test_structure_contact_matches_reference(device, geometry, law):
     sim = free_particles(device, [*geometry, "contact.crushing_pressure=4e5"])
     n = sim.model.particle_count
@@ -91,6 +97,10 @@ def test_structure_contact_matches_reference(device, geometry, law):
     u = np.zeros((n, 3))
     if st["kind"] == "sphere":
         u[:, 2] = rng.uniform(-0.1, 0.1, n)
+    elif st["kind"] == "cylinder":
+        # Radial jitter around the wall, and some particles lowered past its bottom.
+        u[:, 0] = rng.uniform(-0.3, 0.3, n)
+        u[:, 2] = rng.uniform(-0.4, 0.1, n)
     else:
         u[:, 2] = rng.uniform(-0.3, 0.3, n)
         u[:, 1] = rng.uniform(-0.5, 0.5, n)
@@ -113,6 +123,7 @@ def test_structure_contact_matches_reference(device, geometry, law):
     X = sim.model.particle_X_device.numpy().astype(np.float64)
     r = sim.model.particle_contact_radius.numpy().astype(np.float64)
     mass = sim.model.particle_mass.numpy().astype(np.float64)
+    area = sim.model.particle_area.numpy().astype(np.float64)
     s0 = slip0.astype(np.float32).astype(np.float64)
     c0 = crush0.astype(np.float32).astype(np.float64)
     want = np.zeros((n, 3))
@@ -120,8 +131,9 @@ def test_structure_contact_matches_reference(device, geometry, law):
     contacts = 0
     removed = np.zeros(n, bool)
     for i in range(n):
-        fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], r[i], sim.model.thickness, st, s0[i],
-                                            c0[i], sim.dt, sim.model.contact_damping_ratio, hertz=law == LAW_HERTZ)
+        fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], area[i], r[i], sim.model.thickness, st,
+                                            s0[i], c0[i], sim.dt, sim.model.contact_damping_ratio,
+                                            hertz=law == LAW_HERTZ)
         if isinstance(fi, str):
             removed[i] = True
         elif fi is not None:
@@ -252,6 +264,47 @@ def test_crushing_caps_the_contact_pressure(device):
     capped = np.isclose(np.abs(f[:, 0]), cap, rtol=1e-5)
     assert capped.sum() >= 1
     assert np.all(sim.state.structure_contact_crush.numpy()[capped] > 0)
+
+
+def _cylinder_crushing_ratio(device, spacing, mu, R=2.0, v=0.5, p_c=1.0e6, duration=3.0):
+    """H(t) / p_c h (w(t) + 2 mu delta(t)) every 0.01 s for a vertical cylinder pushed into an unbreakable sheet."""
+    sim = Simulation("default", device=device, overrides=[
+        "load=[]", "mesh.refine=[]", "mesh.width=16", "mesh.height=8", "mesh.origin=[-8,0]",
+        f"mesh.spacing={spacing}", "mesh.lloyd_iterations=5", "bond.breakable=false", "contact.detection=none",
+        f"contact.crushing_pressure={p_c}", "structure.kind='cylinder'", f"structure.radius={R}",
+        f"structure.center=[0,{-R - 0.05}]", "structure.heading_deg=90", f"structure.velocity={v}",
+        f"structure.friction={mu}", "hold=[{shape='edge', side='top', depth=1.0}]"])
+    steps = int(round(0.01 / sim.dt))
+    t, h = [], []
+    while sim.state.time < duration:
+        sim.step(steps)
+        t.append(sim.state.time)
+        h.append(-sim.structure_loads()[0, 1])
+    t = np.array(t)
+    env = crushing_envelope(t, 0.05 / v, v, R, 0.0, p_c, sim.model.thickness, friction=mu)
+    keep = t > 0.05 / v + 0.4  # from ~0.2 m of indentation on, a few particles wide
+    return t[keep], np.array(h)[keep] / env[keep], sim
+
+
+def test_cylinder_crushing_load_is_p_c_h_w_whatever_the_mesh(device):
+    # A vertical cylinder (R = 2 m) driven 1.5 m into an unbreakable sheet held at its far edge: every
+    # particle touching the face sits at the cap, so the global load follows p_c h [w(delta) + 2 mu delta],
+    # the chord w carrying the normal pressure and the friction mu adding along the arc (analysis.crushing).
+    # A particle is removed once crushed its area over 2 r_p deep, so the band of particles in contact
+    # carries p_c h per metre of face at any mesh size. Measured (session 14, 3 s): mean ratio 1.016 / 1.002 at
+    # spacings 0.4 / 0.6 m with mu = 0.25, 1.009 / 0.990 with mu = 0 (0.92 at 0.7-0.8 m, where the 2.8 m chord
+    # is 3-4 particles). With the old removal depth r_p + h/2 the ratio grew with refinement: 1.08 / 1.23 /
+    # 1.36 of p_c h w at 0.8 / 0.5 / 0.35 m with mu = 0.25 over 4 s.
+    # Tolerance: the mean within 10 %, each 0.5 s window (rows of particles entering and leaving) within 25 %.
+    means = {}
+    for spacing, mu in ((0.4, 0.25), (0.6, 0.0)):
+        t, ratio, sim = _cylinder_crushing_ratio(device, spacing, mu)
+        windows = [ratio[(t >= a) & (t < a + 0.5)].mean() for a in np.arange(t[0], t[-1] - 0.25, 0.5)]
+        assert ratio.mean() == pytest.approx(1.0, abs=0.10), (spacing, mu, ratio.mean())
+        assert np.all(np.abs(np.array(windows) - 1.0) < 0.25), (spacing, mu, windows)
+        assert (sim.active == 0).sum() >= 3, (spacing, (sim.active == 0).sum())  # crushed through some
+        means[spacing] = ratio.mean()
+    assert abs(means[0.4] - means[0.6]) < 0.10, means
 
 
 # ----------------------------------------------------------------------------------------------

@@ -20,7 +20,8 @@ from typer.testing import CliRunner
 from rmib.cli import app
 from rmib.config import load_case, preset_names
 
-STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane"]
+STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane", "vertical_cylinder"]
+CRUSHING = {"sphere_bow", "sphere_bow_deep", "vertical_cylinder"}  # a water-line circle: case_table's crushing bound
 
 
 def test_presets_listed_and_valid():
@@ -52,11 +53,13 @@ def test_quick_preset_runs(tmp_path, preset):
     assert loads["fy_mean"] < 0 and loads["fy_peak"] < 0
     # Breaking cycles: at least one counted horizontal peak; the load ratio gives the slope of the face
     # where the ice touches it: the shallow dome 0-11.5 deg, the deep sphere's near-vertical face
-    # (88.9 deg at the water line; the ice rides up a little), the plane 45 deg (less with rubble weight).
+    # (88.9 deg at the water line; the ice rides up a little), the plane 45 deg (less with rubble weight), the
+    # vertical cylinder 90 - atan(mu) = 76 deg (no vertical load: only friction tilts the resultant).
     b = loads["breaking"]
     assert b["horizontal_peak_count"] >= 1 and b["horizontal_mean"] == pytest.approx(
         float(np.hypot(loads["fx_mean"], loads["fy_mean"])), rel=0.3)
-    low, high = {"sphere_bow": (0.0, 20.0), "sphere_bow_deep": (60.0, 90.0)}.get(preset, (20.0, 60.0))
+    low, high = {"sphere_bow": (0.0, 20.0), "sphere_bow_deep": (60.0, 90.0),
+                 "vertical_cylinder": (60.0, 90.0)}.get(preset, (20.0, 60.0))
     assert low < b["effective_slope_deg"] < high
     with open(out / "loads.csv") as f:
         rows = list(csv.DictReader(f))
@@ -72,7 +75,7 @@ def test_quick_preset_runs(tmp_path, preset):
     assert table.returncode == 0, table.stderr[-2000:]
     assert "| H mean" in table.stdout and "| cracks |" in table.stdout and "| pieces |" in table.stdout
     assert ("| H peaks against ISO with the measured ride-up |" in table.stdout) == (preset == "inclined_plane")
-    assert ("| largest H against the crushing bound p_c h w(t) |" in table.stdout) == preset.startswith("sphere")
+    assert ("| largest H against the crushing bound p_c h w(t) |" in table.stdout) == (preset in CRUSHING)
     bad = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "case_table.py"),
                           str(out), "--structure", "nope"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--structure = 'nope': allowed" in bad.stderr

@@ -157,18 +157,19 @@ class Contact(_Section):
 
 
 class Structure(_Section):
-    """A rigid structure with prescribed motion: an analytic sphere or a finite inclined plane."""
+    """A rigid structure with prescribed motion: an analytic sphere, a finite inclined plane or a vertical
+    cylinder."""
 
-    kind: Literal["sphere", "plane"] = "sphere"
-    "'sphere' (centre, radius) or 'plane' (a finite rectangle: slope, width, lengths along the slope)."
+    kind: Literal["sphere", "plane", "cylinder"] = "sphere"
+    "'sphere' (centre, radius), 'plane' (a finite rectangle: slope, width, lengths along the slope) or 'cylinder' (vertical: centre, radius, lengths below and above the water line)."
     name: str | None = None
     "Label in loads and summaries (default: the kind, numbered when repeated)."
     center: Vec2 = (0.0, 0.0)
-    "Initial horizontal position [m]: the sphere centre, or the plane's waterline midpoint."
+    "Initial horizontal position [m]: the sphere centre, the plane's waterline midpoint, or the cylinder's axis."
     center_z: float | None = None
     "Sphere centre height [m]; default: the lowest point 0.5 m below the water line (water.level + radius - 0.5)."
     radius: Positive = 25.0
-    "Sphere radius R [m]."
+    "Sphere or cylinder radius R [m]."
     heading_deg: float = 0.0
     "Direction of motion in the horizontal plane [deg from +x]; the plane faces this way."
     velocity: float | Vec3 = 0.5
@@ -182,9 +183,9 @@ class Structure(_Section):
     width: Positive = 20.0
     "Plane width across the heading [m]."
     length_below: NonNegative = 4.0
-    "Plane length along the slope below the water line [m]."
+    "Plane: length along the slope below the water line [m]; cylinder: depth of its bottom below the water line [m]."
     length_above: Positive = 6.0
-    "Plane length along the slope above the water line [m]."
+    "Plane: length along the slope above the water line [m]; cylinder: height of its top above the water line [m]."
     youngs_modulus: Positive = 20.0e9
     "Structure Young's modulus E_s [Pa] (enters the effective contact modulus E*)."
     poisson_ratio: Annotated[float, Field(gt=-1.0, lt=0.5)] = 0.3

@@ -417,8 +417,8 @@ class Simulation:
 
     def structure_surfaces(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """[(name, points (p, 3) [m], triangles (t, 3))] of every structure at the current time, for
-        `structures.pvd`: spheres and finite planes tessellated at their current position."""
-        from .io.vtk import tessellate_rectangle, tessellate_sphere
+        `structures.pvd`: spheres, finite planes and cylinders tessellated at their current position."""
+        from .io.vtk import tessellate_cylinder, tessellate_rectangle, tessellate_sphere
         from .sim.structures import plane_frame
 
         out = []
@@ -426,6 +426,8 @@ class Simulation:
             p = host_position(self.structures, k, self.state.time)
             if s.kind == "sphere":
                 out.append((name, *tessellate_sphere(p, s.radius, n_lat=24, n_lon=48)))
+            elif s.kind == "cylinder":  # the reference point is on the axis at the water line
+                out.append((name, *tessellate_cylinder(p, s.radius, p[2] - s.length_below, p[2] + s.length_above)))
             else:  # plane: from length_below under the reference point to length_above over it, up the slope
                 _, up, across = plane_frame(s)
                 c = p + up * 0.5 * (s.length_above - s.length_below)

@@ -25,6 +25,20 @@ def sphere_gap(x, a, core, half_h, centre, radius):
     return dist - radius - half_h, n, p - half_h * n
 
 
+def cylinder_gap(x, a, core, half_h, axis_point, radius):
+    """Sphero-disk vs vertical cylinder: the core-disk point nearest the axis, then its horizontal distance."""
+    v = axis_point - x
+    v[2] = 0.0
+    vp = v - (v @ a) * a
+    lp = np.linalg.norm(vp)
+    p = x + vp * (min(lp, core) / lp) if lp > 0 else x.copy()
+    d = p - axis_point
+    d[2] = 0.0
+    dist = np.linalg.norm(d)
+    n = d / dist if dist > 0 else np.array([1.0, 0.0, 0.0])  # on the axis: the kernel's choice
+    return dist - radius - half_h, n, p - half_h * n
+
+
 def plane_gap(x, a, core, half_h, origin, normal):
     """Sphero-disk vs plane: the core-disk point lowest along the normal, minus the rim."""
     dn = normal @ a
@@ -50,17 +64,24 @@ def normal_force(overlap, crushed, k_lin, k_hertz, hertz, cap):
     return force, k_tan, crushed
 
 
-def structure_contact(x, v, a, mass, r_p, h, struct, slip, crushed, dt, zeta, hertz=False):
+def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, zeta, hertz=False):
     """Force on one particle from one structure, and the new (slip, crushed); None force when apart.
+    A particle crushed deeper than area / (2 r_p) (the face has done p_c h area of work on it) is removed.
 
-    struct: dict with kind ('sphere'|'plane'), centre, velocity, radius | normal, up, across, extent
-    (length_below, length_above, half_width), k_lin, k_hertz, mu, p_c, moment_offset."""
+    struct: dict with kind ('sphere'|'plane'|'cylinder'), centre, velocity, radius | normal, up, across, extent
+    (plane: length_below, length_above, half_width; cylinder: depth, height, -), k_lin, k_hertz, mu, p_c,
+    moment_offset."""
     a = disk_normal(a)
     half_h = 0.5 * h
     core = max(r_p - half_h, 0.0)
     centre = struct["centre"]
     if struct["kind"] == "sphere":
         g, n, c = sphere_gap(x, a, core, half_h, centre, struct["radius"])
+    elif struct["kind"] == "cylinder":
+        g, n, c = cylinder_gap(x, a, core, half_h, centre, struct["radius"])
+        depth, height, _ = struct["extent"]
+        if not (-depth <= c[2] - centre[2] <= height) or g < -(2 * r_p + h):
+            g = 1.0
     else:
         n = struct["normal"]
         g, c = plane_gap(x, a, core, half_h, centre, n)
@@ -74,7 +95,7 @@ def structure_contact(x, v, a, mass, r_p, h, struct, slip, crushed, dt, zeta, he
         return None, slip, crushed, None
     cap = struct["p_c"] * h * 2 * r_p
     force, k_tan, crushed = normal_force(-g, crushed, struct["k_lin"], struct["k_hertz"], hertz, cap)
-    if crushed > r_p + half_h:  # crushed through: removed from the ice
+    if crushed > area / (2 * r_p):  # crushed through: removed from the ice
         return "removed", np.zeros(3), crushed, None
     if force <= 0:
         return None, np.zeros(3), crushed, None

@@ -1,9 +1,10 @@
-"""The crushing bound of a sphere pushed into a straight ice edge (host, numpy).
+"""The crushing bound of a sphere or a vertical cylinder pushed into a straight ice edge (host, numpy).
 
-Where the face is vertical at the water line (the `sphere_bow_deep` preset) the ice does not bend away: it
-crushes, and with the contact-pressure cap p_c (docs/structures.md) the load cannot pass p_c h w, w the
-chord along which the sphere's water-line circle overlaps the ice. Until the ice splits, every particle on
-that chord sits at the cap, so the measured load should follow this envelope.
+Where the face is vertical at the water line (the `sphere_bow_deep` and `vertical_cylinder` presets) the ice
+does not bend away: it crushes, and with the contact-pressure cap p_c (docs/structures.md) the normal load
+cannot pass p_c h w, w the chord along which the structure's water-line circle overlaps the ice; friction on
+the face adds at most μ p_c h 2δ. Until the ice splits, every particle on that chord sits at the cap, so the
+measured load should follow this envelope.
 """
 
 from __future__ import annotations
@@ -24,12 +25,26 @@ def waterline_chord(radius: float, centre_height: float, indentation: np.ndarray
     return 2.0 * np.sqrt(2.0 * a * d - d * d)
 
 
+def friction_projection(radius: float, centre_height: float, indentation: np.ndarray) -> np.ndarray:
+    """∫ sin θ ds [m] over the contact arc of the water-line circle pushed δ past a straight edge: what the
+    face friction μ p_c h adds to the load along the motion per unit μ p_c h. The arc spans |θ| ≤ θ_m,
+    cos θ_m = 1 - δ/a, so it is 2 a (1 - cos θ_m) = 2 δ, and 2a once δ passes a (the front half circle)."""
+    a = np.sqrt(radius**2 - centre_height**2)
+    return 2.0 * np.clip(np.asarray(indentation, float), 0.0, a)
+
+
 def crushing_envelope(time: np.ndarray, contact_start: float, speed: float, radius: float, centre_height: float,
-                      pressure: float, thickness: float) -> np.ndarray:
-    """p_c h w(t) [N]: the most load a crushing edge can carry at time t [s], for a sphere moving at `speed`
-    [m/s] into the edge from `contact_start` [s] on (indentation δ = speed (t - contact_start))."""
+                      pressure: float, thickness: float, friction: float = 0.0) -> np.ndarray:
+    """p_c h [w(t) + 2 μ δ(t)] [N]: the most load a crushing edge can carry at time t [s], for a sphere or a
+    vertical cylinder (centre_height 0) moving at `speed` [m/s] into the edge from `contact_start` [s] on
+    (indentation δ = speed (t - contact_start)). The cap bounds each particle's normal force at p_c h 2 r_p,
+    whose sum along the motion is p_c h w; with friction μ on the face each particle also carries up to
+    μ times that along the face, which adds μ p_c h 2δ (friction_projection). friction = 0: the normal
+    part alone, p_c h w, ISO 19906's global crushing load F_G = p_G h w when p_c = p_G."""
     t = np.asarray(time, float)
-    return pressure * thickness * waterline_chord(radius, centre_height, speed * (t - contact_start))
+    delta = speed * (t - contact_start)
+    arc = friction_projection(radius, centre_height, delta) if friction else 0.0
+    return pressure * thickness * (waterline_chord(radius, centre_height, delta) + friction * arc)
 
 
-__all__ = ["crushing_envelope", "waterline_chord"]
+__all__ = ["crushing_envelope", "friction_projection", "waterline_chord"]

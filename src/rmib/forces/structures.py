@@ -1,11 +1,11 @@
-"""Ice-structure contact: sphero-disk particles against analytic spheres and finite planes.
+"""Ice-structure contact: sphero-disk particles against analytic spheres, finite planes and vertical cylinders.
 
 Each particle is a flat core disk (centre x_i, normal a_i, radius r' = r_p - h/2) swept by a sphere of
 radius h/2 (physics.md §5.1), so the rim is rounded and the sheet keeps its thickness. Normal law: linear
 k_n = pi/4 E* h or Hertz on the rim; dashpot from the restitution; incremental tangential spring
 (k_t = 0.8 k_n) with a Coulomb cap; a contact-pressure cap p_c over the particle's edge area h x 2 r_p
 models crushing (elastic-perfectly plastic: the excess indentation is stored as crushed depth). A particle
-crushed through its whole size is removed (bonds released, frozen, no more contact).
+crushed through (its area over 2 r_p deep) is removed (bonds released, frozen, no more contact).
 Forces on the structure (minus the sum over particles) and moments about its reference point are
 accumulated per step.
 """
@@ -17,12 +17,13 @@ import warp as wp
 from ..sim.model import BOND_RELEASED, Model, State
 from .friction import friction_update
 from ..solvers.clock import clock_time
-from ..sim.structures import PLANE, SPHERE, StructureModel
+from ..sim.structures import CYLINDER, PLANE, SPHERE, StructureModel
 
 wp.set_module_options({"enable_backward": False, "fast_math": True})
 
 SPHERE_KIND = wp.constant(SPHERE)
 PLANE_KIND = wp.constant(PLANE)
+CYLINDER_KIND = wp.constant(CYLINDER)
 RELEASED = wp.constant(BOND_RELEASED)
 LAW_LINEAR = 0
 LAW_HERTZ = 1
@@ -54,6 +55,26 @@ def sphere_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, centre
     n = wp.vec3(0.0, 0.0, -1.0)
     if dist > 0.0:
         n = diff / dist
+    return dist - radius - half_h, n, p - half_h * n
+
+
+@wp.func
+def cylinder_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, axis_point: wp.vec3, radius: float):
+    """Gap g [m], unit normal n (axis -> particle, horizontal) and contact point of a sphero-disk vs a
+    vertical cylinder whose axis passes through axis_point: the core-disk point nearest the axis, then its
+    horizontal distance from the axis. Exact for a horizontal disk, which every contact disk is (disk_normal)."""
+    v = axis_point - x
+    v = wp.vec3(v[0], v[1], 0.0)
+    vp = v - wp.dot(v, a) * a
+    lp = wp.length(vp)
+    p = x
+    if lp > 0.0:
+        p = x + vp * (wp.min(lp, core_radius) / lp)
+    d = wp.vec3(p[0] - axis_point[0], p[1] - axis_point[1], 0.0)
+    dist = wp.length(d)
+    n = wp.vec3(1.0, 0.0, 0.0)
+    if dist > 0.0:
+        n = d / dist
     return dist - radius - half_h, n, p - half_h * n
 
 
@@ -162,6 +183,7 @@ def structure_contact_kernel(
     # Model:
     particle_X: wp.array(dtype=wp.vec3),
     particle_mass: wp.array(dtype=float),
+    particle_area: wp.array(dtype=float),
     particle_contact_radius: wp.array(dtype=float),
     neighbor_offsets: wp.array(dtype=wp.int32),
     neighbor_bond: wp.array(dtype=wp.int32),
@@ -215,6 +237,13 @@ def structure_contact_kernel(
         c = x
         if kind[k] == SPHERE_KIND:
             g, n, c = sphere_gap(x, a, core, half_h, centre, radius[k])
+        elif kind[k] == CYLINDER_KIND:
+            g, n, c = cylinder_gap(x, a, core, half_h, centre, radius[k])
+            ext = plane_extent[k]
+            rise = c[2] - centre[2]
+            # Finite cylinder: no contact under its bottom or over its top, nor far inside it.
+            if rise < -ext[0] or rise > ext[1] or g < -(2.0 * r_p + thickness):
+                g = 1.0
         else:
             n = plane_normal[k]
             g, c = plane_gap(x, a, core, half_h, centre, n)
@@ -236,8 +265,11 @@ def structure_contact_kernel(
         cap = crush_pressure[k] * thickness * 2.0 * r_p
         force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], contact_k[k], hertz_k[k], law, cap)
         contact_crush[slot] = crushed
-        if crushed > r_p + half_h:
-            # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching).
+        if crushed > particle_area[i] / (2.0 * r_p):
+            # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching). The
+            # depth is its area over its contact width 2 r_p, so the face has done p_c times its volume of work
+            # on it, and the particles in contact along the face carry p_c h per metre of it, whatever the
+            # mesh (docs/structures.md, "Crushing").
             particle_active[i] = 0
             for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
                 b = neighbor_bond[e]
@@ -303,7 +335,8 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     s = structures
     wp.launch(
         structure_contact_kernel, dim=model.particle_count, device=model.device,
-        inputs=[model.particle_X_device, model.particle_mass, model.particle_contact_radius, model.neighbor_offsets,
+        inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
+                model.neighbor_offsets,
                 model.neighbor_bond, model.thickness, s.count, s.kind, s.radius, s.plane_normal, s.plane_up,
                 s.plane_across, s.plane_extent, s.moment_offset, s.contact_k, s.hertz_k, s.friction,
                 s.crush_pressure, law, damping_ratio, dt, state.clock,

@@ -49,8 +49,8 @@ def _save(fig, out_png) -> Path:
 def structure_footprints(case: dict) -> list[tuple[str, str, tuple]]:
     """Top-view outlines of the structures of case.json at their initial position: [(name, 'circle',
     (cx, cy, r)) or (name, 'polygon', (xy,))]. A sphere is drawn by its water-line circle (its full
-    radius when it does not reach the water line), a plane by the projection of its rectangle; entries
-    with a 'footprint'/'polygon' are drawn as given; unknown kinds are skipped."""
+    radius when it does not reach the water line), a cylinder by its circle, a plane by the projection of its
+    rectangle; entries with a 'footprint'/'polygon' are drawn as given; unknown kinds are skipped."""
     items = case.get("structure", case.get("structures", []))
     if isinstance(items, dict):
         items = [items]
@@ -74,6 +74,8 @@ def structure_footprints(case: dict) -> list[tuple[str, str, tuple]]:
             dz = level - cz
             rw = np.sqrt(r * r - dz * dz) if abs(dz) < r else r
             out.append((name, "circle", (float(c[0]), float(c[1]), float(rw))))
+        elif kind == "cylinder":
+            out.append((name, "circle", (float(c[0]), float(c[1]), float(s.get("radius", 25.0)))))
         elif kind == "plane":
             h = np.radians(float(s.get("heading_deg", 0.0)))
             d, p = np.array([np.cos(h), np.sin(h)]), np.array([-np.sin(h), np.cos(h)])

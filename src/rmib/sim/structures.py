@@ -1,8 +1,9 @@
 """Rigid structures: case -> fixed geometry and prescribed motion on the device (host side, runs once).
 
-A structure is an analytic sphere or a finite inclined plane. Its motion is a time table of positions of
-its reference point (the sphere centre; the plane's waterline midpoint), linear in between and held after
-the end; a constant velocity is the two-point table that is extrapolated (`path_extrapolate`).
+A structure is an analytic sphere, a finite inclined plane or a finite vertical cylinder. Its motion is a
+time table of positions of its reference point (the sphere centre; the plane's waterline midpoint; the
+cylinder's axis at the water line), linear in between and held after the end; a constant velocity is the
+two-point table that is extrapolated (`path_extrapolate`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from ..config import Case, Structure
 
 SPHERE = 0
 PLANE = 1
+CYLINDER = 2
+KIND_CODES = {"sphere": SPHERE, "plane": PLANE, "cylinder": CYLINDER}
 
 
 @dataclass
@@ -24,9 +27,9 @@ class StructureModel:
     count: int
     names: list[str]
     kind: wp.array
-    "0 sphere, 1 plane, shape (s,) int32."
+    "0 sphere, 1 plane, 2 cylinder (KIND_CODES), shape (s,) int32."
     radius: wp.array
-    "Sphere radius R [m], shape (s,)."
+    "Sphere or cylinder radius R [m], shape (s,)."
     plane_normal: wp.array
     "Plane unit normal n (forward and up) [-], shape (s,) vec3."
     plane_up: wp.array
@@ -34,7 +37,7 @@ class StructureModel:
     plane_across: wp.array
     "Unit vector across the plane t2 [-], shape (s,) vec3."
     plane_extent: wp.array
-    "(length_below, length_above, half_width) [m], shape (s,) vec3."
+    "Plane: (length_below, length_above, half_width); cylinder: (depth below, height above the water line, 0) [m], shape (s,) vec3."
     path_offsets: wp.array
     "CSR offsets into the motion table, shape (s+1,) int32."
     path_time: wp.array
@@ -101,6 +104,8 @@ def waterline_width(s: Structure, water_level: float) -> float:
     """Width of the structure at the water line [m] (the crushing width)."""
     if s.kind == "plane":
         return s.width
+    if s.kind == "cylinder":
+        return 2.0 * s.radius
     dz = reference_point(s, water_level)[2] - water_level
     return 2.0 * math.sqrt(max(s.radius**2 - dz**2, 0.0))
 
@@ -161,11 +166,13 @@ def build_structures(case: Case, device: str) -> StructureModel:
     facts = []
     h = ice.thickness
     for k, s in enumerate(structures):
-        kind[k] = SPHERE if s.kind == "sphere" else PLANE
+        kind[k] = KIND_CODES[s.kind]
         radius[k] = s.radius
         if s.kind == "plane":
             normal[k], up[k], across[k] = plane_frame(s)
             extent[k] = (s.length_below, s.length_above, 0.5 * s.width)
+        elif s.kind == "cylinder":
+            extent[k] = (s.length_below, s.length_above, 0.0)
         t, p, ext = motion_table(s, case.water.level, case.run.duration)
         times.extend(t)
         positions.extend(p)
@@ -177,7 +184,8 @@ def build_structures(case: Case, device: str) -> StructureModel:
             moment_offset[k] = np.asarray(s.moment_reference) - ref0
         e_star = effective_modulus(ice.youngs_modulus, ice.poisson_ratio, s.youngs_modulus, s.poisson_ratio)
         k_lin[k] = 0.25 * math.pi * e_star * h
-        r_eff = 1.0 / (2.0 / h + (1.0 / s.radius if s.kind == "sphere" else 0.0))
+        # The rim's curvature 2/h, plus the structure's across the contact (a cylinder's in the horizontal).
+        r_eff = 1.0 / (2.0 / h + (1.0 / s.radius if s.kind != "plane" else 0.0))
         k_hertz[k] = 4.0 / 3.0 * e_star * math.sqrt(r_eff)
         mu[k] = s.friction if s.friction is not None else case.contact.ice_structure_friction
         width = waterline_width(s, case.water.level)
@@ -216,4 +224,4 @@ def host_position(structures: StructureModel, k: int, t: float) -> np.ndarray:
 
 
 __all__ = ["StructureModel", "build_structures", "crushing_pressure", "host_position", "iso_crushing_pressure", "effective_modulus",
-           "SPHERE", "PLANE"]
+           "SPHERE", "PLANE", "CYLINDER", "KIND_CODES"]
