@@ -269,7 +269,7 @@ def structure_contact_kernel(
             # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching). The
             # depth is its area over its contact width 2 r_p, so the face has done p_c times its volume of work
             # on it, and the particles in contact along the face carry p_c h per metre of it, whatever the
-            # mesh (docs/structures.md, "Crushing").
+            # mesh (docs/structures.md, "Contact laws").
             particle_active[i] = 0
             for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
                 b = neighbor_bond[e]
@@ -336,10 +336,9 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     wp.launch(
         structure_contact_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
-                model.neighbor_offsets,
-                model.neighbor_bond, model.thickness, s.count, s.kind, s.radius, s.plane_normal, s.plane_up,
-                s.plane_across, s.plane_extent, s.moment_offset, s.contact_k, s.hertz_k, s.friction,
-                s.crush_pressure, law, damping_ratio, dt, state.clock,
+                model.neighbor_offsets, model.neighbor_bond, model.thickness, s.count, s.kind, s.radius,
+                s.plane_normal, s.plane_up, s.plane_across, s.plane_extent, s.moment_offset, s.contact_k,
+                s.hertz_k, s.friction, s.crush_pressure, law, damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
                 state.particle_active, state.structure_contact_slip, state.structure_contact_crush,
                 state.bond_state, state.bond_break_time],
