@@ -56,6 +56,8 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     kind = case.structure[k].kind
     if kind == "plane":
         out += ride_up_rows(rd, case, k, cyc, t[start:], h[start:], friction)
+    elif kind == "cone":
+        out += cone_rows(case, k, cyc, friction)
     else:  # a sphere or a cylinder: the crushing bound of its water-line circle
         out += crushing_rows(case, k, t, h, start)
     c = s.get("cracks") or {}
@@ -114,6 +116,23 @@ def ride_up_rows(rd: RunDir, case: Case, k: int, cyc: dict, t: np.ndarray, h: np
         ("H mean less the ride-up part xi W", f"{rest.mean() / 1e3:.1f} kN "
          f"({100 * rest.mean() / b.horizontal_2d:.0f} % of the 2D breaking load)"),
     ]
+
+
+def cone_rows(case: Case, k: int, cyc: dict, friction: float) -> list[tuple[str, str]]:
+    """The H peaks of cone k against ISO 19906's cone breaking term (Croasdale, physics.md §7.1): from its 2D
+    part xi V w to xi V (w + pi^2 L_c / 4), w the water-line diameter; ride-up terms not included."""
+    ice, cone = case.ice, case.structure[k]
+    b = iso_inclined_plane_load(ice.thickness, cone.slope_deg, 2.0 * cone.radius, friction, ice.flexural_strength,
+                                ice.youngs_modulus, case.water.density, poisson_ratio=ice.poisson_ratio)
+    peaks = np.asarray(cyc["peak_values"])
+    if not len(peaks):
+        return []
+    inside = int(np.sum((peaks >= b.horizontal_2d) & (peaks <= b.horizontal_iso)))
+    return [("H peaks against ISO's cone breaking load",
+             f"{inside} of {len(peaks)} within xi V w - xi V (w + pi^2 L_c/4) = {b.horizontal_2d / 1e3:.0f}-"
+             f"{b.horizontal_iso / 1e3:.0f} kN (xi {b.xi:.2f}, L_c {b.characteristic_length:.2f} m; no ride-up "
+             f"terms), {int(np.sum(peaks > b.horizontal_iso))} above, {int(np.sum(peaks < b.horizontal_2d))} below; "
+             f"median peak {np.median(peaks) / b.horizontal_iso:.2f} x the ISO term")]
 
 
 def crushing_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:

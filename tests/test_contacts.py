@@ -55,7 +55,8 @@ def set_state(sim, u=None, v=None):
 def struct_dict(sim, k=0):
     s = sim.structures
     get = lambda a: a.numpy()[k].astype(np.float64)  # noqa: E731
-    return {"kind": ["sphere", "plane", "cylinder"][int(s.kind.numpy()[k])],
+    return {"kind": ["sphere", "plane", "cylinder", "cone"][int(s.kind.numpy()[k])],
+            "slope_deg": sim.case.structure[k].slope_deg,
             "centre": sim.state.structure_x.numpy()[k].astype(np.float64),
             "velocity": sim.state.structure_v.numpy()[k].astype(np.float64),
             "radius": float(get(s.radius)), "normal": get(s.plane_normal), "up": get(s.plane_up),
@@ -79,6 +80,10 @@ PLANE = ["structure.kind='plane'", "structure.center=[3.0,2.0]", "structure.slop
 # down by more than that (and their contact points) pass under it.
 CYLINDER = ["structure.kind='cylinder'", "structure.radius=2.0", "structure.center=[3.0,2.0]",
             "structure.length_below=0.1", "structure.length_above=2.0", "structure.velocity=[0.2,-0.1,0.0]"]
+# An upward-breaking cone (water-line radius 2 m, 40 deg) whose face crosses the sheet, 0.3 m of it below the
+# water line along the slope: particles lowered past that pass under it.
+CONE = ["structure.kind='cone'", "structure.radius=2.0", "structure.center=[3.0,2.0]", "structure.slope_deg=40",
+        "structure.length_below=0.3", "structure.length_above=1.5", "structure.velocity=[0.2,-0.1,0.0]"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -86,7 +91,7 @@ CYLINDER = ["structure.kind='cylinder'", "structure.radius=2.0", "structure.cent
 
 
 @pytest.mark.parametrize("geometry,law", [(SPHERE, LAW_LINEAR), (SPHERE, LAW_HERTZ), (PLANE, LAW_LINEAR),
-                                          (CYLINDER, LAW_LINEAR), (CYLINDER, LAW_HERTZ)])
+                                          (CYLINDER, LAW_LINEAR), (CYLINDER, LAW_HERTZ), (CONE, LAW_LINEAR)])
 def test_structure_contact_matches_reference(device, geometry, law):
     sim = free_particles(device, [*geometry, "contact.crushing_pressure=4e5"])
     n = sim.model.particle_count
@@ -97,7 +102,7 @@ def test_structure_contact_matches_reference(device, geometry, law):
     u = np.zeros((n, 3))
     if st["kind"] == "sphere":
         u[:, 2] = rng.uniform(-0.1, 0.1, n)
-    elif st["kind"] == "cylinder":
+    elif st["kind"] in ("cylinder", "cone"):
         # Radial jitter around the wall, and some particles lowered past its bottom.
         u[:, 0] = rng.uniform(-0.3, 0.3, n)
         u[:, 2] = rng.uniform(-0.4, 0.1, n)
@@ -584,3 +589,6 @@ def test_structure_overrides_and_errors():
         load_case("sphere_bow", ["structure.path=[[0,0,0,0],[0,1,0,0]]"])
     with pytest.raises(CaseError, match="no \\[quick\\] variant"):
         load_case("default", quick=True)
+    # A cone whose face would run past its axis above the water line
+    with pytest.raises(CaseError, match=r"structure.length_above = 8.0: a cone of water-line radius 5.0 m .* allowed below 7.07"):
+        load_case("cone", ["structure.length_above=8"])

@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 from rmib.cli import app
 from rmib.config import load_case, preset_names
 
-STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane", "vertical_cylinder"]
+STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane", "vertical_cylinder", "cone"]
 CRUSHING = {"sphere_bow", "sphere_bow_deep", "vertical_cylinder"}  # a water-line circle: case_table's crushing bound
 
 
@@ -54,7 +54,8 @@ def test_quick_preset_runs(tmp_path, preset):
     # Breaking cycles: at least one counted horizontal peak; the load ratio gives the slope of the face
     # where the ice touches it: the shallow dome 0-11.5 deg, the deep sphere's near-vertical face
     # (88.9 deg at the water line; the ice rides up a little), the plane 45 deg (less with rubble weight), the
-    # vertical cylinder 90 - atan(mu) = 76 deg (no vertical load: only friction tilts the resultant).
+    # vertical cylinder 90 - atan(mu) = 76 deg (no vertical load: only friction tilts the resultant), the
+    # 45 deg cone 20-60 like the plane.
     b = loads["breaking"]
     assert b["horizontal_peak_count"] >= 1 and b["horizontal_mean"] == pytest.approx(
         float(np.hypot(loads["fx_mean"], loads["fy_mean"])), rel=0.3)
@@ -75,6 +76,7 @@ def test_quick_preset_runs(tmp_path, preset):
     assert table.returncode == 0, table.stderr[-2000:]
     assert "| H mean" in table.stdout and "| cracks |" in table.stdout and "| pieces |" in table.stdout
     assert ("| H peaks against ISO with the measured ride-up |" in table.stdout) == (preset == "inclined_plane")
+    assert ("| H peaks against ISO's cone breaking load |" in table.stdout) == (preset == "cone")
     assert ("| largest H against the crushing bound p_c h w(t) |" in table.stdout) == (preset in CRUSHING)
     bad = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "case_table.py"),
                           str(out), "--structure", "nope"], capture_output=True, text=True, timeout=120)

@@ -12,7 +12,7 @@ from rich.console import Console
 
 from rmib import load_case, run_case
 from rmib.io.results import RunDir
-from rmib.io.vtk import (SurfacePvdWriter, read_pvd, read_vtkhdf, run_pvd_text, tessellate_cylinder,
+from rmib.io.vtk import (SurfacePvdWriter, read_pvd, read_vtkhdf, run_pvd_text, tessellate_frustum,
                          tessellate_rectangle, tessellate_sphere, write_vtkhdf)
 
 
@@ -37,18 +37,19 @@ def test_sphere_is_closed_outward_on_radius():
         tessellate_sphere(c, -1.0)
 
 
-def test_cylinder_is_closed_outward_on_radius():
+@pytest.mark.parametrize("r_top", [3.0, 1.0])  # a cylinder, a cone's frustum
+def test_frustum_is_closed_outward_on_radius(r_top):
     c = np.array([1.0, -2.0, 0.0])
-    p, t = tessellate_cylinder(c, 3.0, -4.0, 6.0, n_around=64)
+    p, t = tessellate_frustum(c, 3.0, r_top, -4.0, 6.0, n_around=64)
     closed, outward, area = _closed_and_outward(p, t, c + [0, 0, 1.0])  # outward from a point on the axis
     assert closed and outward
-    wall = (p[:, 2] == -4.0) | (p[:, 2] == 6.0)
     r = np.hypot(p[:, 0] - c[0], p[:, 1] - c[1])
-    assert np.allclose(r[:-2], 3.0) and np.allclose(r[-2:], 0.0) and wall.all()
+    assert np.allclose(r[:64], 3.0) and np.allclose(r[64:128], r_top) and np.allclose(r[-2:], 0.0)
     assert len(p) - (len(t) * 3 // 2) + len(t) == 2  # Euler: V - E + F = 2
-    assert area == pytest.approx(2 * np.pi * 3.0 * 10.0 + 2 * np.pi * 9.0, rel=0.01)
+    side = np.pi * (3.0 + r_top) * np.hypot(10.0, 3.0 - r_top)
+    assert area == pytest.approx(side + np.pi * (9.0 + r_top**2), rel=0.01)
     with pytest.raises(ValueError, match="above its bottom"):
-        tessellate_cylinder(c, 3.0, 1.0, 1.0)
+        tessellate_frustum(c, 3.0, 3.0, 1.0, 1.0)
 
 
 def test_rectangle_extent_and_normal():

@@ -9,8 +9,9 @@ from __future__ import annotations
 import copy
 import difflib
 import json
-import typing
+import math
 import tomllib
+import typing
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -157,19 +158,19 @@ class Contact(_Section):
 
 
 class Structure(_Section):
-    """A rigid structure with prescribed motion: an analytic sphere, a finite inclined plane or a vertical
-    cylinder."""
+    """A rigid structure with prescribed motion: an analytic sphere, a finite inclined plane, a vertical
+    cylinder or an upward-breaking cone."""
 
-    kind: Literal["sphere", "plane", "cylinder"] = "sphere"
-    "'sphere' (centre, radius), 'plane' (a finite rectangle: slope, width, lengths along the slope) or 'cylinder' (vertical: centre, radius, lengths below and above the water line)."
+    kind: Literal["sphere", "plane", "cylinder", "cone"] = "sphere"
+    "'sphere' (centre, radius), 'plane' (a finite rectangle: slope, width, lengths along the slope), 'cylinder' (vertical: centre, radius, lengths below and above the water line) or 'cone' (vertical axis, upward-breaking: centre, water-line radius, slope, lengths along the slope)."
     name: str | None = None
     "Label in loads and summaries (default: the kind, numbered when repeated)."
     center: Vec2 = (0.0, 0.0)
-    "Initial horizontal position [m]: the sphere centre, the plane's waterline midpoint, or the cylinder's axis."
+    "Initial horizontal position [m]: the sphere centre, the plane's waterline midpoint, or the cylinder's or cone's axis."
     center_z: float | None = None
     "Sphere centre height [m]; default: the lowest point 0.5 m below the water line (water.level + radius - 0.5)."
     radius: Positive = 25.0
-    "Sphere or cylinder radius R [m]."
+    "Sphere or cylinder radius R, or the cone's radius at the water line [m]."
     heading_deg: float = 0.0
     "Direction of motion in the horizontal plane [deg from +x]; the plane faces this way."
     velocity: float | Vec3 = 0.5
@@ -179,13 +180,13 @@ class Structure(_Section):
     ramp_time: NonNegative = 0.0
     "The velocity ramps linearly from 0 over this time [s] (velocity motion only)."
     slope_deg: Annotated[float, Field(gt=0, le=90)] = 45.0
-    "Plane slope from horizontal [deg] (90 = vertical wall); its normal points forward and up."
+    "Plane or cone slope from horizontal [deg] (90 = vertical wall); the face's normal points forward (a cone's: outward) and up."
     width: Positive = 20.0
     "Plane width across the heading [m]."
     length_below: NonNegative = 4.0
-    "Plane: length along the slope below the water line [m]; cylinder: depth of its bottom below the water line [m]."
+    "Plane and cone: length along the slope below the water line [m]; cylinder: depth of its bottom below the water line [m]."
     length_above: Positive = 6.0
-    "Plane: length along the slope above the water line [m]; cylinder: height of its top above the water line [m]."
+    "Plane and cone: length along the slope above the water line [m]; cylinder: height of its top above the water line [m]."
     youngs_modulus: Positive = 20.0e9
     "Structure Young's modulus E_s [Pa] (enters the effective contact modulus E*)."
     poisson_ratio: Annotated[float, Field(gt=-1.0, lt=0.5)] = 0.3
@@ -201,6 +202,16 @@ class Structure(_Section):
             times = [p[0] for p in self.path]
             if len(times) < 1 or any(b <= a for a, b in zip(times, times[1:])):
                 raise ValueError(f"structure.path: times {times} must be strictly increasing")
+        return self
+
+    @model_validator(mode="after")
+    def _cone_has_a_top(self) -> "Structure":
+        if self.kind == "cone":
+            inward = self.length_above * math.cos(math.radians(self.slope_deg))
+            if inward >= self.radius:
+                raise ValueError(f"structure.length_above = {self.length_above}: a cone of water-line radius "
+                                 f"{self.radius} m at {self.slope_deg} deg reaches its axis {inward:.2f} m in; "
+                                 f"allowed below {self.radius / max(math.cos(math.radians(self.slope_deg)), 1e-12):.2f} m")
         return self
 
 

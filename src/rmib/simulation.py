@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -417,8 +418,8 @@ class Simulation:
 
     def structure_surfaces(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """[(name, points (p, 3) [m], triangles (t, 3))] of every structure at the current time, for
-        `structures.pvd`: spheres, finite planes and cylinders tessellated at their current position."""
-        from .io.vtk import tessellate_cylinder, tessellate_rectangle, tessellate_sphere
+        `structures.pvd`: spheres, finite planes, cylinders and cones tessellated at their current position."""
+        from .io.vtk import tessellate_frustum, tessellate_rectangle, tessellate_sphere
         from .sim.structures import plane_frame
 
         out = []
@@ -427,7 +428,13 @@ class Simulation:
             if s.kind == "sphere":
                 out.append((name, *tessellate_sphere(p, s.radius, n_lat=24, n_lon=48)))
             elif s.kind == "cylinder":  # the reference point is on the axis at the water line
-                out.append((name, *tessellate_cylinder(p, s.radius, p[2] - s.length_below, p[2] + s.length_above)))
+                out.append((name, *tessellate_frustum(p, s.radius, s.radius, p[2] - s.length_below,
+                                                      p[2] + s.length_above)))
+            elif s.kind == "cone":  # from length_below under the water line to length_above over it, along the slope
+                a = math.radians(s.slope_deg)
+                out.append((name, *tessellate_frustum(
+                    p, s.radius + s.length_below * math.cos(a), s.radius - s.length_above * math.cos(a),
+                    p[2] - s.length_below * math.sin(a), p[2] + s.length_above * math.sin(a))))
             else:  # plane: from length_below under the reference point to length_above over it, up the slope
                 _, up, across = plane_frame(s)
                 c = p + up * 0.5 * (s.length_above - s.length_below)

@@ -49,6 +49,15 @@ def plane_gap(x, a, core, half_h, origin, normal):
     return s - half_h, low - half_h * normal
 
 
+def cone_face(x, axis_point, radius, slope_deg):
+    """Upward-breaking cone: the tangent plane in x's azimuth (water-line point, outward-up normal, up-slope)."""
+    e = np.array([x[0] - axis_point[0], x[1] - axis_point[1], 0.0])
+    e = e / np.linalg.norm(e) if np.linalg.norm(e) > 0 else np.array([1.0, 0.0, 0.0])
+    a = np.radians(slope_deg)
+    z = np.array([0.0, 0.0, 1.0])
+    return axis_point + radius * e, np.sin(a) * e + np.cos(a) * z, np.sin(a) * z - np.cos(a) * e
+
+
 def normal_force(overlap, crushed, k_lin, k_hertz, hertz, cap):
     """Elastic-perfectly plastic normal force: (force, tangent stiffness, new crushed depth)."""
     delta = overlap - crushed
@@ -68,15 +77,21 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     """Force on one particle from one structure, and the new (slip, crushed); None force when apart.
     A particle crushed deeper than area / (2 r_p) (the face has done p_c h area of work on it) is removed.
 
-    struct: dict with kind ('sphere'|'plane'|'cylinder'), centre, velocity, radius | normal, up, across, extent
-    (plane: length_below, length_above, half_width; cylinder: depth, height, -), k_lin, k_hertz, mu, p_c,
-    moment_offset."""
+    struct: dict with kind ('sphere'|'plane'|'cylinder'|'cone'), centre, velocity, radius | normal, up, across,
+    extent (plane: length_below, length_above, half_width; cylinder: depth, height, -; cone: length_below,
+    length_above, -), slope_deg (cone), k_lin, k_hertz, mu, p_c, moment_offset."""
     a = disk_normal(a)
     half_h = 0.5 * h
     core = max(r_p - half_h, 0.0)
     centre = struct["centre"]
     if struct["kind"] == "sphere":
         g, n, c = sphere_gap(x, a, core, half_h, centre, struct["radius"])
+    elif struct["kind"] == "cone":
+        origin, n, up = cone_face(x, centre, struct["radius"], struct["slope_deg"])
+        g, c = plane_gap(x, a, core, half_h, origin, n)
+        lb, la, _ = struct["extent"]
+        if not (-lb <= (c - origin) @ up <= la) or g < -(2 * r_p + h):
+            g = 1.0
     elif struct["kind"] == "cylinder":
         g, n, c = cylinder_gap(x, a, core, half_h, centre, struct["radius"])
         depth, height, _ = struct["extent"]

@@ -1,4 +1,5 @@
-"""Ice-structure contact: sphero-disk particles against analytic spheres, finite planes and vertical cylinders.
+"""Ice-structure contact: sphero-disk particles against analytic spheres, finite planes, vertical cylinders and
+upward-breaking cones.
 
 Each particle is a flat core disk (centre x_i, normal a_i, radius r' = r_p - h/2) swept by a sphere of
 radius h/2 (physics.md §5.1), so the rim is rounded and the sheet keeps its thickness. Normal law: linear
@@ -17,13 +18,14 @@ import warp as wp
 from ..sim.model import BOND_RELEASED, Model, State
 from .friction import friction_update
 from ..solvers.clock import clock_time
-from ..sim.structures import CYLINDER, PLANE, SPHERE, StructureModel
+from ..sim.structures import CONE, CYLINDER, PLANE, SPHERE, StructureModel
 
 wp.set_module_options({"enable_backward": False, "fast_math": True})
 
 SPHERE_KIND = wp.constant(SPHERE)
 PLANE_KIND = wp.constant(PLANE)
 CYLINDER_KIND = wp.constant(CYLINDER)
+CONE_KIND = wp.constant(CONE)
 RELEASED = wp.constant(BOND_RELEASED)
 LAW_LINEAR = 0
 LAW_HERTZ = 1
@@ -89,6 +91,22 @@ def plane_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, origin:
         low = x - toward * (core_radius / lt)
     s = wp.dot(normal, low - origin)
     return s - half_h, low - half_h * normal
+
+
+@wp.func
+def cone_face(x: wp.vec3, axis_point: wp.vec3, radius: float, slope: wp.vec3):
+    """The tangent plane of an upward-breaking cone (vertical axis through axis_point, water-line radius,
+    slope = (sin a, cos a, 0)) in the azimuth of x: its water-line point, unit normal (outward and up) and
+    unit up-slope direction. A sphero-disk touches the cone where it would touch this plane (plane_gap):
+    the cone is straight along its slope, and the disk's point lowest along the normal lies in x's azimuth."""
+    r = wp.vec3(x[0] - axis_point[0], x[1] - axis_point[1], 0.0)
+    lr = wp.length(r)
+    e = wp.vec3(1.0, 0.0, 0.0)
+    if lr > 0.0:
+        e = r / lr
+    normal = slope[0] * e + wp.vec3(0.0, 0.0, slope[1])
+    up = wp.vec3(0.0, 0.0, slope[0]) - slope[1] * e
+    return axis_point + radius * e, normal, up
 
 
 @wp.func
@@ -243,6 +261,14 @@ def structure_contact_kernel(
             rise = c[2] - centre[2]
             # Finite cylinder: no contact under its bottom or over its top, nor far inside it.
             if rise < -ext[0] or rise > ext[1] or g < -(2.0 * r_p + thickness):
+                g = 1.0
+        elif kind[k] == CONE_KIND:
+            origin, n, up = cone_face(x, centre, radius[k], plane_normal[k])
+            g, c = plane_gap(x, a, core, half_h, origin, n)
+            along = wp.dot(c - origin, up)
+            ext = plane_extent[k]
+            # Finite cone: contact between its lengths along the slope below and above the water line.
+            if along < -ext[0] or along > ext[1] or g < -(2.0 * r_p + thickness):
                 g = 1.0
         else:
             n = plane_normal[k]

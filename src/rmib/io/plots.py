@@ -49,8 +49,9 @@ def _save(fig, out_png) -> Path:
 def structure_footprints(case: dict) -> list[tuple[str, str, tuple]]:
     """Top-view outlines of the structures of case.json at their initial position: [(name, 'circle',
     (cx, cy, r)) or (name, 'polygon', (xy,))]. A sphere is drawn by its water-line circle (its full
-    radius when it does not reach the water line), a cylinder by its circle, a plane by the projection of its
-    rectangle; entries with a 'footprint'/'polygon' are drawn as given; unknown kinds are skipped."""
+    radius when it does not reach the water line), a cylinder or a cone by its water-line circle, a plane
+    by the projection of its rectangle; entries with a 'footprint'/'polygon' are drawn as given; unknown
+    kinds are skipped."""
     items = case.get("structure", case.get("structures", []))
     if isinstance(items, dict):
         items = [items]
@@ -74,7 +75,7 @@ def structure_footprints(case: dict) -> list[tuple[str, str, tuple]]:
             dz = level - cz
             rw = np.sqrt(r * r - dz * dz) if abs(dz) < r else r
             out.append((name, "circle", (float(c[0]), float(c[1]), float(rw))))
-        elif kind == "cylinder":
+        elif kind in ("cylinder", "cone"):
             out.append((name, "circle", (float(c[0]), float(c[1]), float(s.get("radius", 25.0)))))
         elif kind == "plane":
             h = np.radians(float(s.get("heading_deg", 0.0)))

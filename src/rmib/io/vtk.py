@@ -216,23 +216,25 @@ def tessellate_sphere(center, radius: float, n_lat: int = 12, n_lon: int = 24) -
     return pts, np.asarray(tris, dtype=np.int64)
 
 
-def tessellate_cylinder(axis_point, radius: float, z_bottom: float, z_top: float,
-                        n_around: int = 48) -> tuple[np.ndarray, np.ndarray]:
-    """Triangulated closed vertical cylinder: (points (2 n + 2, 3) [m], triangles (4 n, 3)), outward faces.
+def tessellate_frustum(axis_point, bottom_radius: float, top_radius: float, z_bottom: float, z_top: float,
+                       n_around: int = 48) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulated closed frustum of a vertical cone, or a cylinder when the radii are equal: (points
+    (2 n + 2, 3) [m], triangles (4 n, 3)), outward faces.
 
-    The wall from ``z_bottom`` to ``z_top`` around the vertical axis through ``axis_point`` (its x, y), and a
-    fan on each end."""
-    if not (radius > 0 and math.isfinite(radius)):
-        raise ValueError(f"cylinder radius must be positive, got {radius!r}")
+    The wall from radius ``bottom_radius`` at ``z_bottom`` to ``top_radius`` at ``z_top`` around the vertical
+    axis through ``axis_point`` (its x, y), and a fan on each end."""
+    for name, r in (("bottom_radius", bottom_radius), ("top_radius", top_radius)):
+        if not (r > 0 and math.isfinite(r)):
+            raise ValueError(f"frustum {name} must be positive, got {r!r}")
     if not z_top > z_bottom:
-        raise ValueError(f"cylinder top {z_top!r} must be above its bottom {z_bottom!r}")
+        raise ValueError(f"frustum top {z_top!r} must be above its bottom {z_bottom!r}")
     if n_around < 3:
         raise ValueError(f"need n_around >= 3, got {n_around}")
     c = np.asarray(axis_point, dtype=np.float64).reshape(3)
     phi = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
-    ring = np.stack([c[0] + radius * np.cos(phi), c[1] + radius * np.sin(phi)], axis=1)
-    pts = np.concatenate([np.column_stack([ring, np.full(n_around, z_bottom)]),
-                          np.column_stack([ring, np.full(n_around, z_top)]),
+    ring = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    pts = np.concatenate([np.column_stack([c[:2] + bottom_radius * ring, np.full(n_around, z_bottom)]),
+                          np.column_stack([c[:2] + top_radius * ring, np.full(n_around, z_top)]),
                           [[c[0], c[1], z_bottom], [c[0], c[1], z_top]]])
     bottom, top = 2 * n_around, 2 * n_around + 1
     tris = []

@@ -1,9 +1,9 @@
 """Rigid structures: case -> fixed geometry and prescribed motion on the device (host side, runs once).
 
-A structure is an analytic sphere, a finite inclined plane or a finite vertical cylinder. Its motion is a
-time table of positions of its reference point (the sphere centre; the plane's waterline midpoint; the
-cylinder's axis at the water line), linear in between and held after the end; a constant velocity is the
-two-point table that is extrapolated (`path_extrapolate`).
+A structure is an analytic sphere, a finite inclined plane, a finite vertical cylinder or a finite
+upward-breaking cone. Its motion is a time table of positions of its reference point (the sphere centre;
+the plane's waterline midpoint; the cylinder's or cone's axis at the water line), linear in between and
+held after the end; a constant velocity is the two-point table that is extrapolated (`path_extrapolate`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from ..config import Case, Structure
 SPHERE = 0
 PLANE = 1
 CYLINDER = 2
-KIND_CODES = {"sphere": SPHERE, "plane": PLANE, "cylinder": CYLINDER}
+CONE = 3
+KIND_CODES = {"sphere": SPHERE, "plane": PLANE, "cylinder": CYLINDER, "cone": CONE}
 
 
 @dataclass
@@ -27,17 +28,17 @@ class StructureModel:
     count: int
     names: list[str]
     kind: wp.array
-    "0 sphere, 1 plane, 2 cylinder (KIND_CODES), shape (s,) int32."
+    "0 sphere, 1 plane, 2 cylinder, 3 cone (KIND_CODES), shape (s,) int32."
     radius: wp.array
-    "Sphere or cylinder radius R [m], shape (s,)."
+    "Sphere or cylinder radius R, cone water-line radius [m], shape (s,)."
     plane_normal: wp.array
-    "Plane unit normal n (forward and up) [-], shape (s,) vec3."
+    "Plane unit normal n (forward and up); cone: (sin a, cos a, 0) of its slope a [-], shape (s,) vec3."
     plane_up: wp.array
     "Unit vector up the slope t1 [-], shape (s,) vec3."
     plane_across: wp.array
     "Unit vector across the plane t2 [-], shape (s,) vec3."
     plane_extent: wp.array
-    "Plane: (length_below, length_above, half_width); cylinder: (depth below, height above the water line, 0) [m], shape (s,) vec3."
+    "Plane: (length_below, length_above, half_width); cone: (length_below, length_above, 0); cylinder: (depth below, height above the water line, 0) [m], shape (s,) vec3."
     path_offsets: wp.array
     "CSR offsets into the motion table, shape (s+1,) int32."
     path_time: wp.array
@@ -104,7 +105,7 @@ def waterline_width(s: Structure, water_level: float) -> float:
     """Width of the structure at the water line [m] (the crushing width)."""
     if s.kind == "plane":
         return s.width
-    if s.kind == "cylinder":
+    if s.kind in ("cylinder", "cone"):
         return 2.0 * s.radius
     dz = reference_point(s, water_level)[2] - water_level
     return 2.0 * math.sqrt(max(s.radius**2 - dz**2, 0.0))
@@ -173,6 +174,10 @@ def build_structures(case: Case, device: str) -> StructureModel:
             extent[k] = (s.length_below, s.length_above, 0.5 * s.width)
         elif s.kind == "cylinder":
             extent[k] = (s.length_below, s.length_above, 0.0)
+        elif s.kind == "cone":
+            a = math.radians(s.slope_deg)
+            normal[k] = (math.sin(a), math.cos(a), 0.0)
+            extent[k] = (s.length_below, s.length_above, 0.0)
         t, p, ext = motion_table(s, case.water.level, case.run.duration)
         times.extend(t)
         positions.extend(p)
@@ -224,4 +229,4 @@ def host_position(structures: StructureModel, k: int, t: float) -> np.ndarray:
 
 
 __all__ = ["StructureModel", "build_structures", "crushing_pressure", "host_position", "iso_crushing_pressure", "effective_modulus",
-           "SPHERE", "PLANE", "CYLINDER", "KIND_CODES"]
+           "SPHERE", "PLANE", "CYLINDER", "CONE", "KIND_CODES"]
