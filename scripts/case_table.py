@@ -89,6 +89,13 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     return out
 
 
+def iso_breaking_load(case: Case, slope_deg: float, width: float, friction: float):
+    """ISO 19906's breaking load of the case's ice on a face of this slope and width (sweep.reference)."""
+    ice = case.ice
+    return iso_inclined_plane_load(ice.thickness, slope_deg, width, friction, ice.flexural_strength,
+                                   ice.youngs_modulus, case.water.density, poisson_ratio=ice.poisson_ratio)
+
+
 def ride_up_rows(rd: RunDir, case: Case, k: int, cyc: dict, t: np.ndarray, h: np.ndarray,
                  friction: float) -> list[tuple[str, str]]:
     """Ice carried by plane k (from the frames) and the H peaks against ISO 19906 with that ride-up weight."""
@@ -96,8 +103,7 @@ def ride_up_rows(rd: RunDir, case: Case, k: int, cyc: dict, t: np.ndarray, h: np
     r = ride_up_history(rd, k)
     if not len(r["time"]):
         return []
-    b = iso_inclined_plane_load(ice.thickness, plane.slope_deg, plane.width, friction, ice.flexural_strength,
-                                ice.youngs_modulus, case.water.density, poisson_ratio=ice.poisson_ratio)
+    b = iso_breaking_load(case, plane.slope_deg, plane.width, friction)
     weight = np.interp(cyc["peak_times"], r["time"], r["weight"])
     low, high = iso_load_band(weight, b, ice.flexural_strength, ice.thickness, plane.width)
     peaks = np.asarray(cyc["peak_values"])
@@ -121,9 +127,8 @@ def ride_up_rows(rd: RunDir, case: Case, k: int, cyc: dict, t: np.ndarray, h: np
 def cone_rows(case: Case, k: int, cyc: dict, friction: float) -> list[tuple[str, str]]:
     """The H peaks of cone k against ISO 19906's cone breaking term (Croasdale, physics.md §7.1): from its 2D
     part xi V w to xi V (w + pi^2 L_c / 4), w the water-line diameter; ride-up terms not included."""
-    ice, cone = case.ice, case.structure[k]
-    b = iso_inclined_plane_load(ice.thickness, cone.slope_deg, 2.0 * cone.radius, friction, ice.flexural_strength,
-                                ice.youngs_modulus, case.water.density, poisson_ratio=ice.poisson_ratio)
+    cone = case.structure[k]
+    b = iso_breaking_load(case, cone.slope_deg, 2.0 * cone.radius, friction)
     peaks = np.asarray(cyc["peak_values"])
     if not len(peaks):
         return []

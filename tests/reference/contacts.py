@@ -35,7 +35,7 @@ def cylinder_gap(x, a, core, half_h, axis_point, radius):
     d = p - axis_point
     d[2] = 0.0
     dist = np.linalg.norm(d)
-    n = d / dist if dist > 0 else np.array([1.0, 0.0, 0.0])  # on the axis: the kernel's choice
+    n = d / dist if dist > 0 else np.array([0.0, 0.0, -1.0])  # on the axis: the kernel's choice
     return dist - radius - half_h, n, p - half_h * n
 
 

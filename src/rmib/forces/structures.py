@@ -61,26 +61,6 @@ def sphere_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, centre
 
 
 @wp.func
-def cylinder_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, axis_point: wp.vec3, radius: float):
-    """Gap g [m], unit normal n (axis -> particle, horizontal) and contact point of a sphero-disk vs a
-    vertical cylinder whose axis passes through axis_point: the core-disk point nearest the axis, then its
-    horizontal distance from the axis. Exact for a horizontal disk, which every contact disk is (disk_normal)."""
-    v = axis_point - x
-    v = wp.vec3(v[0], v[1], 0.0)
-    vp = v - wp.dot(v, a) * a
-    lp = wp.length(vp)
-    p = x
-    if lp > 0.0:
-        p = x + vp * (wp.min(lp, core_radius) / lp)
-    d = wp.vec3(p[0] - axis_point[0], p[1] - axis_point[1], 0.0)
-    dist = wp.length(d)
-    n = wp.vec3(1.0, 0.0, 0.0)
-    if dist > 0.0:
-        n = d / dist
-    return dist - radius - half_h, n, p - half_h * n
-
-
-@wp.func
 def plane_gap(x: wp.vec3, a: wp.vec3, core_radius: float, half_h: float, origin: wp.vec3, normal: wp.vec3):
     """Gap g [m] and contact point of a sphero-disk vs the plane through origin with unit normal."""
     dn = wp.dot(normal, a)
@@ -255,31 +235,29 @@ def structure_contact_kernel(
         c = x
         if kind[k] == SPHERE_KIND:
             g, n, c = sphere_gap(x, a, core, half_h, centre, radius[k])
-        elif kind[k] == CYLINDER_KIND:
-            g, n, c = cylinder_gap(x, a, core, half_h, centre, radius[k])
-            ext = plane_extent[k]
-            rise = c[2] - centre[2]
-            # Finite cylinder: no contact under its bottom or over its top, nor far inside it.
-            if rise < -ext[0] or rise > ext[1] or g < -(2.0 * r_p + thickness):
-                g = 1.0
-        elif kind[k] == CONE_KIND:
-            origin, n, up = cone_face(x, centre, radius[k], plane_normal[k])
-            g, c = plane_gap(x, a, core, half_h, origin, n)
-            along = wp.dot(c - origin, up)
-            ext = plane_extent[k]
-            # Finite cone: contact between its lengths along the slope below and above the water line.
-            if along < -ext[0] or along > ext[1] or g < -(2.0 * r_p + thickness):
-                g = 1.0
         else:
-            n = plane_normal[k]
-            g, c = plane_gap(x, a, core, half_h, centre, n)
-            q = c - centre
-            along = wp.dot(q, plane_up[k])
+            # A finite face: `along` runs from -ext[0] to ext[1] (a cylinder: its height about the water
+            # line; a cone or a plane: along the slope), `across` to ext[2] (a plane's half width).
+            along = float(0.0)
+            across = float(0.0)
+            if kind[k] == CYLINDER_KIND:
+                # Its nearest axis point, at the particle's height, is the centre of a sphere of the same
+                # radius with the same gap, normal and contact point (a contact disk is horizontal).
+                g, n, c = sphere_gap(x, a, core, half_h, wp.vec3(centre[0], centre[1], x[2]), radius[k])
+                along = c[2] - centre[2]
+            elif kind[k] == CONE_KIND:
+                origin, n, up = cone_face(x, centre, radius[k], plane_normal[k])
+                g, c = plane_gap(x, a, core, half_h, origin, n)
+                along = wp.dot(c - origin, up)
+            else:
+                n = plane_normal[k]
+                g, c = plane_gap(x, a, core, half_h, centre, n)
+                q = c - centre
+                along = wp.dot(q, plane_up[k])
+                across = wp.abs(wp.dot(q, plane_across[k]))
             ext = plane_extent[k]
-            # Finite plane; a particle far behind the face (passed its edge) is not in contact.
-            if along < -ext[0] or along > ext[1] or wp.abs(wp.dot(q, plane_across[k])) > ext[2]:
-                g = 1.0
-            if g < -(2.0 * r_p + thickness):
+            # Past an end or a side there is no contact, nor far behind the face (a particle that passed its edge).
+            if along < -ext[0] or along > ext[1] or across > ext[2] or g < -(2.0 * r_p + thickness):
                 g = 1.0
         if g >= 0.0:
             contact_slip[slot] = wp.vec3(0.0)
