@@ -40,6 +40,10 @@ WINDOW_MARGIN = 3.0
 # A node whose neighbour moment matrix has lambda_min < COLLINEAR_TOL * lambda_max has no bending
 # spring (model.md: collinear neighbours -> free hinge).
 COLLINEAR_TOL = 1e-6
+# Cap of the free-edge moment scale. Along straight edges it lies in 0.35-1.3 (measured on the presets'
+# meshes); far larger values (up to 90) come from corner stencils, where the one-edge bending mode does not
+# apply: with both edges free the plate moment at a corner is smaller, not larger, than along an edge.
+MAX_EDGE_MOMENT_SCALE = 1.5
 
 
 @dataclass(frozen=True)
@@ -248,7 +252,9 @@ def free_edge_moment_scale(mesh, k_s: np.ndarray, material: Material) -> np.ndar
         r = pts[nbr[off[i]:off[i + 1]]] - pts[i]
         edge = r[on_edge[nb[off[i]:off[i + 1]]]]
         XtX = r.T @ r
-        if len(edge) == 0 or len(r) < 2 or np.linalg.det(XtX) <= COLLINEAR_TOL * np.trace(XtX) ** 2:
+        # With two neighbours (an acute corner) the tangent plane passes through all three points: the
+        # stencil sees no curvature, w = 0 and M_tt would be round-off, its inverse a huge false scale.
+        if len(edge) == 0 or len(r) < 3 or np.linalg.det(XtX) <= COLLINEAR_TOL * np.trace(XtX) ** 2:
             continue
         edge = edge / np.linalg.norm(edge, axis=1)[:, None]
         t = np.linalg.eigh(edge.T @ edge)[1][:, 1]
@@ -257,8 +263,8 @@ def free_edge_moment_scale(mesh, k_s: np.ndarray, material: Material) -> np.ndar
         z = 0.5 * np.einsum("ja,ab,jb->j", r, kappa, r)
         w = z - r @ np.linalg.solve(XtX, r.T @ z)  # deviation from the LSQ tangent plane through x_i
         m_tt = k_s[i] / (2.0 * area[i]) * np.sum(w * (r @ t) ** 2)
-        if m_tt > 0.0:
-            scale[i] = D * (1.0 - nu**2) / m_tt
+        if m_tt > 1e-9 * k_s[i] / (2.0 * area[i]) * np.sum(np.abs(z) * (r @ t) ** 2):  # not round-off
+            scale[i] = min(D * (1.0 - nu**2) / m_tt, MAX_EDGE_MOMENT_SCALE)
     return scale
 
 

@@ -84,17 +84,36 @@ class Disk(_Section):
     "Target bond length inside the disk [m]."
 
 
+class FloeField(_Section):
+    """A generated broken-ice field over the mesh's width x height rectangle (rmib.mesh.floes)."""
+
+    concentration: Annotated[float, Field(gt=0, lt=1)]
+    "Ice concentration: floe area over the field's area [-]."
+    mean_diameter: Positive
+    "Area-equivalent diameter sqrt(4 A / pi) of the mean floe [m]; sets the number of floes."
+    relax: Annotated[int, Field(ge=0, le=50)] = 2
+    "Lloyd iterations of the Voronoi seeds [-]: 0 = Poisson-Voronoi floes (broad size spread), more = rounder, more even floes."
+    seed: Annotated[int, Field(ge=0)] = 0
+    "Random seed of the floe layout [-]."
+    min_gap: Positive | None = None
+    "Smallest gap between neighbouring floes [m]; default 1.5 x mesh.spacing (closer boundary particles would touch)."
+
+
 class Mesh(_Section):
     width: Positive | None = 60.0
-    "Width of a rectangular floe along x [m] (ignored when `polygon` is given)."
+    "Width of a rectangular floe, or of a floe field, along x [m] (ignored when `polygon` or `floes` is given)."
     height: Positive | None = 60.0
-    "Height of a rectangular floe along y [m]."
+    "Height of the rectangle along y [m]."
     origin: Vec2 = (0.0, 0.0)
     "Lower-left corner of the rectangle [m]."
     polygon: list[Vec2] | None = None
     "Floe outline as a list of [x, y] vertices [m]; replaces width/height."
     holes: list[list[Vec2]] = []
     "Holes inside the polygon, each a list of [x, y] vertices [m]."
+    floes: list[list[Vec2]] = []
+    "Broken ice: separate floes, each a list of [x, y] vertices [m], with no bond between floes; replaces width/height and polygon."
+    floe_field: FloeField | None = None
+    "Broken ice: a generated field of floes over the width x height rectangle ([mesh.floe_field])."
     spacing: Positive = 1.0
     "Target mean bond length [m]."
     refine: list[Annotated[Union[Band, Disk], Field(discriminator="kind")]] = []
@@ -306,8 +325,15 @@ class Case(_Section):
 
     @model_validator(mode="after")
     def _outline_given(self) -> "Case":
-        if self.mesh.polygon is None and (self.mesh.width is None or self.mesh.height is None):
-            raise ValueError("mesh: give width and height, or a polygon")
+        m = self.mesh
+        given = [k for k, v in (("polygon", m.polygon), ("floes", m.floes or None), ("floe_field", m.floe_field))
+                 if v is not None]
+        if len(given) > 1:
+            raise ValueError(f"mesh: {' and '.join(given)} are both given; allowed: one of polygon, floes, floe_field")
+        if m.holes and m.polygon is None:
+            raise ValueError("mesh.holes: holes need a polygon around them (mesh.polygon)")
+        if m.polygon is None and not m.floes and (m.width is None or m.height is None):
+            raise ValueError("mesh: give width and height, a polygon or floes")
         return self
 
 

@@ -155,8 +155,10 @@ def analyse_cracks(
 
 
 def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, active: np.ndarray | None = None) -> dict:
-    """Broken pieces: connected components of intact bonds; the largest is the parent sheet."""
+    """Broken pieces: connected components of intact bonds. The largest component of each floe (a connected
+    component of all bonds: one for a single sheet, many in broken ice) is its parent, the rest are pieces."""
     n = mesh.node_count
+    floe_count, floe = mesh.floe_labels()
     intact = bond_state == BOND_INTACT
     b = mesh.bonds[intact]
     g = sp.coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
@@ -166,15 +168,23 @@ def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, ac
     valid = labels >= 0
     areas = np.bincount(labels[valid], area[valid], count)
     sizes = np.bincount(labels[valid], minlength=count)
-    order = np.argsort(areas)[::-1]
-    pieces = order[1:][areas[order[1:]] > 0]
+    component_floe = np.zeros(count, dtype=np.int64)
+    component_floe[labels[valid]] = floe[valid]  # a component lies inside one floe
+    # Per floe, the component of largest area is the parent: sort by (floe, -area), keep the first of each.
+    order = np.lexsort((-areas, component_floe))
+    first = np.r_[True, component_floe[order][1:] != component_floe[order][:-1]]
+    parents = order[first]
+    pieces = order[~first]
+    pieces = pieces[areas[pieces] > 0]
     piece_areas = areas[pieces]
-    multi = piece_areas[sizes[pieces] > 1]
+    multi = pieces[sizes[pieces] > 1]
     diam = np.sqrt(4.0 * piece_areas / np.pi)
     return {
+        "floe_count": int(floe_count),
+        "floes_split": int(len(np.unique(component_floe[multi]))),
         "piece_count": int(len(pieces)),
         "piece_count_multi_particle": int(len(multi)),
-        "parent_area": float(areas[order[0]]) if count else 0.0,
+        "parent_area": float(areas[parents].sum()) if count else 0.0,
         "piece_area_total": float(piece_areas.sum()),
         "piece_area_mean": float(piece_areas.mean()) if len(pieces) else None,
         "piece_area_max": float(piece_areas.max()) if len(pieces) else None,

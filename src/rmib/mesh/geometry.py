@@ -106,6 +106,26 @@ class SheetMesh:
         return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
 
     @property
+    def contact_radius(self) -> np.ndarray:
+        """(n,) sphero-disk contact radius [m]: half the mean length of the node's bonds, so a broken bond and
+        a general contact start pushing at the same distance (physics.md section 5.1)."""
+        n = self.node_count
+        length = self.bond_length
+        degree = np.maximum(np.bincount(self.bonds.ravel(), minlength=n), 1)
+        total = np.bincount(self.bonds[:, 0], length, n) + np.bincount(self.bonds[:, 1], length, n)
+        return 0.5 * total / degree
+
+    def floe_labels(self) -> tuple[int, np.ndarray]:
+        """(count, (n,) labels): the floes, connected components of all bonds (one for a single sheet)."""
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+
+        n = self.node_count
+        b = self.bonds
+        graph = sp.coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
+        return connected_components(graph, directed=False)
+
+    @property
     def triangle_area(self) -> np.ndarray:
         """(t,) triangle areas [m^2]."""
         return triangle_areas(self.points, self.triangles)

@@ -240,7 +240,7 @@ def lloyd_smooth(mesh: dict, size: SizingField, iterations: int) -> tuple[np.nda
     return points, tris
 
 
-def generate_mesh(
+def generate_mesh_arrays(
     outline: Outline,
     spacing: float,
     refine=(),
@@ -248,16 +248,8 @@ def generate_mesh(
     min_angle: float = 30.0,
     grading: float = DEFAULT_GRADING,
     seed: int = 0,
-) -> SheetMesh:
-    """Mesh a floe outline with target mean bond length `spacing` [m].
-
-    Triangle quality CDT (`pq<min_angle>` [deg] with area bound (sqrt(3)/4) h^2 scaled by
-    AREA_FACTOR), boundary pre-split to the local spacing, optional RefineRegion(s) with a
-    graded transition (`grading` [m/m]), then `lloyd_iterations` of Lloyd smoothing.
-    Deterministic: the same input gives the same mesh. `seed` != 0 perturbs the interior nodes of
-    the CDT reproducibly before smoothing (`jitter_interior`), giving another mesh of the same
-    spacing and quality: one seed per repeat of a parameter study.
-    """
+) -> tuple[np.ndarray, np.ndarray]:
+    """`generate_mesh`'s points (n, 2) [m] and triangles (t, 3), in Triangle's numbering."""
     if not (np.isfinite(spacing) and spacing > 0):
         raise MeshError(f"spacing must be a positive length [m], got {spacing}")
     if not (0 < min_angle <= 34):
@@ -278,9 +270,30 @@ def generate_mesh(
     cdt = _quality_cdt(_pslg(outline, size), size, min_angle)
     if seed:
         cdt = jitter_interior(cdt, size, int(seed))
-    points, tris = lloyd_smooth(cdt, size, lloyd_iterations)
-    points, tris = morton_reorder(points, tris)
-    return mesh_from_arrays(points, tris)
+    return lloyd_smooth(cdt, size, lloyd_iterations)
+
+
+def generate_mesh(
+    outline: Outline,
+    spacing: float,
+    refine=(),
+    lloyd_iterations: int = 20,
+    min_angle: float = 30.0,
+    grading: float = DEFAULT_GRADING,
+    seed: int = 0,
+) -> SheetMesh:
+    """Mesh a floe outline with target mean bond length `spacing` [m].
+
+    Triangle quality CDT (`pq<min_angle>` [deg] with area bound (sqrt(3)/4) h^2 scaled by
+    AREA_FACTOR), boundary pre-split to the local spacing, optional RefineRegion(s) with a
+    graded transition (`grading` [m/m]), then `lloyd_iterations` of Lloyd smoothing.
+    Deterministic: the same input gives the same mesh. `seed` != 0 perturbs the interior nodes of
+    the CDT reproducibly before smoothing (`jitter_interior`), giving another mesh of the same
+    spacing and quality: one seed per repeat of a parameter study. Nodes are numbered along a
+    Morton curve (`morton_reorder`).
+    """
+    points, tris = generate_mesh_arrays(outline, spacing, refine, lloyd_iterations, min_angle, grading, seed)
+    return mesh_from_arrays(*morton_reorder(points, tris))
 
 
 def morton_order(points: np.ndarray, bits: int = 16) -> np.ndarray:

@@ -7,6 +7,8 @@ import warp as wp
 
 from ..config import Case, CaseError, Region
 from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_outline
+from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeField, FloeFieldSpec, floe_field,
+                          floes_mesh)
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
 
@@ -111,11 +113,30 @@ def mesh_case(case: Case) -> SheetMesh:
             refine.append(RefineRegion(kind="band", spacing=r.spacing, p0=r.p0, p1=r.p1, half_width=r.half_width))
         else:
             refine.append(RefineRegion(kind="disk", spacing=r.spacing, center=r.center, radius=r.radius))
+    options = dict(refine=refine, lloyd_iterations=m.lloyd_iterations, min_angle=m.min_angle, seed=m.seed)
+    floes = [Outline(np.asarray(f, float)) for f in m.floes]
+    if m.floe_field is not None:
+        floes = list(case_floe_field(case).polygons)
     try:
-        return generate_mesh(case_outline(case), m.spacing, refine=refine, lloyd_iterations=m.lloyd_iterations,
-                             min_angle=m.min_angle, seed=m.seed)
+        if floes:
+            return floes_mesh(floes, m.spacing, **options)
+        return generate_mesh(case_outline(case), m.spacing, **options)
     except ValueError as exc:  # MeshError and friends: bad outline
-        raise CaseError(f"mesh: {exc}") from None
+        where = "mesh.floes" if m.floes else "mesh.floe_field" if m.floe_field is not None else "mesh"
+        raise CaseError(f"{where}: {exc}") from None
+
+
+def case_floe_field(case: Case) -> FloeField:
+    """The floes of `mesh.floe_field` over the mesh's width x height rectangle."""
+    m, f = case.mesh, case.mesh.floe_field
+    spec = FloeFieldSpec(width=m.width, height=m.height, origin=m.origin, concentration=f.concentration,
+                         mean_diameter=f.mean_diameter, relax=f.relax, seed=f.seed,
+                         min_gap=f.min_gap if f.min_gap is not None else DEFAULT_GAP_SPACINGS * m.spacing,
+                         min_width=MIN_FLOE_WIDTH_SPACINGS * m.spacing, min_edge=0.5 * m.spacing)
+    try:
+        return floe_field(spec)
+    except ValueError as exc:  # the message starts with the field's key
+        raise CaseError(f"mesh.floe_field.{exc}") from None
 
 
 def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndarray:
@@ -233,10 +254,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         if load.rate is not None:
             load_ramp[g], load_rate[g] = -1.0, load.rate
 
-    # Sphero-disk contact radius: half the mean bond length, so a broken bond and a general contact
-    # start pushing at the same distance (physics.md §5.1).
-    degree = np.maximum(np.bincount(mesh.bonds.ravel(), minlength=n), 1)
-    contact_radius = 0.5 * (np.bincount(bi, L0, n) + np.bincount(bj, L0, n)) / degree
+    contact_radius = mesh.contact_radius
 
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
