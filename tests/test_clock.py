@@ -112,6 +112,9 @@ def test_clock_equals_host_time_bitwise(graph):
 
 # Warp versions whose x86-64 CPU kernels gave these fingerprints from the code of commit 32078f4 (1.20.1:
 # checked 2026-12-17 by running that commit); another version may compile the same code to other bits.
+# particle_moment and particle_stress were re-fingerprinted on 2026-12-18 when corner particles' free-edge
+# moment scale got its cap (calibration.MAX_EDGE_MOMENT_SCALE): only those two arrays changed, at corners;
+# every other array still equals 32078f4's.
 FINGERPRINT_WARP = ("1.19.", "1.20.")
 
 

@@ -168,3 +168,24 @@ def test_pieces_count_per_floe():
     split = analyse_pieces(mesh, state, mesh.particle_area)
     assert (split["piece_count"], split["floes_split"]) == (1, 1)
     assert split["parent_area"] + split["piece_area_total"] == pytest.approx(mesh.particle_area.sum())
+
+
+def test_relax_0_gives_poisson_voronoi_cells():
+    """Uniform seeds without relaxation: the cells are a Poisson-Voronoi tessellation, whose normalised cell
+    area has variance 0.280 (Gilbert 1962; Tanemura 2003), CV 0.529. Cells touching the domain's sides are
+    left out; 1,500 seeds give ~1,300 cells, so the CV is known to ~0.015."""
+    from rmib.mesh.floes import _cell_polygon, _cell_rows, _lloyd
+
+    rng = np.random.default_rng(7)
+    lo, hi = np.zeros(2), np.array([100.0, 100.0])
+
+    def inner_areas(seeds):
+        polygons = [_cell_polygon(rows, 0.0, p) for rows, p in zip(_cell_rows(seeds, lo, hi), seeds)]
+        return np.array([signed_area(q) for q in polygons if (q > 1e-9).all() and (q < 100.0 - 1e-9).all()])
+
+    seeds = rng.random((1500, 2)) * 100.0
+    areas = inner_areas(seeds)
+    assert len(areas) > 1200
+    assert areas.std() / areas.mean() == pytest.approx(0.529, abs=0.04)
+    relaxed = inner_areas(_lloyd(seeds, lo, hi, 2))  # relaxed seeds give more even cells
+    assert relaxed.std() / relaxed.mean() < 0.7 * areas.std() / areas.mean()  # measured: 0.32 against 0.53

@@ -240,6 +240,12 @@ class Recorder:
         finally:
             self.phase_s["output"] += time.perf_counter() - t0
 
+    def _floe_labels(self) -> np.ndarray:
+        """Each particle's floe (0 for a single sheet; broken ice: one id per initial floe), computed once."""
+        if getattr(self, "_floe", None) is None:
+            self._floe = self.sim.mesh.floe_labels()[1].astype(np.int32)
+        return self._floe
+
     def _frame(self, wall_s: float) -> None:
         sim = self.sim
         u = sim.displacements
@@ -248,7 +254,8 @@ class Recorder:
         self.pvd.write_frame(
             sim.state.time, sim.positions,
             {"displacement": u, "velocity": sim.velocities, "damage": damage,
-             "normal": sim.state.particle_normal.numpy(), "area": sim.mesh.particle_area, "active": sim.active},
+             "normal": sim.state.particle_normal.numpy(), "area": sim.mesh.particle_area, "active": sim.active,
+             "floe": self._floe_labels()},
             sim.mesh.bonds, {"bond_state": state, "break_time": sim.state.bond_break_time.numpy(),
                              **self._bond_fields(u, state)},
         )

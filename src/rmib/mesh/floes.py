@@ -132,21 +132,24 @@ def _neighbour_lists(points: np.ndarray) -> list[np.ndarray]:
     return [indices[indptr[k]:indptr[k + 1]] for k in range(n)]
 
 
-def _cells(points, lo, hi):
-    """Per seed: its half-planes, Chebyshev centre and inradius."""
-    out = []
-    for k, nbr in enumerate(_neighbour_lists(points)):
-        rows = _halfspaces(points, k, nbr, lo, hi)
-        centre, radius = _chebyshev(rows)
-        out.append((rows, centre, radius))
-    return out
+def _cell_rows(points, lo, hi) -> list[np.ndarray]:
+    """Half-planes of every seed's Voronoi cell in the domain."""
+    return [_halfspaces(points, k, nbr, lo, hi) for k, nbr in enumerate(_neighbour_lists(points))]
+
+
+def _centroid(poly: np.ndarray) -> np.ndarray:
+    """Area centroid of a counter-clockwise polygon."""
+    x, y = poly[:, 0], poly[:, 1]
+    cross = x * np.roll(y, -1) - np.roll(x, -1) * y
+    return np.array([np.sum((x + np.roll(x, -1)) * cross), np.sum((y + np.roll(y, -1)) * cross)]) / (3.0 * cross.sum())
 
 
 def _lloyd(points, lo, hi, iterations):
+    """Move every seed to its cell's centroid, `iterations` times. A seed lies strictly inside its own cell
+    (half its distance to each neighbour from every bisector), so it is the interior point the half-plane
+    intersection needs."""
     for _ in range(iterations):
-        cells = _cells(points, lo, hi)
-        points = np.array([_cell_polygon(rows, 0.0, centre).mean(axis=0) if radius > 0 else points[k]
-                           for k, (rows, centre, radius) in enumerate(cells)])
+        points = np.array([_centroid(_cell_polygon(rows, 0.0, p)) for rows, p in zip(_cell_rows(points, lo, hi), points)])
     return points
 
 
@@ -165,7 +168,7 @@ def floe_field(spec: FloeFieldSpec) -> FloeField:
     hi = lo + (W, H)
     rng = np.random.default_rng(spec.seed)
     points = _lloyd(lo + rng.random((count, 2)) * (W, H), lo, hi, int(spec.relax))
-    cells = _cells(points, lo, hi)
+    cells = [(rows, *_chebyshev(rows)) for rows in _cell_rows(points, lo, hi)]
 
     def polygons(half_gap: float) -> list[np.ndarray]:
         out = []

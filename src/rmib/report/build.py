@@ -260,7 +260,8 @@ def _pieces_section(run: RunDir, figs: _Figures) -> str:
         return body + _note("no particle frames: piece sizes cannot be computed")
     p = run.pieces(-1)
     sizes = p["particles"]
-    rows = [("pieces, the parent sheet included (last frame)", p["count"]), ("largest [particles]", int(sizes[0])),
+    rows = [("pieces, the parent sheet (in broken ice: every floe's parent) included (last frame)", p["count"]),
+            ("largest [particles]", int(sizes[0])),
             ("median [particles]", float(np.median(sizes))), ("single-particle pieces", int(np.sum(sizes == 1)))]
     if "area" in p:
         a = p["area"]
