@@ -67,15 +67,21 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
                               f"{c['circumferential_count']} circumferential branches ({c['radial_length']:.0f} m / "
                               f"{c['circumferential_length']:.0f} m); {s['broken_bond_count']:,} broken bonds"))
     p = s.get("pieces") or {}
+    floes = p.get("floe_count", 1)
+    if floes > 1:
+        out.append(("floes", f"{floes} at the start; {p.get('floes_split', 0)} split (lost a piece of several particles)"))
+    parent = "every floe is whole" if floes > 1 else "the parent sheet is whole"
     if p and not p.get("piece_count"):
-        out.append(("pieces", "none: the parent sheet is whole (crushed particles leave the ice, they are no piece)"))
+        out.append(("pieces", f"none: {parent} (crushed particles leave the ice, they are no piece)"))
     elif p:
         out.append(("pieces", f"{p['piece_count']} ({p['piece_count_multi_particle']} of several particles), median "
                               f"{p.get('piece_diameter_median', 0):.2f} m, largest {p.get('piece_diameter_max', 0):.2f} m"))
     D = rd.dynamic
     if D:
         nb = s["bond_count"]
-        out.append(("dynamic bonds (all residual Delaunay edges)",
+        what = ("dynamic bonds (all residual Delaunay edges)" if case.contact.detection == "delaunay"
+                else f"contact candidates ({case.contact.detection})")
+        out.append((what,
                     f"at most {D['dynamic_count'].max():,.0f} = {100 * D['dynamic_count'].max() / nb:.1f} % of static "
                     f"bonds; within reach at most {D['in_range_count'].max():,.0f}; in contact at most "
                     f"{D['contact_count'].max():,.0f} ({100 * D['contact_count'].max() / nb:.2f} %)"))

@@ -47,7 +47,11 @@ TINY_STRUCTURE = {**TINY, "load": [], "structure": {"kind": "sphere", "radius": 
                                                     "center_z": 1.5, "heading_deg": 90.0, "velocity": 2.0}}
 
 
-@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE], ids=["patch-load", "sphere"])
+# Broken ice: the same floe and sphere with a second floe beside it (floe-floe candidates in play).
+TINY_FLOES = {**TINY_STRUCTURE, "mesh.floes": [[[0, 0], [8, 0], [8, 6], [0, 6]], [[0, 7.5], [8, 7.5], [8, 12], [0, 12]]]}
+
+
+@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES], ids=["patch-load", "sphere", "floes"])
 def test_restart_is_bit_identical_cpu(tmp_path, overrides):
     case = load_case(None, overrides)
     straight = Simulation(case, device="cpu")

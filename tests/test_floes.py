@@ -85,6 +85,8 @@ def test_case_floe_keys_are_checked():
     with pytest.raises(rmib.CaseError, match="polygon and floe_field are both given"):
         rmib.load_case("default", {"mesh.polygon": [[0, 0], [5, 0], [0, 5]],
                                    "mesh.floe_field": {"concentration": 0.5, "mean_diameter": 10.0}})
+    with pytest.raises(rmib.CaseError, match=r"^mesh.floe_field.mean_diameter: missing; this key is required"):
+        rmib.load_case("default", {"mesh.floe_field.concentration": 0.5})
     with pytest.raises(rmib.CaseError, match=r"mesh.floe_field.concentration"):
         rmib.load_case("default", {"mesh.floe_field": {"concentration": 1.5, "mean_diameter": 10.0}})
     case = rmib.load_case("default", {"mesh.floe_field": {"concentration": 0.97, "mean_diameter": 10.0},

@@ -441,9 +441,11 @@ def _format_error(exc: ValidationError) -> str:
     if len(shown) > 60:
         shown = shown[:57] + "..."
     msg = err["msg"]
+    more = f" (+{len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    if err["type"] == "missing":  # the input is the section around the key, not a value of it
+        return f"{loc}: missing; this key is required here{more}"
     if err["type"] == "extra_forbidden":
         msg = _unknown_key_message(err["loc"])
-    more = f" (+{len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
     return f"{loc or 'case'} = {shown}: {msg}{more}"
 
 

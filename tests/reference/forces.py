@@ -79,6 +79,7 @@ __all__ = [
 
 INTACT, BROKEN, RELEASED = 0, 1, 2
 COLLINEAR_TOL = 1e-6  # middle eigenvalue of C_i below this x largest -> no bending spring
+MAX_EDGE_MOMENT_SCALE = 1.5  # free-edge moment scale cap: straight edges give 0.35-1.3, corner stencils more
 
 
 # ----------------------------------------------------------------------------------------------
@@ -385,7 +386,9 @@ def free_edge_moment_scale(points, rest_vec, bond_is_boundary, node_is_boundary,
         kappa  = t t^T - nu n n^T                         (free-edge bending mode, M_nn = 0)
         z_j    = 1/2 r_j^T kappa r_j,  g = (R^T R)^-1 R^T z,  w_j = z_j - g . r_j
         M_tt   = k_s,i / (2 A_i) sum_j w_j (t . r_j)^2
-        s_i    = D (1 - nu^2) / M_tt   (if M_tt > 0)
+        s_i    = min(D (1 - nu^2) / M_tt, MAX_EDGE_MOMENT_SCALE)
+                 (if M_tt > 1e-9 k_s,i / (2 A_i) sum_j |z_j| (t . r_j)^2, i.e. not round-off; and only with >= 3
+                 neighbours: with two the tangent plane passes through all three points, w = 0)
     points: reference positions (n, 2 or 3); only x, y are used."""
     rest_vec = _f64(rest_vec)
     n = len(nbr_offsets) - 1
@@ -403,7 +406,7 @@ def free_edge_moment_scale(points, rest_vec, bond_is_boundary, node_is_boundary,
                 u = r / np.linalg.norm(r)
                 tang += np.outer(u, u)
         R = np.array(rows)
-        if len(R) < 2 or not tang.any():
+        if len(R) < 3 or not tang.any():
             continue
         RtR = R.T @ R
         if np.linalg.det(RtR) <= COLLINEAR_TOL * np.trace(RtR) ** 2:
@@ -414,8 +417,9 @@ def free_edge_moment_scale(points, rest_vec, bond_is_boundary, node_is_boundary,
         z = np.array([0.5 * r @ kappa @ r for r in R])
         g = np.linalg.solve(RtR, R.T @ z)
         m_tt = k_s[i] / (2.0 * area[i]) * sum((zj - g @ r) * (t @ r) ** 2 for zj, r in zip(z, R))
-        if m_tt > 0.0:
-            s[i] = D * (1.0 - nu**2) / m_tt
+        noise = 1e-9 * k_s[i] / (2.0 * area[i]) * sum(abs(zj) * (t @ r) ** 2 for zj, r in zip(z, R))
+        if m_tt > noise:
+            s[i] = min(D * (1.0 - nu**2) / m_tt, MAX_EDGE_MOMENT_SCALE)
     return s
 
 

@@ -28,6 +28,9 @@ MIN_FLOE_WIDTH_SPACINGS = 4.0
 # Default smallest gap between floes [mesh spacings]: boundary particles of neighbouring floes touch at a
 # centre distance r_i + r_j, about one spacing; the margin keeps the initial field free of contact.
 DEFAULT_GAP_SPACINGS = 1.5
+# Bisection steps for the gap: 2^-60 of the largest inradius. (Triangle's refinement is not continuous in
+# its input: outlines 1e-14 m apart can mesh to different node counts, so the gap's root finder is part of
+# what makes a field reproducible; keep it.)
 _BISECTION_STEPS = 60
 
 
@@ -173,7 +176,7 @@ def floe_field(spec: FloeFieldSpec) -> FloeField:
     def polygons(half_gap: float) -> list[np.ndarray]:
         out = []
         for rows, centre, radius in cells:
-            if radius - half_gap <= 0.5 * spec.min_width or radius - half_gap <= 0.0:
+            if radius - half_gap <= max(0.5 * spec.min_width, 0.0):  # too narrow (or gone)
                 continue
             inset = np.r_[np.full(len(rows) - 4, half_gap), np.zeros(4)]  # no gap at the domain walls
             out.append(_drop_short_edges(_cell_polygon(rows, inset, centre), spec.min_edge))
@@ -193,8 +196,7 @@ def floe_field(spec: FloeFieldSpec) -> FloeField:
     for _ in range(_BISECTION_STEPS):  # the covered fraction falls as the gap grows
         mid = 0.5 * (lo_d + hi_d)
         lo_d, hi_d = (mid, hi_d) if covered(mid) > c else (lo_d, mid)
-    result = polygons(lo_d)
-    return FloeField(tuple(result), gap=2.0 * lo_d, concentration=covered(lo_d), domain_area=domain)
+    return FloeField(tuple(polygons(lo_d)), gap=2.0 * lo_d, concentration=covered(lo_d), domain_area=domain)
 
 
 def floes_mesh(outlines, spacing: float, refine=(), lloyd_iterations: int = 20, min_angle: float = 30.0,

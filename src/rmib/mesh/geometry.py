@@ -25,6 +25,9 @@ class MeshStats:
     edge_length_min: float
     edge_length_max: float
     edge_length_std: float
+    floe_count: int = 1
+    floe_diameter_mean: float = 0.0
+    "Area-equivalent diameter of the mean floe area [m]."
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -43,6 +46,8 @@ class MeshStats:
                 f"max {self.edge_length_max:.4g} m, std {self.edge_length_std:.4g} m "
                 f"(std/mean {spread:.3f})",
             ]
+            + ([f"floes:        {self.floe_count} (mean area-equivalent diameter {self.floe_diameter_mean:.4g} m)"]
+               if self.floe_count > 1 else [])
         )
 
 
@@ -132,16 +137,20 @@ class SheetMesh:
 
     def stats(self) -> MeshStats:
         length = self.bond_length
+        area = float(self.triangle_area.sum())
+        floes = self.floe_labels()[0]
         return MeshStats(
             node_count=self.node_count,
             bond_count=self.bond_count,
             triangle_count=self.triangle_count,
-            area=float(self.triangle_area.sum()),
+            area=area,
             min_angle_deg=float(triangle_angles(self.points, self.triangles).min()),
             edge_length_mean=float(length.mean()),
             edge_length_min=float(length.min()),
             edge_length_max=float(length.max()),
             edge_length_std=float(length.std()),
+            floe_count=int(floes),
+            floe_diameter_mean=float(np.sqrt(4.0 * area / floes / np.pi)),
         )
 
 
