@@ -21,7 +21,8 @@ from rmib.cli import app
 from rmib.config import load_case, preset_names
 
 STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane", "vertical_cylinder", "cone"]
-CRUSHING = {"sphere_bow", "sphere_bow_deep", "vertical_cylinder"}  # a water-line circle: case_table's crushing bound
+CRUSHING = {"sphere_bow", "sphere_bow_deep", "vertical_cylinder", "broken_ice"}  # a water-line circle: case_table's crushing bound
+BROKEN_ICE = ["broken_ice"]  # the sphere_bow bow in a floe field (150 x 100 m)
 
 
 def test_presets_listed_and_valid():
@@ -33,12 +34,16 @@ def test_presets_listed_and_valid():
         full, quick = load_case(p), load_case(p, quick=True)
         assert full.mesh.width == 150.0 and full.mesh.height == 300.0 and full.run.duration == 70.0
         assert quick.run.duration < full.run.duration and quick.name == f"{p}-quick"
+    for p in BROKEN_ICE:
+        full, quick = load_case(p), load_case(p, quick=True)
+        assert full.mesh.floe_field is not None and full.run.duration == 70.0 > quick.run.duration
+        assert full.structure[0] == load_case("sphere_bow").structure[0]  # the level-ice bow, for comparison
     deep = load_case("sphere_bow_deep").structure[0]
     shallow = load_case("sphere_bow").structure[0]
     assert shallow.center_z == pytest.approx(shallow.radius - 0.5) and deep.center_z == pytest.approx(0.5)
 
 
-@pytest.mark.parametrize("preset", STRUCTURE_PRESETS)
+@pytest.mark.parametrize("preset", STRUCTURE_PRESETS + BROKEN_ICE)
 def test_quick_preset_runs(tmp_path, preset):
     out = tmp_path / preset
     result = CliRunner().invoke(app, ["run", preset, "--quick", "--out", str(out), "--no-progress", "--device", "cpu"])
@@ -59,7 +64,7 @@ def test_quick_preset_runs(tmp_path, preset):
     b = loads["breaking"]
     assert b["horizontal_peak_count"] >= 1 and b["horizontal_mean"] == pytest.approx(
         float(np.hypot(loads["fx_mean"], loads["fy_mean"])), rel=0.3)
-    low, high = {"sphere_bow": (0.0, 20.0), "sphere_bow_deep": (60.0, 90.0),
+    low, high = {"sphere_bow": (0.0, 20.0), "broken_ice": (0.0, 20.0), "sphere_bow_deep": (60.0, 90.0),
                  "vertical_cylinder": (60.0, 90.0)}.get(preset, (20.0, 60.0))
     assert low < b["effective_slope_deg"] < high
     with open(out / "loads.csv") as f:
@@ -78,6 +83,7 @@ def test_quick_preset_runs(tmp_path, preset):
     assert ("| H peaks against ISO with the measured ride-up |" in table.stdout) == (preset == "inclined_plane")
     assert ("| H peaks against ISO's cone breaking load |" in table.stdout) == (preset == "cone")
     assert ("| largest H against the crushing bound p_c h w(t) |" in table.stdout) == (preset in CRUSHING)
+    assert ("| floes |" in table.stdout) == (preset in BROKEN_ICE)
     bad = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "case_table.py"),
                           str(out), "--structure", "nope"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--structure = 'nope': allowed" in bad.stderr
