@@ -128,6 +128,11 @@ def test_plot_cli(run_dir, tmp_path):
                         "--time", "0.04", "--time", "0.1"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    moved = tmp_path / "moved.png"
+    p = subprocess.run([sys.executable, "-m", "rmib.cli", "plot", str(run_dir), "cracks", "--out", str(moved),
+                        "--deformed"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert moved.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and moved.read_bytes() != out.read_bytes()
     d = _copy(run_dir, tmp_path)
     (d / "dynamic.csv").unlink(missing_ok=True)
     p = subprocess.run([sys.executable, "-m", "rmib.cli", "plot", str(d), "dynamic"], capture_output=True, text=True)

@@ -104,6 +104,7 @@ def plot(
     what: str = typer.Argument(..., help="loads | cracks | dynamic | energy | pieces"),
     out: Optional[Path] = typer.Option(None, "--out", help="PNG path (default RUN_DIR/<what>.png)."),
     time_: Optional[list[float]] = typer.Option(None, "--time", help="Crack-map time(s) [s] (default: last frame)."),
+    deformed: bool = typer.Option(False, "--deformed", help="Crack map at the current positions (broken ice: where the floes went)."),
 ):
     """Write one figure of a run directory as PNG."""
     from .io.plots import PLOTS, NoData
@@ -114,7 +115,7 @@ def plot(
     target = out or Path(run_dir) / f"{what}.png"
     try:
         if what == "cracks":
-            path = PLOTS[what](run_dir, target, times=time_ or None)
+            path = PLOTS[what](run_dir, target, times=time_ or None, deformed=deformed)
         else:
             path = PLOTS[what](run_dir, target)
     except (RunDirError, NoData) as exc:
