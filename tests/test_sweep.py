@@ -346,6 +346,16 @@ def test_shipped_example_sweep(client, tmp_path):
     assert (out / "abs_plane.fy_peak_vs_ice.thickness.png").stat().st_size > 1000
 
 
+def test_shipped_broken_ice_sweep_expands():
+    """Concentration x floe layout on the quick broken-ice field: 12 runs, each case with its own field."""
+    spec = load_sweep("broken_ice_concentration")
+    runs = expand(spec)
+    assert spec.file.quick and len(runs) == 12 and len({r.run_id for r in runs}) == 12
+    fields = {(r.case["mesh"]["floe_field"]["concentration"], r.case["mesh"]["floe_field"]["seed"]) for r in runs}
+    assert fields == {(c, s) for c in (0.4, 0.5, 0.6, 0.7) for s in (1, 2, 3)}
+    assert all(r.case["mesh"]["width"] == 60.0 and r.case["run"]["duration"] == 10.0 for r in runs)
+
+
 def test_gpu_device_per_local_worker():
     from rmib.sweep.execute import pick_device
 
