@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import time
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -240,11 +241,10 @@ class Recorder:
         finally:
             self.phase_s["output"] += time.perf_counter() - t0
 
-    def _floe_labels(self) -> np.ndarray:
-        """Each particle's floe (0 for a single sheet; broken ice: one id per initial floe), computed once."""
-        if getattr(self, "_floe", None) is None:
-            self._floe = self.sim.mesh.floe_labels()[1].astype(np.int32)
-        return self._floe
+    @cached_property
+    def floe_ids(self) -> np.ndarray:
+        """Each particle's floe (0 for a single sheet; broken ice: one id per initial floe)."""
+        return self.sim.mesh.floe_labels()[1].astype(np.int32)
 
     def _frame(self, wall_s: float) -> None:
         sim = self.sim
@@ -255,7 +255,7 @@ class Recorder:
             sim.state.time, sim.positions,
             {"displacement": u, "velocity": sim.velocities, "damage": damage,
              "normal": sim.state.particle_normal.numpy(), "area": sim.mesh.particle_area, "active": sim.active,
-             "floe": self._floe_labels()},
+             "floe": self.floe_ids},
             sim.mesh.bonds, {"bond_state": state, "break_time": sim.state.bond_break_time.numpy(),
                              **self._bond_fields(u, state)},
         )

@@ -220,8 +220,9 @@ def floes_mesh(outlines, spacing: float, refine=(), lloyd_iterations: int = 20, 
     if not points:
         raise MeshError("no floe to mesh")
     points, tris = np.concatenate(points), np.concatenate(tris)
-    floe = np.concatenate(floe)[morton_order(points)]
-    mesh = mesh_from_arrays(*morton_reorder(points, tris))
+    order = morton_order(points)
+    floe = np.concatenate(floe)[order]
+    mesh = mesh_from_arrays(*morton_reorder(points, tris, order))
     check_floe_gaps(mesh, floe)
     return mesh
 

@@ -315,9 +315,12 @@ def morton_order(points: np.ndarray, bits: int = 16) -> np.ndarray:
     return np.argsort(spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)), kind="stable")
 
 
-def morton_reorder(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Renumber the nodes along the Morton curve (morton_order) and sort the triangles by first node."""
-    order = morton_order(points)
+def morton_reorder(points: np.ndarray, triangles: np.ndarray, order: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber the nodes along the Morton curve (`order`: morton_order(points), when the caller has it)
+    and sort the triangles by first node."""
+    if order is None:
+        order = morton_order(points)
     new_id = np.empty_like(order)
     new_id[order] = np.arange(len(order))
     tris = new_id[np.asarray(triangles)]

@@ -114,9 +114,7 @@ def mesh_case(case: Case) -> SheetMesh:
         else:
             refine.append(RefineRegion(kind="disk", spacing=r.spacing, center=r.center, radius=r.radius))
     options = dict(refine=refine, lloyd_iterations=m.lloyd_iterations, min_angle=m.min_angle, seed=m.seed)
-    floes = [Outline(np.asarray(f, float)) for f in m.floes]
-    if m.floe_field is not None:
-        floes = list(case_floe_field(case).polygons)
+    floes = case_floe_field(case).polygons if m.floe_field is not None else m.floes  # floes_mesh makes Outlines
     try:
         if floes:
             return floes_mesh(floes, m.spacing, **options)
