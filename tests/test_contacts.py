@@ -52,6 +52,15 @@ def set_state(sim, u=None, v=None):
         sim.state.particle_v.assign(np.asarray(v, np.float32))
 
 
+def set_thickness(sim, kind: str, rng) -> np.ndarray:
+    """The particles' thicknesses (float64): the model's ('uniform') or random ones in [0.5 h, 2 h] written
+    into the model ('per_particle': floes of their own thickness, seen by the contact kernels)."""
+    if kind == "per_particle":
+        h = rng.uniform(0.5, 2.0, sim.model.particle_count) * sim.model.thickness
+        sim.model.particle_thickness.assign(h.astype(np.float32))
+    return sim.model.particle_thickness.numpy().astype(np.float64)
+
+
 def struct_dict(sim, k=0):
     s = sim.structures
     get = lambda a: a.numpy()[k].astype(np.float64)  # noqa: E731
@@ -90,12 +99,16 @@ CONE = ["structure.kind='cone'", "structure.radius=2.0", "structure.center=[3.0,
 # Kernels vs the numpy oracle
 
 
-@pytest.mark.parametrize("geometry,law", [(SPHERE, LAW_LINEAR), (SPHERE, LAW_HERTZ), (PLANE, LAW_LINEAR),
-                                          (CYLINDER, LAW_LINEAR), (CYLINDER, LAW_HERTZ), (CONE, LAW_LINEAR)])
-def test_structure_contact_matches_reference(device, geometry, law):
+# "per_particle": floes of their own thickness, random per particle (set_thickness).
+@pytest.mark.parametrize("geometry,law,thickness", [
+    (SPHERE, LAW_LINEAR, "uniform"), (SPHERE, LAW_HERTZ, "uniform"), (PLANE, LAW_LINEAR, "uniform"),
+    (CYLINDER, LAW_LINEAR, "uniform"), (CYLINDER, LAW_HERTZ, "uniform"), (CONE, LAW_LINEAR, "uniform"),
+    (SPHERE, LAW_HERTZ, "per_particle"), (PLANE, LAW_LINEAR, "per_particle"), (CONE, LAW_LINEAR, "per_particle")])
+def test_structure_contact_matches_reference(device, geometry, law, thickness):
     sim = free_particles(device, [*geometry, "contact.crushing_pressure=4e5"])
     n = sim.model.particle_count
     rng = np.random.default_rng(5)
+    h = set_thickness(sim, thickness, np.random.default_rng(17))
     # Put the particles around the structure surface with overlaps up to 5 cm and tilted normals.
     update_structures(sim.structures, sim.state)
     st = struct_dict(sim)
@@ -136,9 +149,9 @@ def test_structure_contact_matches_reference(device, geometry, law):
     contacts = 0
     removed = np.zeros(n, bool)
     for i in range(n):
-        fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], area[i], r[i], sim.model.thickness, st,
+        fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], area[i], r[i], h[i], st,
                                             s0[i], c0[i], sim.dt, sim.model.contact_damping_ratio,
-                                            hertz=law == LAW_HERTZ)
+                                            hertz=law == LAW_HERTZ, h_ref=sim.model.thickness)
         if isinstance(fi, str):
             removed[i] = True
         elif fi is not None:
@@ -156,10 +169,12 @@ def test_structure_contact_matches_reference(device, geometry, law):
     np.testing.assert_allclose(got_m, total_m, atol=1e-4 * np.abs(total_m).max() + 1e-3)
 
 
-def test_ice_contact_matches_reference(device):
+@pytest.mark.parametrize("thickness", ["uniform", "per_particle"])
+def test_ice_contact_matches_reference(device, thickness):
     sim = free_particles(device, ["contact.detection=brute"], spacing=0.8)
     n = sim.model.particle_count
     rng = np.random.default_rng(5)
+    h = set_thickness(sim, thickness, np.random.default_rng(17))
     # Squeeze the sheet by 25 % in x and shake it vertically: edge-on, offset and stacked contacts.
     X = sim.model.particle_X
     u = np.zeros((n, 3))
@@ -186,8 +201,9 @@ def test_ice_contact_matches_reference(device):
     for p, (i, j) in enumerate(cand.pairs()):
         dx = (Xd[j] - Xd[i]) + (uu[j] - uu[i])
         fi, _ = ref.ice_contact(dx, vv[j] - vv[i], np.zeros(3), np.zeros(3), r[i], r[j], mass[i], mass[j],
-                                sim.model.thickness, sim.model.ice_contact_k, sim.model.contact_damping_ratio,
-                                sim.model.friction_ice_ice, slip0[p].astype(np.float64), sim.dt, Xd[j] - Xd[i])
+                                (h[i], h[j]), sim.model.ice_contact_k, sim.model.contact_damping_ratio,
+                                sim.model.friction_ice_ice, slip0[p].astype(np.float64), sim.dt, Xd[j] - Xd[i],
+                                h_ref=sim.model.thickness)
         if fi is not None:
             touching += 1
             want[i] += fi

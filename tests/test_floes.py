@@ -114,13 +114,14 @@ def _two_floe_case(**extra):
                                       "mesh.lloyd_iterations": 5, "load": [], **extra})
 
 
-@pytest.mark.parametrize("detection", ["grid", "delaunay"])
-def test_free_floe_collision_conserves_momentum(detection):
+@pytest.mark.parametrize("detection,thickness", [("grid", []), ("delaunay", []), ("grid", [0.3, 0.9])])
+def test_free_floe_collision_conserves_momentum(detection, thickness):
     """Floe 0 at 1 m/s hits floe 1 at rest, no water, no gravity: pair forces cancel, so the total momentum
     stays; the collision hands momentum to floe 1 and kinetic energy does not grow. (Bonds are unbreakable
-    here: edge-on at 1 m/s the elastic impact stress is ~1 MPa, and its reflection at the far edge is tension.)"""
+    here: edge-on at 1 m/s the elastic impact stress is ~1 MPa, and its reflection at the far edge is tension.)
+    thickness: the floes' own (mesh.floe_thickness): a thin floe into one three times as thick."""
     case = _two_floe_case(**{"water.enabled": False, "run.gravity": 0.0, "contact.detection": detection,
-                             "bond.breakable": False})
+                             "bond.breakable": False, "mesh.floe_thickness": thickness})
     sim = rmib.Simulation(case, device="cpu")
     _, floe = sim.mesh.floe_labels()
     mass = sim.model.host["mass"]
@@ -140,12 +141,14 @@ def test_free_floe_collision_conserves_momentum(detection):
     assert ke1 <= ke0 * (1 + 1e-6)
 
 
-def test_floe_field_at_rest_stays_at_rest():
-    """Floating floes of every shape, no load: nothing moves or breaks (each floe floats at its draft)."""
+@pytest.mark.parametrize("thickness_cv", [0.0, 0.5])
+def test_floe_field_at_rest_stays_at_rest(thickness_cv):
+    """Floating floes of every shape, no load: nothing moves or breaks (each floe floats at its draft, also
+    when each has its own thickness)."""
+    field = {"concentration": 0.6, "mean_diameter": 12.0, "seed": 3, "thickness_cv": thickness_cv}
     case = rmib.load_case("default", {"mesh.width": 60.0, "mesh.height": 40.0, "mesh.origin": [-30.0, 0.0],
                                       "mesh.spacing": 1.5, "mesh.refine": [], "mesh.lloyd_iterations": 5,
-                                      "mesh.floe_field": {"concentration": 0.6, "mean_diameter": 12.0, "seed": 3},
-                                      "load": [], "hold": []})
+                                      "mesh.floe_field": field, "load": [], "hold": []})
     sim = rmib.Simulation(case, device="cpu")
     sim.advance(0.5)
     assert (sim.state.bond_state.numpy() == 0).all()

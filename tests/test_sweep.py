@@ -354,6 +354,10 @@ def test_shipped_broken_ice_sweep_expands():
     fields = {(r.case["mesh"]["floe_field"]["concentration"], r.case["mesh"]["floe_field"]["seed"]) for r in runs}
     assert fields == {(c, s) for c in (0.4, 0.5, 0.6, 0.7) for s in (1, 2, 3)}
     assert all(r.case["mesh"]["width"] == 60.0 and r.case["run"]["duration"] == 10.0 for r in runs)
+    spread = expand(load_sweep("broken_ice_thickness_spread"))
+    assert len(spread) == 9
+    assert {(r.case["mesh"]["floe_field"]["thickness_cv"], r.case["mesh"]["floe_field"]["seed"]) for r in spread} == {
+        (cv, s) for cv in (0.0, 0.25, 0.5) for s in (1, 2, 3)}
 
 
 def test_gpu_device_per_local_worker():

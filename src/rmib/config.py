@@ -97,6 +97,8 @@ class FloeField(_Section):
     "Random seed of the floe layout [-]."
     min_gap: Positive | None = None
     "Smallest gap between neighbouring floes [m]; default 1.5 x mesh.spacing (closer boundary particles would touch)."
+    thickness_cv: Annotated[float, Field(ge=0, le=1)] = 0.0
+    "Spread of the floes' thicknesses: coefficient of variation of a lognormal with mean ice.thickness, one draw per floe from `seed` [-]; 0 = every floe ice.thickness."
 
 
 class Mesh(_Section):
@@ -112,6 +114,8 @@ class Mesh(_Section):
     "Holes inside the polygon, each a list of [x, y] vertices [m]."
     floes: list[list[Vec2]] = []
     "Broken ice: separate floes, each a list of [x, y] vertices [m], with no bond between floes; replaces width/height and polygon."
+    floe_thickness: list[Positive] = []
+    "Thickness of each floe of `floes`, in their order [m]; empty = every floe ice.thickness."
     floe_field: FloeField | None = None
     "Broken ice: a generated field of floes over the width x height rectangle ([mesh.floe_field])."
     spacing: Positive = 1.0
@@ -334,6 +338,9 @@ class Case(_Section):
             raise ValueError("mesh.holes: holes need a polygon around them (mesh.polygon)")
         if m.polygon is None and not m.floes and (m.width is None or m.height is None):
             raise ValueError("mesh: give width and height, a polygon or floes")
+        if m.floe_thickness and len(m.floe_thickness) != len(m.floes):
+            raise ValueError(f"mesh.floe_thickness: {len(m.floe_thickness)} values for {len(m.floes)} floes; "
+                             "allowed: one thickness per floe of mesh.floes, in their order")
         return self
 
 

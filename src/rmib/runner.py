@@ -255,7 +255,7 @@ class Recorder:
             sim.state.time, sim.positions,
             {"displacement": u, "velocity": sim.velocities, "damage": damage,
              "normal": sim.state.particle_normal.numpy(), "area": sim.mesh.particle_area, "active": sim.active,
-             "floe": self.floe_ids},
+             "floe": self.floe_ids, "thickness": sim.model.host["thickness"]},
             sim.mesh.bonds, {"bond_state": state, "break_time": sim.state.bond_break_time.numpy(),
                              **self._bond_fields(u, state)},
         )
@@ -406,6 +406,9 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
     tb = sim.dt_bound
     console.print(f"critical time step (Gershgorin): {tb.critical:.3e} s (in-plane {tb.in_plane:.3e}, "
                   f"bending {tb.bending:.3e}); dt = {sim.dt:.3e} s")
+    if "thickness" in sim.model.info:
+        t = sim.model.info["thickness"]
+        console.print(f"floe thickness: {t['min']:.3g}-{t['max']:.3g} m, area-weighted mean {t['mean_area_weighted']:.3g} m")
     if "factors" in sim.model.info:
         console.print("calibration factors: " + ", ".join(f"{k} = {v:.4f}" for k, v in sim.model.info["factors"].items()))
     rec = Recorder(out_dir, sim, resume=resume, provenance=collect(sim, started, restarted_from))

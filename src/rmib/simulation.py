@@ -408,7 +408,7 @@ class Simulation:
         gravity = float(np.sum(mass * m.gravity * z))
         buoyancy = 0.0
         if m.water_enabled:
-            h = m.thickness
+            h = m.host["thickness"]
             s = m.water_level - (z - 0.5 * h)
             phi = np.where(s <= 0, 0.0, np.where(s < h, 0.5 * s**2, 0.5 * h**2 + h * (s - h)))
             buoyancy = float(np.sum(m.water_density * m.gravity * m.host["area"] * phi))

@@ -73,9 +73,10 @@ def normal_force(overlap, crushed, k_lin, k_hertz, hertz, cap):
     return force, k_tan, crushed
 
 
-def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, zeta, hertz=False):
+def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, zeta, hertz=False, h_ref=None):
     """Force on one particle from one structure, and the new (slip, crushed); None force when apart.
     A particle crushed deeper than area / (2 r_p) (the face has done p_c h area of work on it) is removed.
+    h: the particle's thickness; h_ref: the thickness the struct's stiffnesses hold at (default h).
 
     struct: dict with kind ('sphere'|'plane'|'cylinder'|'cone'), centre, velocity, radius | normal, up, across,
     extent (plane: length_below, length_above, half_width; cylinder: depth, height, -; cone: length_below,
@@ -109,7 +110,9 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     if -g > half_h and crushed == 0 and not np.any(slip):  # came round an edge: no contact
         return None, slip, crushed, None
     cap = struct["p_c"] * h * 2 * r_p
-    force, k_tan, crushed = normal_force(-g, crushed, struct["k_lin"], struct["k_hertz"], hertz, cap)
+    k_scale = 1.0 if h_ref is None else h / h_ref
+    force, k_tan, crushed = normal_force(-g, crushed, k_scale * struct["k_lin"], k_scale * struct["k_hertz"], hertz,
+                                         cap)
     if crushed > area / (2 * r_p):  # crushed through: removed from the ice
         return "removed", np.zeros(3), crushed, None
     if force <= 0:
@@ -142,11 +145,17 @@ def disk_pair_gap(dx, a_i, a_j, core_i, core_j, h):
     return dist - h, n
 
 
-def ice_contact(dx, dv, a_i, a_j, r_i, r_j, m_i, m_j, h, k, zeta, mu, slip, dt, dx_rest=None):
+def ice_contact(dx, dv, a_i, a_j, r_i, r_j, m_i, m_j, h, k, zeta, mu, slip, dt, dx_rest=None, h_ref=None):
     """Force on particle i of an ice-ice contact (j gets minus it) and the new slip; None when apart.
 
-    dx_rest: X_j - X_i; a pair overlapping there counts its overlap from the reference overlap."""
-    core_i, core_j = max(r_i - h / 2, 0.0), max(r_j - h / 2, 0.0)
+    h: the thickness, or the pair (h_i, h_j) of two floes' own; k holds at h_ref (default: the pair's mean
+    thickness) and scales with the mean. dx_rest: X_j - X_i; a pair overlapping there counts its overlap from
+    the reference overlap."""
+    h_i, h_j = (h, h) if np.isscalar(h) else h
+    core_i, core_j = max(r_i - h_i / 2, 0.0), max(r_j - h_j / 2, 0.0)
+    h = 0.5 * (h_i + h_j)
+    if h_ref is not None:
+        k = k * h / h_ref
     g, n = disk_pair_gap(dx, disk_normal(a_i), disk_normal(a_j), core_i, core_j, h)
     if dx_rest is not None:
         g -= min(disk_pair_gap(dx_rest, disk_normal(a_i), disk_normal(a_j), core_i, core_j, h)[0], 0.0)

@@ -302,7 +302,7 @@ def bond_force_kernel(
     particle_bend_k: wp.array(dtype=float),
     particle_bend_c: wp.array(dtype=float),
     bending_damped: int,
-    thickness: float,
+    particle_thickness: wp.array(dtype=float),
     youngs_modulus: float,
     tensile_limit: float,
     flexural_limit: float,
@@ -375,7 +375,8 @@ def bond_force_kernel(
             wp.atomic_sub(particle_f, j, f_i)
             return
 
-    f_i = broken_bond_force(b, e, dv, stretch, k, bond_c[b], thickness, friction, dt, bond_state, bond_slip)
+    h = 0.5 * (particle_thickness[i] + particle_thickness[j])
+    f_i = broken_bond_force(b, e, dv, stretch, k, bond_c[b], h, friction, dt, bond_state, bond_slip)
     wp.atomic_add(particle_f, i, f_i)
     wp.atomic_sub(particle_f, j, f_i)
 
@@ -514,7 +515,7 @@ def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactC
     wp.launch(
         bond_force_kernel, dim=model.bond_count + pair_threads, device=model.device,
         inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
-                model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.thickness,
+                model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
                 int(model.breakable), model.friction_ice_ice, dt, state.clock,

@@ -58,7 +58,8 @@ class IceContact:
     particle_X: wp.array(dtype=wp.vec3)
     particle_mass: wp.array(dtype=float)
     particle_contact_radius: wp.array(dtype=float)
-    thickness: float
+    particle_thickness: wp.array(dtype=float)
+    thickness: float  # the reference thickness, at which contact_k holds (it scales with the pair's mean h)
     contact_k: float
     damping_ratio: float
     friction: float
@@ -87,16 +88,18 @@ def ice_contact_pair(
     if (b >= 0 and bond_state[b] != RELEASED) or particle_active[i] == 0 or particle_active[j] == 0:
         ic.pair_slip[p] = wp.vec3(0.0)
         return
-    half_h = 0.5 * ic.thickness
+    h_i = ic.particle_thickness[i]
+    h_j = ic.particle_thickness[j]
+    h = 0.5 * (h_i + h_j)  # the rims' gap: half of each disk's thickness
     dx = (ic.particle_X[j] - ic.particle_X[i]) + (particle_u[j] - particle_u[i])
-    core_i = wp.max(ic.particle_contact_radius[i] - half_h, 0.0)
-    core_j = wp.max(ic.particle_contact_radius[j] - half_h, 0.0)
+    core_i = wp.max(ic.particle_contact_radius[i] - 0.5 * h_i, 0.0)
+    core_j = wp.max(ic.particle_contact_radius[j] - 0.5 * h_j, 0.0)
     a_i = disk_normal(particle_normal[i])
     a_j = disk_normal(particle_normal[j])
-    g, n = disk_pair_gap(dx, a_i, a_j, core_i, core_j, ic.thickness)
+    g, n = disk_pair_gap(dx, a_i, a_j, core_i, core_j, h)
     # A pair that overlaps in the reference sheet (rims wider than the spacing: h > L) pushes only when
     # closer than it was there, as a broken bond does below L0: an intact sheet carries no contact force.
-    g_rest, n_rest = disk_pair_gap(ic.particle_X[j] - ic.particle_X[i], a_i, a_j, core_i, core_j, ic.thickness)
+    g_rest, n_rest = disk_pair_gap(ic.particle_X[j] - ic.particle_X[i], a_i, a_j, core_i, core_j, h)
     g = g - wp.min(g_rest, 0.0)
     if g >= 0.0:
         ic.pair_slip[p] = wp.vec3(0.0)
@@ -105,6 +108,8 @@ def ice_contact_pair(
     mi = ic.particle_mass[i]
     mj = ic.particle_mass[j]
     k = ic.contact_k
+    if h != ic.thickness:  # floes of their own thickness: the stiffness is per thickness
+        k = ic.contact_k * (h / ic.thickness)
     c_n = 2.0 * ic.damping_ratio * wp.sqrt(mi * mj / (mi + mj) * k)
     f_n = wp.max(-k * g - c_n * wp.dot(dv, n), 0.0)
     slip = friction_update(ic.pair_slip[p], dv, n, dt, 0.8 * k, -ic.friction * k * g)
@@ -137,7 +142,7 @@ def ice_contact_params(model: Model, cand: ContactCandidates | None) -> tuple[Ic
         ic.pair_i, ic.pair_j, ic.pair_bond, ic.pair_count = cand.pair_i, cand.pair_j, cand.pair_bond, cand.count
         ic.pair_slip = cand.pair_slip
     ic.particle_X, ic.particle_mass = model.particle_X_device, model.particle_mass
-    ic.particle_contact_radius = model.particle_contact_radius
+    ic.particle_contact_radius, ic.particle_thickness = model.particle_contact_radius, model.particle_thickness
     ic.thickness, ic.contact_k = model.thickness, model.ice_contact_k
     ic.damping_ratio, ic.friction = model.contact_damping_ratio, model.friction_ice_ice
     return ic, (cand.capacity if cand is not None else 0)

@@ -51,7 +51,7 @@ class Environment:
     load_force: wp.array(dtype=wp.vec3)
     load_ramp: wp.array(dtype=float)
     load_rate: wp.array(dtype=wp.vec3)
-    thickness: float
+    thickness: wp.array(dtype=float)
     gravity: float
     water_enabled: int
     rho_w: float
@@ -68,7 +68,7 @@ def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64
     f = wp.vec3(0.0, 0.0, -m * env.gravity)
     if env.water_enabled != 0:
         z = env.z0[i] + particle_u[i][2]
-        f += water_force(z, particle_v[i], m, env.area[i], env.heave_c[i], env.thickness,
+        f += water_force(z, particle_v[i], m, env.area[i], env.heave_c[i], env.thickness[i],
                          env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w)
     g = env.load_group[i]
     if g >= 0:
@@ -101,7 +101,7 @@ def environment_params(model: Model) -> Environment:
                                                model.particle_heave_c)
     env.load_group, env.load_share = model.particle_load_group, model.particle_load_share
     env.load_force, env.load_ramp, env.load_rate = model.load_force, model.load_ramp, model.load_rate
-    env.thickness, env.gravity, env.water_enabled = model.thickness, model.gravity, int(model.water_enabled)
+    env.thickness, env.gravity, env.water_enabled = model.particle_thickness, model.gravity, int(model.water_enabled)
     env.rho_w, env.water_level = model.water_density, model.water_level
     env.c_dz, env.c_w = model.drag_vertical, model.drag_skin
     return env

@@ -185,7 +185,8 @@ def structure_contact_kernel(
     particle_contact_radius: wp.array(dtype=float),
     neighbor_offsets: wp.array(dtype=wp.int32),
     neighbor_bond: wp.array(dtype=wp.int32),
-    thickness: float,
+    particle_thickness: wp.array(dtype=float),
+    reference_thickness: float,
     structure_count: int,
     kind: wp.array(dtype=wp.int32),
     radius: wp.array(dtype=float),
@@ -225,7 +226,12 @@ def structure_contact_kernel(
     x = particle_X[i] + particle_u[i]
     a = disk_normal(particle_normal[i])
     r_p = particle_contact_radius[i]
+    thickness = particle_thickness[i]
     half_h = 0.5 * thickness
+    # The contact stiffnesses hold at the reference thickness and scale with the particle's own.
+    k_scale = float(1.0)
+    if thickness != reference_thickness:
+        k_scale = thickness / reference_thickness
     core = wp.max(r_p - half_h, 0.0)
     for k in range(structure_count):
         slot = i * structure_count + k
@@ -267,7 +273,8 @@ def structure_contact_kernel(
             # (from the side or behind), not one the face ran into: no contact.
             continue
         cap = crush_pressure[k] * thickness * 2.0 * r_p
-        force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], contact_k[k], hertz_k[k], law, cap)
+        k_lin = k_scale * contact_k[k]
+        force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], k_lin, k_scale * hertz_k[k], law, cap)
         contact_crush[slot] = crushed
         if crushed > particle_area[i] / (2.0 * r_p):
             # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching). The
@@ -340,7 +347,7 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     wp.launch(
         structure_contact_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
-                model.neighbor_offsets, model.neighbor_bond, model.thickness, s.count, s.kind, s.radius,
+                model.neighbor_offsets, model.neighbor_bond, model.particle_thickness, model.thickness, s.count, s.kind, s.radius,
                 s.plane_normal, s.plane_up, s.plane_across, s.plane_extent, s.moment_offset, s.contact_k,
                 s.hertz_k, s.friction, s.crush_pressure, law, damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,

@@ -137,6 +137,50 @@ def case_floe_field(case: Case) -> FloeField:
         raise CaseError(f"mesh.floe_field.{exc}") from None
 
 
+def floe_thicknesses(case: Case) -> np.ndarray | None:
+    """Thickness of each floe [m], in the floes' order (`mesh.floes` or the generated field's), or None when
+    every floe has ice.thickness. A field's spread (`thickness_cv`) is one lognormal draw per floe, scaled so
+    the area-weighted mean is ice.thickness: the field's ice volume does not depend on the draw."""
+    m = case.mesh
+    if m.floe_thickness:
+        return np.asarray(m.floe_thickness, float)
+    f = m.floe_field
+    if f is None or f.thickness_cv == 0.0:
+        return None
+    field = case_floe_field(case)
+    sigma2 = np.log1p(f.thickness_cv**2)
+    draw = np.random.default_rng([f.seed, 1]).lognormal(-0.5 * sigma2, np.sqrt(sigma2), len(field.polygons))
+    return case.ice.thickness * draw * field.areas.sum() / np.sum(draw * field.areas)
+
+
+def particle_thickness(case: Case, mesh: SheetMesh) -> np.ndarray:
+    """Ice thickness h_i at each particle [m], shape (n,): its floe's thickness (floe_thicknesses), else
+    ice.thickness everywhere."""
+    h_floe = floe_thicknesses(case)
+    if h_floe is None:
+        return np.full(mesh.node_count, case.ice.thickness)
+    polygons = case.mesh.floes or case_floe_field(case).polygons
+    return h_floe[particle_floe_index(mesh, polygons)]
+
+
+def particle_floe_index(mesh: SheetMesh, polygons) -> np.ndarray:
+    """Index of the outline in `polygons` that holds each particle, shape (n,). A floe of the mesh (a
+    connected component of its bonds) is matched by the centroid of one of its triangles, which lies inside
+    its outline, never on it."""
+    from matplotlib.path import Path
+
+    count, component = mesh.floe_labels()
+    tris = np.asarray(mesh.triangles)
+    first = np.unique(component[tris[:, 0]], return_index=True)[1]
+    centroid = np.asarray(mesh.points)[tris[first]].mean(axis=1)
+    index = np.full(count, -1)
+    for k, polygon in enumerate(polygons):
+        index[Path(np.asarray(polygon, float)).contains_points(centroid)] = k
+    if len(first) != count or (index < 0).any():
+        raise CaseError("mesh.floes: a floe of the mesh lies in none of the outlines (internal error)")
+    return index[component]
+
+
 def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndarray:
     """Boolean mask of the particles inside a region (box, disk or bounding-box edge)."""
     x, y = points[:, 0], points[:, 1]
@@ -171,14 +215,20 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
     from ..calibration import Material, axial_stiffness, bending_stiffness, calibrate, free_edge_moment_scale
 
     ice, water, bond = case.ice, case.water, case.bond
-    h, E = ice.thickness, ice.youngs_modulus
+    h, E = ice.thickness, ice.youngs_modulus  # h: the reference thickness; each floe may have its own h_p
     n, nb = mesh.node_count, mesh.bond_count
     area = mesh.particle_area.astype(np.float64)
-    mass = ice.density * h * area
+    h_p = particle_thickness(case, mesh)
+    mass = ice.density * h_p * area
     bi, bj = mesh.bonds[:, 0], mesh.bonds[:, 1]
+    thesis = bond.model == "thesis"
+    if thesis and np.any(h_p != h):
+        raise CaseError("bond.model = 'thesis': its eqs. (1)-(3) give one stiffness for one thickness; floes of "
+                        "their own thickness (mesh.floe_thickness, mesh.floe_field.thickness_cv) need "
+                        "bond.model = 'calibrated'")
 
     # Flat sheet at its hydrostatic draft (or at z = 0 dry).
-    z0 = water.level - ice.density / water.density * h + 0.5 * h if water.enabled else 0.0
+    z0 = water.level - ice.density / water.density * h_p + 0.5 * h_p if water.enabled else 0.0
     X = np.zeros((n, 3))
     X[:, :2] = mesh.points
     X[:, 2] = z0
@@ -188,8 +238,10 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
     material = Material(youngs_modulus=E, poisson_ratio=ice.poisson_ratio, thickness=h,
                         tensile_strength=ice.tensile_strength, flexural_strength=ice.flexural_strength)
     info: dict = {"mesh": mesh.stats().as_dict()}
+    if np.any(h_p != h):  # floes of their own thickness (area-weighted mean: the field's ice volume / area)
+        info["thickness"] = {"min": float(h_p.min()), "max": float(h_p.max()),
+                             "mean_area_weighted": float(np.sum(h_p * area) / area.sum())}
     factors = {"stiffness_factor": 1.0, "bending_factor": 1.0, "tensile_factor": 1.0, "flexural_factor": 1.0}
-    thesis = bond.model == "thesis"
     if not thesis and bond.calibrate:
         cal = calibrate(mesh, material)
         info["calibration"] = cal.as_dict()
@@ -214,10 +266,15 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         delta0 = bond.thesis_delta0 or ice.tensile_strength * float(L0.mean()) / E
         info["thesis"] = {"k_n": k_n, "k_s": shear_k, "delta0": delta0}
     else:
-        k_b = factors["stiffness_factor"] * axial_stiffness(mesh, material)
+        # The factors are the same for every thickness (the calibration's tests scale exactly with h), so
+        # one calibration at h serves floes of any thickness: k_b scales with h, k_s with D ~ h^3.
+        k_b = factors["stiffness_factor"] * axial_stiffness(mesh, material) * (0.5 * (h_p[bi] + h_p[bj]) / h)
         bend_k = factors["bending_factor"] * bending_stiffness(mesh, material)
-        # Failure stress: moment virial 3 s_i k_s,i / h^2 sum_j w p p^T, s_i normalising free-edge stencils.
-        moment_scale = 3.0 * free_edge_moment_scale(mesh, bend_k, material) * bend_k / h**2
+        # The free-edge scale s_i is a ratio of two moments that both scale with h^3: also taken at h.
+        edge_scale = free_edge_moment_scale(mesh, bend_k, material)
+        bend_k = bend_k * (h_p / h) ** 3
+        # Failure stress: moment virial 3 s_i k_s,i / h_i^2 sum_j w p p^T, s_i normalising free-edge stencils.
+        moment_scale = 3.0 * edge_scale * bend_k / h_p**2
     c_b = 2.0 * bond.damping_ratio * np.sqrt(m_pair * k_b)
     bend_c = 2.0 * bond.bending_damping_ratio * np.sqrt(mass * bend_k)
     heave_c = 2.0 * water.heave_damping_ratio * np.sqrt(mass * water.density * case.run.gravity * area)
@@ -280,13 +337,14 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         water_enabled=water.enabled, water_density=water.density, water_level=water.level,
         drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, heave_damping=heave_c,
         particle_heave_c=f32(heave_c), info=info,
+        particle_thickness=f32(h_p),
         particle_contact_radius=f32(contact_radius), contact_radius_max=float(contact_radius.max()) if n else 0.0,
         ice_contact_k=0.25 * np.pi * E / (2.0 * (1.0 - ice.poisson_ratio**2)) * h,
         contact_damping_ratio=restitution_damping_ratio(case.contact.restitution),
         contact_law=0 if case.contact.law == "linear" else 1,
     )
     # Host-side stiffness facts used by the time-step bound (kept out of the device arrays).
-    model.host = {"mass": mass, "area": area, "k_b": k_b, "bend_k": bend_k, "L0": L0, "mesh": mesh,
+    model.host = {"mass": mass, "area": area, "thickness": h_p, "k_b": k_b, "bend_k": bend_k, "L0": L0, "mesh": mesh,
                   "shear_k": shear_k, "fix": fix, "contact_radius": contact_radius}
     model.particle_X_device = v3(X)  # thesis normals and contact positions (float32 is enough there)
     model.structures = build_structures(case, device)

@@ -99,6 +99,7 @@ class Model:
     # Scalars (SI units).
     bond_model: int = MODEL_CALIBRATED
     thickness: float = 0.3
+    "Reference thickness ice.thickness [m] (calibration, contact stiffnesses); per particle: particle_thickness."
     youngs_modulus: float = 1e9
     tensile_strength: float = 5e5
     flexural_strength: float = 5e5
@@ -120,6 +121,8 @@ class Model:
     heave_damping: np.ndarray | None = None
     "Heave dashpot c_h per particle [N s/m] (host copy); the device copy is particle_heave_c."
     particle_heave_c: wp.array | None = None
+    particle_thickness: wp.array | None = None
+    "Ice thickness h_i of each particle's floe [m], shape (n,) (`thickness` everywhere unless floes differ)."
     particle_contact_radius: wp.array | None = None
     "Contact radius r_p of each particle's sphero-disk (half its mean bond length) [m], shape (n,)."
     contact_radius_max: float = 0.0
