@@ -10,6 +10,7 @@ and a restarted run are read the same way.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from rmib.analysis.loads import breaking_summary, load_cycles
 from rmib.analysis.crushing import crushing_envelope
 from rmib.analysis.rideup import iso_load_band, ride_up_history
 from rmib.config import Case, build_case
+from rmib.forces.environment import free_drift_velocity
 from rmib.io.results import RunDir, RunDirError
 from rmib.sim.structures import crushing_pressure, reference_point
 from rmib.sweep.reference import iso_inclined_plane_load
@@ -146,17 +148,32 @@ def cone_rows(case: Case, k: int, cyc: dict, friction: float) -> list[tuple[str,
              f"median peak {np.median(peaks) / b.horizontal_iso:.2f} x the ISO term")]
 
 
+def approach_drift(case: Case, s) -> float:
+    """The ice's starting drift towards structure s [m/s] (along -heading; 0 for ice at rest). Drifting floes
+    slow down once they touch, so the envelope at this speed is an upper bound on their indentation."""
+    v = case.ice.initial_velocity
+    if v == "free_drift":
+        air = case.wind.air_density * case.wind.drag if case.wind is not None else 0.0
+        wind = case.wind.velocity if case.wind is not None else (0.0, 0.0)
+        v = free_drift_velocity(case.water.current, wind, case.water.density, case.water.skin_drag, air)
+    a = math.radians(s.heading_deg)
+    return -(v[0] * math.cos(a) + v[1] * math.sin(a))
+
+
 def crushing_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:
     """The largest H against the crushing bound p_c h w(t) of sphere or cylinder k (analysis.crushing)."""
     sphere, level, thickness = case.structure[k], case.water.level, case.ice.thickness
     p_c = crushing_pressure(case, sphere)
     if p_c <= 0.0 or sphere.path is not None or not isinstance(sphere.velocity, (int, float)):
         return []  # no cap, or not the straight, constant-speed push the envelope assumes
+    speed = sphere.velocity + approach_drift(case, sphere)
+    if speed <= 0.0:
+        return []
     contact_start = t[start - 1] if start > 0 else 0.0  # the last load-free row
     centre = reference_point(sphere, level)[2] - level
     mu = sphere.friction if sphere.friction is not None else case.contact.ice_structure_friction
-    env = crushing_envelope(t, contact_start, sphere.velocity, sphere.radius, centre, p_c, thickness)
-    env_mu = crushing_envelope(t, contact_start, sphere.velocity, sphere.radius, centre, p_c, thickness, mu)
+    env = crushing_envelope(t, contact_start, speed, sphere.radius, centre, p_c, thickness)
+    env_mu = crushing_envelope(t, contact_start, speed, sphere.radius, centre, p_c, thickness, mu)
     i = int(np.argmax(h))
     after = t >= contact_start + 1.0  # from 0.5 m of indentation at 0.5 m/s, where the chord spans particles
     mean = (f"; mean H/bound from {contact_start + 1.0:.1f} s: {np.mean(h[after] / env[after]):.2f} (normal), "

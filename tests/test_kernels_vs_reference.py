@@ -555,9 +555,11 @@ def test_thesis_failure_and_broken(device):
 # ----------------------------------------------------------------------------------------------
 # environment
 # ----------------------------------------------------------------------------------------------
-def test_environment(device):
+@pytest.mark.parametrize("drift", [[], ["water.current=[0.3,-0.2]", "wind={velocity=[12.0,5.0],drag=2e-3}"]],
+                         ids=["still", "current+wind"])
+def test_environment(device, drift):
     sim = make_sim(device, "water.enabled=true", "run.gravity=9.81", "water.level=0.05",
-                   "water.skin_drag=0.02", "water.vertical_drag=1.2", "water.heave_damping_ratio=0.3")
+                   "water.skin_drag=0.02", "water.vertical_drag=1.2", "water.heave_damping_ratio=0.3", *drift)
     h = Host(sim)
     m, case = sim.model, sim.case
     hh = m.thickness
@@ -580,7 +582,8 @@ def test_environment(device):
     assert (depth == 0).sum() >= 5 and (depth == hh).sum() >= 5 and ((depth > 0) & (depth < hh)).sum() >= 5
     F_ref = ref.environment_forces(z, v, h.mass, h.area, hh, case.water.density, case.run.gravity,
                                    case.water.level, case.water.vertical_drag, case.water.skin_drag,
-                                   case.water.heave_damping_ratio)
+                                   case.water.heave_damping_ratio, current=m.current, wind=m.wind,
+                                   air_drag=m.air_drag)
     assert_forces_close(F, F_ref, "environment")
     # the heave dashpot coefficient on the device is the reference one
     np.testing.assert_allclose(

@@ -21,8 +21,10 @@ from rmib.cli import app
 from rmib.config import load_case, preset_names
 
 STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane", "vertical_cylinder", "cone"]
-CRUSHING = {"sphere_bow", "sphere_bow_deep", "vertical_cylinder", "broken_ice"}  # a water-line circle: case_table's crushing bound
-BROKEN_ICE = ["broken_ice"]  # the sphere_bow bow in a floe field (150 x 100 m)
+# A water-line circle: case_table's crushing bound.
+CRUSHING = {"sphere_bow", "sphere_bow_deep", "vertical_cylinder", "broken_ice", "drifting_ice"}
+# Floe fields (150 x 100 m): the sphere_bow bow pushed into one; one drifting onto the fixed cylinder.
+BROKEN_ICE = ["broken_ice", "drifting_ice"]
 
 
 def test_presets_listed_and_valid():
@@ -37,7 +39,9 @@ def test_presets_listed_and_valid():
     for p in BROKEN_ICE:
         full, quick = load_case(p), load_case(p, quick=True)
         assert full.mesh.floe_field is not None and full.run.duration == 70.0 > quick.run.duration
-        assert full.structure[0] == load_case("sphere_bow").structure[0]  # the level-ice bow, for comparison
+    assert load_case("broken_ice").structure[0] == load_case("sphere_bow").structure[0]  # the level-ice bow
+    drift, pier = load_case("drifting_ice"), load_case("vertical_cylinder").structure[0]
+    assert drift.structure[0].velocity == 0.0 and drift.structure[0].radius == pier.radius and not drift.hold
     deep = load_case("sphere_bow_deep").structure[0]
     shallow = load_case("sphere_bow").structure[0]
     assert shallow.center_z == pytest.approx(shallow.radius - 0.5) and deep.center_z == pytest.approx(0.5)
@@ -54,7 +58,7 @@ def test_quick_preset_runs(tmp_path, preset):
     loads = summary["structures"][name]
     for c in ("fx", "fy", "fz", "mx", "my", "mz"):
         assert f"{c}_mean" in loads and f"{c}_peak" in loads
-    # Moving +y into the ice: the ice pushes the structure back (-y).
+    # Moving +y into the ice (or the ice drifting -y onto it): the ice pushes the structure -y.
     assert loads["fy_mean"] < 0 and loads["fy_peak"] < 0
     # Breaking cycles: at least one counted horizontal peak; the load ratio gives the slope of the face
     # where the ice touches it: the shallow dome 0-11.5 deg, the deep sphere's near-vertical face
@@ -65,13 +69,15 @@ def test_quick_preset_runs(tmp_path, preset):
     assert b["horizontal_peak_count"] >= 1 and b["horizontal_mean"] == pytest.approx(
         float(np.hypot(loads["fx_mean"], loads["fy_mean"])), rel=0.3)
     low, high = {"sphere_bow": (0.0, 20.0), "broken_ice": (0.0, 20.0), "sphere_bow_deep": (60.0, 90.0),
-                 "vertical_cylinder": (60.0, 90.0)}.get(preset, (20.0, 60.0))
+                 "vertical_cylinder": (60.0, 90.0), "drifting_ice": (60.0, 90.0)}.get(preset, (20.0, 60.0))
     assert low < b["effective_slope_deg"] < high
     with open(out / "loads.csv") as f:
         rows = list(csv.DictReader(f))
     assert {"time", "fx", "fy", "fz", "mx", "my", "mz"} <= set(rows[0])
     fy = np.array([float(r["fy"]) for r in rows])
-    assert len(rows) >= 10 and np.count_nonzero(fy) > len(rows) // 3
+    # A pushed structure stays in contact; a drifting floe hits the fixed cylinder, is stopped and rebounds
+    # (the current brings it back only slowly): a few load intervals per impact.
+    assert len(rows) >= 10 and np.count_nonzero(fy) > (2 if preset == "drifting_ice" else len(rows) // 3)
     assert summary["cracks"]["broken_bond_count"] > 0
     assert "dynamic_bond_max_fraction" in summary and summary["rebuild_count"] >= 1
     assert (out / "dynamic.csv").exists() and (out / "particles.pvd").exists()

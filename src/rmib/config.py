@@ -45,6 +45,8 @@ class Ice(_Section):
     "Flexural strength sigma_f [Pa]."
     tensile_strength: Positive = 0.5e6
     "Tensile strength sigma_t [Pa]."
+    initial_velocity: Vec2 | Literal["free_drift"] = (0.0, 0.0)
+    "Horizontal velocity of the ice at the start [m/s] (held particles take their hold's), or 'free_drift': the steady drift under [wind] and water.current (the two drags in balance, no Coriolis)."
 
 
 class Water(_Section):
@@ -60,6 +62,19 @@ class Water(_Section):
     "Horizontal ice-ocean skin-drag coefficient C_w [-]."
     heave_damping_ratio: NonNegative = 0.2
     "Heave dashpot damping ratio zeta_h [-] (stands in for wave radiation)."
+    current: Vec2 = (0.0, 0.0)
+    "Ocean current U_w [m/s] (x, y): the skin drag acts on the ice's velocity relative to it."
+
+
+class Wind(_Section):
+    """Wind over the ice: a quadratic air-ice drag rho_a C_a |U_a - v| (U_a - v) per unit area on the top."""
+
+    velocity: Vec2
+    "Wind velocity U_a [m/s] (x, y), at the 10 m height the drag coefficient refers to."
+    air_density: Positive = 1.3
+    "Air density rho_a [kg/m^3]."
+    drag: Positive = 1.5e-3
+    "Air-ice drag coefficient C_a at 10 m [-] (1.2e-3 to 2.0e-3 over sea ice)."
 
 
 class Band(_Section):
@@ -313,6 +328,8 @@ class Case(_Section):
     description: str = ""
     ice: Ice = Ice()
     water: Water = Water()
+    wind: Wind | None = None
+    "Wind driving the ice ([wind]); none by default."
     mesh: Mesh = Mesh()
     bond: Bond = Bond()
     contact: Contact = Contact()
@@ -338,6 +355,9 @@ class Case(_Section):
             raise ValueError("mesh.holes: holes need a polygon around them (mesh.polygon)")
         if m.polygon is None and not m.floes and (m.width is None or m.height is None):
             raise ValueError("mesh: give width and height, a polygon or floes")
+        if self.ice.initial_velocity == "free_drift" and not (self.water.enabled and self.water.skin_drag > 0):
+            raise ValueError("ice.initial_velocity: 'free_drift' needs the water's skin drag, which balances the wind "
+                             "(water.enabled = true and water.skin_drag > 0); allowed otherwise: an [x, y] velocity")
         if m.floe_thickness and len(m.floe_thickness) != len(m.floes):
             raise ValueError(f"mesh.floe_thickness: {len(m.floe_thickness)} values for {len(m.floes)} floes; "
                              "allowed: one thickness per floe of mesh.floes, in their order")

@@ -47,4 +47,26 @@ def crushing_envelope(time: np.ndarray, contact_start: float, speed: float, radi
     return pressure * thickness * (waterline_chord(radius, centre_height, delta) + friction * arc)
 
 
-__all__ = ["crushing_envelope", "friction_projection", "waterline_chord"]
+def limit_momentum_impact(mass: float, speed: float, radius: float, centre_height: float, pressure: float,
+                          thickness: float) -> tuple[float, float]:
+    """(largest indentation δ_m [m], peak load p_c h w(δ_m) [N]) of a free floe of `mass` [kg] hitting a fixed
+    sphere or vertical cylinder head-on at `speed` [m/s] and stopped by crushing alone: the limit-momentum
+    scenario of ISO 19906 (A.8.2.5), ½ m v² = ∫₀^δm p_c h w(δ) dδ with the water-line chord w of
+    waterline_chord; the floe's elastic energy, its rotation and the water are left out."""
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
+
+    energy = 0.5 * mass * speed**2
+    a = np.sqrt(radius**2 - centre_height**2)
+
+    def work(delta: float) -> float:
+        return pressure * thickness * quad(lambda d: float(waterline_chord(radius, centre_height, d)), 0.0, delta)[0]
+
+    if work(a) < energy:
+        raise ValueError(f"the floe's {energy:.3g} J pass the {work(a):.3g} J of crushing up to the structure's "
+                         "widest section: it is not stopped by crushing at the front alone")
+    delta = brentq(lambda d: work(d) - energy, 0.0, a, xtol=1e-12)
+    return delta, float(pressure * thickness * waterline_chord(radius, centre_height, delta))
+
+
+__all__ = ["crushing_envelope", "friction_projection", "limit_momentum_impact", "waterline_chord"]

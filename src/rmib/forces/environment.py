@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 from ..sim.model import Model, State
@@ -20,15 +21,27 @@ def submerged_depth(z: float, thickness: float, water_level: float):
 @wp.func
 def water_force(
     z: float, v: wp.vec3, mass: float, area: float, heave_c: float, thickness: float,
-    rho_w: float, g: float, water_level: float, c_dz: float, c_w: float,
+    rho_w: float, g: float, water_level: float, c_dz: float, c_w: float, current: wp.vec3,
 ):
-    """Buoyancy + vertical form drag + horizontal skin drag + heave dashpot (docs/model.md)."""
+    """Buoyancy + vertical form drag + horizontal skin drag (on the velocity relative to the current) +
+    heave dashpot (docs/model.md)."""
     depth = submerged_depth(z, thickness, water_level)
     if depth <= 0.0:
         return wp.vec3(0.0)
-    vh = wp.vec3(v[0], v[1], 0.0)
+    vh = wp.vec3(v[0] - current[0], v[1] - current[1], 0.0)
     fz = rho_w * g * area * depth - 0.5 * rho_w * c_dz * area * wp.abs(v[2]) * v[2] - heave_c * v[2]
     return wp.vec3(0.0, 0.0, fz) - rho_w * c_w * area * wp.length(vh) * vh
+
+
+@wp.func
+def wind_force(z: float, v: wp.vec3, area: float, thickness: float, water_enabled: int, water_level: float,
+               wind: wp.vec3, c_air: float):
+    """Air-ice drag on the particle's top, rho_a C_a A |U_a - v_h| (U_a - v_h); none on a particle pushed
+    wholly under water."""
+    if water_enabled != 0 and submerged_depth(z, thickness, water_level) >= thickness:
+        return wp.vec3(0.0)
+    rel = wp.vec3(wind[0] - v[0], wind[1] - v[1], 0.0)
+    return c_air * area * wp.length(rel) * rel
 
 
 @wp.func
@@ -58,6 +71,9 @@ class Environment:
     water_level: float
     c_dz: float
     c_w: float
+    current: wp.vec3
+    wind: wp.vec3
+    c_air: float  # rho_a C_a [kg/m^3]; 0 without wind
 
 
 @wp.func
@@ -66,10 +82,13 @@ def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64
     """Gravity, water (buoyancy, drag, heave dashpot) and the external load share of particle i [N]."""
     m = env.mass[i]
     f = wp.vec3(0.0, 0.0, -m * env.gravity)
+    z = env.z0[i] + particle_u[i][2]
     if env.water_enabled != 0:
-        z = env.z0[i] + particle_u[i][2]
         f += water_force(z, particle_v[i], m, env.area[i], env.heave_c[i], env.thickness[i],
-                         env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w)
+                         env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w, env.current)
+    if env.c_air > 0.0:
+        f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, env.water_level,
+                        env.wind, env.c_air)
     g = env.load_group[i]
     if g >= 0:
         time = clock_time(clock)
@@ -104,7 +123,18 @@ def environment_params(model: Model) -> Environment:
     env.thickness, env.gravity, env.water_enabled = model.particle_thickness, model.gravity, int(model.water_enabled)
     env.rho_w, env.water_level = model.water_density, model.water_level
     env.c_dz, env.c_w = model.drag_vertical, model.drag_skin
+    env.current, env.wind, env.c_air = wp.vec3(*model.current, 0.0), wp.vec3(*model.wind, 0.0), model.air_drag
     return env
+
+
+def free_drift_velocity(current, wind, rho_w: float, c_w: float, air_drag: float) -> np.ndarray:
+    """Steady horizontal drift [m/s] of free ice under wind and current with quadratic drags, no Coriolis:
+    rho_a C_a |U_a - v| (U_a - v) = rho_w C_w |v - U_w| (v - U_w) puts v on the segment U_w -> U_a at
+    v = U_w + beta (U_a - U_w), beta = sqrt(rho_a C_a) / (sqrt(rho_a C_a) + sqrt(rho_w C_w)) (~1.8 % of the
+    wind for the defaults: Nansen's 2 % rule). air_drag: rho_a C_a."""
+    current, wind = np.asarray(current, float), np.asarray(wind, float)
+    beta = np.sqrt(air_drag) / (np.sqrt(air_drag) + np.sqrt(rho_w * c_w))
+    return current + beta * (wind - current)
 
 
 def eval_environment_forces(model: Model, state: State) -> None:

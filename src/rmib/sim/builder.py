@@ -9,6 +9,7 @@ from ..config import Case, CaseError, Region
 from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_outline
 from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeField, FloeFieldSpec, floe_field,
                           floes_mesh)
+from ..forces.environment import free_drift_velocity
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
 
@@ -310,6 +311,12 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
             load_ramp[g], load_rate[g] = -1.0, load.rate
 
     contact_radius = mesh.contact_radius
+    wind = case.wind.velocity if case.wind is not None else (0.0, 0.0)
+    air_drag = case.wind.air_density * case.wind.drag if case.wind is not None else 0.0
+    v_start = ice.initial_velocity
+    if v_start == "free_drift":
+        v_start = free_drift_velocity(water.current, wind, water.density, water.skin_drag, air_drag)
+        info["free_drift_velocity"] = [float(c) for c in v_start]
 
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
@@ -336,6 +343,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         viscous_damping=case.run.viscous_damping,
         water_enabled=water.enabled, water_density=water.density, water_level=water.level,
         drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, heave_damping=heave_c,
+        current=tuple(water.current), wind=tuple(wind), air_drag=air_drag, initial_velocity=tuple(v_start),
         particle_heave_c=f32(heave_c), info=info,
         particle_thickness=f32(h_p),
         particle_contact_radius=f32(contact_radius), contact_radius_max=float(contact_radius.max()) if n else 0.0,
@@ -362,8 +370,13 @@ def initial_state(model: Model) -> State:
     zeros3 = lambda k: wp.zeros(k, dtype=wp.vec3, device=dev)  # noqa: E731
     normal = np.zeros((n, 3), np.float32)
     normal[:, 2] = 1.0
+    v = np.zeros((n, 3), np.float32)
+    v[:, :2] = model.initial_velocity
+    fix = model.host["fix"]
+    v[fix & 1 != 0, 0] = 0.0  # held components start at their hold's (ramped) velocity, set by the first step
+    v[fix & 2 != 0, 1] = 0.0
     return State(
-        particle_u=zeros3(n), particle_v=zeros3(n), particle_f=zeros3(n),
+        particle_u=zeros3(n), particle_v=wp.array(v, dtype=wp.vec3, device=dev), particle_f=zeros3(n),
         particle_normal=wp.array(normal, dtype=wp.vec3, device=dev),
         particle_normal_ok=wp.zeros(n, dtype=wp.int32, device=dev),
         particle_moment=wp.zeros(n, dtype=sym6, device=dev),

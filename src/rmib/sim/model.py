@@ -118,6 +118,14 @@ class Model:
     water_level: float = 0.0
     drag_vertical: float = 1.0
     drag_skin: float = 0.0055
+    current: tuple = (0.0, 0.0)
+    "Ocean current U_w [m/s] (x, y)."
+    wind: tuple = (0.0, 0.0)
+    "Wind velocity U_a [m/s] (x, y)."
+    air_drag: float = 0.0
+    "rho_a C_a of the wind's drag [kg/m^3]; 0 without wind."
+    initial_velocity: tuple = (0.0, 0.0)
+    "Horizontal velocity of the particles that are not held at the start [m/s] (ice.initial_velocity)."
     heave_damping: np.ndarray | None = None
     "Heave dashpot c_h per particle [N s/m] (host copy); the device copy is particle_heave_c."
     particle_heave_c: wp.array | None = None

@@ -1,0 +1,108 @@
+"""Drifting ice: ocean current, wind and the free-drift start (water.current, [wind], ice.initial_velocity).
+
+A free floe feels the same drag per unit mass at every particle, so it moves as a rigid body and its
+velocity follows the one-particle ODE  rho_i h dv/dt = rho_a C_a |U_a - v| (U_a - v) - rho_w C_w |v - U_w| (v - U_w).
+Tolerances: 0.5 % of the velocity against the ODE (explicit steps of ~1e-3 s over tens of seconds); the
+free-drift start holds its velocity to 1e-5 relative.
+"""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import rmib
+from rmib.analysis.crushing import limit_momentum_impact
+from rmib.forces.environment import free_drift_velocity
+
+FLOE = ["mesh.width=10", "mesh.height=8", "mesh.origin=[0,0]", "mesh.spacing=2.0", "mesh.refine=[]", "load=[]",
+        "hold=[]", "mesh.lloyd_iterations=3"]
+
+
+def _ode_velocity(case, times):
+    ice, water = case.ice, case.water
+    wind = np.array(case.wind.velocity) if case.wind else np.zeros(2)
+    c_air = case.wind.air_density * case.wind.drag if case.wind else 0.0
+    current = np.array(water.current)
+
+    def rhs(t, v):
+        a, w = wind - v, v - current
+        return (c_air * np.linalg.norm(a) * a - water.density * water.skin_drag * np.linalg.norm(w) * w) / (
+            ice.density * ice.thickness)
+
+    return solve_ivp(rhs, (0, times[-1]), np.zeros(2), t_eval=times, rtol=1e-10, atol=1e-12).y.T
+
+
+@pytest.mark.parametrize("drive", [["water.current=[1.0,0.0]"],
+                                   ["wind={velocity=[15.0,10.0]}", "water.current=[0.0,-0.2]"]],
+                         ids=["current", "wind+current"])
+def test_floe_spins_up_as_the_drag_law_says(drive):
+    """From rest: the current alone has the closed form v = U - 1/(1/U + k t), k = rho_w C_w/(rho_i h)."""
+    sim = rmib.Simulation("default", device="cpu", overrides=[*FLOE, *drive])
+    times = np.array([5.0, 10.0, 20.0])
+    got = []
+    for t in times:
+        sim.advance(t - sim.state.time)
+        v = sim.state.particle_v.numpy().astype(np.float64)
+        # One body, up to the sheet's vibration that float32 round-off of u_j - u_i excites as u grows.
+        assert np.ptp(v[:, :2], axis=0).max() < 1e-2 * np.abs(v).max()
+        got.append(v[:, :2].mean(axis=0))
+    want = _ode_velocity(sim.case, times)
+    np.testing.assert_allclose(got, want, rtol=5e-3, atol=5e-3 * np.abs(want).max())
+    if sim.case.wind is None:
+        k = sim.case.water.density * sim.case.water.skin_drag / (sim.case.ice.density * sim.case.ice.thickness)
+        np.testing.assert_allclose(want[:, 0], 1.0 - 1.0 / (1.0 + k * times), rtol=1e-6)
+
+
+def test_free_drift_start_holds_its_velocity():
+    """ice.initial_velocity = 'free_drift' starts the ice at the balance of the two drags, ~1.8 % of the wind
+    over still water (Nansen's rule of thumb: 2 %), and it stays there."""
+    sim = rmib.Simulation("default", device="cpu", overrides=[
+        *FLOE, "wind={velocity=[20.0,0.0]}", "water.current=[0.1,0.05]", "ice.initial_velocity='free_drift'"])
+    want = free_drift_velocity((0.1, 0.05), (20.0, 0.0), 1025.0, 0.0055, 1.3 * 1.5e-3)
+    np.testing.assert_allclose(sim.model.info["free_drift_velocity"], want, rtol=1e-12)
+    sim.advance(5.0)
+    v = sim.state.particle_v.numpy().astype(np.float64)[:, :2]
+    np.testing.assert_allclose(v, np.broadcast_to(want, v.shape), rtol=1e-5, atol=1e-6)
+    beta = free_drift_velocity((0.0, 0.0), (1.0, 0.0), 1025.0, 0.0055, 1.3 * 1.5e-3)[0]
+    assert 0.015 < beta < 0.025
+
+
+def test_drift_keys_are_checked():
+    with pytest.raises(rmib.CaseError, match=r"ice.initial_velocity: 'free_drift' needs the water's skin drag"):
+        rmib.load_case("default", {"ice.initial_velocity": "free_drift", "water.enabled": False})
+    with pytest.raises(rmib.CaseError, match=r"wind.drag"):
+        rmib.load_case("default", {"wind": {"velocity": [10.0, 0.0], "drag": -1.0}})
+    with pytest.raises(rmib.CaseError, match=r"^wind.velocity: missing"):
+        rmib.load_case("default", {"wind": {"drag": 1e-3}})
+    with pytest.raises(rmib.CaseError, match=r"ice.initial_velocity"):
+        rmib.load_case("default", {"ice.initial_velocity": "fast"})
+
+
+def _impact(spacing: float):
+    """A free 6 x 6 m floe drifting at 1 m/s (no water drag, unbreakable) onto a fixed cylinder, R = 5 m,
+    p_c = 1 MPa: (peak load [N], limit-momentum load [N], the floe's velocity after the impact [m/s])."""
+    sim = rmib.Simulation("default", device="cpu", overrides=[
+        "mesh.floes=[[[-3,0],[3,0],[3,6],[-3,6]]]", f"mesh.spacing={spacing}", "mesh.refine=[]", "load=[]",
+        "hold=[]", "mesh.lloyd_iterations=5", "bond.breakable=false", "water.skin_drag=0",
+        "ice.initial_velocity=[0,-1]", "contact.crushing_pressure=1e6", "contact.detection=none",
+        "structure={kind='cylinder', radius=5.0, center=[0.0,-5.3], heading_deg=90.0, velocity=0.0, "
+        "length_below=5.0, length_above=5.0}"])
+    _, f_lm = limit_momentum_impact(sim.model.host["mass"].sum(), 1.0, 5.0, 0.0, 1e6, sim.case.ice.thickness)
+    peak = 0.0
+    while sim.state.time < 0.5:
+        sim.step(10)
+        peak = max(peak, -float(sim.state.structure_f.numpy()[0][1]))
+    return peak, f_lm, float(sim.state.particle_v.numpy()[:, 1].mean())
+
+
+def test_floe_impact_on_a_fixed_cylinder_meets_limit_momentum():
+    """ISO 19906's limit momentum: the floe is stopped by crushing alone, ½ m v² = ∫ p_c h w(δ) dδ, and the
+    peak is p_c h w(δ_m) (analysis.crushing.limit_momentum_impact: 299 kN here). The lattice carries the chord
+    in whole particles, each capped at p_c h 2 r_p, so the peak converges from above: measured 1.52, 1.17 and
+    1.10 x at 0.5, 0.25 and 0.15 m. Asserted: 0.25 m within -5 %/+25 % and closer than 0.5 m; the floe
+    rebounds slowly (crushing took > 90 % of its energy)."""
+    coarse, _, _ = _impact(0.5)
+    peak, f_lm, v_after = _impact(0.25)
+    assert 0.95 * f_lm < peak < 1.25 * f_lm, peak / f_lm
+    assert abs(peak - f_lm) < abs(coarse - f_lm)
+    assert 0.0 < v_after < 0.3  # bounced back (+y) at under 0.3 of its speed
