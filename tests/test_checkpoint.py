@@ -49,7 +49,8 @@ TINY_STRUCTURE = {**TINY, "load": [], "structure": {"kind": "sphere", "radius": 
 
 # Broken ice: the same floe and sphere with a second floe beside it (floe-floe candidates in play).
 TINY_FLOES = {**TINY_STRUCTURE, "mesh.floes": [[[0, 0], [8, 0], [8, 6], [0, 6]], [[0, 7.5], [8, 7.5], [8, 12], [0, 12]]],
-              "mesh.floe_thickness": [0.3, 0.45]}  # each floe its own thickness
+              "mesh.floe_thickness": [0.3, 0.45],  # each floe its own thickness
+              "contact.ice_ice_crushing_pressure": 5e5}  # and crushed depths in the candidates
 
 
 @pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES], ids=["patch-load", "sphere", "floes"])

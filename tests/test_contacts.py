@@ -212,6 +212,56 @@ def test_ice_contact_matches_reference(device, thickness):
     np.testing.assert_allclose(f, want, atol=1e-4 * np.abs(want).max())
 
 
+def test_ice_contact_crushing_matches_reference(device):
+    """contact.ice_ice_crushing_pressure: each pair elastic beyond its crushed depth up to p h 2 min(r), the
+    excess overlap crushed (kernel vs tests/reference/contacts.py, random thicknesses and crushed depths)."""
+    sim = free_particles(device, ["contact.detection=brute", "contact.ice_ice_crushing_pressure=3e5"], spacing=0.8)
+    n = sim.model.particle_count
+    rng = np.random.default_rng(8)
+    h = set_thickness(sim, "per_particle", np.random.default_rng(17))
+    X = sim.model.particle_X
+    u = np.zeros((n, 3))
+    u[:, 0] = -0.08 * (X[:, 0] - X[:, 0].mean())  # squeezed, but not through the boundary particles
+    u[:, 2] = rng.uniform(-0.05, 0.05, n)
+    set_state(sim, u, rng.normal(0, 0.2, (n, 3)))
+    sim.update_candidates(force=True)
+    cand = sim.candidates
+    m = cand.pair_count()
+    slip0 = rng.normal(0, 1e-5, (m, 3)).astype(np.float32)
+    crush0 = np.where(rng.random(m) < 0.5, rng.uniform(0, 0.03, m), 0.0).astype(np.float32)
+    pad = cand.capacity - m
+    cand.pair_slip.assign(np.vstack([slip0, np.zeros((pad, 3), np.float32)]))
+    cand.pair_crush.assign(np.concatenate([crush0, np.zeros(pad, np.float32)]))
+    sim.state.particle_f.zero_()
+    eval_ice_contact_forces(sim.model, sim.state, cand, sim.dt)
+    f = sim.state.particle_f.numpy().astype(np.float64)
+    crush = cand.pair_crush.numpy()[:m].astype(np.float64)
+    uu, vv = sim.state.particle_u.numpy().astype(np.float64), sim.state.particle_v.numpy().astype(np.float64)
+    Xd = sim.model.particle_X_device.numpy().astype(np.float64)
+    r = sim.model.particle_contact_radius.numpy().astype(np.float64)
+    mass = sim.model.particle_mass.numpy().astype(np.float64)
+    area = sim.model.particle_area.numpy().astype(np.float64)
+    k_ref = sim.model.ice_contact_k / sim.model.thickness
+    want, want_crush = np.zeros((n, 3)), crush0.astype(np.float64).copy()
+    capped = 0
+    for p, (i, j) in enumerate(cand.pairs()):
+        dx = (Xd[j] - Xd[i]) + (uu[j] - uu[i])
+        fi, _, c = ref.ice_contact_crushing(dx, vv[j] - vv[i], r[i], r[j], mass[i], mass[j], area[i], area[j],
+                                            (h[i], h[j]), k_ref * 0.5 * (h[i] + h[j]), sim.model.contact_damping_ratio,
+                                            sim.model.friction_ice_ice, slip0[p].astype(np.float64), want_crush[p],
+                                            3e5, sim.dt, Xd[j] - Xd[i])
+        assert not isinstance(fi, str), "the set-up crushes no particle through"
+        capped += c > want_crush[p]
+        want_crush[p] = c
+        if fi is not None:
+            want[i] += fi
+            want[j] -= fi
+    assert capped >= 5, "several pairs must reach the cap"
+    np.testing.assert_allclose(crush, want_crush, atol=1e-6)
+    np.testing.assert_allclose(f, want, atol=1e-4 * np.abs(want).max())
+    assert (sim.active == 1).all()
+
+
 @pytest.mark.parametrize("model", [[], ["bond.model=thesis", "ice.poisson_ratio=0.2"]], ids=["calibrated", "thesis"])
 def test_static_and_dynamic_bonds_in_one_launch(device, model):
     """The step launches static bonds and contact candidates as one kernel (docs/gpu.md): it must give what

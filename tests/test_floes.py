@@ -194,3 +194,40 @@ def test_relax_0_gives_poisson_voronoi_cells():
     assert areas.std() / areas.mean() == pytest.approx(0.529, abs=0.04)
     relaxed = inner_areas(_lloyd(seeds, lo, hi, 2))  # relaxed seeds give more even cells
     assert relaxed.std() / relaxed.mean() < 0.7 * areas.std() / areas.mean()  # measured: 0.32 against 0.53
+
+
+def test_floe_corner_crushes_on_impact():
+    """contact.ice_ice_crushing_pressure = 0.1 MPa: a free diamond floe (18 m^2) hits a free 8 x 7 m floe corner
+    first at 1 m/s (no water or gravity, unbreakable). The corner crushes: the peak contact force is near
+    the wedge's limit-momentum load (½ mu v² = p h δ², F = 2 p h δ: 15.0 kN; measured 1.35x at this 0.4 m
+    lattice, 1.22-1.29x at 0.25 m), the floes part at 0.03 of the approach speed (0.98 without crushing)
+    and momentum is kept but for the crushed-through particles' own."""
+    floes = [[[0, 1.5], [3, 4.5], [0, 7.5], [-3, 4.5]], [[-4, -6], [4, -6], [4, 1.0], [-4, 1.0]]]
+    case = rmib.load_case("default", {
+        "mesh.floes": floes, "mesh.spacing": 0.4, "mesh.refine": [], "mesh.lloyd_iterations": 5, "load": [],
+        "hold": [], "water.enabled": False, "run.gravity": 0.0, "bond.breakable": False,
+        "contact.ice_ice_crushing_pressure": 1e5})
+    sim = rmib.Simulation(case, device="cpu")
+    _, floe = sim.mesh.floe_labels()
+    a = floe == floe[np.argmax(sim.mesh.points[:, 1])]
+    mass = sim.model.host["mass"]
+    v = np.zeros((sim.model.particle_count, 3))
+    v[a, 1] = -1.0
+    sim.state.particle_v.assign(v.astype(np.float32))
+    peak = 0.0
+    while sim.state.time < 1.3:
+        sim.step(5)
+        act = sim.active.astype(bool)
+        peak = max(peak, abs(float(sim.state.particle_f.numpy()[a & act, 1].sum())))
+    m_a, m_b = mass[a].sum(), mass[~a].sum()
+    ph = 1e5 * case.ice.thickness
+    delta = np.sqrt(0.5 * m_a * m_b / (m_a + m_b) / ph)
+    assert 0.9 < peak / (2.0 * ph * delta) < 1.6, peak / (2.0 * ph * delta)
+    vel = sim.state.particle_v.numpy().astype(np.float64)
+    act = sim.active.astype(bool)
+    v_a = (mass[a & act] * vel[a & act, 1]).sum() / mass[a & act].sum()
+    v_b = (mass[~a & act] * vel[~a & act, 1]).sum() / mass[~a & act].sum()
+    assert 0.0 <= v_a - v_b < 0.1  # parting slowly: the impact was nearly plastic
+    assert (~act).sum() >= 1  # the corner particle crushed through
+    lost = mass[~act].sum() * 1.0
+    assert abs((mass[act] * vel[act, 1]).sum() + m_a) <= lost + 1e-4 * m_a

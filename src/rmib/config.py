@@ -193,6 +193,8 @@ class Contact(_Section):
     "Cap on ice-structure contact pressure over a particle's edge area h x 2 r_p [Pa]; 'iso' = ISO 19906 p_G from h and the structure width; 'off' = elastic."
     crushing_cr: Positive = 2.8e6
     "ISO 19906 ice-strength coefficient C_R [Pa] for crushing_pressure = 'iso' (2.8 MPa Arctic, 1.8 MPa Baltic)."
+    ice_ice_crushing_pressure: Positive | Literal["off"] = "off"
+    "Cap on ice-ice contact pressure (floes, pieces) over h x 2 min(r_i, r_j) [Pa]: past it the overlap is crushed (dissipated); 'off' = elastic contact."
 
 
 class Structure(_Section):

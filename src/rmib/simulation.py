@@ -336,6 +336,7 @@ class Simulation:
         far = self.finder.far_points() if hasattr(self.finder, "far_points") else None
         return {"candidates/pair_i": c.pair_i.numpy()[:m], "candidates/pair_j": c.pair_j.numpy()[:m],
                 "candidates/pair_bond": c.pair_bond.numpy()[:m], "candidates/pair_slip": c.pair_slip.numpy()[:m],
+                "candidates/pair_crush": c.pair_crush.numpy()[:m],
                 "candidates/build_u": c.build_u.numpy(),
                 "candidates/stats": np.array([c.stats[k] for k in self.CANDIDATE_COUNTERS], np.int64),
                 "candidates/skin": np.float64(self.finder.skin),
@@ -351,7 +352,9 @@ class Simulation:
         self.settle()  # an update in flight would be installed over the restored candidates
         m = len(data["candidates/pair_i"])
         c = allocate_candidates(self.model.particle_count, max(m, self.candidates.capacity), self.device)
-        for name in ("pair_i", "pair_j", "pair_bond", "pair_slip"):
+        for name in ("pair_i", "pair_j", "pair_bond", "pair_slip", "pair_crush"):
+            if f"candidates/{name}" not in data:  # pair_crush: absent in checkpoints before session 16 (all 0)
+                continue
             src = np.asarray(data[f"candidates/{name}"])
             if m:
                 wp.copy(getattr(c, name), wp.array(src, dtype=getattr(c, name).dtype, device=self.device), count=m)

@@ -170,6 +170,40 @@ def ice_contact(dx, dv, a_i, a_j, r_i, r_j, m_i, m_j, h, k, zeta, mu, slip, dt, 
     return -f_n * n + 0.8 * k * s, s
 
 
+def ice_contact_crushing(dx, dv, r_i, r_j, m_i, m_j, area_i, area_j, h, k, zeta, mu, slip, crushed, p_c, dt,
+                         dx_rest=None):
+    """ice_contact with crushing at p_c [Pa] (flat disks, a = e_z): the normal force is elastic on the
+    overlap beyond the crushed depth, capped at p_c h 2 min(r_i, r_j); the excess overlap is crushed. When the
+    crushed depth passes the smaller particle's area / (2 r) (its crush-through depth), that particle leaves.
+    h: (h_i, h_j); k holds at the pair's mean thickness. Returns (force on i | None | "removed i"/"removed j",
+    new slip, new crushed depth)."""
+    h_i, h_j = h
+    a = np.array([0.0, 0.0, 1.0])
+    core_i, core_j = max(r_i - h_i / 2, 0.0), max(r_j - h_j / 2, 0.0)
+    hm = 0.5 * (h_i + h_j)
+    g, n = disk_pair_gap(dx, a, a, core_i, core_j, hm)
+    if dx_rest is not None:
+        g -= min(disk_pair_gap(dx_rest, a, a, core_i, core_j, hm)[0], 0.0)
+    if g >= 0:
+        return None, np.zeros(3), crushed
+    cap = p_c * hm * min(r_i, r_j)
+    spring = k * (-g - crushed)
+    if spring > cap:
+        crushed, spring = -g - cap / k, cap
+    if spring <= 0:
+        return None, np.zeros(3), crushed
+    gone = "j" if area_j / r_j < area_i / r_i else "i"
+    if crushed > (area_j / (2 * r_j) if gone == "j" else area_i / (2 * r_i)):
+        return f"removed {gone}", np.zeros(3), crushed
+    c_n = 2 * zeta * np.sqrt(m_i * m_j / (m_i + m_j) * k)
+    f_n = min(max(spring - c_n * (dv @ n), 0.0), cap)
+    s = slip - (slip @ n) * n + (dv - (dv @ n) * n) * dt
+    t_cap = mu * spring
+    if 0.8 * k * np.linalg.norm(s) > t_cap:
+        s = s * (t_cap / (0.8 * k * np.linalg.norm(s)))
+    return -f_n * n + 0.8 * k * s, s, crushed
+
+
 def iso_crushing_pressure(h, w, c_r=2.8e6):
     """ISO 19906 p_G = C_R [(h/h1)^n (w/h)^m + f_AR], h1 = 1 m, m = -0.16, n = -0.5 + h/5 (h < 1 m)."""
     n = -0.5 + h / 5 if h < 1 else -0.3

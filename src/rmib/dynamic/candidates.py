@@ -45,6 +45,8 @@ class ContactCandidates:
     "Static bond joining the pair (broken, not yet released) or -1, shape (capacity,) int32."
     pair_slip: wp.array
     "Tangential contact spring [m], shape (capacity,) vec3; survives rebuilds for persisting pairs."
+    pair_crush: wp.array
+    "Crushed depth of the pair's contact [m] (contact.ice_ice_crushing_pressure), shape (capacity,); survives rebuilds like pair_slip."
     count: wp.array
     "Number of valid pairs, shape (1,) int32 (device-side counter)."
     overflow: wp.array
@@ -86,6 +88,7 @@ def allocate_candidates(particle_count: int, capacity: int, device: str) -> Cont
         pair_j=wp.zeros(capacity, dtype=wp.int32, device=device),
         pair_bond=wp.full(capacity, -1, dtype=wp.int32, device=device),
         pair_slip=wp.zeros(capacity, dtype=wp.vec3, device=device),
+        pair_crush=wp.zeros(capacity, dtype=float, device=device),
         count=wp.zeros(1, dtype=wp.int32, device=device),
         overflow=wp.zeros(1, dtype=wp.int32, device=device),
         build_u=wp.zeros(particle_count, dtype=wp.vec3, device=device),
@@ -112,13 +115,15 @@ def pair_bond_ids(model: Model, pairs: np.ndarray, bond_state: np.ndarray) -> tu
 
 
 def store_pairs(cand: ContactCandidates, pairs: np.ndarray, pair_bond: np.ndarray, particle_count: int) -> ContactCandidates:
-    """Upload host-found pairs (sorted, i < j), keeping the tangential spring of pairs that persist.
+    """Upload host-found pairs (sorted, i < j), keeping the tangential spring and crushed depth of pairs
+    that persist.
 
     Grows the buffers when needed (a new ContactCandidates is returned in that case)."""
     m = len(pairs)
     old_m = cand.pair_count()
     old_keys = cand.pair_i.numpy()[:old_m].astype(np.int64) * particle_count + cand.pair_j.numpy()[:old_m]
     old_slip = cand.pair_slip.numpy()[:old_m]
+    old_crush = cand.pair_crush.numpy()[:old_m]
     if m > cand.capacity:
         grown = allocate_candidates(particle_count, int(1.5 * m) + 16, cand.device)
         grown.stats = cand.stats
@@ -126,20 +131,23 @@ def store_pairs(cand: ContactCandidates, pairs: np.ndarray, pair_bond: np.ndarra
         cand = grown
     keys = pairs[:, 0].astype(np.int64) * particle_count + pairs[:, 1]
     slip = np.zeros((m, 3), np.float32)
+    crush = np.zeros(m, np.float32)
     if old_m and m:
         order = np.argsort(old_keys)
         pos = np.clip(np.searchsorted(old_keys[order], keys), 0, old_m - 1)
         hit = old_keys[order][pos] == keys
         slip[hit] = old_slip[order][pos][hit]
+        crush[hit] = old_crush[order][pos][hit]
     dev = cand.device
     for dst, src in ((cand.pair_i, pairs[:, 0]), (cand.pair_j, pairs[:, 1]), (cand.pair_bond, pair_bond)):
         if m:
             wp.copy(dst, wp.array(np.asarray(src, np.int32), dtype=wp.int32, device=dev), count=m)
     if m:
         wp.copy(cand.pair_slip, wp.array(slip, dtype=wp.vec3, device=dev), count=m)
+        wp.copy(cand.pair_crush, wp.array(crush, dtype=float, device=dev), count=m)
     cand.count.assign(np.array([m], np.int32))
     cand.overflow.zero_()
-    cand.stats["bytes_moved"] += int(m * (3 * 4 + 12) + old_m * (2 * 4 + 12))
+    cand.stats["bytes_moved"] += int(m * (3 * 4 + 16) + old_m * (2 * 4 + 16))
     cand.stats["max_count"] = max(cand.stats["max_count"], m)
     return cand
 

@@ -330,7 +330,7 @@ def bond_force_kernel(
     b = wp.tid()
     if b >= bond_i.shape[0]:  # a dynamic bond: contact candidate b - (static count)
         ice_contact_pair(b - bond_i.shape[0], pairs, dt, particle_u, particle_v, normal, particle_active, bond_state,
-                         particle_f)
+                         bond_break_time, clock, particle_f)
         return
     state = bond_state[b]
     if state == RELEASED:
@@ -415,7 +415,7 @@ def thesis_bond_force_kernel(
     b = wp.tid()
     if b >= bond_i.shape[0]:  # a dynamic bond: contact candidate b - (static count)
         ice_contact_pair(b - bond_i.shape[0], pairs, dt, particle_u, particle_v, normal, particle_active, bond_state,
-                         particle_f)
+                         bond_break_time, clock, particle_f)
         return
     state = bond_state[b]
     if state == RELEASED:

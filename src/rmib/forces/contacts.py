@@ -18,7 +18,7 @@ import warp as wp
 from ..dynamic.candidates import ContactCandidates
 from ..sim.model import BOND_RELEASED, Model, State
 from .friction import friction_update
-from .structures import disk_normal
+from .structures import disk_normal, remove_particle
 
 wp.set_module_options({"enable_backward": False, "fast_math": True})
 
@@ -55,10 +55,15 @@ class IceContact:
     pair_bond: wp.array(dtype=wp.int32)
     pair_count: wp.array(dtype=wp.int32)
     pair_slip: wp.array(dtype=wp.vec3)
+    pair_crush: wp.array(dtype=float)
     particle_X: wp.array(dtype=wp.vec3)
     particle_mass: wp.array(dtype=float)
     particle_contact_radius: wp.array(dtype=float)
     particle_thickness: wp.array(dtype=float)
+    particle_area: wp.array(dtype=float)
+    neighbor_offsets: wp.array(dtype=wp.int32)
+    neighbor_bond: wp.array(dtype=wp.int32)
+    crush_pressure: float  # contact.ice_ice_crushing_pressure [Pa]; 0 = elastic
     thickness: float  # the reference thickness, at which contact_k holds (it scales with the pair's mean h)
     contact_k: float
     damping_ratio: float
@@ -76,10 +81,13 @@ def ice_contact_pair(
     particle_normal: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
     bond_state: wp.array(dtype=wp.int32),
+    bond_break_time: wp.array(dtype=float),
+    clock: wp.array(dtype=wp.float64),
     # Out:
     particle_f: wp.array(dtype=wp.vec3),
 ):
-    """Contact force of candidate pair p (its slip spring updated) added to its two particles."""
+    """Contact force of candidate pair p (its slip spring and crushed depth updated) added to its two
+    particles."""
     if p >= ic.pair_count[0]:
         return
     i = ic.pair_i[p]
@@ -111,8 +119,38 @@ def ice_contact_pair(
     if h != ic.thickness:  # floes of their own thickness: the stiffness is per thickness
         k = ic.contact_k * (h / ic.thickness)
     c_n = 2.0 * ic.damping_ratio * wp.sqrt(mi * mj / (mi + mj) * k)
-    f_n = wp.max(-k * g - c_n * wp.dot(dv, n), 0.0)
-    slip = friction_update(ic.pair_slip[p], dv, n, dt, 0.8 * k, -ic.friction * k * g)
+    f_n = float(0.0)
+    friction_cap = float(0.0)  # Coulomb cap: mu times the elastic part of the normal force
+    if ic.crush_pressure > 0.0:
+        # Crushing (docs/structures.md): elastic up to p h (2 min r), then the excess overlap is crushed away.
+        r_i = ic.particle_contact_radius[i]
+        r_j = ic.particle_contact_radius[j]
+        cap = ic.crush_pressure * h * wp.min(r_i, r_j)
+        crushed = ic.pair_crush[p]
+        spring = k * (-g - crushed)
+        if spring > cap:
+            crushed = -g - cap / k
+            spring = cap
+            ic.pair_crush[p] = crushed
+        if spring <= 0.0:
+            ic.pair_slip[p] = wp.vec3(0.0)
+            return
+        # Crushed through the smaller particle (its area over its contact width, as at a structure): that
+        # particle leaves the ice.
+        gone = i
+        if ic.particle_area[j] / r_j < ic.particle_area[i] / r_i:
+            gone = j
+        if crushed > ic.particle_area[gone] / (2.0 * ic.particle_contact_radius[gone]):
+            remove_particle(gone, ic.neighbor_offsets, ic.neighbor_bond, particle_active, bond_state,
+                            bond_break_time, clock)
+            ic.pair_slip[p] = wp.vec3(0.0)
+            return
+        f_n = wp.min(wp.max(spring - c_n * wp.dot(dv, n), 0.0), cap)
+        friction_cap = ic.friction * spring
+    else:
+        f_n = wp.max(-k * g - c_n * wp.dot(dv, n), 0.0)
+        friction_cap = -ic.friction * k * g
+    slip = friction_update(ic.pair_slip[p], dv, n, dt, 0.8 * k, friction_cap)
     ic.pair_slip[p] = slip
     f_i = -f_n * n + 0.8 * k * slip
     wp.atomic_add(particle_f, i, f_i)
@@ -128,11 +166,13 @@ def ice_contact_kernel(
     particle_normal: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
     bond_state: wp.array(dtype=wp.int32),
+    bond_break_time: wp.array(dtype=float),
+    clock: wp.array(dtype=wp.float64),
     particle_f: wp.array(dtype=wp.vec3),
 ):
     """The ice contact alone (tests; the step launches it with the static bonds: forces.bonds)."""
     ice_contact_pair(wp.tid(), ic, dt, particle_u, particle_v, particle_normal, particle_active, bond_state,
-                     particle_f)
+                     bond_break_time, clock, particle_f)
 
 
 def ice_contact_params(model: Model, cand: ContactCandidates | None) -> tuple[IceContact, int]:
@@ -140,9 +180,12 @@ def ice_contact_params(model: Model, cand: ContactCandidates | None) -> tuple[Ic
     ic = IceContact()
     if cand is not None:
         ic.pair_i, ic.pair_j, ic.pair_bond, ic.pair_count = cand.pair_i, cand.pair_j, cand.pair_bond, cand.count
-        ic.pair_slip = cand.pair_slip
+        ic.pair_slip, ic.pair_crush = cand.pair_slip, cand.pair_crush
     ic.particle_X, ic.particle_mass = model.particle_X_device, model.particle_mass
     ic.particle_contact_radius, ic.particle_thickness = model.particle_contact_radius, model.particle_thickness
+    ic.particle_area, ic.neighbor_offsets, ic.neighbor_bond = (model.particle_area, model.neighbor_offsets,
+                                                               model.neighbor_bond)
+    ic.crush_pressure = model.ice_crush_pressure
     ic.thickness, ic.contact_k = model.thickness, model.ice_contact_k
     ic.damping_ratio, ic.friction = model.contact_damping_ratio, model.friction_ice_ice
     return ic, (cand.capacity if cand is not None else 0)
@@ -155,7 +198,7 @@ def eval_ice_contact_forces(model: Model, state: State, cand: ContactCandidates 
     ic, capacity = ice_contact_params(model, cand)
     wp.launch(ice_contact_kernel, dim=capacity, device=model.device,
               inputs=[ic, dt, state.particle_u, state.particle_v, state.particle_normal, state.particle_active,
-                      state.bond_state],
+                      state.bond_state, state.bond_break_time, state.clock],
               outputs=[state.particle_f])
 
 

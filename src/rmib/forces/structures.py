@@ -154,6 +154,21 @@ def structure_motion_kernel(
 
 
 @wp.func
+def remove_particle(i: int, neighbor_offsets: wp.array(dtype=wp.int32), neighbor_bond: wp.array(dtype=wp.int32),
+                    particle_active: wp.array(dtype=wp.int32), bond_state: wp.array(dtype=wp.int32),
+                    bond_break_time: wp.array(dtype=float), clock: wp.array(dtype=wp.float64)):
+    """A crushed-through particle leaves the ice: its bonds go (break time stamped), it stops moving and
+    touching."""
+    particle_active[i] = 0
+    for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
+        b = neighbor_bond[e]
+        if bond_state[b] != RELEASED:
+            bond_state[b] = RELEASED
+            if bond_break_time[b] < 0.0:
+                bond_break_time[b] = clock_time(clock)
+
+
+@wp.func
 def normal_contact_force(overlap: float, crushed: float, k_lin: float, k_hertz: float, law: int, cap: float):
     """Elastic normal force [N] for an indentation, tangent stiffness [N/m] and the updated crushed depth.
 
@@ -281,13 +296,7 @@ def structure_contact_kernel(
             # depth is its area over its contact width 2 r_p, so the face has done p_c times its volume of work
             # on it, and the particles in contact along the face carry p_c h per metre of it, whatever the
             # mesh (docs/structures.md, "Contact laws").
-            particle_active[i] = 0
-            for e in range(neighbor_offsets[i], neighbor_offsets[i + 1]):
-                b = neighbor_bond[e]
-                if bond_state[b] != RELEASED:
-                    bond_state[b] = RELEASED
-                    if bond_break_time[b] < 0.0:
-                        bond_break_time[b] = clock_time(clock)
+            remove_particle(i, neighbor_offsets, neighbor_bond, particle_active, bond_state, bond_break_time, clock)
             return
         if force <= 0.0:
             contact_slip[slot] = wp.vec3(0.0)

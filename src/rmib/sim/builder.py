@@ -349,6 +349,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
         particle_contact_radius=f32(contact_radius), contact_radius_max=float(contact_radius.max()) if n else 0.0,
         ice_contact_k=0.25 * np.pi * E / (2.0 * (1.0 - ice.poisson_ratio**2)) * h,
         contact_damping_ratio=restitution_damping_ratio(case.contact.restitution),
+        ice_crush_pressure=0.0 if case.contact.ice_ice_crushing_pressure == "off" else case.contact.ice_ice_crushing_pressure,
         contact_law=0 if case.contact.law == "linear" else 1,
     )
     # Host-side stiffness facts used by the time-step bound (kept out of the device arrays).

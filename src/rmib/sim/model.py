@@ -137,6 +137,8 @@ class Model:
     "Largest r_p [m] (sets the candidate search reach)."
     ice_contact_k: float = 0.0
     "Ice-ice contact normal stiffness k_n = pi/4 E/(2(1-nu^2)) h [N/m]."
+    ice_crush_pressure: float = 0.0
+    "Ice-ice crushing pressure p_ii [Pa] (contact.ice_ice_crushing_pressure); 0 = elastic contact."
     contact_damping_ratio: float = 0.0
     "Contact dashpot ratio zeta from the restitution e: -ln e / sqrt(pi^2 + ln^2 e) [-]."
     contact_law: int = 0
