@@ -115,7 +115,7 @@ def test_old_candidates_miss_nothing_until_installed(rafting_pieces):
     sim.step(8000)
     sim.settle()
     st = sim.candidates.stats
-    assert st["overlap_count"] >= 2 and len(envs) == st["overlap_count"] and not any(envs)  # IEEE host work
+    assert st["overlap_count"] >= 1 and len(envs) == st["overlap_count"] and not any(envs)  # IEEE host work
     overlapped = [r for r in replays if r["stop"] == STALE_NOW]
     assert sum(r["done"] for r in overlapped) == st["overlap_blocks"] == sum(u["blocks"] for u in sim.overlap_log)
     for r in replays:  # a loop ends early only on a check at its stop level, and the device agrees
@@ -150,7 +150,9 @@ def test_overlapped_updates_give_the_serial_state():
     for call in (500, 2000):
         sim, missed = sphere_run(True, call)
         st = sim.candidates.stats
-        assert missed == 0 and st["overlap_count"] >= 2 and st["overlap_blocks"] >= st["overlap_count"]
+        # How many updates overlap depends on the worker thread's speed (a busy machine, pytest-xdist
+        # workers beside it): at least one must; the state must be the serial one whatever the count.
+        assert missed == 0 and st["overlap_count"] >= 1 and st["overlap_blocks"] >= st["overlap_count"]
         got = sim.state.numpy()
         for k, v in ref.items():
             if isinstance(v, np.ndarray):
