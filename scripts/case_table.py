@@ -19,8 +19,8 @@ from rmib.analysis.loads import breaking_summary, load_cycles
 from rmib.analysis.crushing import crushing_envelope
 from rmib.analysis.rideup import iso_load_band, ride_up_history
 from rmib.config import Case, build_case
-from rmib.forces.environment import free_drift_velocity
 from rmib.io.results import RunDir, RunDirError
+from rmib.sim.builder import start_velocity
 from rmib.sim.structures import crushing_pressure, reference_point
 from rmib.sweep.reference import iso_inclined_plane_load
 
@@ -151,11 +151,7 @@ def cone_rows(case: Case, k: int, cyc: dict, friction: float) -> list[tuple[str,
 def approach_drift(case: Case, s) -> float:
     """The ice's starting drift towards structure s [m/s] (along -heading; 0 for ice at rest). Drifting floes
     slow down once they touch, so the envelope at this speed is an upper bound on their indentation."""
-    v = case.ice.initial_velocity
-    if v == "free_drift":
-        air = case.wind.air_density * case.wind.drag if case.wind is not None else 0.0
-        wind = case.wind.velocity if case.wind is not None else (0.0, 0.0)
-        v = free_drift_velocity(case.water.current, wind, case.water.density, case.water.skin_drag, air)
+    v = start_velocity(case)
     a = math.radians(s.heading_deg)
     return -(v[0] * math.cos(a) + v[1] * math.sin(a))
 

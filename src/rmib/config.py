@@ -194,7 +194,7 @@ class Contact(_Section):
     crushing_cr: Positive = 2.8e6
     "ISO 19906 ice-strength coefficient C_R [Pa] for crushing_pressure = 'iso' (2.8 MPa Arctic, 1.8 MPa Baltic)."
     ice_ice_crushing_pressure: Positive | Literal["off"] = "off"
-    "Cap on ice-ice contact pressure (floes, pieces) over h x 2 min(r_i, r_j) [Pa]: past it the overlap is crushed (dissipated); 'off' = elastic contact."
+    "Cap on ice-ice contact pressure (floes, pieces) over a pair's area h x min(r_i, r_j) [Pa] (half a particle's width: an edge particle touches about two of the other side's): past it the overlap is crushed (dissipated); 'off' = elastic contact."
 
 
 class Structure(_Section):

@@ -122,7 +122,8 @@ def ice_contact_pair(
     f_n = float(0.0)
     friction_cap = float(0.0)  # Coulomb cap: mu times the elastic part of the normal force
     if ic.crush_pressure > 0.0:
-        # Crushing (docs/structures.md): elastic up to p h (2 min r), then the excess overlap is crushed away.
+        # Crushing (docs/structures.md): elastic up to p h min(r_i, r_j), half a particle's contact width (an
+        # edge particle touches about two of the other side's), then the excess overlap is crushed away.
         r_i = ic.particle_contact_radius[i]
         r_j = ic.particle_contact_radius[j]
         cap = ic.crush_pressure * h * wp.min(r_i, r_j)
@@ -138,9 +139,12 @@ def ice_contact_pair(
         # Crushed through the smaller particle (its area over its contact width, as at a structure): that
         # particle leaves the ice.
         gone = i
-        if ic.particle_area[j] / r_j < ic.particle_area[i] / r_i:
+        through = ic.particle_area[i] / (2.0 * r_i)
+        through_j = ic.particle_area[j] / (2.0 * r_j)
+        if through_j < through:
             gone = j
-        if crushed > ic.particle_area[gone] / (2.0 * ic.particle_contact_radius[gone]):
+            through = through_j
+        if crushed > through:
             remove_particle(gone, ic.neighbor_offsets, ic.neighbor_bond, particle_active, bond_state,
                             bond_break_time, clock)
             ic.pair_slip[p] = wp.vec3(0.0)

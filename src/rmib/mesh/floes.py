@@ -12,6 +12,7 @@ Lengths in metres, areas in square metres.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import linprog
@@ -156,8 +157,10 @@ def _lloyd(points, lo, hi, iterations):
     return points
 
 
+@lru_cache(maxsize=8)
 def floe_field(spec: FloeFieldSpec) -> FloeField:
-    """Generate the floes of `spec` (deterministic for a given seed); MeshError where it cannot."""
+    """Generate the floes of `spec` (deterministic for a given seed); MeshError where it cannot. Cached: a
+    case's mesh and its floes' thicknesses read one field (its polygons are read-only)."""
     W, H, c = float(spec.width), float(spec.height), float(spec.concentration)
     if not (0.0 < c < 1.0):
         raise MeshError(f"concentration = {c}: allowed 0 < concentration < 1")
@@ -196,7 +199,11 @@ def floe_field(spec: FloeFieldSpec) -> FloeField:
     for _ in range(_BISECTION_STEPS):  # the covered fraction falls as the gap grows
         mid = 0.5 * (lo_d + hi_d)
         lo_d, hi_d = (mid, hi_d) if covered(mid) > c else (lo_d, mid)
-    return FloeField(tuple(polygons(lo_d)), gap=2.0 * lo_d, concentration=covered(lo_d), domain_area=domain)
+    floes = polygons(lo_d)
+    for p in floes:
+        p.setflags(write=False)
+    covered_final = sum(signed_area(p) for p in floes) / domain
+    return FloeField(tuple(floes), gap=2.0 * lo_d, concentration=covered_final, domain_area=domain)
 
 
 def floes_mesh(outlines, spacing: float, refine=(), lloyd_iterations: int = 20, min_angle: float = 30.0,

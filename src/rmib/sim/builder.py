@@ -182,6 +182,22 @@ def particle_floe_index(mesh: SheetMesh, polygons) -> np.ndarray:
     return index[component]
 
 
+def wind_drag(case: Case) -> tuple[tuple[float, float], float]:
+    """(wind velocity U_a [m/s], rho_a C_a [kg/m^3]) of the case's [wind]; ((0, 0), 0) without one."""
+    if case.wind is None:
+        return (0.0, 0.0), 0.0
+    return tuple(case.wind.velocity), case.wind.air_density * case.wind.drag
+
+
+def start_velocity(case: Case) -> np.ndarray:
+    """The ice's horizontal velocity at the start [m/s]: ice.initial_velocity, 'free_drift' resolved."""
+    v = case.ice.initial_velocity
+    if v != "free_drift":
+        return np.asarray(v, float)
+    wind, air_drag = wind_drag(case)
+    return free_drift_velocity(case.water.current, wind, case.water.density, case.water.skin_drag, air_drag)
+
+
 def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndarray:
     """Boolean mask of the particles inside a region (box, disk or bounding-box edge)."""
     x, y = points[:, 0], points[:, 1]
@@ -311,11 +327,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str) -> Model:
             load_ramp[g], load_rate[g] = -1.0, load.rate
 
     contact_radius = mesh.contact_radius
-    wind = case.wind.velocity if case.wind is not None else (0.0, 0.0)
-    air_drag = case.wind.air_density * case.wind.drag if case.wind is not None else 0.0
-    v_start = ice.initial_velocity
-    if v_start == "free_drift":
-        v_start = free_drift_velocity(water.current, wind, water.density, water.skin_drag, air_drag)
+    wind, air_drag = wind_drag(case)
+    v_start = start_velocity(case)
+    if ice.initial_velocity == "free_drift":
         info["free_drift_velocity"] = [float(c) for c in v_start]
 
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
