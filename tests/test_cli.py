@@ -61,7 +61,11 @@ def test_mesh_command_prints_stats():
     (["--set", "mesh.refine=[{kind='disk',center=[0,0],radius=5,spacing=1,spacng=2}]"],
      ["mesh.refine.0.disk.spacng", "did you mean 'spacing'", "[mesh.refine.disk] allows: center, kind, radius"]),
     (["--set", "solver.dt=1"], ["solver", "unknown key", "the top level allows: bond, contact"]),
-    (["--set", "run.dt=fast"], ["run.dt", "fast"]),
+    (["--set", "run.dt=fast"], ["run.dt", "fast", "'auto'"]),
+    # A union key names itself once and every member's allowed values.
+    (["--set", "ice.initial_velocity=fast"], ['ice.initial_velocity = "fast"', "valid tuple", "or", "'free_drift'"]),
+    (["--set", "contact.ice_ice_crushing_pressure=-5"],
+     ["contact.ice_ice_crushing_pressure = -5", "greater than 0", "'off'"]),
     (["--set", "bond.model=magic"], ["bond.model", "magic", "calibrated"]),
     (["--set", "mesh.polygon=[[0,0],[10,10],[10,0],[0,10]]"], ["mesh", "intersect"]),
     (["--set", "bond.model=thesis"], ["poisson_ratio", "0.33", "0.25"]),

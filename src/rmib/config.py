@@ -462,15 +462,28 @@ def _unknown_key_message(loc: tuple) -> str:
     return f"unknown key ({hint}{where} allows: {', '.join(allowed)})"
 
 
+def _union_tag(part) -> bool:
+    """Whether a loc element names a member of a union type ('tuple[float, float]', 'constrained-float',
+    "literal['iso','off']", 'none'), which pydantic appends to the key of each member's error."""
+    return isinstance(part, str) and (not part.isidentifier() or part in ("none", "float", "int", "str", "bool"))
+
+
 def _format_error(exc: ValidationError) -> str:
-    err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
+    errors = exc.errors()
+    err = errors[0]
+    msg = err["msg"]
+    path = err["loc"]
+    if path and _union_tag(path[-1]):
+        # A value that fits no member of a union: one error per member; name the key once, join what each allows.
+        members = [e for e in errors if e["loc"][:-1] == path[:-1] and _union_tag(e["loc"][-1])]
+        path, msg = path[:-1], "; or ".join(e["msg"] for e in members)
+        errors = [e for e in errors if e not in members] + [err]
+    loc = ".".join(str(p) for p in path)
     value = err.get("input")
     shown = json.dumps(value, default=str) if not isinstance(value, dict) else "{...}"
     if len(shown) > 60:
         shown = shown[:57] + "..."
-    msg = err["msg"]
-    more = f" (+{len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
     if err["type"] == "missing":  # the input is the section around the key, not a value of it
         return f"{loc}: missing; this key is required here{more}"
     if err["type"] == "extra_forbidden":
