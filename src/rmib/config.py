@@ -197,6 +197,70 @@ class Contact(_Section):
     "Cap on ice-ice contact pressure (floes, pieces) over a pair's area h x min(r_i, r_j) [Pa] (half a particle's width: an edge particle touches about two of the other side's): past it the overlap is crushed (dissipated); 'off' = elastic contact."
 
 
+AXES = ("along", "across", "vertical")
+
+
+class StructureDynamics(_Section):
+    """A structure that moves under its ice load: a rigid body of mass m on springs and dashpots to its path
+    point (a compliant offshore structure, a moored vessel), and/or driven by a ship's net thrust (the
+    speed it makes in the ice is then a result). The displacement q is taken in the structure's frame (along
+    its heading, across it, vertical) and turns with it: m q'' = F_ice + T_net(u) - k q - c q' per axis."""
+
+    axes: list[Literal["along", "across", "vertical"]] = ["along"]
+    "The frame axes on which the structure moves (along its heading, across it, vertical); the others follow its path rigidly."
+    mass: Positive | tuple[Positive, Positive, Positive]
+    "Mass of the moving body including its added mass [kg], one value or [along, across, vertical] (the modal mass of a compliant structure's mode)."
+    stiffness: NonNegative | tuple[NonNegative, NonNegative, NonNegative] = 0.0
+    "Spring to the path point [N/m], one value or per axis; 0: free (a ship under thrust). Natural frequency f_n = sqrt(k/m)/2 pi."
+    damping_ratio: NonNegative | tuple[NonNegative, NonNegative, NonNegative] = 0.0
+    "Structural damping as a fraction of critical, c = 2 zeta sqrt(k m), per axis with a spring [-]."
+    bollard_pull: NonNegative = 0.0
+    "A ship's bollard pull T_B [N]: net thrust along the heading T_net = T_B (1 - u/(3 v_ow) - 2/3 (u/v_ow)^2) at its speed u (Juva and Riska), the open-water resistance included; 0: no thrust."
+    open_water_speed: Positive | None = None
+    "The ship's open-water speed at that thrust v_ow [m/s] (T_net = 0 there); needed with bollard_pull."
+    initial_velocity: float | Vec3 = 0.0
+    "Velocity of the body relative to its path point at the start [m/s]: a number along the heading, or [along, across, vertical]."
+
+    def per_axis(self, key: str) -> Vec3:
+        """`key` (mass, stiffness, damping_ratio, initial_velocity) as [along, across, vertical], 0 on the axes that
+        do not move: a number is every moving axis' value (initial_velocity's: the along axis')."""
+        value = getattr(self, key)
+        if isinstance(value, (int, float)):
+            value = (value, 0.0, 0.0) if key == "initial_velocity" else (value,) * 3
+        return tuple(float(v) if a in self.axes else 0.0 for a, v in zip(AXES, value))
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "StructureDynamics":
+        if not self.axes or len(set(self.axes)) != len(self.axes):
+            raise ValueError(f"structure.dynamics.axes = {self.axes}: give each of {', '.join(AXES)} at most once, "
+                             "at least one")
+        for key in ("mass", "stiffness", "damping_ratio", "initial_velocity"):
+            value = getattr(self, key)
+            given = (value, 0.0, 0.0) if key == "initial_velocity" and isinstance(value, (int, float)) else value
+            if isinstance(given, (int, float)):
+                continue
+            still = [a for a, v in zip(AXES, given) if v != 0.0 and a not in self.axes and key != "mass"]
+            if still:
+                raise ValueError(f"structure.dynamics.{key} = {value}: axis '{still[0]}' does not move "
+                                 f"(axes = {self.axes}); allowed: 0 there, or add it to axes")
+        if not isinstance(self.damping_ratio, (int, float)):
+            free = [a for a, k, z in zip(AXES, self.per_axis("stiffness"), self.damping_ratio) if z > 0.0 and k == 0.0]
+            if free:
+                raise ValueError(f"structure.dynamics.damping_ratio = {self.damping_ratio}: axis '{free[0]}' has no "
+                                 "spring (stiffness 0), so no critical damping; allowed: 0 there")
+        if self.bollard_pull > 0.0:
+            if "along" not in self.axes:
+                raise ValueError(f"structure.dynamics.bollard_pull = {self.bollard_pull}: the thrust drives the "
+                                 f"'along' axis, which does not move (axes = {self.axes}); add 'along' to axes")
+            if self.open_water_speed is None:
+                raise ValueError(f"structure.dynamics.open_water_speed: missing; bollard_pull = {self.bollard_pull} N "
+                                 "needs the ship's open-water speed [m/s] (where the net thrust is 0)")
+        elif self.open_water_speed is not None:
+            raise ValueError(f"structure.dynamics.open_water_speed = {self.open_water_speed}: only used with a "
+                             "bollard_pull > 0")
+        return self
+
+
 class Structure(_Section):
     """A rigid structure with prescribed motion: an analytic sphere, a finite inclined plane, a vertical
     cylinder, an upward-breaking cone, a ship's wedge bow or any triangulated surface read from a file."""
@@ -243,6 +307,8 @@ class Structure(_Section):
     "'wedge_bow': waterline entrance half-angle alpha, between the waterline and the centreline [deg]."
     parallel_length: Positive = 10.0
     "'wedge_bow': length of the parallel body aft of the bow's shoulder at the keel [m] (the model is cut square there)."
+    dynamics: StructureDynamics | None = None
+    "The structure moves under its ice load (a compliant structure, a ship under thrust): [structure.dynamics]; default: it follows its path rigidly."
 
     @model_validator(mode="after")
     def _path_sorted(self) -> "Structure":

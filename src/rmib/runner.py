@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis.loads import breaking_summary
-from .config import Case, case_to_dict
+from .analysis.loads import breaking_summary, motion_summary
+from .config import AXES, Case, case_to_dict
 from .io import PvdWriter, write_json_atomic, write_text_atomic
 from .io.vtk import SurfacePvdWriter, VtkHdfSeriesWriter, run_pvd_text
 from .sim.model import BOND_BROKEN, BOND_INTACT
@@ -28,6 +28,8 @@ HISTORY_FIELDS = ["time", "step", "broken_bond_count", "kinetic_energy", "elasti
 
 
 LOAD_COMPONENTS = ["fx", "fy", "fz", "mx", "my", "mz"]
+MOTION_FIELDS = [f"{q}_{a}" for q in ("displacement", "velocity") for a in AXES]
+"loads.csv columns of a structure that moves under its load ([structure.dynamics]): q and q' from its path point."
 DYNAMIC_FIELDS = ["time", "dynamic_count", "in_range_count", "contact_count", "static_bond_count", "rebuild_count",
                   "repair_count", "fallback_count"]
 
@@ -109,6 +111,7 @@ class Recorder:
             return
         sums, peak = sim.take_load_sums()
         positions = sim.structure_positions()
+        q, qdot = sim.structure_displacements(frame=True)
         headings = [initial_heading_deg(s) + math.degrees(host_turn(sim.structures, k, sim.state.time))
                     for k, s in enumerate(sim.case.structure)]
         for k, rows in enumerate(self.load_rows):
@@ -116,6 +119,8 @@ class Recorder:
             row.update({c: sums[k, q] / steps for q, c in enumerate(LOAD_COMPONENTS)})
             row.update({f"{c}_step_peak": peak[k, q] for q, c in enumerate(LOAD_COMPONENTS[:3])})
             row.update({"x": positions[k, 0], "y": positions[k, 1], "z": positions[k, 2], "heading_deg": headings[k]})
+            if sim.structures.host["dynamic"][k]:
+                row.update(zip(MOTION_FIELDS, [*q[k], *qdot[k]]))
             rows.append(row)
 
     def _load_files(self) -> list[tuple[str, Path]]:
@@ -126,8 +131,9 @@ class Recorder:
 
     def write_loads(self) -> None:
         fields = ["time", *LOAD_COMPONENTS, "fx_step_peak", "fy_step_peak", "fz_step_peak", "x", "y", "z", "heading_deg"]
-        for (_, path), rows in zip(self._load_files(), self.load_rows):
-            write_text_atomic(path, _csv_text(fields, rows))
+        for k, ((_, path), rows) in enumerate(zip(self._load_files(), self.load_rows)):
+            extra = MOTION_FIELDS if self.sim.structures.host["dynamic"][k] else []
+            write_text_atomic(path, _csv_text(fields + extra, rows))
 
     def load_summary(self) -> dict:
         """Per structure: mean (from first contact on), settled mean (over the second half of that time: a bow
@@ -153,6 +159,10 @@ class Recorder:
             if len(touching):
                 friction = float(self.sim.structures.host["facts"][k]["friction"])
                 stats["breaking"] = breaking_summary(t, data[:, 0], data[:, 1], data[:, 2], friction, start)
+            dynamics = self.sim.case.structure[k].dynamics
+            if dynamics is not None:
+                stats["motion"] = motion_summary(t, np.array([[r[c] for c in MOTION_FIELDS] for r in rows]),
+                                                 dynamics.axes, start if len(touching) else 0)
             out[name] = stats
         return out
 
@@ -228,8 +238,17 @@ class Recorder:
             if s0.kind == "plane":
                 front = plane_frame(s0)[2][:2]
 
-            def centre(t):
-                return np.array([[*host_position(sim.structures, 0, ti)[:2]] for ti in np.atleast_1d(t)])
+            if sim.structures.host["dynamic"][0]:  # where it went is known from its loads.csv rows
+                rows = self.load_rows[0]
+                times = np.array([0.0] + [r["time"] for r in rows])
+                xy = np.array([host_position(sim.structures, 0, 0.0)[:2]] + [[r["x"], r["y"]] for r in rows])
+
+                def centre(t):
+                    t = np.atleast_1d(t)
+                    return np.stack([np.interp(t, times, xy[:, 0]), np.interp(t, times, xy[:, 1])], axis=1)
+            else:
+                def centre(t):
+                    return np.array([[*host_position(sim.structures, 0, ti)[:2]] for ti in np.atleast_1d(t)])
         else:
             centres = [np.asarray(ld.center, float) for ld in sim.case.load] or [np.zeros(2)]
 

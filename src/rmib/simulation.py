@@ -15,7 +15,7 @@ from .sim.builder import build_model, choose_device, initial_state, mesh_case
 from .sim.fpenv import flushed_denormals
 from .sim.model import BOND_BROKEN, BOND_INTACT, MODEL_THESIS
 from .dynamic.candidates import STALE_SOON, STALE_NOW, allocate_candidates, make_finder
-from .sim.structures import host_position
+from .sim.structures import frame_axes, host_position, host_turn
 from .solvers import explicit
 from .solvers.graph import StepGraph, graph_enabled
 from .solvers.timestep import critical_time_step
@@ -247,6 +247,16 @@ class Simulation:
         speeds = np.sqrt((v.astype(np.float64) ** 2).sum(axis=1)) if len(v) else np.zeros(1)
         worst = int(np.argmax(np.where(np.isfinite(speeds), speeds, np.inf)))
         speed = float(speeds[worst])
+        qdot = self.structure_displacements()[1]
+        if len(qdot) and not (np.isfinite(qdot).all() and np.abs(qdot).max() <= self._max_speed):
+            k = int(np.argmax(np.where(np.isfinite(qdot), np.abs(qdot), np.inf).max(axis=1)))
+            d = self.case.structure[k].dynamics
+            raise InstabilityError(
+                f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): structure "
+                f"'{self.structure_names[k]}' moves at {np.abs(qdot[k]).max():.3g} m/s relative to its path. Likely "
+                f"cause: structure.dynamics.mass = {d.mass} kg too light for the contact stiffness of the particles "
+                f"touching it (k_n = {self.structures.host['contact_k'][k]:.3g} N/m each) at dt = {self.dt:.3g} s; "
+                f"give the mass of the structure with its added mass, or lower run.dt_safety")
         if not np.isfinite(speed) or speed > self._max_speed:
             where = self.model.particle_X[worst, :2] if len(v) else np.zeros(2)
             raise InstabilityError(
@@ -297,7 +307,22 @@ class Simulation:
 
     def structure_positions(self) -> np.ndarray:
         """Reference-point position of each structure at the current time [m], (s, 3)."""
-        return np.array([host_position(self.structures, k, self.state.time) for k in range(self.structures.count)])
+        q = self.structure_displacements()[0]
+        return np.array([host_position(self.structures, k, self.state.time, q[k] if self.structures.host["dynamic"][k]
+                                       else None) for k in range(self.structures.count)])
+
+    def structure_displacements(self, frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q') of each structure: its reference point's displacement from its path point [m] and velocity
+        relative to it [m/s], (s, 3) each, world vectors or (frame=True) along, across and vertical of its
+        frame now; zeros for a structure that follows its path."""
+        count = self.structures.count
+        q = self.state.structure_q.numpy()[:count].astype(np.float64)
+        qdot = self.state.structure_qdot.numpy()[:count].astype(np.float64)
+        if frame:
+            for k in range(count):
+                axes = frame_axes(self.structures, k, host_turn(self.structures, k, self.state.time))
+                q[k], qdot[k] = axes @ q[k], axes @ qdot[k]
+        return q, qdot
 
     def structure_loads(self) -> np.ndarray:
         """Ice load of the last step on each structure: (s, 6) = fx, fy, fz [N], mx, my, mz [N m]."""
@@ -426,11 +451,12 @@ class Simulation:
         """[(name, points (p, 3) [m], triangles (t, 3))] of every structure at the current time, for
         `structures.pvd`: spheres, finite planes, cylinders and cones tessellated at their current position, surfaces as given."""
         from .io.vtk import tessellate_frustum, tessellate_rectangle, tessellate_sphere
-        from .sim.structures import host_turn, plane_frame, turn_z
+        from .sim.structures import plane_frame, turn_z
 
         out = []
+        positions = self.structure_positions()
         for k, (name, s) in enumerate(zip(self.structure_names, self.case.structure)):
-            p = host_position(self.structures, k, self.state.time)
+            p = positions[k]
             turned = host_turn(self.structures, k, self.state.time)
             if s.kind in ("wedge_bow", "mesh"):  # its own triangles, carried and turned by the reference point
                 points, tris = self.structures.host["surfaces"][name]

@@ -292,3 +292,26 @@ def iso_crushing_pressure(h, w, c_r=2.8e6):
     """ISO 19906 p_G = C_R [(h/h1)^n (w/h)^m + f_AR], h1 = 1 m, m = -0.16, n = -0.5 + h/5 (h < 1 m)."""
     n = -0.5 + h / 5 if h < 1 else -0.3
     return c_r * (h**n * (w / h) ** -0.16 + np.exp(-w / (3 * h)) * np.sqrt(1 + 5 * h / w))
+
+
+def structure_motion_step(q, qdot, load, v_ref, heading, turned, inv_mass, stiffness, damping, thrust, dt):
+    """One step of a structure that moves under its load ([structure.dynamics]), float64: on each moving axis
+    e_a of its frame (the heading turned by `turned`, across to its left, vertical), m_a a_a = F.e_a +
+    T_net - k_a q.e_a - c_a q'.e_a; the relative velocity is kept on the moving axes only (semi-implicit
+    Euler: velocity first, then q += dt q'). thrust = (T_B, v_ow): T_net = T_B (1 - u/3v - 2/3 (u/v)^2) at
+    the speed u = v_ref.e_along (Juva and Riska 2002). A rigid structure (no moving axis) is left alone."""
+    if not np.any(inv_mass):  # rigid: follows its path
+        return q, qdot
+    c, s = np.cos(turned), np.sin(turned)
+    e1 = np.array([c * heading[0] - s * heading[1], s * heading[0] + c * heading[1], 0.0])
+    axes = [e1, np.array([-e1[1], e1[0], 0.0]), np.array([0.0, 0.0, 1.0])]
+    new_qdot = np.zeros(3)
+    for a, e in enumerate(axes):
+        if inv_mass[a] == 0.0:
+            continue
+        f = load @ e - stiffness[a] * (q @ e) - damping[a] * (qdot @ e)
+        if a == 0 and thrust[0] > 0.0:
+            r = (v_ref @ e) / thrust[1]
+            f += thrust[0] * (1.0 - r / 3.0 - 2.0 / 3.0 * r * r)
+        new_qdot += (qdot @ e + dt * inv_mass[a] * f) * e
+    return q + dt * new_qdot, new_qdot

@@ -1,4 +1,5 @@
-"""Ice-load histories: breaking cycles, and the slope the load acts on (host, numpy/scipy).
+"""Ice-load histories: breaking cycles, the slope the load acts on, and the motion of a structure that
+moves under its load (host, numpy/scipy).
 
 A breaking event shows as a peak of the horizontal load followed by a drop (the hinge crack); the
 peaks are found with scipy.signal.find_peaks by *prominence*, the drop on either side, so that the
@@ -12,7 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import find_peaks
+from scipy.signal import detrend, find_peaks, periodogram
 
 PEAK_PROMINENCE = 0.25
 "Smallest drop on both sides of a counted peak, as a fraction of the largest load [-]."
@@ -58,4 +59,41 @@ def breaking_summary(time: np.ndarray, fx: np.ndarray, fy: np.ndarray, fz: np.nd
             "effective_slope_deg": effective_slope_deg(h_mean, v_mean, friction)}
 
 
-__all__ = ["PEAK_PROMINENCE", "breaking_summary", "effective_slope_deg", "load_cycles"]
+def dominant_frequency(time: np.ndarray, signal: np.ndarray) -> float | None:
+    """Frequency of the largest peak of the periodogram of `signal` (linear trend removed) [Hz], or None for
+    fewer than 8 samples or a flat signal. Samples are taken evenly over the time span (a run's last
+    loads.csv row may close a shorter interval)."""
+    t, x = np.asarray(time, float), np.asarray(signal, float)
+    if len(x) < 8 or not t[-1] > t[0]:
+        return None
+    even = np.linspace(t[0], t[-1], len(t))
+    freq, power = periodogram(detrend(np.interp(even, t, x)), fs=(len(t) - 1) / (t[-1] - t[0]))
+    if len(power) < 2 or not power[1:].max() > 0.0:
+        return None
+    return float(freq[1 + np.argmax(power[1:])])
+
+
+def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], start: int = 0) -> dict:
+    """Per moving axis of a structure ([structure.dynamics]): the displacement from its path point (mean,
+    standard deviation, largest |value| signed) and its rate (mean, mean over the second half: a ship's
+    settled speed relative to its path), from row `start` on (the first contact; the runner gives 0 for a
+    run without any), and the dominant frequency of the displacement there. `motion`: rows of (displacement
+    along, across, vertical, then their rates)."""
+    from ..config import AXES
+
+    out = {}
+    t = np.asarray(time, float)[start:]
+    for axis in axes:
+        a = AXES.index(axis)
+        q, qdot = motion[start:, a], motion[start:, 3 + a]
+        if not len(q):
+            continue
+        out[axis] = {"displacement_mean": float(q.mean()), "displacement_std": float(q.std()),
+                     "displacement_peak": float(q[np.argmax(np.abs(q))]), "velocity_mean": float(qdot.mean()),
+                     "velocity_mean_settled": float(qdot[len(qdot) // 2:].mean()),
+                     "dominant_frequency": dominant_frequency(t, q)}
+    return out
+
+
+__all__ = ["PEAK_PROMINENCE", "breaking_summary", "dominant_frequency", "effective_slope_deg", "load_cycles",
+           "motion_summary"]

@@ -187,6 +187,12 @@ def turn_z(v: wp.vec3, c: float, s: float):
 
 
 @wp.func
+def frame_along(heading: wp.vec3, turn: wp.vec4):
+    """The structure's 'along' axis: its initial heading turned by the angle of structure_turn."""
+    return turn_z(heading, turn[2], turn[3])
+
+
+@wp.func
 def place_structure(
     k: int,
     clock: wp.array(dtype=wp.float64),
@@ -196,22 +202,72 @@ def place_structure(
     path_turn: wp.array(dtype=float),
     path_extrapolate: wp.array(dtype=wp.int32),
     ramp_time: wp.array(dtype=float),
+    heading: wp.array(dtype=wp.vec3),
+    structure_q: wp.array(dtype=wp.vec3),
+    structure_qdot: wp.array(dtype=wp.vec3),
     structure_x: wp.array(dtype=wp.vec3),
     structure_v: wp.array(dtype=wp.vec3),
     structure_turn: wp.array(dtype=wp.vec4),
     structure_f: wp.array(dtype=wp.vec3),
     structure_m: wp.array(dtype=wp.vec3),
 ):
-    """Structure k to the clock's time, its per-step load zeroed (before the step's contacts add to it)."""
+    """Structure k to the clock's time, its per-step load zeroed (before the step's contacts add to it): its
+    path point, plus a moving structure's displacement from it (0 for a rigid one)."""
     t = clock_time(clock)
     p, v = path_state(k, t, path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
-    structure_x[k] = p
-    structure_v[k] = v
     turn = path_turn_state(k, t, path_offsets, path_time, path_turn, path_extrapolate[k])
+    structure_x[k] = p + structure_q[k]
+    structure_v[k] = v + structure_qdot[k]
     # The angle's cosine and sine once a step here, not once a particle in the contact kernel.
     structure_turn[k] = wp.vec4(turn[0], turn[1], wp.cos(turn[0]), wp.sin(turn[0]))
     structure_f[k] = wp.vec3(0.0)
     structure_m[k] = wp.vec3(0.0)
+
+
+@wp.func
+def move_structure(
+    k: int,
+    dt: float,
+    structure_f: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    structure_turn: wp.array(dtype=wp.vec4),
+    heading: wp.array(dtype=wp.vec3),
+    inv_mass: wp.array(dtype=wp.vec3),
+    stiffness: wp.array(dtype=wp.vec3),
+    damping: wp.array(dtype=wp.vec3),
+    thrust: wp.array(dtype=wp.vec2),
+    structure_q: wp.array(dtype=wp.vec3),
+    structure_qdot: wp.array(dtype=wp.vec3),
+):
+    """A moving structure one step on under this step's ice load (semi-implicit Euler, as the particles):
+    m_a a_a = F_ice.e_a + T_net(u) - k_a q.e_a - c_a q'.e_a on each moving axis e_a of its (turned) frame;
+    its velocity relative to the path point is kept on the moving axes only (a ship has no sway velocity
+    unless 'across' moves). q, q' are world vectors: a ship's track follows its heading through a turn. A
+    rigid structure (1/m = 0 on every axis) is left alone."""
+    w = inv_mass[k]
+    if w[0] == 0.0 and w[1] == 0.0 and w[2] == 0.0:
+        return
+    e1 = frame_along(heading[k], structure_turn[k])
+    e2 = wp.vec3(-e1[1], e1[0], 0.0)
+    e3 = wp.vec3(0.0, 0.0, 1.0)
+    load = structure_f[k]
+    q = structure_q[k]
+    qd = structure_qdot[k]
+    kk = stiffness[k]
+    c = damping[k]
+    f1 = wp.dot(load, e1) - kk[0] * wp.dot(q, e1) - c[0] * wp.dot(qd, e1)
+    tb = thrust[k]
+    if tb[0] > 0.0:  # a ship's net thrust at its speed along the heading (Juva and Riska)
+        r = wp.dot(structure_v[k], e1) / tb[1]
+        f1 = f1 + tb[0] * (1.0 - r / 3.0 - 2.0 / 3.0 * r * r)
+    f2 = wp.dot(load, e2) - kk[1] * wp.dot(q, e2) - c[1] * wp.dot(qd, e2)
+    f3 = load[2] - kk[2] * q[2] - c[2] * qd[2]
+    u1 = wp.where(w[0] != 0.0, wp.dot(qd, e1) + dt * w[0] * f1, 0.0)
+    u2 = wp.where(w[1] != 0.0, wp.dot(qd, e2) + dt * w[1] * f2, 0.0)
+    u3 = wp.where(w[2] != 0.0, qd[2] + dt * w[2] * f3, 0.0)
+    qd = u1 * e1 + u2 * e2 + u3 * e3
+    structure_qdot[k] = qd
+    structure_q[k] = q + dt * qd
 
 
 @wp.kernel
@@ -222,6 +278,9 @@ def structure_motion_kernel(
     path_turn: wp.array(dtype=float),
     path_extrapolate: wp.array(dtype=wp.int32),
     ramp_time: wp.array(dtype=float),
+    heading: wp.array(dtype=wp.vec3),
+    structure_q: wp.array(dtype=wp.vec3),
+    structure_qdot: wp.array(dtype=wp.vec3),
     clock: wp.array(dtype=wp.float64),
     # Out:
     structure_x: wp.array(dtype=wp.vec3),
@@ -231,7 +290,8 @@ def structure_motion_kernel(
     structure_m: wp.array(dtype=wp.vec3),
 ):
     place_structure(wp.tid(), clock, path_offsets, path_time, path_position, path_turn, path_extrapolate, ramp_time,
-                    structure_x, structure_v, structure_turn, structure_f, structure_m)
+                    heading, structure_q, structure_qdot, structure_x, structure_v, structure_turn, structure_f,
+                    structure_m)
 
 
 @wp.func
@@ -452,7 +512,8 @@ def update_structures(structures: StructureModel, state: State) -> None:
         return
     wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
               inputs=[structures.path_offsets, structures.path_time, structures.path_position, structures.path_turn,
-                      structures.path_extrapolate, structures.ramp_time, state.clock],
+                      structures.path_extrapolate, structures.ramp_time, structures.heading, state.structure_q,
+                      state.structure_qdot, state.clock],
               outputs=[state.structure_x, state.structure_v, state.structure_turn, state.structure_f,
                        state.structure_m])
 
@@ -476,4 +537,4 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     )
 
 
-__all__ = ["update_structures", "eval_structure_forces", "accumulate_load", "place_structure", "LAW_LINEAR", "LAW_HERTZ"]
+__all__ = ["update_structures", "eval_structure_forces", "accumulate_load", "place_structure", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]

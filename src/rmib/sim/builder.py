@@ -412,6 +412,9 @@ def structure_state(model: Model) -> dict:
     z3 = lambda k: wp.zeros(k, dtype=wp.vec3, device=dev)  # noqa: E731
     return {"structure_x": z3(rows), "structure_v": z3(rows), "structure_f": z3(rows), "structure_m": z3(rows),
             "structure_turn": wp.zeros(rows, dtype=wp.vec4, device=dev),
+            "structure_q": z3(rows),
+            "structure_qdot": wp.array(np.asarray(model.structures.host["initial_velocity"], np.float32).reshape(-1, 3)
+                                       if count else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=dev),
             "structure_f_sum": z3(rows), "structure_m_sum": z3(rows), "structure_f_peak": z3(rows),
             "structure_contact_slip": z3(model.particle_count * count),
             "structure_contact_crush": wp.zeros(model.particle_count * count, dtype=float, device=dev)}

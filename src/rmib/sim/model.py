@@ -181,6 +181,10 @@ class State:
     "Velocity of each structure [m/s], shape (s,) vec3."
     structure_turn: wp.array | None = None
     "(Angle turned about z since the start [rad], yaw rate [rad/s], the angle's cosine, sine) of each structure, shape (s,) vec4."
+    structure_q: wp.array | None = None
+    "Displacement of a moving structure's reference point from its path point [m], shape (s,) vec3 (0: rigid)."
+    structure_qdot: wp.array | None = None
+    "Its velocity relative to the path point [m/s], shape (s,) vec3."
     structure_f: wp.array | None = None
     "Ice load on each structure this step [N], shape (s,) vec3."
     structure_m: wp.array | None = None

@@ -76,6 +76,16 @@ class StructureModel:
     "Lower corner of a surface's box in its frame (about the reference point) [m], shape (s,) vec3."
     surface_hi: wp.array
     "Upper corner of that box [m], shape (s,) vec3."
+    heading: wp.array
+    "Unit vector of the initial heading d0 (the frame's 'along' axis before it turns) [-], shape (s,) vec3."
+    dynamics_inv_mass: wp.array
+    "1/m per frame axis (along, across, vertical) of a structure that moves under its load; 0: the axis follows the path [1/kg], shape (s,) vec3."
+    dynamics_stiffness: wp.array
+    "Spring to the path point per frame axis k [N/m], shape (s,) vec3."
+    dynamics_damping: wp.array
+    "Dashpot per frame axis c = 2 zeta sqrt(k m) [N s/m], shape (s,) vec3."
+    dynamics_thrust: wp.array
+    "(Bollard pull T_B [N], open-water speed v_ow [m/s]) of a ship's net thrust along its heading (T_B = 0: none), shape (s,) vec2."
     surfaces: list = field(default_factory=list)
     "The wp.Mesh objects (kept alive: the kernel holds only their ids)."
     # Host facts
@@ -216,6 +226,9 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
     crush_iso = np.zeros((rows, 2))
     surface_id = np.zeros(rows, np.uint64)
     surface_lo, surface_hi = np.zeros((rows, 3)), np.zeros((rows, 3))
+    headings = np.zeros((rows, 3))
+    inv_mass, stiffness, damping = np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, 3))
+    thrust = np.zeros((rows, 2))
     meshes, placed = [], {}
     facts = []
     h = ice.thickness
@@ -239,6 +252,9 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
             meshes.append(mesh)
             surface_id[k] = mesh.id
             surface_lo[k], surface_hi[k] = pts.min(axis=0), pts.max(axis=0)
+        headings[k] = heading(s)
+        if s.dynamics is not None:
+            inv_mass[k], stiffness[k], damping[k], thrust[k] = dynamics_arrays(s.dynamics)
         t, p, ext, turned = motion_table(s, case.water.level, case.run.duration)
         times.extend(t)
         positions.extend(p)
@@ -262,7 +278,8 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
             crush_iso[k] = (case.contact.crushing_cr, width)
         facts.append({"name": names[k], "kind": s.kind, "effective_modulus": e_star, "contact_k": k_lin[k],
                       "waterline_width": width, "crushing_pressure": p_c[k], "friction": mu[k],
-                      "reference_point": ref0.tolist()})
+                      "reference_point": ref0.tolist(),
+                      **({"dynamics": dynamics_facts(s.dynamics)} if s.dynamics is not None else {})})
     if not times:
         times, positions, turns, offsets = [0.0], [np.zeros(3)], [0.0], [0, 1]
 
@@ -277,11 +294,54 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
         moment_offset=v3(moment_offset), contact_k=f32(k_lin), hertz_k=f32(k_hertz), friction=f32(mu),
         crush_pressure=f32(p_c), crush_iso=wp.array(crush_iso.astype(np.float32), dtype=wp.vec2, device=device),
         surface_id=wp.array(surface_id, dtype=wp.uint64, device=device), surface_lo=v3(surface_lo),
-        surface_hi=v3(surface_hi), surfaces=meshes,
+        surface_hi=v3(surface_hi), heading=v3(headings), dynamics_inv_mass=v3(inv_mass),
+        dynamics_stiffness=v3(stiffness), dynamics_damping=v3(damping),
+        dynamics_thrust=wp.array(thrust.astype(np.float32), dtype=wp.vec2, device=device), surfaces=meshes,
         host={"facts": facts, "surfaces": placed, "times": np.asarray(times), "positions": np.asarray(positions),
               "offsets": np.asarray(offsets), "turns": np.asarray(turns), "extrapolate": extrapolate, "ramp": ramp,
-              "contact_k": k_lin},
+              "contact_k": k_lin, "headings": headings,
+              "dynamic": [s.dynamics is not None for s in structures],
+              "initial_velocity": [np.asarray(s.dynamics.per_axis("initial_velocity")) @ frame_axes_at(heading(s))
+                                   if s.dynamics is not None else np.zeros(3) for s in structures]},
     )
+
+
+def dynamics_arrays(d) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(1/m, k, c, (T_B, v_ow)) per frame axis of [structure.dynamics] `d` (0 on the axes that do not move)."""
+    m, k, zeta = (np.asarray(d.per_axis(key)) for key in ("mass", "stiffness", "damping_ratio"))
+    moving = m > 0.0
+    inv_mass = np.where(moving, 1.0 / np.where(moving, m, 1.0), 0.0)
+    damping = 2.0 * zeta * np.sqrt(k * m)
+    return inv_mass, k, damping, np.array([d.bollard_pull, d.open_water_speed or 0.0])
+
+
+def dynamics_facts(d) -> dict:
+    """Natural frequencies and damping of a moving structure's axes, for model_info.json."""
+    m, k = np.asarray(d.per_axis("mass")), np.asarray(d.per_axis("stiffness"))
+    out = {"axes": list(d.axes), "mass": m.tolist(), "stiffness": k.tolist(),
+           "natural_frequency": [math.sqrt(kk / mm) / (2.0 * math.pi) if mm > 0 and kk > 0 else 0.0
+                                 for kk, mm in zip(k, m)],
+           "damping_ratio": list(d.per_axis("damping_ratio"))}
+    if d.bollard_pull > 0.0:
+        out.update(bollard_pull=d.bollard_pull, open_water_speed=d.open_water_speed)
+    return out
+
+
+def net_thrust(u, bollard_pull: float, open_water_speed: float):
+    """A ship's net thrust at speed u [N]: T_B (1 - u/(3 v_ow) - 2/3 (u/v_ow)^2) (Juva and Riska 2002, the
+    Finnish-Swedish ice class rules' form; the open-water resistance is in it: 0 at u = v_ow)."""
+    r = np.asarray(u, float) / open_water_speed
+    return bollard_pull * (1.0 - r / 3.0 - 2.0 / 3.0 * r * r)
+
+
+def frame_axes_at(along: np.ndarray) -> np.ndarray:
+    """(3, 3) rows: the along (horizontal unit `along`), across (to its left) and vertical axes."""
+    return np.array([along, [-along[1], along[0], 0.0], [0.0, 0.0, 1.0]])
+
+
+def frame_axes(structures: StructureModel, k: int, turned: float) -> np.ndarray:
+    """Structure k's frame axes (frame_axes_at) once it has turned by `turned` [rad] from its first heading."""
+    return frame_axes_at(turn_z(structures.host["headings"][k], turned))
 
 
 def host_turn(structures: StructureModel, k: int, t: float) -> float:
@@ -300,8 +360,11 @@ def turn_z(v: np.ndarray, angle: float) -> np.ndarray:
     return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], axis=-1)
 
 
-def host_position(structures: StructureModel, k: int, t: float) -> np.ndarray:
-    """Reference-point position of structure k at time t [m] (the same rule as the device kernel)."""
+def host_position(structures: StructureModel, k: int, t: float, displacement=None) -> np.ndarray:
+    """Reference-point position of structure k at time t [m] (the same rule as the device kernel): its path
+    point, plus a moving structure's `displacement` from it [m] (State.structure_q, a world vector)."""
+    if displacement is not None:
+        return host_position(structures, k, t) + np.asarray(displacement, float)
     h = structures.host
     lo, hi = h["offsets"][k], h["offsets"][k + 1]
     times, pos = h["times"][lo:hi], h["positions"][lo:hi]
@@ -314,5 +377,6 @@ def host_position(structures: StructureModel, k: int, t: float) -> np.ndarray:
 
 
 __all__ = ["StructureModel", "build_structures", "crushing_pressure", "host_position", "host_turn", "turn_z",
+           "dynamics_arrays", "frame_axes", "net_thrust",
            "initial_heading_deg", "iso_crushing_pressure", "effective_modulus",
            "structure_surface", "SPHERE", "PLANE", "CYLINDER", "CONE", "SURFACE", "KIND_CODES"]

@@ -9,7 +9,7 @@ import math
 import warp as wp
 
 from ..forces.environment import Environment, environment_force, environment_params, ramp
-from ..forces.structures import accumulate_load
+from ..forces.structures import accumulate_load, move_structure
 from ..sim.model import Model, State
 from .clock import advance, clock_time
 
@@ -95,23 +95,45 @@ def end_step_kernel(
     structure_count: int,
     structure_f: wp.array(dtype=wp.vec3),
     structure_m: wp.array(dtype=wp.vec3),
+    structure_v: wp.array(dtype=wp.vec3),
+    structure_turn: wp.array(dtype=wp.vec4),
+    heading: wp.array(dtype=wp.vec3),
+    inv_mass: wp.array(dtype=wp.vec3),
+    stiffness: wp.array(dtype=wp.vec3),
+    damping: wp.array(dtype=wp.vec3),
+    thrust: wp.array(dtype=wp.vec2),
     dt: wp.float64,
     # Out:
     f_sum: wp.array(dtype=wp.vec3),
     m_sum: wp.array(dtype=wp.vec3),
     f_max: wp.array(dtype=wp.vec3),
+    structure_q: wp.array(dtype=wp.vec3),
+    structure_qdot: wp.array(dtype=wp.vec3),
     clock: wp.array(dtype=wp.float64),
 ):
-    """The step's single-thread tail, one launch: the structures' loads into the recorder's sums, then the
-    clock advance (last: every kernel of the step has read the step's time)."""
+    """The step's single-thread tail, one launch: the structures' loads into the recorder's sums, the moving
+    structures a step on under them, then the clock advance (last: every kernel of the step has read the
+    step's time)."""
     for k in range(structure_count):
         accumulate_load(k, structure_f, structure_m, f_sum, m_sum, f_max)
+        move_structure(k, wp.float32(dt), structure_f, structure_v, structure_turn, heading, inv_mass, stiffness,
+                       damping, thrust, structure_q, structure_qdot)
     advance(clock, dt)
 
 
 def end_step(model: Model, state: State, dt: float) -> None:
-    """Record the structures' loads of the step and advance the device clock (the step's last launch)."""
-    count = model.structures.count if model.structures is not None else 0
+    """Record the structures' loads of the step, move the structures that move under them, and advance the
+    device clock (the step's last launch)."""
+    st = model.structures
+    count = st.count if st is not None else 0
+    if st is not None:
+        dyn = [st.heading, st.dynamics_inv_mass, st.dynamics_stiffness, st.dynamics_damping, st.dynamics_thrust]
+    else:  # no structures: the loop is empty, any arrays of the right types do
+        dyn = [state.structure_f] * 4 + [wp.zeros(1, dtype=wp.vec2, device=state.clock.device)]
     wp.launch(end_step_kernel, dim=1, device=state.clock.device,
-              inputs=[count, state.structure_f, state.structure_m, float(dt)],
-              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.clock])
+              inputs=[count, state.structure_f, state.structure_m, state.structure_v, state.structure_turn, *dyn,
+                      float(dt)],
+              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.structure_q,
+                       state.structure_qdot, state.clock])
+
+

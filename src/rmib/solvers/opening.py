@@ -30,6 +30,9 @@ class StepOpening:
     path_turn: wp.array(dtype=float)
     path_extrapolate: wp.array(dtype=wp.int32)
     ramp_time: wp.array(dtype=float)
+    heading: wp.array(dtype=wp.vec3)
+    structure_q: wp.array(dtype=wp.vec3)
+    structure_qdot: wp.array(dtype=wp.vec3)
     structure_x: wp.array(dtype=wp.vec3)
     structure_v: wp.array(dtype=wp.vec3)
     structure_turn: wp.array(dtype=wp.vec4)
@@ -46,8 +49,8 @@ def open_step(i: int, s: StepOpening):
     if i == 0:
         for k in range(s.structure_count):
             place_structure(k, s.clock, s.path_offsets, s.path_time, s.path_position, s.path_turn,
-                            s.path_extrapolate, s.ramp_time, s.structure_x, s.structure_v, s.structure_turn,
-                            s.structure_f, s.structure_m)
+                            s.path_extrapolate, s.ramp_time, s.heading, s.structure_q, s.structure_qdot,
+                            s.structure_x, s.structure_v, s.structure_turn, s.structure_f, s.structure_m)
 
 
 def step_opening(model: Model, state: State) -> StepOpening:
@@ -61,6 +64,7 @@ def step_opening(model: Model, state: State) -> StepOpening:
     if s.structure_count:
         s.path_offsets, s.path_time, s.path_position = st.path_offsets, st.path_time, st.path_position
         s.path_turn, s.path_extrapolate, s.ramp_time = st.path_turn, st.path_extrapolate, st.ramp_time
+        s.heading, s.structure_q, s.structure_qdot = st.heading, state.structure_q, state.structure_qdot
         s.structure_x, s.structure_v, s.structure_turn = state.structure_x, state.structure_v, state.structure_turn
         s.structure_f, s.structure_m = state.structure_f, state.structure_m
     return s

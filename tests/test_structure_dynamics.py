@@ -1,0 +1,216 @@
+"""Structures that move under their ice load ([structure.dynamics]): the kernel against its numpy oracle,
+the analytic damped oscillator, a ship's open-water acceleration to its open-water speed, momentum
+exchanged with the ice, restart and bad input (docs/structures.md, 'Structures that move')."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+from rich.console import Console
+from scipy.integrate import solve_ivp
+
+from rmib import CaseError, Simulation, load_case, run_case
+from rmib.io.checkpoint import restore_simulation, write_checkpoint
+from rmib.sim.structures import net_thrust
+
+try:
+    from tests.reference.contacts import structure_motion_step
+except ImportError:  # pragma: no cover
+    from reference.contacts import structure_motion_step
+
+SMALL = {"mesh.width": 6, "mesh.height": 4, "mesh.origin": [0, 0], "mesh.refine": [], "mesh.spacing": 1.0, "load": []}
+
+
+def far_cylinder(dynamics: dict, **structure) -> dict:
+    """A small sheet and a cylinder 25 m from it that never touches it: the structure alone."""
+    return {**SMALL, "structure": {"kind": "cylinder", "radius": 2.0, "center": [30.0, 2.0], "velocity": 0.0,
+                                   "dynamics": dynamics, **structure}}
+
+
+def test_motion_kernel_is_the_oracle(device):
+    """Random loads, displacements, velocities, turned frames, per-axis masses, springs, dashpots and thrust:
+    the device step equals the float64 oracle (float32 tolerance), and a rigid structure is left alone."""
+    import warp as wp
+
+    from rmib.forces.structures import move_structure
+
+    @wp.kernel
+    def one_step(dt: float, f: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), turn: wp.array(dtype=wp.vec4),
+                 heading: wp.array(dtype=wp.vec3), w: wp.array(dtype=wp.vec3), k: wp.array(dtype=wp.vec3),
+                 c: wp.array(dtype=wp.vec3), thrust: wp.array(dtype=wp.vec2), q: wp.array(dtype=wp.vec3),
+                 qdot: wp.array(dtype=wp.vec3)):
+        move_structure(wp.tid(), dt, f, v, turn, heading, w, k, c, thrust, q, qdot)
+
+    rng = np.random.default_rng(5)
+    n, dt = 64, 1e-3
+    angle = rng.uniform(-np.pi, np.pi, n)
+    heading_angle = rng.uniform(-np.pi, np.pi, n)
+    heading = np.stack([np.cos(heading_angle), np.sin(heading_angle), np.zeros(n)], axis=1)
+    mass = rng.uniform(1e4, 1e6, (n, 3))
+    inv_mass = np.where(rng.random((n, 3)) < 0.3, 0.0, 1.0 / mass)
+    inv_mass[:4] = 0.0  # rigid structures
+    stiffness = np.where(rng.random((n, 3)) < 0.4, 0.0, rng.uniform(1e5, 1e8, (n, 3)))
+    damping = rng.uniform(0.0, 1e6, (n, 3))
+    thrust = np.stack([np.where(rng.random(n) < 0.5, rng.uniform(1e5, 2e6, n), 0.0), rng.uniform(2, 8, n)], axis=1)
+    load, v_ref = rng.normal(0, 5e5, (n, 3)), rng.normal(0, 2.0, (n, 3))
+    q, qdot = rng.normal(0, 0.5, (n, 3)), rng.normal(0, 1.0, (n, 3))
+    turn = np.stack([angle, np.zeros(n), np.cos(angle), np.sin(angle)], axis=1)
+    arr = lambda a, t=wp.vec3: wp.array(np.asarray(a, np.float32), dtype=t, device=device)  # noqa: E731
+    q_d, qdot_d = arr(q), arr(qdot)
+    wp.launch(one_step, dim=n, device=device,
+              inputs=[dt, arr(load), arr(v_ref), arr(turn, wp.vec4), arr(heading), arr(inv_mass), arr(stiffness),
+                      arr(damping), arr(thrust, wp.vec2), q_d, qdot_d])
+    q32, qdot32 = (a.astype(np.float64) for a in (np.float32(q), np.float32(qdot)))
+    for i in range(n):
+        f32 = lambda a: np.float32(a).astype(np.float64)  # noqa: E731
+        q_ref, qdot_ref = structure_motion_step(
+            q32[i], qdot32[i], f32(load[i]), f32(v_ref[i]), f32(heading[i]), angle[i], f32(inv_mass[i]),
+            f32(stiffness[i]), f32(damping[i]), f32(thrust[i]), dt)
+        scale = 1.0 + np.abs(qdot_ref).max()
+        np.testing.assert_allclose(qdot_d.numpy()[i], qdot_ref, atol=2e-5 * scale, err_msg=f"structure {i}")
+        np.testing.assert_allclose(q_d.numpy()[i], q_ref, atol=2e-5 * (1.0 + np.abs(q_ref).max()))
+    np.testing.assert_array_equal(qdot_d.numpy()[:4], np.float32(qdot[:4]))  # rigid: untouched
+    np.testing.assert_array_equal(q_d.numpy()[:4], np.float32(q[:4]))
+
+
+def test_free_vibration_is_the_damped_oscillator(tmp_path):
+    """A structure on springs, set moving and left alone, is the damped oscillator on each axis
+    (q = v0/w_d e^(-zeta w t) sin w_d t), in the frame of its heading; loads.csv and summary.json carry it."""
+    m, zeta = (2.0e5, 5.0e5), 0.05
+    k = (8.0e6, 2.0e6)  # f_n = 1.007 Hz along, 0.318 Hz across
+    v0 = (0.3, -0.2)
+    heading = 30.0
+    case = load_case(None, {**far_cylinder({"axes": ["along", "across"], "mass": [m[0], m[1], 1.0],
+                                            "stiffness": [k[0], k[1], 0.0], "damping_ratio": zeta,
+                                            "initial_velocity": [v0[0], v0[1], 0.0]}, heading_deg=heading),
+                            "run.duration": 1.5, "run.load_interval": 0.01})
+    run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
+    with open(tmp_path / "loads.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["time"]) for r in rows])
+    d = np.radians(heading)
+    along, across = np.array([np.cos(d), np.sin(d)]), np.array([-np.sin(d), np.cos(d)])
+    for axis, mm, kk, vv, e in (("along", m[0], k[0], v0[0], along), ("across", m[1], k[1], v0[1], across)):
+        w = math.sqrt(kk / mm)
+        wd = w * math.sqrt(1.0 - zeta**2)
+        expected = vv / wd * np.exp(-zeta * w * t) * np.sin(wd * t)
+        q = np.array([float(r[f"displacement_{axis}"]) for r in rows])
+        # Symplectic Euler at w dt ~ 3e-4 is exact to far less; what is left is q summed in float32.
+        np.testing.assert_allclose(q, expected, atol=1e-3 * abs(vv) / wd)
+        xy = np.array([[float(r["x"]) - 30.0, float(r["y"]) - 2.0] for r in rows])
+        np.testing.assert_allclose(xy @ e, expected, atol=1e-3 * abs(vv) / wd)
+    motion = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["motion"]
+    assert set(motion) == {"along", "across"}
+    assert motion["along"]["displacement_peak"] == pytest.approx(
+        float(np.abs([float(r["displacement_along"]) for r in rows]).max()))
+
+
+def test_ship_in_open_water_makes_its_open_water_speed(tmp_path):
+    """A ship under its net thrust alone (no ice) accelerates as m u' = T_net(u) from rest towards v_ow, and
+    its track follows its heading through a turn (the path point stays; the frame turns 30 deg/s)."""
+    m, t_b, v_ow = 1.0e5, 1.0e6, 5.0
+    case = load_case(None, {**far_cylinder({"mass": m, "bollard_pull": t_b, "open_water_speed": v_ow},
+                                           path=[[0.0, 30.0, 2.0, 0.0, 0.0], [1.5, 30.0, 2.0, 0.0, 45.0]]),
+                            "run.duration": 1.5, "run.load_interval": 0.01})
+    run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
+    with open(tmp_path / "loads.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["time"]) for r in rows])
+    ode = solve_ivp(lambda _, u: net_thrust(u, t_b, v_ow) / m, (0.0, 1.5), [0.0], dense_output=True,
+                    rtol=1e-10, atol=1e-12)
+    u = ode.sol(t)[0]
+    assert u[-1] > 0.8 * v_ow  # it gets near its open-water speed
+    np.testing.assert_allclose([float(r["velocity_along"]) for r in rows], u, atol=2e-3 * v_ow)
+    # No sway: the velocity lies along the frame of the step's start, one step (w dt) behind the row's.
+    omega, dt = math.radians(30.0), case_dt(tmp_path)
+    np.testing.assert_array_less(np.abs([float(r["velocity_across"]) for r in rows]), 1.01 * u * omega * dt + 1e-9)
+    # The track: the integral of u along the turning heading (30 deg/s), on a fine grid.
+    fine = np.linspace(0.0, t[-1], 20001)
+    speed = ode.sol(fine)[0]
+    a = np.radians(30.0 * fine)
+    track = np.stack([np.cumsum(speed * np.cos(a)), np.cumsum(speed * np.sin(a))], axis=1) * (fine[1] - fine[0])
+    xy = np.array([[float(rows[-1]["x"]) - 30.0, float(rows[-1]["y"]) - 2.0]])
+    np.testing.assert_allclose(xy[0], track[-1], atol=2e-3 * np.linalg.norm(track[-1]))
+    assert float(rows[-1]["heading_deg"]) == pytest.approx(30.0 * t[-1], abs=1e-3)
+
+
+def case_dt(run_dir) -> float:
+    return json.loads((run_dir / "summary.json").read_text())["dt"]
+
+
+def test_momentum_is_exchanged_with_the_ice():
+    """A dry, weightless floe drifting onto a free cylinder (it moves on every axis, no spring): the ice's
+    momentum plus the structure's is conserved to round-off while they push each other apart."""
+    sim = Simulation("default", device="cpu", overrides=[
+        "water.enabled=false", "run.gravity=0", "run.viscous_damping=0", "bond.breakable=false", "load=[]",
+        "mesh.refine=[]", "mesh.width=6", "mesh.height=4", "mesh.origin=[0,0]", "mesh.spacing=1.0",
+        "ice.initial_velocity=[0.5,0.0]", "contact.detection=none",
+        "structure={kind='cylinder', radius=2.0, center=[8.3,2.3], velocity=0.0, length_below=1.0, "
+        "length_above=1.0, dynamics={axes=['along','across','vertical'], mass=3000.0}}"])
+    m = sim.model.host["mass"][:, None]
+    big_m = 3000.0
+
+    def momentum():
+        return (m * sim.velocities).sum(axis=0) + big_m * sim.structure_displacements()[1][0]
+
+    p0 = momentum()
+    sim.step(8000)
+    q, qdot = sim.structure_displacements()
+    assert qdot[0, 0] > 0.05  # the ice pushed it along
+    assert sim.structure_loads()[0, 0] != 0.0 or q[0, 0] > 0.0
+    scale = float((m * np.abs(sim.velocities)).sum() + big_m * np.abs(qdot).sum())
+    assert np.abs(momentum() - p0).max() / scale < 1e-5
+    np.testing.assert_allclose(sim.structure_positions()[0], [8.3, 2.3, 0.0] + q[0], atol=1e-6)
+
+
+def test_restart_of_a_moving_structure_is_bit_identical(tmp_path):
+    """A small bow under thrust breaking through a floe: the restart continues bit for bit (its
+    displacement and velocity are State and live in the checkpoint)."""
+    case = load_case(None, {**SMALL, "mesh.width": 8, "mesh.height": 6, "structure": {
+        "kind": "wedge_bow", "width": 3.0, "length_below": 1.0, "length_above": 1.0, "parallel_length": 2.0,
+        "entrance_deg": 30.0, "center": [4.0, -0.3], "heading_deg": 90.0, "velocity": 0.0,
+        "dynamics": {"mass": 2.0e4, "bollard_pull": 2.0e4, "open_water_speed": 3.0, "initial_velocity": 1.0}}})
+    straight = Simulation(case, device="cpu")
+    straight.step(700)
+    assert straight.broken_bond_count > 0
+    assert straight.state.structure_f_sum.numpy()[0, 1] < 0.0  # the ice pushed back
+    first = Simulation(case, device="cpu")
+    first.step(350)
+    second = restore_simulation(write_checkpoint(tmp_path / "c.h5", first))
+    second.step(350)
+    a, b = straight.state.numpy(), second.state.numpy()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+
+
+def test_too_light_a_structure_stops_with_its_cause():
+    """A structure far too light for the contact stiffness (1 g on a spring, kicked harder at each return to
+    the ice) blows up: the run stops naming its mass."""
+    from rmib import InstabilityError
+
+    sim = Simulation(load_case(None, {**SMALL, "structure": {
+        "kind": "cylinder", "radius": 2.0, "center": [3.0, -2.53], "heading_deg": 90.0, "velocity": 0.2,
+        "length_below": 1.0, "length_above": 1.0, "dynamics": {"mass": 1e-3, "stiffness": 1e4}}}), device="cpu")
+    with pytest.raises(InstabilityError, match=r"structure 'cylinder' moves at .* structure.dynamics.mass = 0.001"):
+        sim.advance(0.3)
+
+
+@pytest.mark.parametrize("dynamics, message", [
+    ({"mass": 1e5, "axes": []}, r"structure.dynamics.axes = \[\]: give each"),
+    ({"mass": 1e5, "axes": ["along", "along"]}, "at most once"),
+    ({"mass": -1.0}, "structure.0.dynamics.mass|structure.dynamics.mass"),
+    ({"mass": 1e5, "stiffness": [1e6, 1e6, 0.0]}, r"structure.dynamics.stiffness = \(1000000.0, 1000000.0, 0.0\): "
+                                                   "axis 'across' does not move"),
+    ({"mass": 1e5, "axes": ["across"], "initial_velocity": 1.0}, "initial_velocity = 1.0: axis 'along' does not move"),
+    ({"mass": 1e5, "damping_ratio": [0.1, 0.0, 0.0]}, "axis 'along' has no spring"),
+    ({"mass": 1e5, "axes": ["across"], "bollard_pull": 1e6, "open_water_speed": 5.0}, "add 'along' to axes"),
+    ({"mass": 1e5, "bollard_pull": 1e6}, "open_water_speed: missing"),
+    ({"mass": 1e5, "open_water_speed": 5.0}, "only used with a bollard_pull"),
+])
+def test_bad_dynamics_input_is_named(dynamics, message):
+    with pytest.raises(CaseError, match=message):
+        load_case(None, far_cylinder(dynamics))
