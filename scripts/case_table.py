@@ -17,7 +17,7 @@ import numpy as np
 
 from rmib.analysis.loads import breaking_summary, load_cycles
 from rmib.analysis.crushing import crushing_envelope
-from rmib.analysis.resistance import lindqvist_resistance, wedge_bow_length
+from rmib.analysis.resistance import attainable_speed, lindqvist_resistance, net_thrust, wedge_bow_length
 from rmib.analysis.rideup import iso_load_band, ride_up_history
 from rmib.config import Case, build_case
 from rmib.io.results import RunDir, RunDirError
@@ -61,6 +61,8 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
         out += ride_up_rows(rd, case, k, cyc, t[start:], h[start:], friction)
     elif kind == "cone":
         out += cone_rows(case, k, cyc, friction)
+    elif kind == "wedge_bow" and case.structure[k].dynamics is not None:
+        out += transit_rows(case, k, L, h, start)
     elif kind == "wedge_bow":
         out += resistance_rows(case, k, t, h, start)
     elif kind == "mesh":
@@ -181,6 +183,52 @@ def resistance_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int
              f"at {speed:.2f} m/s: {r.breaking / 1e3:.1f} kN), {mean / (r.breaking + r.submersion_dynamic):.2f} x "
              f"that plus the submersion of the modelled {length:.1f} m ({r.submersion_dynamic / 1e3:.1f} kN); "
              f"psi {r.normal_angle_deg:.1f} deg, mu {mu:.2f}")]
+
+
+def transit_rows(case: Case, k: int, loads: dict, h: np.ndarray, start: int) -> list[tuple[str, str]]:
+    """A wedge bow under its own thrust ([structure.dynamics] with a bollard pull): its speed and H once its
+    shoulders are in the ice, against Lindqvist's resistance at that speed and the speed at which the net
+    thrust meets his resistance (analysis.resistance.attainable_speed)."""
+    bow, ice, dyn = case.structure[k], case.ice, case.structure[k].dynamics
+    if dyn.bollard_pull <= 0.0 or "velocity_along" not in loads or not case.water.enabled or case.run.gravity <= 0:
+        return []
+    t, u, q = loads["time"], loads["velocity_along"], loads["displacement_along"]
+    mu = bow.friction if bow.friction is not None else case.contact.ice_structure_friction
+    entrance = 0.5 * bow.width / math.tan(math.radians(bow.entrance_deg))
+    length = wedge_bow_length(bow.width, bow.length_below, bow.slope_deg, bow.entrance_deg, bow.parallel_length)
+
+    def resistance(v):
+        return lindqvist_resistance(thickness=ice.thickness, flexural_strength=ice.flexural_strength,
+                                    youngs_modulus=ice.youngs_modulus, poisson_ratio=ice.poisson_ratio,
+                                    beam=bow.width, draft=bow.length_below, length=length, stem_deg=bow.slope_deg,
+                                    entrance_deg=bow.entrance_deg, speed=v, friction=mu,
+                                    water_density=case.water.density, ice_density=ice.density,
+                                    gravity=case.run.gravity)
+
+    v_b = attainable_speed(dyn.bollard_pull, dyn.open_water_speed, lambda v: resistance(v).breaking)
+    v_t = attainable_speed(dyn.bollard_pull, dyn.open_water_speed, lambda v: resistance(v).total)
+    full = (q >= q[start] + entrance) & (np.arange(len(t)) >= start)  # the shoulders have reached the ice edge
+    out = [("speed in the ice", f"{u[start]:.2f} m/s at first contact; per 5 s: " + "; ".join(
+        f"{a:.0f}-{a + 5:.0f} s: {u[(t >= a) & (t < a + 5)].mean():.2f}" for a in np.arange(0.0, t[-1], 5.0)
+        if np.any((t >= a) & (t < a + 5))))]
+    if not np.any(full):
+        return out + [("speed against Lindqvist", f"the shoulders ({entrance:.1f} m behind the stem) did not reach "
+                                                   f"the ice edge")]
+    # The settled part: the second half of the time with the shoulders in the ice.
+    first = int(np.argmax(full))
+    settled = np.arange(len(t)) >= first + (len(t) - first) // 2
+    speed, mean_h = float(u[settled].mean()), float(h[settled].mean())
+    r = resistance(speed)
+    fmt = lambda v: f"{v:.2f} m/s" if v is not None else "none (stuck: it rams)"  # noqa: E731
+    return out + [
+        ("settled speed against Lindqvist",
+         f"{speed:.2f} m/s (std {u[settled].std():.2f}) from {t[settled][0]:.1f} s; net thrust there "
+         f"{net_thrust(speed, dyn.bollard_pull, dyn.open_water_speed) / 1e3:.1f} kN of T_B "
+         f"{dyn.bollard_pull / 1e3:.0f} kN (v_ow {dyn.open_water_speed:g} m/s); Lindqvist's resistance meets it "
+         f"at {fmt(v_b)} (crushing + bending) or {fmt(v_t)} (plus the submersion of the modelled {length:.1f} m)"),
+        ("settled H against Lindqvist",
+         f"{mean_h / 1e3:.1f} kN = {mean_h / r.breaking:.2f} x his breaking resistance at {speed:.2f} m/s "
+         f"({r.breaking / 1e3:.1f} kN), {mean_h / r.total:.2f} x with the submersion ({r.total / 1e3:.1f} kN)")]
 
 
 def approach_drift(case: Case, s) -> float:

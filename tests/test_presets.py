@@ -25,8 +25,9 @@ STRUCTURE_PRESETS = ["sphere_bow", "sphere_bow_deep", "inclined_plane", "vertica
 CRUSHING = {"sphere_bow", "sphere_bow_deep", "vertical_cylinder", "broken_ice", "drifting_ice"}
 # Floe fields (150 x 100 m): the sphere_bow bow pushed into one; one drifting onto the fixed cylinder.
 BROKEN_ICE = ["broken_ice", "drifting_ice"]
-# A ship's wedge bow (a triangulated surface) through the thesis' field at 1 m/s for 40 s.
-SHIP = ["ship_bow"]
+# A ship's wedge bow (a triangulated surface) through the thesis' field at 1 m/s for 40 s, and the same bow
+# under its own thrust (its speed a result).
+SHIP = ["ship_bow", "ship_transit"]
 
 
 def test_presets_listed_and_valid():
@@ -41,6 +42,10 @@ def test_presets_listed_and_valid():
     ship = load_case("ship_bow")
     assert ship.mesh.width == 150.0 and ship.mesh.height == 300.0 and ship.structure[0].kind == "wedge_bow"
     assert ship.structure[0].velocity * ship.run.duration == 40.0 > load_case("ship_bow", quick=True).run.duration
+    transit = load_case("ship_transit").structure[0]
+    assert transit.velocity == 0.0 and transit.dynamics.bollard_pull > 0 and transit.dynamics.axes == ["along"]
+    assert {k: v for k, v in transit.model_dump().items() if k not in ("velocity", "dynamics")} == {
+        k: v for k, v in ship.structure[0].model_dump().items() if k not in ("velocity", "dynamics")}
     for p in BROKEN_ICE:
         full, quick = load_case(p), load_case(p, quick=True)
         assert full.mesh.floe_field is not None and full.run.duration == 70.0 > quick.run.duration
@@ -79,6 +84,11 @@ def test_quick_preset_runs(tmp_path, preset):
     with open(out / "loads.csv") as f:
         rows = list(csv.DictReader(f))
     assert {"time", "fx", "fy", "fz", "mx", "my", "mz"} <= set(rows[0])
+    if preset == "ship_transit":  # driven by its thrust: it makes way into the ice
+        speed = np.array([float(r["velocity_along"]) for r in rows])
+        assert float(rows[-1]["y"]) - float(rows[0]["y"]) > 5.0 and speed.min() > 0.5
+        touching = np.array([float(r["time"]) for r in rows]) >= loads["contact_start_time"]
+        assert loads["motion"]["along"]["velocity_mean"] == pytest.approx(speed[touching].mean(), rel=1e-6)
     fy = np.array([float(r["fy"]) for r in rows])
     # A pushed structure stays in contact; a drifting floe hits the fixed cylinder, is stopped and rebounds
     # (the current brings it back only slowly): a few load intervals per impact.

@@ -136,3 +136,23 @@ def test_ship_too_short_for_its_bow():
     # 0.7 * 10 - 15.59 - 11.79 + 13.5 < 0: the friction length in K would be negative
     with pytest.raises(ValueError, match=r"length=10\.0: too short for this bow"):
         run(length=10.0)
+
+
+def test_net_thrust_and_attainable_speed():
+    """Juva and Riska's net thrust: T_B at rest, 0 at the open-water speed; against a constant resistance R0
+    the attainable speed is the root of 2/3 r^2 + r/3 - (1 - R0/T_B) = 0; a resistance above the bollard
+    pull at rest leaves the ship stuck (None)."""
+    from rmib.analysis.resistance import attainable_speed, net_thrust
+
+    assert net_thrust(0.0, 2e5, 6.0) == 2e5
+    assert net_thrust(6.0, 2e5, 6.0) == pytest.approx(0.0, abs=1e-9)
+    r0 = 1.2e5
+    c = 1.0 - r0 / 2e5
+    r = (-1.0 / 3.0 + math.sqrt(1.0 / 9.0 + 8.0 / 3.0 * c)) / (4.0 / 3.0)
+    assert attainable_speed(2e5, 6.0, lambda v: r0) == pytest.approx(6.0 * r, rel=1e-9)
+    assert attainable_speed(2e5, 6.0, lambda v: 2.1e5) is None
+    # With Lindqvist's resistance, rising with speed: the thrust and the resistance meet there.
+    res = lambda v: run(speed=v).total  # noqa: E731
+    v = attainable_speed(3e6, 8.0, res)
+    assert 0.0 < v < 6.0
+    assert net_thrust(v, 3e6, 8.0) == pytest.approx(res(v), rel=1e-6)

@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 
 from rmib import CaseError, Simulation, load_case, run_case
 from rmib.io.checkpoint import restore_simulation, write_checkpoint
-from rmib.sim.structures import net_thrust
+from rmib.analysis.resistance import net_thrust
 
 try:
     from tests.reference.contacts import structure_motion_step

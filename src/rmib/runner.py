@@ -162,7 +162,8 @@ class Recorder:
             dynamics = self.sim.case.structure[k].dynamics
             if dynamics is not None:
                 stats["motion"] = motion_summary(t, np.array([[r[c] for c in MOTION_FIELDS] for r in rows]),
-                                                 dynamics.axes, start if len(touching) else 0)
+                                                 dynamics.axes, dynamics.per_axis("stiffness"),
+                                                 start if len(touching) else 0)
             out[name] = stats
         return out
 

@@ -73,12 +73,13 @@ def dominant_frequency(time: np.ndarray, signal: np.ndarray) -> float | None:
     return float(freq[1 + np.argmax(power[1:])])
 
 
-def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], start: int = 0) -> dict:
+def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], stiffness, start: int = 0) -> dict:
     """Per moving axis of a structure ([structure.dynamics]): the displacement from its path point (mean,
     standard deviation, largest |value| signed) and its rate (mean, mean over the second half: a ship's
     settled speed relative to its path), from row `start` on (the first contact; the runner gives 0 for a
-    run without any), and the dominant frequency of the displacement there. `motion`: rows of (displacement
-    along, across, vertical, then their rates)."""
+    run without any), and the dominant frequency there: of the displacement on a sprung axis (the
+    structure's vibration), of the velocity on a free one (a ship's speed fluctuating with the breaking).
+    `motion`: rows of (displacement along, across, vertical, then their rates); `stiffness` per axis [N/m]."""
     from ..config import AXES
 
     out = {}
@@ -91,7 +92,8 @@ def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], start:
         out[axis] = {"displacement_mean": float(q.mean()), "displacement_std": float(q.std()),
                      "displacement_peak": float(q[np.argmax(np.abs(q))]), "velocity_mean": float(qdot.mean()),
                      "velocity_mean_settled": float(qdot[len(qdot) // 2:].mean()),
-                     "dominant_frequency": dominant_frequency(t, q)}
+                     "velocity_std": float(qdot.std()),
+                     "dominant_frequency": dominant_frequency(t, q if stiffness[a] > 0.0 else qdot)}
     return out
 
 

@@ -24,7 +24,10 @@ with every input stated was found, so the tests check hand-computed values and l
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
+
+from scipy.optimize import brentq
 
 
 @dataclass(frozen=True)
@@ -119,4 +122,23 @@ def wedge_bow_length(beam: float, draft: float, stem_deg: float, entrance_deg: f
             + parallel_length)
 
 
-__all__ = ["LindqvistResistance", "lindqvist_resistance", "wedge_bow_length"]
+def net_thrust(speed, bollard_pull: float, open_water_speed: float):
+    """A ship's net thrust at `speed` u [N] (numbers or arrays): T_B (1 - u/(3 v_ow) - 2/3 (u/v_ow)^2), the
+    bollard pull T_B less the open-water resistance, 0 at the open-water speed v_ow (Juva and Riska 2002, the
+    form of the Finnish-Swedish ice class rules). The device kernel (forces.structures.move_structure) uses
+    the same formula."""
+    r = speed / open_water_speed
+    return bollard_pull * (1.0 - r / 3.0 - 2.0 / 3.0 * r * r)
+
+
+def attainable_speed(bollard_pull: float, open_water_speed: float, resistance: Callable[[float], float]) -> float | None:
+    """The speed [m/s] at which the net thrust equals the ice `resistance(v)` [N] (a ship's speed in level
+    ice), between 0 and the open-water speed; None if the resistance at rest already exceeds the bollard pull
+    (the ship is stuck: it rams)."""
+    gap = lambda v: net_thrust(v, bollard_pull, open_water_speed) - resistance(v)  # noqa: E731
+    if gap(0.0) <= 0.0:
+        return None
+    return float(brentq(gap, 0.0, open_water_speed, xtol=1e-9))
+
+
+__all__ = ["LindqvistResistance", "attainable_speed", "lindqvist_resistance", "net_thrust", "wedge_bow_length"]

@@ -327,13 +327,6 @@ def dynamics_facts(d) -> dict:
     return out
 
 
-def net_thrust(u, bollard_pull: float, open_water_speed: float):
-    """A ship's net thrust at speed u [N]: T_B (1 - u/(3 v_ow) - 2/3 (u/v_ow)^2) (Juva and Riska 2002, the
-    Finnish-Swedish ice class rules' form; the open-water resistance is in it: 0 at u = v_ow)."""
-    r = np.asarray(u, float) / open_water_speed
-    return bollard_pull * (1.0 - r / 3.0 - 2.0 / 3.0 * r * r)
-
-
 def frame_axes_at(along: np.ndarray) -> np.ndarray:
     """(3, 3) rows: the along (horizontal unit `along`), across (to its left) and vertical axes."""
     return np.array([along, [-along[1], along[0], 0.0], [0.0, 0.0, 1.0]])
@@ -377,6 +370,6 @@ def host_position(structures: StructureModel, k: int, t: float, displacement=Non
 
 
 __all__ = ["StructureModel", "build_structures", "crushing_pressure", "host_position", "host_turn", "turn_z",
-           "dynamics_arrays", "frame_axes", "net_thrust",
+           "dynamics_arrays", "frame_axes", "frame_axes_at",
            "initial_heading_deg", "iso_crushing_pressure", "effective_modulus",
            "structure_surface", "SPHERE", "PLANE", "CYLINDER", "CONE", "SURFACE", "KIND_CODES"]

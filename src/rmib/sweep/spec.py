@@ -40,8 +40,8 @@ Ref = Union[float, str, list[Union[float, str]]]
 class Reference(_Model):
     """Analytic reference drawn in the plots and added to the table (columns `iso.*` or `lindqvist.*`)."""
 
-    kind: Literal["iso_inclined_plane", "lindqvist"] = "iso_inclined_plane"
-    "'iso_inclined_plane': ISO 19906 / Croasdale 2D breaking load on an inclined plane (physics.md §7.2); 'lindqvist': Lindqvist's level-ice resistance of a wedge bow (rmib.analysis.resistance)."
+    kind: Literal["iso_inclined_plane", "lindqvist", "lindqvist_speed"] = "iso_inclined_plane"
+    "'iso_inclined_plane': ISO 19906 / Croasdale 2D breaking load on an inclined plane (physics.md §7.2); 'lindqvist': Lindqvist's level-ice resistance of a wedge bow (rmib.analysis.resistance); 'lindqvist_speed': the speed at which a ship's net thrust meets that resistance (drawn on velocity metrics)."
     thickness: Ref = "ice.thickness"
     "Ice thickness [m]: a number, a case key, or a list of them (the first one the case has wins)."
     slope_deg: Ref = "structure.slope_deg"
@@ -58,6 +58,10 @@ class Reference(_Model):
     "'lindqvist': the wedge bow's parallel body at the keel [m] (with the bow, its waterline length)."
     speed: Ref = "structure.velocity"
     "'lindqvist': ship speed [m/s]."
+    bollard_pull: Ref = "structure.dynamics.bollard_pull"
+    "'lindqvist_speed': the ship's bollard pull [N]."
+    open_water_speed: Ref = "structure.dynamics.open_water_speed"
+    "'lindqvist_speed': its open-water speed [m/s]."
 
 
 class Plot(_Model):

@@ -105,12 +105,31 @@ def _lookup(case: dict | None, spec) -> float | None:
 REFERENCE_COLUMNS = {
     "iso_inclined_plane": ("iso.vertical", "iso.horizontal_2d", "iso.horizontal_iso", "iso.xi"),
     "lindqvist": ("lindqvist.crushing", "lindqvist.bending", "lindqvist.breaking", "lindqvist.total"),
+    "lindqvist_speed": ("lindqvist.speed_breaking", "lindqvist.speed_total"),
 }
 REFERENCE_CURVES = {
     "iso_inclined_plane": (("iso.horizontal_2d", "ISO 19906 2D (xi V w)"), ("iso.horizontal_iso", "ISO 3D-edge bound")),
     "lindqvist": (("lindqvist.breaking", "Lindqvist breaking (R_c + R_b)"),
                   ("lindqvist.total", "Lindqvist + submersion (modelled length)")),
+    "lindqvist_speed": (("lindqvist.speed_breaking", "net thrust = Lindqvist breaking (R_c + R_b)"),
+                        ("lindqvist.speed_total", "net thrust = Lindqvist + submersion (modelled length)")),
 }
+
+
+def _speed(metric: str) -> bool:
+    """A structure's velocity (motion.<axis>.velocity_*): where a ship's attainable speed is the reference."""
+    return metric.rstrip(")").split(".")[-1].startswith("velocity_")
+
+
+def _horizontal_force(metric: str) -> bool:
+    """fx_* / fy_* of a structure: where the ISO breaking load or Lindqvist's resistance is the reference."""
+    last = metric.rstrip(")").split(".")[-1]
+    return last.startswith(("fx_", "fy_"))
+
+
+REFERENCE_DRAWN_ON = {"iso_inclined_plane": _horizontal_force, "lindqvist": _horizontal_force,
+                      "lindqvist_speed": _speed}
+"The metrics each reference kind's curves are drawn on."
 
 
 def reference_values(ref: Reference, case: dict | None) -> dict[str, Any]:
@@ -120,7 +139,7 @@ def reference_values(ref: Reference, case: dict | None) -> dict[str, Any]:
     if case is None or None in (h, slope, w, mu):
         return dict.fromkeys(keys)
     ice, water = case.get("ice", {}), case.get("water", {})
-    if ref.kind == "lindqvist":
+    if ref.kind in ("lindqvist", "lindqvist_speed"):
         return _lindqvist_values(ref, case, h, slope, w, mu, keys)
     try:
         r = iso_inclined_plane_load(h, slope, w, mu, flexural_strength=ice.get("flexural_strength", 0.5e6),
@@ -135,21 +154,32 @@ def reference_values(ref: Reference, case: dict | None) -> dict[str, Any]:
 
 
 def _lindqvist_values(ref: Reference, case: dict, h, stem, beam, mu, keys) -> dict[str, Any]:
-    from ..analysis.resistance import lindqvist_resistance, wedge_bow_length
+    from ..analysis.resistance import attainable_speed, lindqvist_resistance, wedge_bow_length
 
-    alpha, draft, parallel, speed = (_lookup(case, k) for k in (ref.entrance_deg, ref.draft, ref.parallel_length,
-                                                                 ref.speed))
+    alpha, draft, parallel = (_lookup(case, k) for k in (ref.entrance_deg, ref.draft, ref.parallel_length))
+    speed = _lookup(case, ref.speed) if ref.kind == "lindqvist" else 0.0
     if None in (alpha, draft, parallel, speed):
         return dict.fromkeys(keys)
     ice, water = case.get("ice", {}), case.get("water", {})
+
+    def resistance(v: float):
+        return lindqvist_resistance(thickness=h, flexural_strength=ice.get("flexural_strength", 0.5e6),
+                                    youngs_modulus=ice.get("youngs_modulus", 1e9),
+                                    poisson_ratio=ice.get("poisson_ratio", 0.33), beam=beam, draft=draft,
+                                    length=wedge_bow_length(beam, draft, stem, alpha, parallel), stem_deg=stem,
+                                    entrance_deg=alpha, speed=v, friction=mu,
+                                    water_density=water.get("density", 1025.0),
+                                    ice_density=ice.get("density", 920.0),
+                                    gravity=case.get("run", {}).get("gravity", 9.81))
+
     try:
-        r = lindqvist_resistance(thickness=h, flexural_strength=ice.get("flexural_strength", 0.5e6),
-                                 youngs_modulus=ice.get("youngs_modulus", 1e9),
-                                 poisson_ratio=ice.get("poisson_ratio", 0.33), beam=beam, draft=draft,
-                                 length=wedge_bow_length(beam, draft, stem, alpha, parallel), stem_deg=stem,
-                                 entrance_deg=alpha, speed=speed, friction=mu,
-                                 water_density=water.get("density", 1025.0), ice_density=ice.get("density", 920.0),
-                                 gravity=case.get("run", {}).get("gravity", 9.81))
+        if ref.kind == "lindqvist_speed":
+            pull, v_ow = _lookup(case, ref.bollard_pull), _lookup(case, ref.open_water_speed)
+            if None in (pull, v_ow):
+                return dict.fromkeys(keys)
+            return {keys[0]: attainable_speed(pull, v_ow, lambda v: resistance(v).breaking),
+                    keys[1]: attainable_speed(pull, v_ow, lambda v: resistance(v).total)}
+        r = resistance(speed)
     except ValueError:
         return dict.fromkeys(keys)
     return dict(zip(keys, (r.crushing, r.bending, r.breaking, r.total)))
@@ -230,20 +260,16 @@ def metric_value(row: dict, metric: str) -> float | None:
     return _numeric(row.get(metric))
 
 
-def _horizontal_force(metric: str) -> bool:
-    """fx_* / fy_* of a structure: where the ISO breaking load is the reference."""
-    last = metric.rstrip(")").split(".")[-1]
-    return last.startswith(("fx_", "fy_"))
-
-
 def _numeric(v) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
 def _reference_curve(ref: Reference, case: dict | None, param: str, lo: float, hi: float):
     """(x, low, high) at 60 points of [lo, hi] when `param` is one of the reference's inputs that a sweep
-    varies continuously (thickness and slope; a bow's entrance angle and speed too)."""
-    inputs = (ref.thickness, ref.slope_deg) + ((ref.entrance_deg, ref.speed) if ref.kind == "lindqvist" else ())
+    varies continuously (thickness and slope; a bow's entrance angle and speed, or a ship's thrust, too)."""
+    inputs = (ref.thickness, ref.slope_deg) + {"lindqvist": (ref.entrance_deg, ref.speed),
+                                                "lindqvist_speed": (ref.entrance_deg, ref.bollard_pull,
+                                                                    ref.open_water_speed)}.get(ref.kind, ())
     if case is None or param not in inputs or not hi > lo:
         return None
 
@@ -291,7 +317,7 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
             by_x.setdefault(x, []).append(y)
         mx = sorted(by_x)
         ax.plot(mx, [sum(by_x[x]) / len(by_x[x]) for x in mx], color=color, label=label)
-        if ref is not None and _horizontal_force(metric):
+        if ref is not None and REFERENCE_DRAWN_ON[ref.kind](metric):
             curve = _reference_curve(ref, (cases or {}).get(members[0]["run_id"]), param, *x_range)
             if curve is None:  # the parameter is not an input of the reference: its value per run
                 (low, _), (high, _) = REFERENCE_CURVES[ref.kind]
@@ -299,7 +325,7 @@ def plot_metric(spec: SweepSpec, rows: list[dict], metric: str, param: str, path
             if curve:
                 ax.plot([p[0] for p in curve], [p[1] for p in curve], "--", color=color, lw=1)
                 ax.plot([p[0] for p in curve], [p[2] for p in curve], ":", color=color, lw=1)
-    if ref is not None and _horizontal_force(metric):
+    if ref is not None and REFERENCE_DRAWN_ON[ref.kind](metric):
         (_, low_label), (_, high_label) = REFERENCE_CURVES[ref.kind]
         ax.plot([], [], "k--", lw=1, label=low_label)
         ax.plot([], [], "k:", lw=1, label=high_label)
