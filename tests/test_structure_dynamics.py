@@ -143,28 +143,35 @@ def case_dt(run_dir) -> float:
 
 
 def test_momentum_is_exchanged_with_the_ice():
-    """A dry, weightless floe drifting onto a free cylinder (it moves on every axis, no spring): the ice's
-    momentum plus the structure's is conserved to round-off while they push each other apart."""
+    """A dry, weightless floe drifting at 0.5 m/s onto a free cylinder (it moves on every axis, no spring),
+    starting 2 cm apart: the ice's momentum plus the structure's is conserved to round-off, the kinetic
+    energy does not grow (the contact dashpot dissipates), and the cylinder leaves slower than a perfectly
+    elastic impact of two rigid bodies would send it, 2 m_f v / (m_f + M)."""
+    big_m, v0 = 3000.0, 0.5
     sim = Simulation("default", device="cpu", overrides=[
         "water.enabled=false", "run.gravity=0", "run.viscous_damping=0", "bond.breakable=false", "load=[]",
         "mesh.refine=[]", "mesh.width=6", "mesh.height=4", "mesh.origin=[0,0]", "mesh.spacing=1.0",
-        "ice.initial_velocity=[0.5,0.0]", "contact.detection=none",
-        "structure={kind='cylinder', radius=2.0, center=[8.3,2.3], velocity=0.0, length_below=1.0, "
-        "length_above=1.0, dynamics={axes=['along','across','vertical'], mass=3000.0}}"])
+        f"ice.initial_velocity=[{v0},0.0]", "contact.detection=none",
+        "structure={kind='cylinder', radius=2.0, center=[8.6,2.3], velocity=0.0, length_below=1.0, "
+        f"length_above=1.0, dynamics={{axes=['along','across','vertical'], mass={big_m}}}}}"])
     m = sim.model.host["mass"][:, None]
-    big_m = 3000.0
+    assert sim.model.particle_contact_radius.numpy().max() < 8.6 - 2.0 - 6.0 - 0.01  # apart at the start
 
     def momentum():
         return (m * sim.velocities).sum(axis=0) + big_m * sim.structure_displacements()[1][0]
 
-    p0 = momentum()
-    sim.step(8000)
+    def kinetic():
+        return 0.5 * (m * sim.velocities**2).sum() + 0.5 * big_m * (sim.structure_displacements()[1][0] ** 2).sum()
+
+    p0, e0 = momentum(), kinetic()
+    sim.step(16000)
     q, qdot = sim.structure_displacements()
-    assert qdot[0, 0] > 0.05  # the ice pushed it along
-    assert sim.structure_loads()[0, 0] != 0.0 or q[0, 0] > 0.0
     scale = float((m * np.abs(sim.velocities)).sum() + big_m * np.abs(qdot).sum())
     assert np.abs(momentum() - p0).max() / scale < 1e-5
-    np.testing.assert_allclose(sim.structure_positions()[0], [8.3, 2.3, 0.0] + q[0], atol=1e-6)
+    assert kinetic() <= e0 * (1.0 + 1e-5)
+    floe = float(m.sum())
+    assert 0.5 * 2.0 * floe * v0 / (floe + big_m) < qdot[0, 0] < 2.0 * floe * v0 / (floe + big_m)
+    np.testing.assert_allclose(sim.structure_positions()[0], [8.6, 2.3, 0.0] + q[0], atol=1e-6)
 
 
 def test_restart_of_a_moving_structure_is_bit_identical(tmp_path):
@@ -214,3 +221,31 @@ def test_too_light_a_structure_stops_with_its_cause():
 def test_bad_dynamics_input_is_named(dynamics, message):
     with pytest.raises(CaseError, match=message):
         load_case(None, far_cylinder(dynamics))
+
+
+def test_compliant_structure_deflects_by_its_load_over_its_stiffness(tmp_path):
+    """A cylinder on a spring (f_n = 3 Hz, zeta 5 %) crushing into a held sheet: over the settled contact its
+    mean displacement is its mean ice load over k (m q'' + c q' + k q = F averaged: the inertia and damping
+    terms are the change of momentum and of q over the window, ~1 %), and the ice load follows the face."""
+    m, f_n, zeta = 5.0e4, 3.0, 0.05
+    k = m * (2.0 * math.pi * f_n) ** 2
+    case = load_case(None, {
+        **SMALL, "mesh.width": 10, "mesh.height": 6, "mesh.spacing": 0.8, "run.duration": 2.5,
+        "run.load_interval": 0.01, "contact.crushing_pressure": 1.0e6,
+        "hold": [{"shape": "edge", "side": s, "depth": 0.5} for s in ("top", "left", "right")],
+        "structure": {"kind": "cylinder", "radius": 2.0, "center": [5.0, -2.6], "heading_deg": 90.0,
+                      "velocity": 0.4, "length_below": 1.0, "length_above": 1.0,
+                      "dynamics": {"mass": m, "stiffness": k, "damping_ratio": zeta}}})
+    run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
+    with open(tmp_path / "loads.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["time"]) for r in rows])
+    fy = np.array([float(r["fy"]) for r in rows])
+    q = np.array([float(r["displacement_along"]) for r in rows])
+    assert np.count_nonzero(fy) > len(rows) // 2
+    window = t >= 1.0  # the face well in the sheet
+    mean_f = float(fy[window].mean())  # along the heading (+y): the ice pushes it back, fy < 0
+    assert mean_f < -5e4
+    assert float(q[window].mean()) == pytest.approx(mean_f / k, rel=0.05)
+    motion = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["motion"]["along"]
+    assert motion["displacement_mean"] < 0.0
