@@ -105,6 +105,9 @@ def test_free_vibration_is_the_damped_oscillator(tmp_path):
         np.testing.assert_allclose(xy @ e, expected, atol=1e-3 * abs(vv) / wd)
     motion = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["motion"]
     assert set(motion) == {"along", "across"}
+    from rmib.io.plots import plot_loads
+
+    assert plot_loads(tmp_path, tmp_path / "loads.png").stat().st_size > 1000  # with its motion panels
     assert motion["along"]["displacement_peak"] == pytest.approx(
         float(np.abs([float(r["displacement_along"]) for r in rows]).max()))
 

@@ -194,6 +194,11 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, defor
 
 
 COMPONENTS = (("fx", "fy", "fz"), ("mx", "my", "mz"))
+MOTION = tuple(tuple(f"{q}_{a}" for a in ("along", "across", "vertical")) for q in ("displacement", "velocity"))
+"loads.csv columns of a structure that moves under its load, plotted under its loads."
+PANEL = {"fx": ("force [kN]", 1e-3), "mx": ("moment [kN m]", 1e-3), "displacement_along": ("displacement [m]", 1.0),
+         "velocity_along": ("velocity [m/s]", 1.0)}
+"Axis label and scale of each panel, by its first column."
 
 
 def load_stats(cols: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
@@ -211,8 +216,8 @@ def load_stats(cols: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
 
 
 def plot_loads(run_dir, out_png) -> Path:
-    """Force and moment histories of every structure (loads.csv / loads-<name>.csv); without
-    structures, the applied patch load of history.csv."""
+    """Force and moment histories of every structure (loads.csv / loads-<name>.csv), and the displacement and
+    velocity of one that moves under its load; without structures, the applied patch load of history.csv."""
     plt = _plt()
     run = _run(run_dir)
     loads = run.loads()
@@ -221,18 +226,18 @@ def plot_loads(run_dir, out_png) -> Path:
         if "load_fx" not in h or not len(h["time"]):
             raise NoData(f"'{run.path}' has no loads.csv / loads-<name>.csv and no applied load in history.csv")
         loads = {"applied patch load": {"time": h["time"], "fx": h["load_fx"], "fy": h["load_fy"], "fz": h["load_fz"]}}
-    rows = [(name, group) for name in loads for group in COMPONENTS
+    rows = [(name, group) for name in loads for group in COMPONENTS + MOTION
             if any(c in loads[name] for c in group)]
     fig, axes = plt.subplots(len(rows), 1, figsize=(8.5, 2.8 * len(rows)), squeeze=False, constrained_layout=True)
     for ax, (name, group) in zip(axes[:, 0], rows):
         cols = loads[name]
         t = cols.get("time", np.arange(len(next(iter(cols.values())))))
-        moment = group[0].startswith("m")
-        scale, unit = (1e-3, "kN m") if moment else (1e-3, "kN")
+        label, scale = PANEL[group[0]]
         for c in group:
-            if c in cols:
+            # a moving structure's columns: only the axes that move (the others stay 0)
+            if c in cols and (group in COMPONENTS or np.any(cols[c] != 0.0)):
                 ax.plot(t, cols[c] * scale, label=c, lw=1.2)
-        ax.set_ylabel(f"{'moment' if moment else 'force'} [{unit}]")
+        ax.set_ylabel(label)
         ax.set_title(name)
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)

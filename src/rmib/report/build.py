@@ -184,7 +184,10 @@ def _loads_section(run: RunDir, figs: _Figures) -> str:
         v = structures.get(name) if isinstance(structures.get(name), dict) else {}
         st = load_stats(loads[name]) if name in loads else {}
         body += f"<p><b>{html.escape(name)}</b></p>"
-        facts = [(k, x) for k, x in v.items() if not any(k.startswith(c + "_") for c in comps)]
+        facts = [(k, x) for k, x in v.items() if not any(k.startswith(c + "_") for c in comps)
+                 and not isinstance(x, dict)]
+        facts += [(f"{k}.{q}", y) for k, x in v.items() if isinstance(x, dict) and k != "motion"
+                  for q, y in x.items()]  # the breaking summary, one line each
         stats = sorted({k.split("_", 1)[1] for k in v if any(k.startswith(c + "_") for c in comps)},
                        key=lambda q: ("mean", "peak", "std", "step_peak").index(q)
                        if q in ("mean", "peak", "std", "step_peak") else 9)
@@ -204,6 +207,11 @@ def _loads_section(run: RunDir, figs: _Figures) -> str:
             header = ["component", "unit", "mean (whole run)", "peak", "peak time [s]"]
         body += "<div class='grid'>" + (_table(rows, header) if rows else "") + \
             (_table(facts, ["", ""]) if facts else "") + "</div>"
+        motion = v.get("motion") or {}
+        if motion:  # a structure that moves under its load: one row per moving axis
+            keys = list(next(iter(motion.values())))
+            body += _table([[axis, *(m.get(q) for q in keys)] for axis, m in motion.items()],
+                           ["motion (axis)", *(q.replace("_", " ") for q in keys)])
     h = run.history
     if not loads and "load_fx" in h and len(h.get("time", [])):
         st = load_stats({"time": h["time"], "fx": h["load_fx"], "fy": h["load_fy"], "fz": h["load_fz"]})
