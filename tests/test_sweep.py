@@ -411,3 +411,47 @@ def test_ship_bow_sweep_lindqvist_reference_and_plot(tmp_path):
     assert plot_metric(spec, rows, "abs(wedge_bow.fy_mean)", "structure.slope_deg", path,
                        cases={r.run_id: r.case for r in runs})
     assert path.stat().st_size > 1000
+
+
+def test_ship_transit_sweep_speed_reference_and_plot(tmp_path):
+    """The bollard-pull sweep: its lindqvist.speed_* columns are the speeds at which each case's net thrust
+    meets Lindqvist's resistance (analysis.resistance.attainable_speed), rising with the pull; the reference
+    is drawn on the speed metric over a continuous bollard pull, not on the loads."""
+    from rmib.analysis.resistance import attainable_speed, lindqvist_resistance, wedge_bow_length
+    from rmib.sweep.table import REFERENCE_DRAWN_ON, _reference_curve, plot_metric, reference_values
+
+    spec = load_sweep("ship_transit_bollard_pull")
+    runs = expand(spec)
+    ref = spec.file.plot.reference
+    assert ref.kind == "lindqvist_speed" and len(runs) == 3
+    case = runs[1].case
+    s, ice = case["structure"][0], case["ice"]
+    length = wedge_bow_length(s["width"], s["length_below"], s["slope_deg"], s["entrance_deg"], s["parallel_length"])
+
+    def breaking(v):
+        return lindqvist_resistance(thickness=ice["thickness"], flexural_strength=ice["flexural_strength"],
+                                    youngs_modulus=ice["youngs_modulus"], poisson_ratio=ice["poisson_ratio"],
+                                    beam=s["width"], draft=s["length_below"], length=length,
+                                    stem_deg=s["slope_deg"], entrance_deg=s["entrance_deg"], speed=v,
+                                    friction=case["contact"]["ice_structure_friction"],
+                                    ice_density=ice["density"]).breaking
+
+    d = s["dynamics"]
+    v = reference_values(ref, case)
+    assert v["lindqvist.speed_breaking"] == pytest.approx(
+        attainable_speed(d["bollard_pull"], d["open_water_speed"], breaking), rel=1e-9)
+    assert v["lindqvist.speed_total"] < v["lindqvist.speed_breaking"]
+    speeds = [reference_values(ref, r.case)["lindqvist.speed_breaking"] for r in runs]
+    assert speeds == sorted(speeds)
+    assert REFERENCE_DRAWN_ON[ref.kind]("wedge_bow.motion.along.velocity_mean_settled")
+    assert not REFERENCE_DRAWN_ON[ref.kind]("abs(wedge_bow.fy_mean_settled)")
+    curve = _reference_curve(ref, case, "structure.dynamics.bollard_pull", 8e4, 1.3e5)
+    assert len(curve) == 60 and curve[0][1] == pytest.approx(speeds[0], rel=1e-6)
+    rows = [{"run_id": r.run_id, "seed": r.seed, "status": "completed",
+             "structure.dynamics.bollard_pull": r.params["structure.dynamics.bollard_pull"],
+             "wedge_bow.motion.along.velocity_mean_settled": 0.9 * reference_values(ref, r.case)["lindqvist.speed_breaking"],
+             **reference_values(ref, r.case)} for r in runs]
+    path = tmp_path / "speed.png"
+    assert plot_metric(spec, rows, "wedge_bow.motion.along.velocity_mean_settled", "structure.dynamics.bollard_pull",
+                       path, cases={r.run_id: r.case for r in runs})
+    assert path.stat().st_size > 1000
