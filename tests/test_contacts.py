@@ -678,3 +678,34 @@ def test_structure_overrides_and_errors():
     # A cone whose face would run past its axis above the water line
     with pytest.raises(CaseError, match=r"structure.length_above = 8.0: a cone of water-line radius 5.0 m .* allowed below 7.07"):
         load_case("cone", ["structure.length_above=8"])
+
+
+def test_structure_gaps_and_the_start_in_the_ice_warning(device):
+    """Simulation.structure_gaps is the contact kernel's geometry (against the cylinder oracle, every particle
+    within its height), and a structure that starts in the ice is named at construction with how many
+    particles it overlaps and how deep; one started clear is not."""
+    import warnings
+
+    sets = [*DRY, "mesh.width=6", "mesh.height=4", "mesh.origin=[0,0]", "mesh.spacing=1.0", "contact.detection=none"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim = Simulation("default", device=device, overrides=[
+            *sets, "structure={kind='cylinder', radius=2.0, center=[8.3,2.3], velocity=0.0}"])
+    gaps = sim.structure_gaps()[:, 0]
+    x = sim.positions
+    half_h = 0.5 * sim.model.thickness
+    core = np.maximum(sim.model.particle_contact_radius.numpy() - half_h, 0.0)
+    want = np.array([ref.cylinder_gap(x[i].astype(np.float64), np.array([0.0, 0.0, 1.0]), core[i], half_h,
+                                      np.array([8.3, 2.3, 0.0]), 2.0)[0] for i in range(len(x))])
+    reach = want > -(2.0 * sim.model.particle_contact_radius.numpy() + sim.model.thickness)
+    np.testing.assert_allclose(gaps[reach], want[reach], atol=1e-5)
+    over = want < 0.0
+    message = [str(w.message) for w in caught if "overlaps" in str(w.message)]
+    assert over.any() and len(message) == 1
+    assert f"structure 'cylinder' overlaps {int(over.sum())} particle(s) at the start, by up to {-want.min():.3g} m" \
+        in message[0]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Simulation("default", device=device, overrides=[
+            *sets, "structure={kind='cylinder', radius=2.0, center=[8.7,2.3], velocity=0.0}"])
+    assert not [w for w in caught if "overlaps" in str(w.message)]

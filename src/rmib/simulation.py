@@ -92,6 +92,8 @@ class Simulation:
                 )
         self.model.info["time_step"] = {**self.dt_bound.as_dict(), "dt": self.dt}
         self._max_speed = 0.05 * np.sqrt(case.ice.youngs_modulus / case.ice.density)  # far above any ice motion
+        if self.state.step == 0 and self.structures.count:
+            self._warn_initial_overlap()
         # One graph per candidate-check interval: between replays the host only reads the stale flag.
         self.graph = (StepGraph(self.device, self.CANDIDATE_CHECK_STEPS)
                       if graph_enabled(case.run.graph, self.device) else None)
@@ -323,6 +325,29 @@ class Simulation:
                 axes = frame_axes(self.structures, k, host_turn(self.structures, k, self.state.time))
                 q[k], qdot[k] = axes @ q[k], axes @ qdot[k]
         return q, qdot
+
+    def structure_gaps(self) -> np.ndarray:
+        """(n, s) gap of each particle to each structure where they stand now [m] (negative: overlap; 1: out of
+        reach), by the contact kernel's geometry; nothing is changed."""
+        from .forces.structures import structure_gaps, update_structures
+
+        update_structures(self.structures, self.state)  # placed at the clock's time (what the next step does)
+        return structure_gaps(self.model, self.structures, self.state)
+
+    def _warn_initial_overlap(self) -> None:
+        """A structure that starts in the ice: deeper than h/2 the contact takes a particle as one that came
+        round an edge (no contact), shallower it starts loaded; either is a set-up the user did not mean."""
+        gaps = self.structure_gaps()
+        half_h = 0.5 * self.model.host["thickness"]
+        for k, name in enumerate(self.structure_names):
+            over = gaps[:, k] < 0.0
+            if over.any():
+                deep = int(np.sum(gaps[:, k] < -half_h))
+                warnings.warn(
+                    f"structure '{name}' overlaps {int(over.sum())} particle(s) at the start, by up to "
+                    f"{-gaps[over, k].min():.3g} m ({deep} deeper than h/2: no contact for those, as if they came "
+                    f"round an edge; the others start loaded); place it clear of the ice (structure.center, "
+                    f"center_z or path)", RuntimeWarning, stacklevel=3)
 
     def structure_loads(self) -> np.ndarray:
         """Ice load of the last step on each structure: (s, 6) = fx, fy, fz [N], mx, my, mz [N m]."""

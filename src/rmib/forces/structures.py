@@ -332,6 +332,79 @@ def normal_contact_force(overlap: float, crushed: float, k_lin: float, k_hertz: 
     return force, k_tan, crushed
 
 
+@wp.func
+def structure_gap(
+    k: int,
+    x: wp.vec3,
+    a: wp.vec3,
+    core: float,
+    half_h: float,
+    r_p: float,
+    thickness: float,
+    kind: wp.array(dtype=wp.int32),
+    radius: wp.array(dtype=float),
+    plane_normal: wp.array(dtype=wp.vec3),
+    plane_up: wp.array(dtype=wp.vec3),
+    plane_across: wp.array(dtype=wp.vec3),
+    plane_extent: wp.array(dtype=wp.vec3),
+    surface_id: wp.array(dtype=wp.uint64),
+    surface_lo: wp.array(dtype=wp.vec3),
+    surface_hi: wp.array(dtype=wp.vec3),
+    centre: wp.vec3,
+    turn: wp.vec4,
+):
+    """Gap g [m] (1 where out of reach: past a finite face's end, far behind it), unit normal n (structure ->
+    particle) and contact point c of the sphero-disk at x against structure k placed at `centre`, turned by
+    `turn` (structure_turn)."""
+    cos_t = turn[2]
+    sin_t = turn[3]
+    g = float(1.0)
+    n = wp.vec3(0.0, 0.0, 1.0)
+    c = x
+    if kind[k] == SPHERE_KIND:
+        g, n, c = sphere_gap(x, a, core, half_h, centre, radius[k])
+    elif kind[k] == SURFACE_KIND:
+        # Only a particle within reach of the surface's box asks its BVH; deeper than 2 r_p + h behind
+        # the face is a particle that passed it (as for the finite faces below).
+        reach = 2.0 * r_p + thickness
+        xl = turn_z(x - centre, cos_t, -sin_t)  # into the surface's frame (as built, before any turn)
+        lo = surface_lo[k]
+        hi = surface_hi[k]
+        if (xl[0] > lo[0] - reach and xl[0] < hi[0] + reach and xl[1] > lo[1] - reach and xl[1] < hi[1] + reach
+                and xl[2] > lo[2] - reach and xl[2] < hi[2] + reach):
+            # (A horizontal disk normal is the same in both frames.)
+            g, n, c = surface_gap(xl, a, core, half_h, surface_id[k], reach)
+            n = turn_z(n, cos_t, sin_t)
+            c = turn_z(c, cos_t, sin_t) + centre
+            if g < -reach:
+                g = 1.0
+    else:
+        # A finite face: `along` runs from -ext[0] to ext[1] (a cylinder: its height about the water
+        # line; a cone or a plane: along the slope), `across` to ext[2] (a plane's half width).
+        along = float(0.0)
+        across = float(0.0)
+        if kind[k] == CYLINDER_KIND:
+            # Its nearest axis point, at the particle's height, is the centre of a sphere of the same
+            # radius with the same gap, normal and contact point (a contact disk is horizontal).
+            g, n, c = sphere_gap(x, a, core, half_h, wp.vec3(centre[0], centre[1], x[2]), radius[k])
+            along = c[2] - centre[2]
+        elif kind[k] == CONE_KIND:
+            origin, n, up = cone_face(x, centre, radius[k], plane_normal[k])
+            g, c = plane_gap(x, a, core, half_h, origin, n)
+            along = wp.dot(c - origin, up)
+        else:
+            n = turn_z(plane_normal[k], cos_t, sin_t)
+            g, c = plane_gap(x, a, core, half_h, centre, n)
+            q = c - centre
+            along = wp.dot(q, turn_z(plane_up[k], cos_t, sin_t))
+            across = wp.abs(wp.dot(q, turn_z(plane_across[k], cos_t, sin_t)))
+        ext = plane_extent[k]
+        # Past an end or a side there is no contact, nor far behind the face (a particle that passed its edge).
+        if along < -ext[0] or along > ext[1] or across > ext[2] or g < -(2.0 * r_p + thickness):
+            g = 1.0
+    return g, n, c
+
+
 @wp.kernel
 def structure_contact_kernel(
     # Model:
@@ -398,52 +471,8 @@ def structure_contact_kernel(
         slot = i * structure_count + k
         centre = structure_x[k]
         turn = structure_turn[k]  # (angle turned since the start, yaw rate, its cos, sin): frames turn with it
-        cos_t = turn[2]
-        sin_t = turn[3]
-        g = float(1.0)
-        n = wp.vec3(0.0, 0.0, 1.0)
-        c = x
-        if kind[k] == SPHERE_KIND:
-            g, n, c = sphere_gap(x, a, core, half_h, centre, radius[k])
-        elif kind[k] == SURFACE_KIND:
-            # Only a particle within reach of the surface's box asks its BVH; deeper than 2 r_p + h behind
-            # the face is a particle that passed it (as for the finite faces below).
-            reach = 2.0 * r_p + thickness
-            xl = turn_z(x - centre, cos_t, -sin_t)  # into the surface's frame (as built, before any turn)
-            lo = surface_lo[k]
-            hi = surface_hi[k]
-            if (xl[0] > lo[0] - reach and xl[0] < hi[0] + reach and xl[1] > lo[1] - reach and xl[1] < hi[1] + reach
-                    and xl[2] > lo[2] - reach and xl[2] < hi[2] + reach):
-                # (A horizontal disk normal is the same in both frames.)
-                g, n, c = surface_gap(xl, a, core, half_h, surface_id[k], reach)
-                n = turn_z(n, cos_t, sin_t)
-                c = turn_z(c, cos_t, sin_t) + centre
-                if g < -reach:
-                    g = 1.0
-        else:
-            # A finite face: `along` runs from -ext[0] to ext[1] (a cylinder: its height about the water
-            # line; a cone or a plane: along the slope), `across` to ext[2] (a plane's half width).
-            along = float(0.0)
-            across = float(0.0)
-            if kind[k] == CYLINDER_KIND:
-                # Its nearest axis point, at the particle's height, is the centre of a sphere of the same
-                # radius with the same gap, normal and contact point (a contact disk is horizontal).
-                g, n, c = sphere_gap(x, a, core, half_h, wp.vec3(centre[0], centre[1], x[2]), radius[k])
-                along = c[2] - centre[2]
-            elif kind[k] == CONE_KIND:
-                origin, n, up = cone_face(x, centre, radius[k], plane_normal[k])
-                g, c = plane_gap(x, a, core, half_h, origin, n)
-                along = wp.dot(c - origin, up)
-            else:
-                n = turn_z(plane_normal[k], cos_t, sin_t)
-                g, c = plane_gap(x, a, core, half_h, centre, n)
-                q = c - centre
-                along = wp.dot(q, turn_z(plane_up[k], cos_t, sin_t))
-                across = wp.abs(wp.dot(q, turn_z(plane_across[k], cos_t, sin_t)))
-            ext = plane_extent[k]
-            # Past an end or a side there is no contact, nor far behind the face (a particle that passed its edge).
-            if along < -ext[0] or along > ext[1] or across > ext[2] or g < -(2.0 * r_p + thickness):
-                g = 1.0
+        g, n, c = structure_gap(k, x, a, core, half_h, r_p, thickness, kind, radius, plane_normal, plane_up,
+                                plane_across, plane_extent, surface_id, surface_lo, surface_hi, centre, turn)
         if g >= 0.0:
             contact_slip[slot] = wp.vec3(0.0)
             continue
@@ -485,6 +514,64 @@ def structure_contact_kernel(
         wp.atomic_add(particle_f, i, f)
         wp.atomic_sub(structure_f, k, f)
         wp.atomic_sub(structure_m, k, wp.cross(c - (centre + moment_offset[k]), f))
+
+
+@wp.kernel
+def structure_gap_kernel(
+    particle_X: wp.array(dtype=wp.vec3),
+    particle_contact_radius: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    structure_count: int,
+    kind: wp.array(dtype=wp.int32),
+    radius: wp.array(dtype=float),
+    plane_normal: wp.array(dtype=wp.vec3),
+    plane_up: wp.array(dtype=wp.vec3),
+    plane_across: wp.array(dtype=wp.vec3),
+    plane_extent: wp.array(dtype=wp.vec3),
+    surface_id: wp.array(dtype=wp.uint64),
+    surface_lo: wp.array(dtype=wp.vec3),
+    surface_hi: wp.array(dtype=wp.vec3),
+    particle_u: wp.array(dtype=wp.vec3),
+    particle_normal: wp.array(dtype=wp.vec3),
+    particle_active: wp.array(dtype=wp.int32),
+    structure_x: wp.array(dtype=wp.vec3),
+    structure_turn: wp.array(dtype=wp.vec4),
+    # Out:
+    gap: wp.array2d(dtype=float),
+):
+    """Each particle's gap to each structure where it stands now (the contact kernel's geometry, no force,
+    nothing written but `gap`, shape (n, s); 1 out of reach or for a crushed-away particle)."""
+    i = wp.tid()
+    x = particle_X[i] + particle_u[i]
+    r_p = particle_contact_radius[i]
+    half_h = 0.5 * particle_thickness[i]
+    for k in range(structure_count):
+        g = float(1.0)
+        if particle_active[i] != 0:
+            g, n, c = structure_gap(k, x, disk_normal(particle_normal[i]), wp.max(r_p - half_h, 0.0), half_h, r_p,
+                                    particle_thickness[i], kind, radius, plane_normal, plane_up, plane_across,
+                                    plane_extent, surface_id, surface_lo, surface_hi, structure_x[k],
+                                    structure_turn[k])
+        gap[i, k] = g
+
+
+def structure_gaps(model: Model, structures: StructureModel, state: State):
+    """(n, s) float64 gaps [m] of every particle to every structure as placed in `state` (negative: overlap;
+    1 out of reach), by the contact kernel's geometry; the state is not changed."""
+    import numpy as np
+
+    n, count = model.particle_count, structures.count
+    if count == 0 or n == 0:
+        return np.ones((n, count))
+    gap = wp.zeros((n, count), dtype=float, device=model.device)
+    s = structures
+    wp.launch(structure_gap_kernel, dim=n, device=model.device,
+              inputs=[model.particle_X_device, model.particle_contact_radius, model.particle_thickness, count,
+                      s.kind, s.radius, s.plane_normal, s.plane_up, s.plane_across, s.plane_extent, s.surface_id,
+                      s.surface_lo, s.surface_hi, state.particle_u, state.particle_normal, state.particle_active,
+                      state.structure_x, state.structure_turn],
+              outputs=[gap])
+    return gap.numpy().astype(np.float64)
 
 
 @wp.func
@@ -537,4 +624,4 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     )
 
 
-__all__ = ["update_structures", "eval_structure_forces", "accumulate_load", "place_structure", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]
+__all__ = ["update_structures", "eval_structure_forces", "structure_gaps", "accumulate_load", "place_structure", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]
