@@ -229,11 +229,12 @@ def test_bad_dynamics_input_is_named(dynamics, message):
 def test_compliant_structure_deflects_by_its_load_over_its_stiffness(tmp_path):
     """A cylinder on a spring (f_n = 3 Hz, zeta 5 %) crushing into a held sheet: over the settled contact its
     mean displacement is its mean ice load over k (m q'' + c q' + k q = F averaged: the inertia and damping
-    terms are the change of momentum and of q over the window, ~1 %), and the ice load follows the face."""
+    terms are the change of momentum and of q over the window, ~1 %); summary.json's static part F/k is
+    loads.csv's."""
     m, f_n, zeta = 5.0e4, 3.0, 0.05
     k = m * (2.0 * math.pi * f_n) ** 2
     case = load_case(None, {
-        **SMALL, "mesh.width": 10, "mesh.height": 6, "mesh.spacing": 0.8, "run.duration": 2.5,
+        **SMALL, "mesh.width": 10, "mesh.height": 6, "mesh.spacing": 0.8, "run.duration": 4.0,
         "run.load_interval": 0.01, "contact.crushing_pressure": 1.0e6,
         "hold": [{"shape": "edge", "side": s, "depth": 0.5} for s in ("top", "left", "right")],
         "structure": {"kind": "cylinder", "radius": 2.0, "center": [5.0, -2.6], "heading_deg": 90.0,
@@ -251,4 +252,9 @@ def test_compliant_structure_deflects_by_its_load_over_its_stiffness(tmp_path):
     assert mean_f < -5e4
     assert float(q[window].mean()) == pytest.approx(mean_f / k, rel=0.05)
     motion = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["motion"]["along"]
-    assert motion["displacement_mean"] < 0.0
+    assert motion["displacement_mean"] == pytest.approx(motion["static_displacement_mean"], rel=0.1)
+    touching = np.abs(fy) > 0  # the summary's static part is the load of loads.csv over k, from first contact
+    first = int(np.argmax(touching))
+    assert motion["static_displacement_mean"] == pytest.approx(float(fy[first:].mean()) / k, rel=1e-6)
+    # At 0.4 m/s the load's slow changes carry most of the motion: the vibration beyond them is smaller.
+    assert 0.0 < motion["vibration_std"] < motion["displacement_std"]

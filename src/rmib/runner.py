@@ -161,9 +161,13 @@ class Recorder:
                 stats["breaking"] = breaking_summary(t, data[:, 0], data[:, 1], data[:, 2], friction, start)
             dynamics = self.sim.case.structure[k].dynamics
             if dynamics is not None:
+                heading = np.radians([r["heading_deg"] for r in rows])  # the frame at each row's time
+                along = data[:, 0] * np.cos(heading) + data[:, 1] * np.sin(heading)
+                across = -data[:, 0] * np.sin(heading) + data[:, 1] * np.cos(heading)
                 stats["motion"] = motion_summary(t, np.array([[r[c] for c in MOTION_FIELDS] for r in rows]),
                                                  dynamics.axes, dynamics.per_axis("stiffness"),
-                                                 start if len(touching) else 0)
+                                                 start if len(touching) else 0,
+                                                 load=np.stack([along, across, data[:, 2]], axis=1))
             out[name] = stats
         return out
 

@@ -73,13 +73,17 @@ def dominant_frequency(time: np.ndarray, signal: np.ndarray) -> float | None:
     return float(freq[1 + np.argmax(power[1:])])
 
 
-def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], stiffness, start: int = 0) -> dict:
+def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], stiffness, start: int = 0,
+                   load: np.ndarray | None = None) -> dict:
     """Per moving axis of a structure ([structure.dynamics]): the displacement from its path point (mean,
     standard deviation, largest |value| signed) and its rate (mean, mean over the second half: a ship's
-    settled speed relative to its path), from row `start` on (the first contact; the runner gives 0 for a
-    run without any), and the dominant frequency there: of the displacement on a sprung axis (the
-    structure's vibration), of the velocity on a free one (a ship's speed fluctuating with the breaking).
-    `motion`: rows of (displacement along, across, vertical, then their rates); `stiffness` per axis [N/m]."""
+    settled speed relative to its path; standard deviation), from row `start` on (the first contact; the
+    runner gives 0 for a run without any), and the dominant frequency there: of the displacement on a sprung
+    axis, of the velocity on a free one (a ship's speed fluctuating with the breaking). On a sprung axis with
+    the ice `load` on the frame's axes (rows of along, across, vertical [N]), also the static displacement
+    F/k (its mean), and the vibration q - F/k (the response beyond the static one: standard deviation and
+    dominant frequency, near f_n when the structure rings). `motion`: rows of (displacement along, across,
+    vertical, then their rates); `stiffness` per axis [N/m]."""
     from ..config import AXES
 
     out = {}
@@ -89,11 +93,17 @@ def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], stiffn
         q, qdot = motion[start:, a], motion[start:, 3 + a]
         if not len(q):
             continue
+        k = stiffness[a]
         out[axis] = {"displacement_mean": float(q.mean()), "displacement_std": float(q.std()),
                      "displacement_peak": float(q[np.argmax(np.abs(q))]), "velocity_mean": float(qdot.mean()),
                      "velocity_mean_settled": float(qdot[len(qdot) // 2:].mean()),
                      "velocity_std": float(qdot.std()),
-                     "dominant_frequency": dominant_frequency(t, q if stiffness[a] > 0.0 else qdot)}
+                     "dominant_frequency": dominant_frequency(t, q if k > 0.0 else qdot)}
+        if k > 0.0 and load is not None:
+            static = np.asarray(load, float)[start:, a] / k
+            vibration = q - static
+            out[axis].update(static_displacement_mean=float(static.mean()), vibration_std=float(vibration.std()),
+                             vibration_frequency=dominant_frequency(t, vibration))
     return out
 
 
