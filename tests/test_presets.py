@@ -43,7 +43,8 @@ def test_presets_listed_and_valid():
     assert ship.mesh.width == 150.0 and ship.mesh.height == 300.0 and ship.structure[0].kind == "wedge_bow"
     assert ship.structure[0].velocity * ship.run.duration == 40.0 > load_case("ship_bow", quick=True).run.duration
     transit = load_case("ship_transit").structure[0]
-    assert transit.velocity == 0.0 and transit.dynamics.bollard_pull > 0 and transit.dynamics.axes == ["along"]
+    assert transit.velocity == 0.0 and transit.dynamics.bollard_pull > 0 and transit.dynamics.axes == ["along", "across"]
+    assert transit.dynamics.per_axis("stiffness")[0] == 0.0 < transit.dynamics.per_axis("stiffness")[1]
     assert {k: v for k, v in transit.model_dump().items() if k not in ("velocity", "dynamics")} == {
         k: v for k, v in ship.structure[0].model_dump().items() if k not in ("velocity", "dynamics")}
     for p in BROKEN_ICE:

@@ -213,6 +213,7 @@ def test_too_light_a_structure_stops_with_its_cause():
     ({"mass": 1e5, "axes": []}, r"structure.dynamics.axes = \[\]: give each"),
     ({"mass": 1e5, "axes": ["along", "along"]}, "at most once"),
     ({"mass": -1.0}, "structure.0.dynamics.mass|structure.dynamics.mass"),
+    ({"mass": [1e5, 0.0, 0.0], "axes": ["along", "across"]}, "axis 'across' moves .* needs a positive mass"),
     ({"mass": 1e5, "stiffness": [1e6, 1e6, 0.0]}, r"structure.dynamics.stiffness = \(1000000.0, 1000000.0, 0.0\): "
                                                    "axis 'across' does not move"),
     ({"mass": 1e5, "axes": ["across"], "initial_velocity": 1.0}, "initial_velocity = 1.0: axis 'along' does not move"),

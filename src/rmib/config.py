@@ -208,8 +208,8 @@ class StructureDynamics(_Section):
 
     axes: list[Literal["along", "across", "vertical"]] = ["along"]
     "The frame axes on which the structure moves (along its heading, across it, vertical); the others follow its path rigidly."
-    mass: Positive | tuple[Positive, Positive, Positive]
-    "Mass of the moving body including its added mass [kg], one value or [along, across, vertical] (the modal mass of a compliant structure's mode)."
+    mass: Positive | tuple[NonNegative, NonNegative, NonNegative]
+    "Mass of the moving body including its added mass [kg], one value or [along, across, vertical] (positive on the moving axes; the modal mass of a compliant structure's mode)."
     stiffness: NonNegative | tuple[NonNegative, NonNegative, NonNegative] = 0.0
     "Spring to the path point [N/m], one value or per axis; 0: free (a ship under thrust). Natural frequency f_n = sqrt(k/m)/2 pi."
     damping_ratio: NonNegative | tuple[NonNegative, NonNegative, NonNegative] = 0.0
@@ -243,6 +243,10 @@ class StructureDynamics(_Section):
             if still:
                 raise ValueError(f"structure.dynamics.{key} = {value}: axis '{still[0]}' does not move "
                                  f"(axes = {self.axes}); allowed: 0 there, or add it to axes")
+        massless = [a for a, m in zip(AXES, self.per_axis("mass")) if a in self.axes and m <= 0.0]
+        if massless:
+            raise ValueError(f"structure.dynamics.mass = {self.mass}: axis '{massless[0]}' moves (axes = {self.axes}) "
+                             "and needs a positive mass [kg]")
         if not isinstance(self.damping_ratio, (int, float)):
             free = [a for a, k, z in zip(AXES, self.per_axis("stiffness"), self.damping_ratio) if z > 0.0 and k == 0.0]
             if free:
