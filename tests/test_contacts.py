@@ -691,7 +691,11 @@ def test_structure_gaps_and_the_start_in_the_ice_warning(device):
         warnings.simplefilter("always")
         sim = Simulation("default", device=device, overrides=[
             *sets, "structure={kind='cylinder', radius=2.0, center=[8.3,2.3], velocity=0.0}"])
+    sim.step(20)
+    load = sim.structure_loads()
     gaps = sim.structure_gaps()[:, 0]
+    assert np.abs(load).max() > 0.0
+    np.testing.assert_array_equal(sim.structure_loads(), load)  # it changes nothing
     x = sim.positions
     half_h = 0.5 * sim.model.thickness
     core = np.maximum(sim.model.particle_contact_radius.numpy() - half_h, 0.0)

@@ -331,7 +331,11 @@ class Simulation:
         reach), by the contact kernel's geometry; nothing is changed."""
         from .forces.structures import structure_gaps, update_structures
 
-        update_structures(self.structures, self.state)  # placed at the clock's time (what the next step does)
+        # Placed at the clock's time (as the next step's opening does), keeping the last step's loads.
+        saved = [wp.clone(a) for a in (self.state.structure_f, self.state.structure_m)]
+        update_structures(self.structures, self.state)
+        wp.copy(self.state.structure_f, saved[0])
+        wp.copy(self.state.structure_m, saved[1])
         return structure_gaps(self.model, self.structures, self.state)
 
     def _warn_initial_overlap(self) -> None:
