@@ -203,8 +203,9 @@ AXES = ("along", "across", "vertical")
 class StructureDynamics(_Section):
     """A structure that moves under its ice load: a rigid body of mass m on springs and dashpots to its path
     point (a compliant offshore structure, a moored vessel), and/or driven by a ship's net thrust (the
-    speed it makes in the ice is then a result). The displacement q is taken in the structure's frame (along
-    its heading, across it, vertical) and turns with it: m q'' = F_ice + T_net(u) - k q - c q' per axis."""
+    speed it makes in the ice is then a result). Its reference point is the path point plus q, which moves on
+    the moving axes e_a of the structure's frame (along its heading, across it, vertical; the frame turns with
+    a path's heading): m_a a_a = F_ice.e_a + T_net(u) - k_a q.e_a - c_a q'.e_a (docs/structures.md)."""
 
     axes: list[Literal["along", "across", "vertical"]] = ["along"]
     "The frame axes on which the structure moves (along its heading, across it, vertical); the others follow its path rigidly."
