@@ -241,8 +241,9 @@ def test_compliant_structure_deflects_by_its_load_over_its_stiffness(tmp_path):
         "structure": {"kind": "cylinder", "radius": 2.0, "center": [5.0, -2.6], "heading_deg": 90.0,
                       "velocity": 0.4, "length_below": 1.0, "length_above": 1.0,
                       "dynamics": {"mass": m, "stiffness": k, "damping_ratio": zeta}}})
-    run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
-    with open(tmp_path / "loads.csv") as fh:
+    run_dir = tmp_path / "runs" / "compliant"  # laid out as a sweep's run, for scripts/vibration_table.py
+    run_case(case, run_dir, device="cpu", progress=False, console=Console(quiet=True))
+    with open(run_dir / "loads.csv") as fh:
         rows = list(csv.DictReader(fh))
     t = np.array([float(r["time"]) for r in rows])
     fy = np.array([float(r["fy"]) for r in rows])
@@ -252,10 +253,23 @@ def test_compliant_structure_deflects_by_its_load_over_its_stiffness(tmp_path):
     mean_f = float(fy[window].mean())  # along the heading (+y): the ice pushes it back, fy < 0
     assert mean_f < -5e4
     assert float(q[window].mean()) == pytest.approx(mean_f / k, rel=0.05)
-    motion = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["motion"]["along"]
+    motion = json.loads((run_dir / "summary.json").read_text())["structures"]["cylinder"]["motion"]["along"]
     assert motion["displacement_mean"] == pytest.approx(motion["static_displacement_mean"], rel=0.1)
     touching = np.abs(fy) > 0  # the summary's static part is the load of loads.csv over k, from first contact
     first = int(np.argmax(touching))
     assert motion["static_displacement_mean"] == pytest.approx(float(fy[first:].mean()) / k, rel=1e-6)
     # At 0.4 m/s the load's slow changes carry most of the motion: the vibration beyond them is smaller.
     assert 0.0 < motion["vibration_std"] < motion["displacement_std"]
+    # docs/cases.md's table script reads the run back: against the motion, so H and q are positive here.
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "vibration_table", Path(__file__).resolve().parents[1] / "scripts" / "vibration_table.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    (row,) = script.run_rows(tmp_path)
+    late = t >= t[first] + 2.0
+    assert row["h_mean"] == pytest.approx(-float(fy[late].mean()), rel=1e-9) and row["f_n"] == pytest.approx(f_n)
+    assert row["q_mean"] == pytest.approx(row["static"], rel=0.05)
+    assert "| 0.4 | 3 |" in script.table([row])

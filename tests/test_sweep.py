@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -358,6 +359,19 @@ def test_shipped_broken_ice_sweep_expands():
     assert len(spread) == 9
     assert {(r.case["mesh"]["floe_field"]["thickness_cv"], r.case["mesh"]["floe_field"]["seed"]) for r in spread} == {
         (cv, s) for cv in (0.0, 0.25, 0.5) for s in (1, 2, 3)}
+
+
+def test_shipped_compliant_cylinder_sweep_expands():
+    """Ice speed x spring on the vertical cylinder: 8 runs, each a moving structure (the dynamics section made
+    from dotted keys on a preset without one), the soft spring at f_n = 1.0 Hz."""
+    from rmib.config import build_case
+
+    runs = expand(load_sweep("compliant_cylinder_speed"))
+    assert len(runs) == 8 and len({r.run_id for r in runs}) == 8
+    springs = {(r.case["structure"][0]["velocity"], r.case["structure"][0]["dynamics"]["stiffness"]) for r in runs}
+    assert springs == {(v, k) for v in (0.05, 0.1, 0.2, 0.5) for k in (7.9e7, 1.0e12)}
+    d = build_case(runs[0].case).structure[0].dynamics
+    assert d.axes == ["along"] and math.sqrt(7.9e7 / d.per_axis("mass")[0]) / (2 * math.pi) == pytest.approx(1.0, abs=0.01)
 
 
 def test_gpu_device_per_local_worker():

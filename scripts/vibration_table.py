@@ -1,0 +1,104 @@
+"""The table and figure of docs/cases.md's compliant-cylinder study, from a sweep's run directories.
+
+    python scripts/vibration_table.py runs/sweeps/compliant_cylinder_speed [--plot docs/results/compliant_cylinder_speed.png]
+
+Per completed run with [structure.dynamics] on its first structure: from 2 s after the first contact on, the
+load against the motion H (mean, std, peak), the displacement against the motion q (mean, std), the static
+part F/k, and the vibration beyond it, q - F/k (std, and the peak of its Welch spectrum: 128-row segments).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import detrend, welch
+
+
+def run_rows(sweep_dir: Path, settle: float = 2.0) -> list[dict]:
+    out = []
+    for d in sorted((sweep_dir / "runs").glob("*/")):
+        try:
+            summary = json.loads((d / "summary.json").read_text())
+            case = json.loads((d / "case.json").read_text())
+        except (OSError, ValueError):
+            continue
+        structure = case["structure"][0] if isinstance(case["structure"], list) else case["structure"]
+        if summary.get("status") != "completed" or not structure.get("dynamics"):
+            continue
+        name = next(iter(summary["structures"]))
+        with open(d / "loads.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        t = np.array([float(r["time"]) for r in rows])
+        a = math.radians(structure["heading_deg"])
+        h = -(np.array([float(r["fx"]) for r in rows]) * math.cos(a) + np.array([float(r["fy"]) for r in rows]) * math.sin(a))
+        q = -np.array([float(r["displacement_along"]) for r in rows])
+        k, m = structure["dynamics"]["stiffness"], structure["dynamics"]["mass"]
+        k, m = (k if isinstance(k, (int, float)) else k[0]), (m if isinstance(m, (int, float)) else m[0])
+        w = t >= summary["structures"][name]["contact_start_time"] + settle
+        vibration = q[w] - h[w] / k
+        fs = (len(t) - 1) / (t[-1] - t[0])
+        freq, power = welch(detrend(vibration), fs=fs, nperseg=min(len(vibration), 128))
+        out.append({"v": structure["velocity"], "k": k, "f_n": math.sqrt(k / m) / (2 * math.pi),
+                    "window": float(t[w][-1] - t[w][0]), "h_mean": h[w].mean(), "h_std": h[w].std(),
+                    "h_peak": h.max(), "q_mean": q[w].mean(), "static": (h[w] / k).mean(), "q_std": q[w].std(),
+                    "vib_std": vibration.std(), "vib_peak": float(freq[1 + np.argmax(power[1:])]),
+                    "spectrum": (freq, power), "broken": summary["broken_bond_count"]})
+    return sorted(out, key=lambda r: (r["k"], r["v"]))
+
+
+def table(rows: list[dict]) -> str:
+    lines = ["| v [m/s] | f_n [Hz] | window [s] | H mean [MN] | H std [MN] | H peak [MN] | q mean [mm] | F/k mean [mm] "
+             "| q std [mm] | q − F/k std [mm] | its spectral peak [Hz] | broken bonds |", "|---" * 12 + "|"]
+    for r in rows:
+        peak = "—" if r["f_n"] > 20.0 else f"{r['vib_peak']:.2f}"  # the all-but-rigid spring: nothing rings
+        lines.append(f"| {r['v']} | {r['f_n']:.3g} | {r['window']:.1f} | {r['h_mean'] / 1e6:.2f} | {r['h_std'] / 1e6:.2f} "
+                     f"| {r['h_peak'] / 1e6:.2f} | {r['q_mean'] * 1e3:.2f} | {r['static'] * 1e3:.2f} | {r['q_std'] * 1e3:.2f} "
+                     f"| {r['vib_std'] * 1e3:.2f} | {peak} | {r['broken']} |")
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    soft = [r for r in rows if r["f_n"] <= 20.0]
+    for r in soft:
+        ax[0].semilogy(*r["spectrum"], label=f"v = {r['v']} m/s")
+    for f_n in sorted({round(r["f_n"], 3) for r in soft}):
+        ax[0].axvline(f_n, color="k", ls=":", lw=1)
+    ax[0].set(xlabel="frequency [Hz]", ylabel="PSD of q - F/k [m²/Hz]")
+    ax[0].set_title("vibration beyond the static response (dotted: f_n)", fontsize=9)
+    for k in sorted({r["k"] for r in rows}):
+        rr = [r for r in rows if r["k"] == k]
+        ax[1].errorbar([r["v"] for r in rr], [r["h_mean"] / 1e6 for r in rr], yerr=[r["h_std"] / 1e6 for r in rr],
+                       marker="o", capsize=3, label=f"f_n = {rr[0]['f_n']:.3g} Hz")
+    ax[1].set(xscale="log", xlabel="ice speed [m/s]", ylabel="H mean ± std [MN]")
+    ax[1].set_title("ice load, 2 s after the first contact on", fontsize=9)
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sweep_dir", type=Path)
+    parser.add_argument("--plot", type=Path, default=None)
+    args = parser.parse_args()
+    rows = run_rows(args.sweep_dir)
+    print(table(rows))
+    if args.plot:
+        plot(rows, args.plot)
+
+
+if __name__ == "__main__":
+    main()
