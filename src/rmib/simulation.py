@@ -53,9 +53,10 @@ class Simulation:
     """A built case: mesh, model, state and time step. `step()` advances in place."""
 
     def __init__(self, case: Case | str | None = None, device: str | None = None, overrides=None, mesh=None,
-                 surfaces: dict | None = None):
+                 surfaces: dict | None = None, restart: bool = False):
         """mesh, surfaces: the ice mesh and the structures' surfaces ({name: (points, triangles)}) to use instead
-        of making them from the case (a restart's stored ones)."""
+        of making them from the case (a restart's stored ones); restart: the state is about to be restored (no
+        check of the start's set-up)."""
         if not isinstance(case, Case):
             case = load_case(case, overrides)
         self.case = case
@@ -92,7 +93,7 @@ class Simulation:
                 )
         self.model.info["time_step"] = {**self.dt_bound.as_dict(), "dt": self.dt}
         self._max_speed = 0.05 * np.sqrt(case.ice.youngs_modulus / case.ice.density)  # far above any ice motion
-        if self.state.step == 0 and self.structures.count:
+        if not restart and self.structures.count:
             self._warn_initial_overlap()
         # One graph per candidate-check interval: between replays the host only reads the stale flag.
         self.graph = (StepGraph(self.device, self.CANDIDATE_CHECK_STEPS)

@@ -200,7 +200,7 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     mesh = mesh_from_arrays(ckpt.points, ckpt.triangles)
     if not np.array_equal(mesh.bonds, ckpt.bonds):
         raise CheckpointError(f"checkpoint '{ckpt.path}': the stored triangles do not give the stored bonds")
-    sim = Simulation(case, device=device or ckpt.meta.get("device"), mesh=mesh, surfaces=ckpt.surfaces)
+    sim = Simulation(case, device=device or ckpt.meta.get("device"), mesh=mesh, surfaces=ckpt.surfaces, restart=True)
     state = sim.state
     names = {f.name for f in _state_fields(state)}
     # The clock is the stored time on the device: a checkpoint written before it existed restarts too.
