@@ -62,7 +62,7 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     elif kind == "cone":
         out += cone_rows(case, k, cyc, friction)
     elif kind == "wedge_bow" and case.structure[k].dynamics is not None:
-        out += transit_rows(case, k, L, h, start)
+        out += transit_rows(case, k, L, start)
     elif kind == "wedge_bow":
         out += resistance_rows(case, k, t, h, start)
     elif kind == "mesh":
@@ -185,14 +185,17 @@ def resistance_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int
              f"psi {r.normal_angle_deg:.1f} deg, mu {mu:.2f}")]
 
 
-def transit_rows(case: Case, k: int, loads: dict, h: np.ndarray, start: int) -> list[tuple[str, str]]:
-    """A wedge bow under its own thrust ([structure.dynamics] with a bollard pull): its speed and H once its
-    shoulders are in the ice, against Lindqvist's resistance at that speed and the speed at which the net
-    thrust meets his resistance (analysis.resistance.attainable_speed)."""
+def transit_rows(case: Case, k: int, loads: dict, start: int) -> list[tuple[str, str]]:
+    """A wedge bow under its own thrust ([structure.dynamics] with a bollard pull): its speed and resistance
+    (the load against its heading) once its shoulders are in the ice, against Lindqvist's resistance at that
+    speed and the speed at which the net thrust meets his resistance (analysis.resistance.attainable_speed)."""
     bow, ice, dyn = case.structure[k], case.ice, case.structure[k].dynamics
     if dyn.bollard_pull <= 0.0 or "velocity_along" not in loads or not case.water.enabled or case.run.gravity <= 0:
         return []
     t, u, q = loads["time"], loads["velocity_along"], loads["displacement_along"]
+    # The resistance is the load against the heading (not |H|: the sides' lateral loads would add to it).
+    heading = np.radians(loads["heading_deg"])
+    h = -(loads["fx"] * np.cos(heading) + loads["fy"] * np.sin(heading))
     mu = bow.friction if bow.friction is not None else case.contact.ice_structure_friction
     entrance = 0.5 * bow.width / math.tan(math.radians(bow.entrance_deg))
     length = wedge_bow_length(bow.width, bow.length_below, bow.slope_deg, bow.entrance_deg, bow.parallel_length)
@@ -226,8 +229,10 @@ def transit_rows(case: Case, k: int, loads: dict, h: np.ndarray, start: int) -> 
          f"{net_thrust(speed, dyn.bollard_pull, dyn.open_water_speed) / 1e3:.1f} kN of T_B "
          f"{dyn.bollard_pull / 1e3:.0f} kN (v_ow {dyn.open_water_speed:g} m/s); Lindqvist's resistance meets it "
          f"at {fmt(v_b)} (crushing + bending) or {fmt(v_t)} (plus the submersion of the modelled {length:.1f} m)"),
-        ("settled H against Lindqvist",
-         f"{mean_h / 1e3:.1f} kN = {mean_h / r.breaking:.2f} x his breaking resistance at {speed:.2f} m/s "
+        ("settled resistance against Lindqvist",
+         f"{mean_h / 1e3:.1f} kN against the heading (the net thrust less m du/dt: "
+         f"{(net_thrust(speed, dyn.bollard_pull, dyn.open_water_speed) - dyn.per_axis('mass')[0] * np.polyfit(t[settled], u[settled], 1)[0]) / 1e3:.1f} kN) "
+         f"= {mean_h / r.breaking:.2f} x his breaking resistance at {speed:.2f} m/s "
          f"({r.breaking / 1e3:.1f} kN), {mean_h / r.total:.2f} x with the submersion ({r.total / 1e3:.1f} kN)")]
 
 
