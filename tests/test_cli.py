@@ -90,6 +90,18 @@ def test_unstable_run_stops_with_cause_and_keeps_outputs(tmp_path):
     assert (out / "particles.pvd").exists()
 
 
+def test_warnings_are_one_line_each(tmp_path):
+    """A run dt above the critical bound and a structure that starts in the ice: each one line on stderr,
+    no source line of rmib's."""
+    proc = rmib("run", "--out", str(tmp_path / "w"), "--no-progress", *TINY[:10], "--set", "run.dt=0.01",
+                "--set", "run.duration=0.01",
+                "--set", "structure={kind='cylinder', radius=2.0, center=[3.0,-1.5], velocity=0.0}", check_code=None)
+    warned = [ln for ln in proc.stderr.splitlines() if ln.startswith("rmib: warning: ")]
+    assert any("above the critical time step" in ln for ln in warned), proc.stderr
+    assert any("structure 'cylinder' overlaps" in ln for ln in warned), proc.stderr
+    assert "warnings.warn" not in proc.stderr and "Simulation(case" not in proc.stderr
+
+
 def test_validate_quick_json(tmp_path):
     path = tmp_path / "v.json"
     rmib("validate", "--quick", "--only", "T1", "--json", str(path), check_code=0)

@@ -16,6 +16,14 @@ _DEFAULT_OUT = Path("runs/latest")
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="rmib: bonded-DEM sea ice simulator.")
 
 
+@app.callback()
+def _one_line_warnings() -> None:
+    """Warnings (a time step above the bound, a structure that starts in the ice, ...) as one line each."""
+    import warnings
+
+    warnings.formatwarning = lambda message, category, *_, **__: f"rmib: warning: {message}\n"
+
+
 def _fail(message: str, code: int = 2) -> None:
     typer.echo(f"rmib: error: {message}", err=True)
     raise typer.Exit(code)
