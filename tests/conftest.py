@@ -48,3 +48,29 @@ def rafting_pieces(device):
         return sim, left
 
     return make
+
+
+@pytest.fixture
+def bit_identical_restart(tmp_path):
+    """Factory: run `case` 700 steps straight and 350 + a checkpoint restart + 350; assert the two end states
+    are bitwise equal (and the restart resumes at the stored step, time and dt). Returns the straight run."""
+    import numpy as np
+
+    from rmib.io.checkpoint import restore_simulation, write_checkpoint
+    from rmib.simulation import Simulation
+
+    def check(case, steps: int = 700):
+        straight = Simulation(case, device="cpu")
+        straight.step(steps)
+        first = Simulation(case, device="cpu")
+        first.step(steps // 2)
+        second = restore_simulation(write_checkpoint(tmp_path / "restart.h5", first))
+        assert second.state.step == steps // 2 and second.state.time == first.state.time and second.dt == first.dt
+        second.step(steps - steps // 2)
+        a, b = straight.state.numpy(), second.state.numpy()
+        assert set(a) == set(b)
+        for k in a:
+            assert np.array_equal(a[k], b[k]), k
+        return straight
+
+    return check

@@ -38,10 +38,6 @@ def rmib(*args, check_code=None, **kw):
     return proc
 
 
-def _state_arrays(sim) -> dict:
-    return sim.state.numpy()
-
-
 # The same floe hit at its edge by a moving sphere (contact, crushing and ice-ice candidates in play).
 TINY_STRUCTURE = {**TINY, "load": [], "structure": {"kind": "sphere", "radius": 2.0, "center": [4.0, -1.25],
                                                     "center_z": 1.5, "heading_deg": 90.0, "velocity": 2.0}}
@@ -54,22 +50,9 @@ TINY_FLOES = {**TINY_STRUCTURE, "mesh.floes": [[[0, 0], [8, 0], [8, 6], [0, 6]],
 
 
 @pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES], ids=["patch-load", "sphere", "floes"])
-def test_restart_is_bit_identical_cpu(tmp_path, overrides):
-    case = load_case(None, overrides)
-    straight = Simulation(case, device="cpu")
-    straight.step(700)
+def test_restart_is_bit_identical_cpu(bit_identical_restart, overrides):
+    straight = bit_identical_restart(load_case(None, overrides))
     assert straight.broken_bond_count > 0  # the restart must carry damage
-
-    first = Simulation(case, device="cpu")
-    first.step(350)
-    path = write_checkpoint(tmp_path / "c.h5", first)
-    second = restore_simulation(path)
-    assert second.state.step == 350 and second.state.time == first.state.time and second.dt == first.dt
-    second.step(350)
-    a, b = _state_arrays(straight), _state_arrays(second)
-    assert set(a) == set(b)
-    for k in a:
-        assert np.array_equal(a[k], b[k]), k
 
 
 @pytest.mark.parametrize("detection", ["grid", "delaunay"])

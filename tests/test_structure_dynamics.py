@@ -14,7 +14,6 @@ from rich.console import Console
 from scipy.integrate import solve_ivp
 
 from rmib import CaseError, Simulation, load_case, run_case
-from rmib.io.checkpoint import restore_simulation, write_checkpoint
 from rmib.analysis.resistance import net_thrust
 
 try:
@@ -177,24 +176,16 @@ def test_momentum_is_exchanged_with_the_ice():
     np.testing.assert_allclose(sim.structure_positions()[0], [8.6, 2.3, 0.0] + q[0], atol=1e-6)
 
 
-def test_restart_of_a_moving_structure_is_bit_identical(tmp_path):
+def test_restart_of_a_moving_structure_is_bit_identical(bit_identical_restart):
     """A small bow under thrust breaking through a floe: the restart continues bit for bit (its
     displacement and velocity are State and live in the checkpoint)."""
     case = load_case(None, {**SMALL, "mesh.width": 8, "mesh.height": 6, "structure": {
         "kind": "wedge_bow", "width": 3.0, "length_below": 1.0, "length_above": 1.0, "parallel_length": 2.0,
         "entrance_deg": 30.0, "center": [4.0, -0.3], "heading_deg": 90.0, "velocity": 0.0,
         "dynamics": {"mass": 2.0e4, "bollard_pull": 2.0e4, "open_water_speed": 3.0, "initial_velocity": 1.0}}})
-    straight = Simulation(case, device="cpu")
-    straight.step(700)
+    straight = bit_identical_restart(case)
     assert straight.broken_bond_count > 0
     assert straight.state.structure_f_sum.numpy()[0, 1] < 0.0  # the ice pushed back
-    first = Simulation(case, device="cpu")
-    first.step(350)
-    second = restore_simulation(write_checkpoint(tmp_path / "c.h5", first))
-    second.step(350)
-    a, b = straight.state.numpy(), second.state.numpy()
-    for k in a:
-        assert np.array_equal(a[k], b[k]), k
 
 
 def test_too_light_a_structure_stops_with_its_cause():

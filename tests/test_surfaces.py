@@ -288,7 +288,7 @@ def test_turned_structure_is_the_structure_built_at_that_heading(device, kind):
     np.testing.assert_allclose(p_t, p_b, atol=1e-9)
 
 
-def test_turning_path_checks_and_restart(tmp_path):
+def test_turning_path_checks_and_restart(bit_identical_restart):
     with pytest.raises(CaseError, match=r"structure.path: rows of \[4, 5\] values"):
         load_case("ship_bow", ["structure.path=[[0, 0, 0, 0], [1, 1, 0, 0, 10]]"])
     with pytest.raises(CaseError, match="structure.heading_deg = 90.0: the path gives the headings"):
@@ -299,16 +299,8 @@ def test_turning_path_checks_and_restart(tmp_path):
                             "structure": {"kind": "wedge_bow", "width": 3.0, "length_below": 1.0, "length_above": 1.0,
                                           "parallel_length": 2.0, "entrance_deg": 30.0,
                                           "path": [[0.0, 4.0, -0.3, 0.0, 90.0], [1.0, 4.5, 1.5, 0.0, 60.0]]}})
-    straight = Simulation(case, device="cpu")
-    straight.step(700)
+    straight = bit_identical_restart(case)
     assert straight.broken_bond_count > 0
-    first = Simulation(case, device="cpu")
-    first.step(350)
-    second = restore_simulation(write_checkpoint(tmp_path / "c.h5", first))
-    second.step(350)
-    a, b = straight.state.numpy(), second.state.numpy()
-    for k in a:
-        assert np.array_equal(a[k], b[k]), k
 
 
 def test_loads_csv_records_the_heading(tmp_path):
