@@ -155,23 +155,36 @@ def cone_rows(case: Case, k: int, cyc: dict, friction: float) -> list[tuple[str,
              f"median peak {np.median(peaks) / b.horizontal_iso:.2f} x the ISO term")]
 
 
+def bow_resistance(case: Case, k: int):
+    """(Lindqvist's resistance of wedge bow k as a function of the speed, its friction mu, the stem-to-shoulder
+    length 0.5 B / tan(alpha) [m], the modelled waterline length [m])."""
+    bow, ice = case.structure[k], case.ice
+    mu = bow.friction if bow.friction is not None else case.contact.ice_structure_friction
+    entrance = 0.5 * bow.width / math.tan(math.radians(bow.entrance_deg))
+    length = wedge_bow_length(bow.width, bow.length_below, bow.slope_deg, bow.entrance_deg, bow.parallel_length)
+
+    def resistance(speed: float):
+        return lindqvist_resistance(thickness=ice.thickness, flexural_strength=ice.flexural_strength,
+                                    youngs_modulus=ice.youngs_modulus, poisson_ratio=ice.poisson_ratio,
+                                    beam=bow.width, draft=bow.length_below, length=length, stem_deg=bow.slope_deg,
+                                    entrance_deg=bow.entrance_deg, speed=speed, friction=mu,
+                                    water_density=case.water.density, ice_density=ice.density,
+                                    gravity=case.run.gravity)
+
+    return resistance, mu, entrance, length
+
+
 def resistance_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:
     """The mean H of wedge bow k, once its shoulders are in the ice, against Lindqvist's level-ice resistance
     (analysis.resistance): its breaking part (crushing + bending, with his speed factor), and that plus the
     submersion of the modelled waterline length (bow and parallel body: the model ends there)."""
-    bow, ice = case.structure[k], case.ice
+    bow = case.structure[k]
     if bow.path is not None or not isinstance(bow.velocity, (int, float)) or case.run.gravity <= 0 \
             or not case.water.enabled:
         return []  # not the straight push through floating ice that the formula is for
     speed = bow.velocity + approach_drift(case, bow)
-    mu = bow.friction if bow.friction is not None else case.contact.ice_structure_friction
-    entrance = 0.5 * bow.width / math.tan(math.radians(bow.entrance_deg))
-    length = wedge_bow_length(bow.width, bow.length_below, bow.slope_deg, bow.entrance_deg, bow.parallel_length)
-    r = lindqvist_resistance(thickness=ice.thickness, flexural_strength=ice.flexural_strength,
-                             youngs_modulus=ice.youngs_modulus, poisson_ratio=ice.poisson_ratio, beam=bow.width,
-                             draft=bow.length_below, length=length, stem_deg=bow.slope_deg,
-                             entrance_deg=bow.entrance_deg, speed=speed, friction=mu,
-                             water_density=case.water.density, ice_density=ice.density, gravity=case.run.gravity)
+    resistance, mu, entrance, length = bow_resistance(case, k)
+    r = resistance(speed)
     full = t >= t[start] + entrance / speed  # the shoulders have reached the ice edge
     if not np.any(full):
         return [("H against Lindqvist", f"the bow's shoulders ({entrance:.1f} m behind the stem) did not reach the "
@@ -189,25 +202,14 @@ def transit_rows(case: Case, k: int, loads: dict, start: int) -> list[tuple[str,
     """A wedge bow under its own thrust ([structure.dynamics] with a bollard pull): its speed and resistance
     (the load against its heading) once its shoulders are in the ice, against Lindqvist's resistance at that
     speed and the speed at which the net thrust meets his resistance (analysis.resistance.attainable_speed)."""
-    bow, ice, dyn = case.structure[k], case.ice, case.structure[k].dynamics
+    dyn = case.structure[k].dynamics
     if dyn.bollard_pull <= 0.0 or "velocity_along" not in loads or not case.water.enabled or case.run.gravity <= 0:
         return []
     t, u, q = loads["time"], loads["velocity_along"], loads["displacement_along"]
     # The resistance is the load against the heading (not |H|: the sides' lateral loads would add to it).
     heading = np.radians(loads["heading_deg"])
     h = -(loads["fx"] * np.cos(heading) + loads["fy"] * np.sin(heading))
-    mu = bow.friction if bow.friction is not None else case.contact.ice_structure_friction
-    entrance = 0.5 * bow.width / math.tan(math.radians(bow.entrance_deg))
-    length = wedge_bow_length(bow.width, bow.length_below, bow.slope_deg, bow.entrance_deg, bow.parallel_length)
-
-    def resistance(v):
-        return lindqvist_resistance(thickness=ice.thickness, flexural_strength=ice.flexural_strength,
-                                    youngs_modulus=ice.youngs_modulus, poisson_ratio=ice.poisson_ratio,
-                                    beam=bow.width, draft=bow.length_below, length=length, stem_deg=bow.slope_deg,
-                                    entrance_deg=bow.entrance_deg, speed=v, friction=mu,
-                                    water_density=case.water.density, ice_density=ice.density,
-                                    gravity=case.run.gravity)
-
+    resistance, _, entrance, length = bow_resistance(case, k)
     v_b = attainable_speed(dyn.bollard_pull, dyn.open_water_speed, lambda v: resistance(v).breaking)
     v_t = attainable_speed(dyn.bollard_pull, dyn.open_water_speed, lambda v: resistance(v).total)
     full = (q >= q[start] + entrance) & (np.arange(len(t)) >= start)  # the shoulders have reached the ice edge
