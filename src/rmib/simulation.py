@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -296,11 +297,17 @@ class Simulation:
         """Total force at the current state [N], (n, 3); does not advance time (contact springs do not slide).
 
         The structures' per-step loads are restored afterwards, so a recorder's sums are not disturbed."""
+        with self._structure_loads_kept():
+            explicit.compute_forces(self.model, self.state, 0.0, self.candidates)
+        return self.state.particle_f.numpy().astype(np.float64)
+
+    @contextmanager
+    def _structure_loads_kept(self):
+        """The structures' per-step loads as they were before the block (which evaluates or places them)."""
         saved = [wp.clone(a) for a in (self.state.structure_f, self.state.structure_m)]
-        explicit.compute_forces(self.model, self.state, 0.0, self.candidates)
+        yield
         wp.copy(self.state.structure_f, saved[0])
         wp.copy(self.state.structure_m, saved[1])
-        return self.state.particle_f.numpy().astype(np.float64)
 
     # --- structures -----------------------------------------------------------------------------
 
@@ -332,11 +339,8 @@ class Simulation:
         reach), by the contact kernel's geometry; nothing is changed."""
         from .forces.structures import structure_gaps, update_structures
 
-        # Placed at the clock's time (as the next step's opening does), keeping the last step's loads.
-        saved = [wp.clone(a) for a in (self.state.structure_f, self.state.structure_m)]
-        update_structures(self.structures, self.state)
-        wp.copy(self.state.structure_f, saved[0])
-        wp.copy(self.state.structure_m, saved[1])
+        with self._structure_loads_kept():  # placed at the clock's time, as the next step's opening does
+            update_structures(self.structures, self.state)
         return structure_gaps(self.model, self.structures, self.state)
 
     def _warn_initial_overlap(self) -> None:
