@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from rmib.config import CaseError
 from rmib.sweep import (
     SweepError,
     expand,
@@ -392,6 +393,22 @@ def test_quick_option_uses_the_quick_variant():
     assert quick.base_data["mesh"]["width"] < full.base_data["mesh"]["width"]
     ids = lambda spec: {r.run_id for r in expand(spec)}  # noqa: E731
     assert len(ids(quick)) == len(ids(full)) == 45 and not ids(quick) & ids(full)
+
+
+def test_set_option_fixes_a_key_after_the_quick_variant():
+    """`rmib sweep NAME --quick --set run.duration=7.6`: the key joins [fixed], so it wins over the [quick]
+    variant's duration, replaces a fixed key of the same name, gives new run ids, and a varied key is refused."""
+    quick = load_sweep("inclined_plane_thickness_slope", quick=True)
+    longer = load_sweep("inclined_plane_thickness_slope", quick=True,
+                        overrides=["run.duration=7.6", "structure.center=[0.0, -2.0]"])
+    case = expand(longer)[0].case
+    assert case["run"]["duration"] == 7.6 and list(case["structure"][0]["center"]) == [0.0, -2.0]
+    assert expand(quick)[0].case["run"]["duration"] == 6.0
+    assert not {r.run_id for r in expand(quick)} & {r.run_id for r in expand(longer)}
+    with pytest.raises(SweepError, match="both fixed and varied"):
+        load_sweep("inclined_plane_thickness_slope", overrides=["ice.thickness=0.5"])
+    with pytest.raises(CaseError, match="KEY=VALUE"):  # SweepError is a CaseError: the CLI's one-line exit 2
+        load_sweep("inclined_plane_thickness_slope", overrides=["run.duration"])
 
 
 def test_ship_bow_sweep_lindqvist_reference_and_plot(tmp_path):

@@ -194,12 +194,14 @@ def sweep(
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
     quick: bool = typer.Option(False, "--quick", help="Every run uses its case's short, coarse [quick] variant "
                                "(default output runs/sweeps/NAME-quick)."),
+    set_: list[str] = typer.Option([], "--set", help="Fix a case key in every run (added to the file's [fixed]), "
+                                   "e.g. --set run.duration=7.6."),
 ):
     """Run a parameter study on Dask; write OUT/sweep.csv, OUT/sweep.parquet, plots and OUT/runs/<id>/."""
     from .sweep import expand, load_sweep
 
     try:
-        spec = load_sweep(sweep_file, quick=quick)
+        spec = load_sweep(sweep_file, quick=quick, overrides=set_)
         runs = expand(spec)
     except CaseError as exc:
         _fail(str(exc))

@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from ..config import CaseError, _format_error, _read_toml, apply_overrides, build_case, case_to_dict
+from ..config import CaseError, _format_error, _read_toml, apply_overrides, build_case, case_to_dict, parse_override
 
 RANGE_KEYS = frozenset({"start", "stop", "num", "step"})
 SEED_KEY = "mesh.seed"
@@ -231,9 +231,11 @@ def parse_sweep(data: dict, name: str = "sweep", source: Path | None = None) -> 
                      vary=vary, seeds=seeds, source=source)
 
 
-def load_sweep(source: str | Path, quick: bool = False) -> SweepSpec:
+def load_sweep(source: str | Path, quick: bool = False, overrides: list[str] | None = None) -> SweepSpec:
     """Read and validate a sweep TOML file, or a shipped example by name (`rmib.sweeps`).
-    quick: run every case's [quick] variant (as `quick = true` in the file; `rmib sweep --quick`)."""
+    quick: run every case's [quick] variant (as `quick = true` in the file; `rmib sweep --quick`).
+    overrides: KEY=VALUE strings added to the file's [fixed] table (`rmib sweep --set`); they replace a fixed
+    key of the same name and, like [fixed], apply after the [quick] variant."""
     path = Path(source)
     if not path.is_file():
         from importlib import resources
@@ -252,6 +254,11 @@ def load_sweep(source: str | Path, quick: bool = False) -> SweepSpec:
         raise SweepError(f"sweep '{source}': invalid TOML: {exc}") from None
     if quick:
         data["quick"] = True
+    if overrides:
+        fixed = data.setdefault("fixed", {})
+        if not isinstance(fixed, dict):
+            raise SweepError(f"sweep '{source}': [fixed] must be a table of dotted keys")
+        fixed.update(parse_override(o) for o in overrides)
     return parse_sweep(data, path.stem, path)
 
 
