@@ -332,6 +332,31 @@ def normal_contact_force(overlap: float, crushed: float, k_lin: float, k_hertz: 
     return force, k_tan, crushed
 
 
+@wp.struct
+class StructureShape:
+    """The structures' geometry (StructureModel's arrays of the same names), one argument for the kernels
+    that measure gaps."""
+
+    kind: wp.array(dtype=wp.int32)
+    radius: wp.array(dtype=float)
+    plane_normal: wp.array(dtype=wp.vec3)
+    plane_up: wp.array(dtype=wp.vec3)
+    plane_across: wp.array(dtype=wp.vec3)
+    plane_extent: wp.array(dtype=wp.vec3)
+    surface_id: wp.array(dtype=wp.uint64)
+    surface_lo: wp.array(dtype=wp.vec3)
+    surface_hi: wp.array(dtype=wp.vec3)
+
+
+def structure_shape(structures: StructureModel) -> StructureShape:
+    """The geometry of `structures` as one kernel argument."""
+    shape = StructureShape()
+    for field in ("kind", "radius", "plane_normal", "plane_up", "plane_across", "plane_extent", "surface_id",
+                  "surface_lo", "surface_hi"):
+        setattr(shape, field, getattr(structures, field))
+    return shape
+
+
 @wp.func
 def structure_gap(
     k: int,
@@ -341,15 +366,7 @@ def structure_gap(
     half_h: float,
     r_p: float,
     thickness: float,
-    kind: wp.array(dtype=wp.int32),
-    radius: wp.array(dtype=float),
-    plane_normal: wp.array(dtype=wp.vec3),
-    plane_up: wp.array(dtype=wp.vec3),
-    plane_across: wp.array(dtype=wp.vec3),
-    plane_extent: wp.array(dtype=wp.vec3),
-    surface_id: wp.array(dtype=wp.uint64),
-    surface_lo: wp.array(dtype=wp.vec3),
-    surface_hi: wp.array(dtype=wp.vec3),
+    shape: StructureShape,
     centre: wp.vec3,
     turn: wp.vec4,
 ):
@@ -361,19 +378,19 @@ def structure_gap(
     g = float(1.0)
     n = wp.vec3(0.0, 0.0, 1.0)
     c = x
-    if kind[k] == SPHERE_KIND:
-        g, n, c = sphere_gap(x, a, core, half_h, centre, radius[k])
-    elif kind[k] == SURFACE_KIND:
+    if shape.kind[k] == SPHERE_KIND:
+        g, n, c = sphere_gap(x, a, core, half_h, centre, shape.radius[k])
+    elif shape.kind[k] == SURFACE_KIND:
         # Only a particle within reach of the surface's box asks its BVH; deeper than 2 r_p + h behind
         # the face is a particle that passed it (as for the finite faces below).
         reach = 2.0 * r_p + thickness
         xl = turn_z(x - centre, cos_t, -sin_t)  # into the surface's frame (as built, before any turn)
-        lo = surface_lo[k]
-        hi = surface_hi[k]
+        lo = shape.surface_lo[k]
+        hi = shape.surface_hi[k]
         if (xl[0] > lo[0] - reach and xl[0] < hi[0] + reach and xl[1] > lo[1] - reach and xl[1] < hi[1] + reach
                 and xl[2] > lo[2] - reach and xl[2] < hi[2] + reach):
             # (A horizontal disk normal is the same in both frames.)
-            g, n, c = surface_gap(xl, a, core, half_h, surface_id[k], reach)
+            g, n, c = surface_gap(xl, a, core, half_h, shape.surface_id[k], reach)
             n = turn_z(n, cos_t, sin_t)
             c = turn_z(c, cos_t, sin_t) + centre
             if g < -reach:
@@ -383,22 +400,22 @@ def structure_gap(
         # line; a cone or a plane: along the slope), `across` to ext[2] (a plane's half width).
         along = float(0.0)
         across = float(0.0)
-        if kind[k] == CYLINDER_KIND:
+        if shape.kind[k] == CYLINDER_KIND:
             # Its nearest axis point, at the particle's height, is the centre of a sphere of the same
             # radius with the same gap, normal and contact point (a contact disk is horizontal).
-            g, n, c = sphere_gap(x, a, core, half_h, wp.vec3(centre[0], centre[1], x[2]), radius[k])
+            g, n, c = sphere_gap(x, a, core, half_h, wp.vec3(centre[0], centre[1], x[2]), shape.radius[k])
             along = c[2] - centre[2]
-        elif kind[k] == CONE_KIND:
-            origin, n, up = cone_face(x, centre, radius[k], plane_normal[k])
+        elif shape.kind[k] == CONE_KIND:
+            origin, n, up = cone_face(x, centre, shape.radius[k], shape.plane_normal[k])
             g, c = plane_gap(x, a, core, half_h, origin, n)
             along = wp.dot(c - origin, up)
         else:
-            n = turn_z(plane_normal[k], cos_t, sin_t)
+            n = turn_z(shape.plane_normal[k], cos_t, sin_t)
             g, c = plane_gap(x, a, core, half_h, centre, n)
             q = c - centre
-            along = wp.dot(q, turn_z(plane_up[k], cos_t, sin_t))
-            across = wp.abs(wp.dot(q, turn_z(plane_across[k], cos_t, sin_t)))
-        ext = plane_extent[k]
+            along = wp.dot(q, turn_z(shape.plane_up[k], cos_t, sin_t))
+            across = wp.abs(wp.dot(q, turn_z(shape.plane_across[k], cos_t, sin_t)))
+        ext = shape.plane_extent[k]
         # Past an end or a side there is no contact, nor far behind the face (a particle that passed its edge).
         if along < -ext[0] or along > ext[1] or across > ext[2] or g < -(2.0 * r_p + thickness):
             g = 1.0
@@ -417,21 +434,13 @@ def structure_contact_kernel(
     particle_thickness: wp.array(dtype=float),
     reference_thickness: float,
     structure_count: int,
-    kind: wp.array(dtype=wp.int32),
-    radius: wp.array(dtype=float),
-    plane_normal: wp.array(dtype=wp.vec3),
-    plane_up: wp.array(dtype=wp.vec3),
-    plane_across: wp.array(dtype=wp.vec3),
-    plane_extent: wp.array(dtype=wp.vec3),
+    shape: StructureShape,
     moment_offset: wp.array(dtype=wp.vec3),
     contact_k: wp.array(dtype=float),
     hertz_k: wp.array(dtype=float),
     friction: wp.array(dtype=float),
     crush_pressure: wp.array(dtype=float),
     crush_iso: wp.array(dtype=wp.vec2),
-    surface_id: wp.array(dtype=wp.uint64),
-    surface_lo: wp.array(dtype=wp.vec3),
-    surface_hi: wp.array(dtype=wp.vec3),
     law: int,
     damping_ratio: float,
     dt: float,
@@ -471,8 +480,7 @@ def structure_contact_kernel(
         slot = i * structure_count + k
         centre = structure_x[k]
         turn = structure_turn[k]  # (angle turned since the start, yaw rate, its cos, sin): frames turn with it
-        g, n, c = structure_gap(k, x, a, core, half_h, r_p, thickness, kind, radius, plane_normal, plane_up,
-                                plane_across, plane_extent, surface_id, surface_lo, surface_hi, centre, turn)
+        g, n, c = structure_gap(k, x, a, core, half_h, r_p, thickness, shape, centre, turn)
         if g >= 0.0:
             contact_slip[slot] = wp.vec3(0.0)
             continue
@@ -522,15 +530,7 @@ def structure_gap_kernel(
     particle_contact_radius: wp.array(dtype=float),
     particle_thickness: wp.array(dtype=float),
     structure_count: int,
-    kind: wp.array(dtype=wp.int32),
-    radius: wp.array(dtype=float),
-    plane_normal: wp.array(dtype=wp.vec3),
-    plane_up: wp.array(dtype=wp.vec3),
-    plane_across: wp.array(dtype=wp.vec3),
-    plane_extent: wp.array(dtype=wp.vec3),
-    surface_id: wp.array(dtype=wp.uint64),
-    surface_lo: wp.array(dtype=wp.vec3),
-    surface_hi: wp.array(dtype=wp.vec3),
+    shape: StructureShape,
     particle_u: wp.array(dtype=wp.vec3),
     particle_normal: wp.array(dtype=wp.vec3),
     particle_active: wp.array(dtype=wp.int32),
@@ -549,9 +549,7 @@ def structure_gap_kernel(
         g = float(1.0)
         if particle_active[i] != 0:
             g, n, c = structure_gap(k, x, disk_normal(particle_normal[i]), wp.max(r_p - half_h, 0.0), half_h, r_p,
-                                    particle_thickness[i], kind, radius, plane_normal, plane_up, plane_across,
-                                    plane_extent, surface_id, surface_lo, surface_hi, structure_x[k],
-                                    structure_turn[k])
+                                    particle_thickness[i], shape, structure_x[k], structure_turn[k])
         gap[i, k] = g
 
 
@@ -567,8 +565,7 @@ def structure_gaps(model: Model, structures: StructureModel, state: State):
     s = structures
     wp.launch(structure_gap_kernel, dim=n, device=model.device,
               inputs=[model.particle_X_device, model.particle_contact_radius, model.particle_thickness, count,
-                      s.kind, s.radius, s.plane_normal, s.plane_up, s.plane_across, s.plane_extent, s.surface_id,
-                      s.surface_lo, s.surface_hi, state.particle_u, state.particle_normal, state.particle_active,
+                      structure_shape(s), state.particle_u, state.particle_normal, state.particle_active,
                       state.structure_x, state.structure_turn],
               outputs=[gap])
     return gap.numpy().astype(np.float64)
@@ -613,9 +610,9 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     wp.launch(
         structure_contact_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
-                model.neighbor_offsets, model.neighbor_bond, model.particle_thickness, model.thickness, s.count, s.kind, s.radius,
-                s.plane_normal, s.plane_up, s.plane_across, s.plane_extent, s.moment_offset, s.contact_k,
-                s.hertz_k, s.friction, s.crush_pressure, s.crush_iso, s.surface_id, s.surface_lo, s.surface_hi, law,
+                model.neighbor_offsets, model.neighbor_bond, model.particle_thickness, model.thickness, s.count,
+                structure_shape(s), s.moment_offset, s.contact_k, s.hertz_k, s.friction, s.crush_pressure, s.crush_iso,
+                law,
                 damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
                 state.structure_turn, state.particle_active, state.structure_contact_slip, state.structure_contact_crush,
