@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 from rmib import Simulation, load_case
 from rmib.cli import app
 from rmib.config import CaseError
-from rmib.forces.structures import LAW_LINEAR
+from rmib.forces.structures import ANALYTIC_KERNELS, LAW_LINEAR, SURFACE_KERNELS, kernels_for
 from rmib.io.checkpoint import restore_simulation, write_checkpoint
 from rmib.sim.structures import plane_frame, structure_surface
 from rmib.sim.surfaces import prepare_surface, signed_volume, waterline_width, wedge_bow
@@ -84,6 +84,8 @@ def test_flat_face_as_a_surface_is_the_plane(tmp_path, device):
         tris = tris[:, ::-1]  # wound to face the ice
     path = write_surface(tmp_path / "face.obj", corners, tris)
     surf = free_particles(device, [*common, "structure.kind='mesh'", f"structure.file='{path}'"])
+    # Two compiled variants of the contact kernel meet here: the plane's has no BVH query compiled in.
+    assert kernels_for(plane.structures) is ANALYTIC_KERNELS and kernels_for(surf.structures) is SURFACE_KERNELS
     u = jittered(plane, np.random.default_rng(3), 0.3, 0.6, touched=True)
     jittered(surf, np.random.default_rng(3), 0.3, 0.6, touched=True)
     f_plane, f_surf = structure_forces(plane), structure_forces(surf)

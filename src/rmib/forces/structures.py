@@ -13,6 +13,8 @@ accumulated per step.
 
 from __future__ import annotations
 
+import functools
+
 import warp as wp
 
 from ..sim.model import BOND_RELEASED, Model, State
@@ -357,200 +359,222 @@ def structure_shape(structures: StructureModel) -> StructureShape:
     return shape
 
 
-@wp.func
-def structure_gap(
-    k: int,
-    x: wp.vec3,
-    a: wp.vec3,
-    core: float,
-    half_h: float,
-    r_p: float,
-    thickness: float,
-    shape: StructureShape,
-    centre: wp.vec3,
-    turn: wp.vec4,
-):
-    """Gap g [m] (1 where out of reach: past a finite face's end, far behind it), unit normal n (structure ->
-    particle) and contact point c of the sphero-disk at x against structure k placed at `centre`, turned by
-    `turn` (structure_turn)."""
-    cos_t = turn[2]
-    sin_t = turn[3]
-    g = float(1.0)
-    n = wp.vec3(0.0, 0.0, 1.0)
-    c = x
-    if shape.kind[k] == SPHERE_KIND:
-        g, n, c = sphere_gap(x, a, core, half_h, centre, shape.radius[k])
-    elif shape.kind[k] == SURFACE_KIND:
-        # Only a particle within reach of the surface's box asks its BVH; deeper than 2 r_p + h behind
-        # the face is a particle that passed it (as for the finite faces below).
-        reach = 2.0 * r_p + thickness
-        xl = turn_z(x - centre, cos_t, -sin_t)  # into the surface's frame (as built, before any turn)
-        lo = shape.surface_lo[k]
-        hi = shape.surface_hi[k]
-        if (xl[0] > lo[0] - reach and xl[0] < hi[0] + reach and xl[1] > lo[1] - reach and xl[1] < hi[1] + reach
-                and xl[2] > lo[2] - reach and xl[2] < hi[2] + reach):
-            # (A horizontal disk normal is the same in both frames.)
-            g, n, c = surface_gap(xl, a, core, half_h, shape.surface_id[k], reach)
-            n = turn_z(n, cos_t, sin_t)
-            c = turn_z(c, cos_t, sin_t) + centre
-            if g < -reach:
-                g = 1.0
-    else:
-        # A finite face: `along` runs from -ext[0] to ext[1] (a cylinder: its height about the water
-        # line; a cone or a plane: along the slope), `across` to ext[2] (a plane's half width).
-        along = float(0.0)
-        across = float(0.0)
-        if shape.kind[k] == CYLINDER_KIND:
-            # Its nearest axis point, at the particle's height, is the centre of a sphere of the same
-            # radius with the same gap, normal and contact point (a contact disk is horizontal).
-            g, n, c = sphere_gap(x, a, core, half_h, wp.vec3(centre[0], centre[1], x[2]), shape.radius[k])
-            along = c[2] - centre[2]
-        elif shape.kind[k] == CONE_KIND:
-            origin, n, up = cone_face(x, centre, shape.radius[k], shape.plane_normal[k])
-            g, c = plane_gap(x, a, core, half_h, origin, n)
-            along = wp.dot(c - origin, up)
-        else:
-            n = turn_z(shape.plane_normal[k], cos_t, sin_t)
-            g, c = plane_gap(x, a, core, half_h, centre, n)
-            q = c - centre
-            along = wp.dot(q, turn_z(shape.plane_up[k], cos_t, sin_t))
-            across = wp.abs(wp.dot(q, turn_z(shape.plane_across[k], cos_t, sin_t)))
-        ext = shape.plane_extent[k]
-        # Past an end or a side there is no contact, nor far behind the face (a particle that passed its edge).
-        if along < -ext[0] or along > ext[1] or across > ext[2] or g < -(2.0 * r_p + thickness):
-            g = 1.0
-    return g, n, c
+@functools.cache
+def structure_kernels(surfaces: bool):
+    """(structure_gap, structure_contact_kernel, structure_gap_kernel) for structures of the analytic kinds
+    only (surfaces=False) or with triangulated surfaces among them. A surface's BVH query nearly doubles the
+    contact kernel's registers (and adds a 128 B traversal stack) on sm_90, which costs every run its
+    occupancy; compiled out, the analytic variant keeps them low (benchmarks/RESULTS.md)."""
+    suffix = "_surfaces" if surfaces else ""
 
-
-@wp.kernel
-def structure_contact_kernel(
-    # Model:
-    particle_X: wp.array(dtype=wp.vec3),
-    particle_mass: wp.array(dtype=float),
-    particle_area: wp.array(dtype=float),
-    particle_contact_radius: wp.array(dtype=float),
-    neighbor_offsets: wp.array(dtype=wp.int32),
-    neighbor_bond: wp.array(dtype=wp.int32),
-    particle_thickness: wp.array(dtype=float),
-    reference_thickness: float,
-    structure_count: int,
-    shape: StructureShape,
-    moment_offset: wp.array(dtype=wp.vec3),
-    contact_k: wp.array(dtype=float),
-    hertz_k: wp.array(dtype=float),
-    friction: wp.array(dtype=float),
-    crush_pressure: wp.array(dtype=float),
-    crush_iso: wp.array(dtype=wp.vec2),
-    law: int,
-    damping_ratio: float,
-    dt: float,
-    clock: wp.array(dtype=wp.float64),
-    # State in:
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_normal: wp.array(dtype=wp.vec3),
-    structure_x: wp.array(dtype=wp.vec3),
-    structure_v: wp.array(dtype=wp.vec3),
-    structure_turn: wp.array(dtype=wp.vec4),
-    # State in/out:
-    particle_active: wp.array(dtype=wp.int32),
-    contact_slip: wp.array(dtype=wp.vec3),
-    contact_crush: wp.array(dtype=float),
-    bond_state: wp.array(dtype=wp.int32),
-    bond_break_time: wp.array(dtype=float),
-    # Out:
-    particle_f: wp.array(dtype=wp.vec3),
-    structure_f: wp.array(dtype=wp.vec3),
-    structure_m: wp.array(dtype=wp.vec3),
-):
-    i = wp.tid()
-    if particle_active[i] == 0:
-        return
-    x = particle_X[i] + particle_u[i]
-    a = disk_normal(particle_normal[i])
-    r_p = particle_contact_radius[i]
-    thickness = particle_thickness[i]
-    half_h = 0.5 * thickness
-    # The contact stiffnesses hold at the reference thickness and scale with the particle's own.
-    k_scale = float(1.0)
-    if thickness != reference_thickness:
-        k_scale = thickness / reference_thickness
-    core = wp.max(r_p - half_h, 0.0)
-    for k in range(structure_count):
-        slot = i * structure_count + k
-        centre = structure_x[k]
-        turn = structure_turn[k]  # (angle turned since the start, yaw rate, its cos, sin): frames turn with it
-        g, n, c = structure_gap(k, x, a, core, half_h, r_p, thickness, shape, centre, turn)
-        if g >= 0.0:
-            contact_slip[slot] = wp.vec3(0.0)
-            continue
-        if -g > half_h and contact_crush[slot] == 0.0 and wp.length_sq(contact_slip[slot]) == 0.0:
-            # A first touch deeper than h/2 is a particle that came round the edge of a finite face
-            # (from the side or behind), not one the face ran into: no contact.
-            continue
-        p_c = crush_pressure[k]
-        if thickness != reference_thickness and crush_iso[k][0] > 0.0:
-            p_c = iso_pressure(thickness, crush_iso[k][1], crush_iso[k][0])  # ISO's p_G of this floe's own h
-        cap = p_c * thickness * 2.0 * r_p
-        k_lin = k_scale * contact_k[k]
-        force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], k_lin, k_scale * hertz_k[k], law, cap)
-        contact_crush[slot] = crushed
-        if crushed > particle_area[i] / (2.0 * r_p):
-            # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching). The
-            # depth is its area over its contact width 2 r_p, so the face has done p_c times its volume of work
-            # on it, and the particles in contact along the face carry p_c h per metre of it, whatever the
-            # mesh (docs/structures.md, "Contact laws").
-            remove_particle(i, neighbor_offsets, neighbor_bond, particle_active, bond_state, bond_break_time, clock)
-            return
-        if force <= 0.0:
-            contact_slip[slot] = wp.vec3(0.0)
-            continue
-        # The face's own velocity at the contact point: the reference point's, plus the turn's.
-        rel_v = particle_v[i] - structure_v[k] - wp.cross(wp.vec3(0.0, 0.0, turn[1]), c - centre)
-        c_n = 2.0 * damping_ratio * wp.sqrt(particle_mass[i] * k_tan)
-        f_n = force - c_n * wp.dot(rel_v, n)
-        if cap > 0.0:
-            f_n = wp.min(f_n, cap)
-        f_n = wp.max(f_n, 0.0)
-        # Tangential spring on the sliding of the particle over the surface, capped at mu * F_n.
-        k_t = 0.8 * k_tan
-        # Cap on the total normal force: a cap on the spring part alone lets a rattling particle
-        # (dashpot pulling the force down while it lifts off) hold on a slope steeper than atan(mu).
-        s = friction_update(contact_slip[slot], rel_v, n, dt, k_t, friction[k] * f_n)
-        contact_slip[slot] = s
-        f = f_n * n - k_t * s
-        wp.atomic_add(particle_f, i, f)
-        wp.atomic_sub(structure_f, k, f)
-        wp.atomic_sub(structure_m, k, wp.cross(c - (centre + moment_offset[k]), f))
-
-
-@wp.kernel
-def structure_gap_kernel(
-    particle_X: wp.array(dtype=wp.vec3),
-    particle_contact_radius: wp.array(dtype=float),
-    particle_thickness: wp.array(dtype=float),
-    structure_count: int,
-    shape: StructureShape,
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_normal: wp.array(dtype=wp.vec3),
-    particle_active: wp.array(dtype=wp.int32),
-    structure_x: wp.array(dtype=wp.vec3),
-    structure_turn: wp.array(dtype=wp.vec4),
-    # Out:
-    gap: wp.array2d(dtype=float),
-):
-    """Each particle's gap to each structure where it stands now (the contact kernel's geometry, no force,
-    nothing written but `gap`, shape (n, s); 1 out of reach or for a crushed-away particle)."""
-    i = wp.tid()
-    x = particle_X[i] + particle_u[i]
-    r_p = particle_contact_radius[i]
-    half_h = 0.5 * particle_thickness[i]
-    for k in range(structure_count):
+    @wp.func(name="structure_gap" + suffix)
+    def structure_gap(
+        k: int,
+        x: wp.vec3,
+        a: wp.vec3,
+        core: float,
+        half_h: float,
+        r_p: float,
+        thickness: float,
+        shape: StructureShape,
+        centre: wp.vec3,
+        turn: wp.vec4,
+    ):
+        """Gap g [m] (1 where out of reach: past a finite face's end, far behind it), unit normal n (structure ->
+        particle) and contact point c of the sphero-disk at x against structure k placed at `centre`, turned by
+        `turn` (structure_turn)."""
+        cos_t = turn[2]
+        sin_t = turn[3]
         g = float(1.0)
-        if particle_active[i] != 0:
-            g, n, c = structure_gap(k, x, disk_normal(particle_normal[i]), wp.max(r_p - half_h, 0.0), half_h, r_p,
-                                    particle_thickness[i], shape, structure_x[k], structure_turn[k])
-        gap[i, k] = g
+        n = wp.vec3(0.0, 0.0, 1.0)
+        c = x
+        if shape.kind[k] == SPHERE_KIND:
+            g, n, c = sphere_gap(x, a, core, half_h, centre, shape.radius[k])
+        elif shape.kind[k] == SURFACE_KIND:
+            if wp.static(surfaces):  # compiled into the surfaces' variant only
+                # Only a particle within reach of the surface's box asks its BVH; deeper than 2 r_p + h behind
+                # the face is a particle that passed it (as for the finite faces below).
+                reach = 2.0 * r_p + thickness
+                xl = turn_z(x - centre, cos_t, -sin_t)  # into the surface's frame (as built, before any turn)
+                lo = shape.surface_lo[k]
+                hi = shape.surface_hi[k]
+                if (xl[0] > lo[0] - reach and xl[0] < hi[0] + reach and xl[1] > lo[1] - reach
+                        and xl[1] < hi[1] + reach and xl[2] > lo[2] - reach and xl[2] < hi[2] + reach):
+                    # (A horizontal disk normal is the same in both frames.)
+                    g, n, c = surface_gap(xl, a, core, half_h, shape.surface_id[k], reach)
+                    n = turn_z(n, cos_t, sin_t)
+                    c = turn_z(c, cos_t, sin_t) + centre
+                    if g < -reach:
+                        g = 1.0
+        else:
+            # A finite face: `along` runs from -ext[0] to ext[1] (a cylinder: its height about the water
+            # line; a cone or a plane: along the slope), `across` to ext[2] (a plane's half width).
+            along = float(0.0)
+            across = float(0.0)
+            if shape.kind[k] == CYLINDER_KIND:
+                # Its nearest axis point, at the particle's height, is the centre of a sphere of the same
+                # radius with the same gap, normal and contact point (a contact disk is horizontal).
+                g, n, c = sphere_gap(x, a, core, half_h, wp.vec3(centre[0], centre[1], x[2]), shape.radius[k])
+                along = c[2] - centre[2]
+            elif shape.kind[k] == CONE_KIND:
+                origin, n, up = cone_face(x, centre, shape.radius[k], shape.plane_normal[k])
+                g, c = plane_gap(x, a, core, half_h, origin, n)
+                along = wp.dot(c - origin, up)
+            else:
+                n = turn_z(shape.plane_normal[k], cos_t, sin_t)
+                g, c = plane_gap(x, a, core, half_h, centre, n)
+                q = c - centre
+                along = wp.dot(q, turn_z(shape.plane_up[k], cos_t, sin_t))
+                across = wp.abs(wp.dot(q, turn_z(shape.plane_across[k], cos_t, sin_t)))
+            ext = shape.plane_extent[k]
+            # Past an end or a side there is no contact, nor far behind the face (a particle that passed its edge).
+            if along < -ext[0] or along > ext[1] or across > ext[2] or g < -(2.0 * r_p + thickness):
+                g = 1.0
+        return g, n, c
+
+
+    @wp.kernel(name="structure_contact_kernel" + suffix)
+    def structure_contact_kernel(
+        # Model:
+        particle_X: wp.array(dtype=wp.vec3),
+        particle_mass: wp.array(dtype=float),
+        particle_area: wp.array(dtype=float),
+        particle_contact_radius: wp.array(dtype=float),
+        neighbor_offsets: wp.array(dtype=wp.int32),
+        neighbor_bond: wp.array(dtype=wp.int32),
+        particle_thickness: wp.array(dtype=float),
+        reference_thickness: float,
+        structure_count: int,
+        shape: StructureShape,
+        moment_offset: wp.array(dtype=wp.vec3),
+        contact_k: wp.array(dtype=float),
+        hertz_k: wp.array(dtype=float),
+        friction: wp.array(dtype=float),
+        crush_pressure: wp.array(dtype=float),
+        crush_iso: wp.array(dtype=wp.vec2),
+        law: int,
+        damping_ratio: float,
+        dt: float,
+        clock: wp.array(dtype=wp.float64),
+        # State in:
+        particle_u: wp.array(dtype=wp.vec3),
+        particle_v: wp.array(dtype=wp.vec3),
+        particle_normal: wp.array(dtype=wp.vec3),
+        structure_x: wp.array(dtype=wp.vec3),
+        structure_v: wp.array(dtype=wp.vec3),
+        structure_turn: wp.array(dtype=wp.vec4),
+        # State in/out:
+        particle_active: wp.array(dtype=wp.int32),
+        contact_slip: wp.array(dtype=wp.vec3),
+        contact_crush: wp.array(dtype=float),
+        bond_state: wp.array(dtype=wp.int32),
+        bond_break_time: wp.array(dtype=float),
+        # Out:
+        particle_f: wp.array(dtype=wp.vec3),
+        structure_f: wp.array(dtype=wp.vec3),
+        structure_m: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        if particle_active[i] == 0:
+            return
+        x = particle_X[i] + particle_u[i]
+        a = disk_normal(particle_normal[i])
+        r_p = particle_contact_radius[i]
+        thickness = particle_thickness[i]
+        half_h = 0.5 * thickness
+        # The contact stiffnesses hold at the reference thickness and scale with the particle's own.
+        k_scale = float(1.0)
+        if thickness != reference_thickness:
+            k_scale = thickness / reference_thickness
+        core = wp.max(r_p - half_h, 0.0)
+        for k in range(structure_count):
+            slot = i * structure_count + k
+            centre = structure_x[k]
+            turn = structure_turn[k]  # (angle turned since the start, yaw rate, its cos, sin): frames turn with it
+            g, n, c = structure_gap(k, x, a, core, half_h, r_p, thickness, shape, centre, turn)
+            if g >= 0.0:
+                contact_slip[slot] = wp.vec3(0.0)
+                continue
+            if -g > half_h and contact_crush[slot] == 0.0 and wp.length_sq(contact_slip[slot]) == 0.0:
+                # A first touch deeper than h/2 is a particle that came round the edge of a finite face
+                # (from the side or behind), not one the face ran into: no contact.
+                continue
+            p_c = crush_pressure[k]
+            if thickness != reference_thickness and crush_iso[k][0] > 0.0:
+                p_c = iso_pressure(thickness, crush_iso[k][1], crush_iso[k][0])  # ISO's p_G of this floe's own h
+            cap = p_c * thickness * 2.0 * r_p
+            k_lin = k_scale * contact_k[k]
+            force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], k_lin, k_scale * hertz_k[k], law, cap)
+            contact_crush[slot] = crushed
+            if crushed > particle_area[i] / (2.0 * r_p):
+                # Crushed through: the particle leaves the ice (its bonds go, it stops moving and touching). The
+                # depth is its area over its contact width 2 r_p, so the face has done p_c times its volume of work
+                # on it, and the particles in contact along the face carry p_c h per metre of it, whatever the
+                # mesh (docs/structures.md, "Contact laws").
+                remove_particle(i, neighbor_offsets, neighbor_bond, particle_active, bond_state, bond_break_time, clock)
+                return
+            if force <= 0.0:
+                contact_slip[slot] = wp.vec3(0.0)
+                continue
+            # The face's own velocity at the contact point: the reference point's, plus the turn's.
+            rel_v = particle_v[i] - structure_v[k] - wp.cross(wp.vec3(0.0, 0.0, turn[1]), c - centre)
+            c_n = 2.0 * damping_ratio * wp.sqrt(particle_mass[i] * k_tan)
+            f_n = force - c_n * wp.dot(rel_v, n)
+            if cap > 0.0:
+                f_n = wp.min(f_n, cap)
+            f_n = wp.max(f_n, 0.0)
+            # Tangential spring on the sliding of the particle over the surface, capped at mu * F_n.
+            k_t = 0.8 * k_tan
+            # Cap on the total normal force: a cap on the spring part alone lets a rattling particle
+            # (dashpot pulling the force down while it lifts off) hold on a slope steeper than atan(mu).
+            s = friction_update(contact_slip[slot], rel_v, n, dt, k_t, friction[k] * f_n)
+            contact_slip[slot] = s
+            f = f_n * n - k_t * s
+            wp.atomic_add(particle_f, i, f)
+            wp.atomic_sub(structure_f, k, f)
+            wp.atomic_sub(structure_m, k, wp.cross(c - (centre + moment_offset[k]), f))
+
+
+    @wp.kernel(name="structure_gap_kernel" + suffix)
+    def structure_gap_kernel(
+        particle_X: wp.array(dtype=wp.vec3),
+        particle_contact_radius: wp.array(dtype=float),
+        particle_thickness: wp.array(dtype=float),
+        structure_count: int,
+        shape: StructureShape,
+        particle_u: wp.array(dtype=wp.vec3),
+        particle_normal: wp.array(dtype=wp.vec3),
+        particle_active: wp.array(dtype=wp.int32),
+        structure_x: wp.array(dtype=wp.vec3),
+        structure_turn: wp.array(dtype=wp.vec4),
+        # Out:
+        gap: wp.array2d(dtype=float),
+    ):
+        """Each particle's gap to each structure where it stands now (the contact kernel's geometry, no force,
+        nothing written but `gap`, shape (n, s); 1 out of reach or for a crushed-away particle)."""
+        i = wp.tid()
+        x = particle_X[i] + particle_u[i]
+        r_p = particle_contact_radius[i]
+        half_h = 0.5 * particle_thickness[i]
+        for k in range(structure_count):
+            g = float(1.0)
+            if particle_active[i] != 0:
+                g, n, c = structure_gap(k, x, disk_normal(particle_normal[i]), wp.max(r_p - half_h, 0.0), half_h, r_p,
+                                        particle_thickness[i], shape, structure_x[k], structure_turn[k])
+            gap[i, k] = g
+
+    return structure_gap, structure_contact_kernel, structure_gap_kernel
+
+
+# Both variants are made at import, so that the module's kernels (and its hash) are fixed before a first
+# launch: a kernel added later would reload the module, under a CUDA graph's capture too.
+ANALYTIC_KERNELS = structure_kernels(False)
+SURFACE_KERNELS = structure_kernels(True)
+
+
+def kernels_for(structures: StructureModel):
+    """The kernel variant for these structures: with the BVH query only where one is a surface."""
+    return SURFACE_KERNELS if structures.has_surfaces else ANALYTIC_KERNELS
 
 
 def structure_gaps(model: Model, structures: StructureModel, state: State):
@@ -563,7 +587,7 @@ def structure_gaps(model: Model, structures: StructureModel, state: State):
         return np.ones((n, count))
     gap = wp.zeros((n, count), dtype=float, device=model.device)
     s = structures
-    wp.launch(structure_gap_kernel, dim=n, device=model.device,
+    wp.launch(kernels_for(s)[2], dim=n, device=model.device,
               inputs=[model.particle_X_device, model.particle_contact_radius, model.particle_thickness, count,
                       structure_shape(s), state.particle_u, state.particle_normal, state.particle_active,
                       state.structure_x, state.structure_turn],
@@ -608,7 +632,7 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
         return
     s = structures
     wp.launch(
-        structure_contact_kernel, dim=model.particle_count, device=model.device,
+        kernels_for(s)[1], dim=model.particle_count, device=model.device,
         inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
                 model.neighbor_offsets, model.neighbor_bond, model.particle_thickness, model.thickness, s.count,
                 structure_shape(s), s.moment_offset, s.contact_k, s.hertz_k, s.friction, s.crush_pressure, s.crush_iso,

@@ -91,6 +91,11 @@ class StructureModel:
     # Host facts
     host: dict = field(default_factory=dict)
 
+    @property
+    def has_surfaces(self) -> bool:
+        "Whether a triangulated surface is among the structures (its contact needs the BVH query's kernel)."
+        return bool(self.surfaces)
+
 
 def effective_modulus(E1: float, nu1: float, E2: float, nu2: float) -> float:
     """E* = [(1 - nu1^2)/E1 + (1 - nu2^2)/E2]^-1 [Pa]."""

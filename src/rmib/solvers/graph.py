@@ -22,6 +22,8 @@ from ..dynamic.candidates import STALE_SOON, ContactCandidates
 from ..sim.model import Model, State
 from . import explicit
 
+wp.set_module_options({"enable_backward": False})
+
 
 def graph_enabled(graph: bool, device: str) -> bool:
     """Whether Simulation steps through a graph: run.graph, on CUDA or the CPU (Warp >= 1.19 captures
