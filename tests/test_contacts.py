@@ -97,6 +97,10 @@ CYLINDER = ["structure.kind='cylinder'", "structure.radius=2.0", "structure.cent
 CONE = ["structure.kind='cone'", "structure.radius=2.0", "structure.center=[3.0,2.0]", "structure.slope_deg=40",
         "structure.length_below=0.3", "structure.length_above=1.5", "structure.velocity=[0.2,-0.1,0.0]"]
 
+# Rate-dependent crushing: the cap doubles and more between rest and 0.2 m/s, then falls below the static one;
+# the filter's time constant near dt, so that this step's speed counts.
+RATE = ["contact.crushing_rate={speed=[0.0,0.2,0.5], factor=[1.0,2.5,0.8], filter_time=2e-4}"]
+
 # A small wedge bow (a triangulated surface: Warp's BVH queries) turned 20 deg, its stem and a side crossing the
 # sheet; particles deep inside it are out of reach.
 WEDGE = ["structure.kind='wedge_bow'", "structure.center=[3.5,2.0]", "structure.center_z=0.05", "structure.width=3.0",
@@ -123,7 +127,8 @@ TURNING = ["structure.heading_deg=0", "structure.path=[[-1.2, 3.0, 2.0, 0.0, -34
     (CYLINDER + ["contact.crushing_pressure='iso'"], LAW_LINEAR, "per_particle"),
     (WEDGE + ["contact.crushing_pressure='iso'"], LAW_LINEAR, "per_particle"),
     (WEDGE + TURNING, LAW_LINEAR, "uniform"), (PLANE + TURNING, LAW_LINEAR, "uniform"),
-    (CYLINDER + TURNING, LAW_HERTZ, "uniform")])
+    (CYLINDER + TURNING, LAW_HERTZ, "uniform"), (CYLINDER + RATE, LAW_LINEAR, "uniform"),
+    (PLANE + RATE + ["contact.crushing_pressure='iso'"], LAW_HERTZ, "per_particle")])
 def test_structure_contact_matches_reference(device, geometry, law, thickness):
     sim = free_particles(device, ["contact.crushing_pressure=4e5", *geometry])
     n = sim.model.particle_count
@@ -154,6 +159,11 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
     sim.state.particle_normal.assign(a.astype(np.float32))
     sim.state.structure_contact_slip.assign(slip0.astype(np.float32))
     sim.state.structure_contact_crush.assign(crush0.astype(np.float32))
+    table = sim.case.contact.crushing_rate
+    # Filtered indentation speeds before the step: apart (-1) for the fresh contacts, across the table else.
+    filtered0 = np.where(fresh, -1.0, rng.uniform(0.0, 0.6, n)).astype(np.float32)
+    if table is not None:
+        sim.state.structure_contact_rate.assign(filtered0)
     f = structure_forces(sim, law)
     uu = sim.state.particle_u.numpy().astype(np.float64)
     vv = sim.state.particle_v.numpy().astype(np.float64)
@@ -168,10 +178,14 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
     total_f, total_m = np.zeros(3), np.zeros(3)
     contacts = 0
     removed = np.zeros(n, bool)
+    filtered = np.full(n, -1.0)
     for i in range(n):
+        rate = None if table is None else {"speed": table.speed, "factor": table.factor, "filtered": float(filtered0[i]),
+                                           "blend": min(sim.dt / table.filter_time, 1.0)}
         fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], area[i], r[i], h[i], st,
                                             s0[i], c0[i], sim.dt, sim.model.contact_damping_ratio,
-                                            hertz=law == LAW_HERTZ, h_ref=sim.model.thickness)
+                                            hertz=law == LAW_HERTZ, h_ref=sim.model.thickness, rate=rate)
+        filtered[i] = filtered0[i] if rate is None else rate["filtered"]
         if isinstance(fi, str):
             removed[i] = True
         elif fi is not None:
@@ -187,6 +201,10 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
     got_m = sim.state.structure_m.numpy()[0].astype(np.float64)
     np.testing.assert_allclose(got_f, total_f, atol=1e-4 * np.abs(total_f).max())
     np.testing.assert_allclose(got_m, total_m, atol=1e-4 * np.abs(total_m).max() + 1e-3)
+    if table is not None:
+        got = sim.state.structure_contact_rate.numpy()
+        np.testing.assert_allclose(got[~removed], filtered[~removed], atol=1e-5)
+        assert np.count_nonzero((got >= 0) & (got != filtered0)) >= 5  # speeds filtered this step
 
 
 @pytest.mark.parametrize("thickness", ["uniform", "per_particle"])
@@ -357,10 +375,10 @@ def test_crushing_caps_the_contact_pressure(device):
     assert np.all(sim.state.structure_contact_crush.numpy()[capped] > 0)
 
 
-def _cylinder_crushing_ratio(device, spacing, mu, R=2.0, v=0.5, p_c=1.0e6, duration=3.0):
+def _cylinder_crushing_ratio(device, spacing, mu, R=2.0, v=0.5, p_c=1.0e6, duration=3.0, extra=()):
     """H(t) / p_c h (w(t) + 2 mu delta(t)) every 0.01 s for a vertical cylinder pushed into an unbreakable sheet."""
     sim = Simulation("default", device=device, overrides=[
-        "load=[]", "mesh.refine=[]", "mesh.width=16", "mesh.height=8", "mesh.origin=[-8,0]",
+        *extra, "load=[]", "mesh.refine=[]", "mesh.width=16", "mesh.height=8", "mesh.origin=[-8,0]",
         f"mesh.spacing={spacing}", "mesh.lloyd_iterations=5", "bond.breakable=false", "contact.detection=none",
         f"contact.crushing_pressure={p_c}", "structure.kind='cylinder'", f"structure.radius={R}",
         f"structure.center=[0,{-R - 0.05}]", "structure.heading_deg=90", f"structure.velocity={v}",
@@ -396,6 +414,39 @@ def test_cylinder_crushing_load_is_p_c_h_w_whatever_the_mesh(device):
         assert (sim.active == 0).sum() >= 3, (spacing, (sim.active == 0).sum())  # crushed through some
         means[spacing] = ratio.mean()
     assert abs(means[0.4] - means[0.6]) < 0.10, means
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"speed": [0.0], "factor": [1.0]}, ["1 speed(s)", "two or more"]),
+    ({"speed": [0.0, 0.1], "factor": [1.0, 2.0, 3.0]}, ["3 factor(s)", "one factor per speed"]),
+    ({"speed": [0.0, 0.1, 0.1], "factor": [1.0, 2.0, 3.0]}, ["speed = [0.0, 0.1, 0.1]", "strictly increasing"]),
+    ({"speed": [-0.1, 0.1], "factor": [1.0, 2.0]}, ["crushing_rate.speed.0", "-0.1", "greater than or equal to 0"]),
+    ({"speed": [0.0, 0.1], "factor": [0.0, 2.0]}, ["crushing_rate.factor.0", "greater than 0"]),
+    ({"speed": [0.0, 0.1], "factor": [1.0, 2.0], "filter_time": -1}, ["filter_time", "-1", "greater than 0"]),
+    ({"speed": [0.0, 0.1], "factor": [1.0, 2.0], "filter": 1}, ["filter", "unknown key", "filter_time"]),
+])
+def test_bad_crushing_rate_is_named(bad, words):
+    with pytest.raises(CaseError) as info:
+        load_case("vertical_cylinder", {"contact.crushing_rate": bad})
+    msg = str(info.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+def test_rate_dependent_crushing_load_is_the_table_factor_at_the_speed(device):
+    """contact.crushing_rate: a rigid cylinder crushing into the held sheet at a steady speed v carries the
+    rate-independent load times the table's factor at v (the contacts' indentation speed is the face's; the
+    filter passes a steady speed unchanged). The table doubles-and-more the cap up to 0.3 m/s and falls to
+    the static cap by 0.4: factor 1.6 at 0.2 m/s, 1.0 at 0.5 m/s. Measured (session 19, spacing 0.6 m): mean
+    ratios 1.59 and 1.06 of the rate-independent run's. Tolerance: 0.1 on each (the indentation speed of a
+    particle in the elastic sheet is not quite the face's)."""
+    table = "contact.crushing_rate={speed=[0.0,0.3,0.4],factor=[1.6,1.6,1.0]}"
+    for v, duration, factor in ((0.2, 2.5, 1.6), (0.5, 2.0, 1.0)):
+        _, plain, _ = _cylinder_crushing_ratio(device, 0.6, 0.25, v=v, duration=duration)
+        _, rated, sim = _cylinder_crushing_ratio(device, 0.6, 0.25, v=v, duration=duration, extra=[table])
+        assert rated.mean() / plain.mean() == pytest.approx(factor, abs=0.1), (v, rated.mean(), plain.mean())
+        speeds = sim.state.structure_contact_rate.numpy()
+        touching = speeds >= 0
+        assert touching.sum() >= 3 and np.median(speeds[touching]) == pytest.approx(v, rel=0.2), speeds[touching]
 
 
 # ----------------------------------------------------------------------------------------------

@@ -168,6 +168,29 @@ class Bond(_Section):
     "Thesis model critical deformation delta0 [m]; default sigma_t * mean bond length / E."
 
 
+class CrushingRate(_Section):
+    """Rate-dependent crushing: the contact-pressure cap p_c times a factor of each contact's indentation speed
+    (the ductile-brittle transition of ice in compression), piecewise linear in the table, constant past its
+    ends. A factor that falls with the speed is a load that falls as the face runs faster into the ice: the
+    negative damping behind frequency lock-in of compliant structures (docs/structures.md)."""
+
+    speed: list[NonNegative]
+    "Indentation speeds of the table [m/s], increasing (the speed of the face into the ice along the contact normal)."
+    factor: list[Positive]
+    "Factor on crushing_pressure at each speed [-] (1: the rate-independent cap)."
+    filter_time: Positive = 0.02
+    "Time constant of the low-pass filter on each contact's indentation speed [s]: much shorter than the structure's period, longer than a particle's contact oscillation (about 1e-3 s)."
+
+    @model_validator(mode="after")
+    def _table(self) -> "CrushingRate":
+        if len(self.speed) < 2 or len(self.factor) != len(self.speed):
+            raise ValueError(f"contact.crushing_rate: {len(self.speed)} speed(s) and {len(self.factor)} factor(s); "
+                             "allowed: two or more speeds and one factor per speed")
+        if any(b <= a for a, b in zip(self.speed, self.speed[1:])):
+            raise ValueError(f"contact.crushing_rate.speed = {self.speed}: allowed: strictly increasing speeds [m/s]")
+        return self
+
+
 class Contact(_Section):
     ice_ice_friction: NonNegative = 0.05
     "Ice-ice Coulomb friction coefficient mu_ii [-] (broken bonds and general ice-ice contact)."
@@ -195,6 +218,15 @@ class Contact(_Section):
     "ISO 19906 ice-strength coefficient C_R [Pa] for crushing_pressure = 'iso' (2.8 MPa Arctic, 1.8 MPa Baltic)."
     ice_ice_crushing_pressure: Positive | Literal["off"] = "off"
     "Cap on ice-ice contact pressure (floes, pieces) over a pair's area h x min(r_i, r_j) [Pa] (half a particle's width: an edge particle touches about two of the other side's): past it the overlap is crushed (dissipated); 'off' = elastic contact."
+    crushing_rate: CrushingRate | None = None
+    "Rate-dependent crushing of the ice-structure contacts (a table of factors on crushing_pressure against the indentation speed); None: rate-independent."
+
+    @model_validator(mode="after")
+    def _rate_needs_a_cap(self) -> "Contact":
+        if self.crushing_rate is not None and self.crushing_pressure == "off":
+            raise ValueError("contact.crushing_rate: needs a crushing pressure to scale; allowed with "
+                             "contact.crushing_pressure = 'iso' or a pressure [Pa], not 'off'")
+        return self
 
 
 AXES = ("along", "across", "vertical")

@@ -138,10 +138,25 @@ def normal_force(overlap, crushed, k_lin, k_hertz, hertz, cap):
     return force, k_tan, crushed
 
 
-def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, zeta, hertz=False, h_ref=None):
+def rate_factor(speed, speeds, factors):
+    """contact.crushing_rate's factor at an indentation speed: piecewise linear, constant past the table's ends."""
+    return float(np.interp(speed, speeds, factors))
+
+
+def filtered_speed(before, now, blend):
+    """The contact's low-passed indentation speed: the first touch's own (before < 0: apart last step)."""
+    now = max(now, 0.0)
+    return now if before < 0 else before + blend * (now - before)
+
+
+def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, zeta, hertz=False, h_ref=None,
+                      rate=None):
     """Force on one particle from one structure, and the new (slip, crushed); None force when apart.
     A particle crushed deeper than area / (2 r_p) (the face has done p_c h area of work on it) is removed.
     h: the particle's thickness; h_ref: the thickness the struct's stiffnesses hold at (default h).
+    rate: contact.crushing_rate as {speed, factor, blend, filtered}: the cap is p_c h 2 r_p times the table's
+    factor at the contact's filtered indentation speed; `filtered` (the speed before) is set to the new one
+    (-1 when apart).
 
     struct: dict with kind ('sphere'|'plane'|'cylinder'|'cone'|'surface'), centre, velocity, radius | normal, up, across,
     extent (plane: length_below, length_above, half_width; cylinder: depth, height, -; cone: length_below,
@@ -152,7 +167,7 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     half_h = 0.5 * h
     core = max(r_p - half_h, 0.0)
     centre = struct["centre"]
-    angle, rate = struct.get("turn", (0.0, 0.0))  # turned about z since the start [rad], yaw rate [rad/s]
+    angle, yaw_rate = struct.get("turn", (0.0, 0.0))  # turned about z since the start [rad], yaw rate [rad/s]
     cz, sz = np.cos(angle), np.sin(angle)
     turn = lambda v, s=1.0: np.array([cz * v[0] - s * sz * v[1], s * sz * v[0] + cz * v[1], v[2]])  # noqa: E731
     if struct["kind"] == "sphere":
@@ -186,6 +201,8 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
         if not (-lb <= q @ turn(struct["up"]) <= la) or abs(q @ turn(struct["across"])) > hw or g < -(2 * r_p + h):
             g = 1.0
     if g >= 0:
+        if rate is not None:
+            rate["filtered"] = -1.0
         return None, np.zeros(3), crushed, None
     if -g > half_h and crushed == 0 and not np.any(slip):  # came round an edge: no contact
         return None, slip, crushed, None
@@ -194,6 +211,10 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     if c_r > 0 and h_ref is not None and h != h_ref:  # 'iso': ISO's p_G of the particle's own thickness
         p_c = iso_crushing_pressure(h, max(width, h), c_r)
     cap = p_c * h * 2 * r_p
+    rel_v = v - struct["velocity"] - np.cross([0.0, 0.0, yaw_rate], c - centre)  # the face's velocity at c
+    if rate is not None:
+        rate["filtered"] = filtered_speed(rate["filtered"], -(rel_v @ n), rate["blend"])
+        cap *= rate_factor(rate["filtered"], rate["speed"], rate["factor"])
     k_scale = 1.0 if h_ref is None else h / h_ref
     force, k_tan, crushed = normal_force(-g, crushed, k_scale * struct["k_lin"], k_scale * struct["k_hertz"], hertz,
                                          cap)
@@ -201,7 +222,6 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
         return "removed", np.zeros(3), crushed, None
     if force <= 0:
         return None, np.zeros(3), crushed, None
-    rel_v = v - struct["velocity"] - np.cross([0.0, 0.0, rate], c - centre)  # the face's velocity at c
     c_n = 2 * zeta * np.sqrt(mass * k_tan)
     f_n = force - c_n * (rel_v @ n)
     if cap > 0:

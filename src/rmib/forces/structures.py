@@ -359,6 +359,57 @@ def structure_shape(structures: StructureModel) -> StructureShape:
     return shape
 
 
+@wp.struct
+class CrushingRate:
+    """contact.crushing_rate for the contact kernel: the factor table and each contact's filtered speed."""
+
+    count: int  # table points; 0: rate-independent crushing (nothing read or written)
+    speed: wp.array(dtype=float)
+    factor: wp.array(dtype=float)
+    blend: float  # the filter's step, dt / filter_time (at most 1)
+    filtered: wp.array(dtype=float)  # State.structure_contact_rate: -1 where apart
+
+
+def crushing_rate(structures: StructureModel, state: State, dt: float) -> CrushingRate:
+    """The rate law of `structures` as one kernel argument (count 0 without one)."""
+    rate = CrushingRate()
+    on = structures.rate_filter_time > 0.0
+    rate.count = structures.rate_speed.shape[0] if on else 0
+    rate.speed, rate.factor = structures.rate_speed, structures.rate_factor
+    rate.blend = min(dt / structures.rate_filter_time, 1.0) if on else 0.0
+    rate.filtered = state.structure_contact_rate
+    return rate
+
+
+@wp.func
+def rate_factor(speed: float, rate: CrushingRate):
+    """The table's factor at `speed`: piecewise linear, constant past its ends."""
+    last = rate.count - 1
+    f = rate.factor[last]
+    if speed <= rate.speed[0]:
+        f = rate.factor[0]
+    elif speed < rate.speed[last]:
+        j = int(1)
+        while rate.speed[j] <= speed:
+            j += 1
+        w = (speed - rate.speed[j - 1]) / (rate.speed[j] - rate.speed[j - 1])
+        f = rate.factor[j - 1] + w * (rate.factor[j] - rate.factor[j - 1])
+    return f
+
+
+@wp.func
+def indentation_speed(slot: int, rel_v: wp.vec3, n: wp.vec3, rate: CrushingRate):
+    """Contact `slot`'s speed into the face, low-passed (an exponential moving average over filter_time, so
+    that a particle's own contact chatter does not drive the rate law); it starts at the first touch's."""
+    now = wp.max(-wp.dot(rel_v, n), 0.0)
+    before = rate.filtered[slot]
+    speed = now
+    if before >= 0.0:
+        speed = before + rate.blend * (now - before)
+    rate.filtered[slot] = speed
+    return speed
+
+
 @functools.cache
 def structure_kernels(surfaces: bool):
     """(structure_gap, structure_contact_kernel, structure_gap_kernel) for structures of the analytic kinds
@@ -452,6 +503,7 @@ def structure_kernels(surfaces: bool):
         friction: wp.array(dtype=float),
         crush_pressure: wp.array(dtype=float),
         crush_iso: wp.array(dtype=wp.vec2),
+        rate: CrushingRate,
         law: int,
         damping_ratio: float,
         dt: float,
@@ -494,6 +546,8 @@ def structure_kernels(surfaces: bool):
             g, n, c = structure_gap(k, x, a, core, half_h, r_p, thickness, shape, centre, turn)
             if g >= 0.0:
                 contact_slip[slot] = wp.vec3(0.0)
+                if rate.count > 0:
+                    rate.filtered[slot] = -1.0
                 continue
             if -g > half_h and contact_crush[slot] == 0.0 and wp.length_sq(contact_slip[slot]) == 0.0:
                 # A first touch deeper than h/2 is a particle that came round the edge of a finite face
@@ -503,6 +557,10 @@ def structure_kernels(surfaces: bool):
             if thickness != reference_thickness and crush_iso[k][0] > 0.0:
                 p_c = iso_pressure(thickness, crush_iso[k][1], crush_iso[k][0])  # ISO's p_G of this floe's own h
             cap = p_c * thickness * 2.0 * r_p
+            # The face's own velocity at the contact point: the reference point's, plus the turn's.
+            rel_v = particle_v[i] - structure_v[k] - wp.cross(wp.vec3(0.0, 0.0, turn[1]), c - centre)
+            if rate.count > 0:
+                cap = cap * rate_factor(indentation_speed(slot, rel_v, n, rate), rate)
             k_lin = k_scale * contact_k[k]
             force, k_tan, crushed = normal_contact_force(-g, contact_crush[slot], k_lin, k_scale * hertz_k[k], law, cap)
             contact_crush[slot] = crushed
@@ -516,8 +574,6 @@ def structure_kernels(surfaces: bool):
             if force <= 0.0:
                 contact_slip[slot] = wp.vec3(0.0)
                 continue
-            # The face's own velocity at the contact point: the reference point's, plus the turn's.
-            rel_v = particle_v[i] - structure_v[k] - wp.cross(wp.vec3(0.0, 0.0, turn[1]), c - centre)
             c_n = 2.0 * damping_ratio * wp.sqrt(particle_mass[i] * k_tan)
             f_n = force - c_n * wp.dot(rel_v, n)
             if cap > 0.0:
@@ -636,7 +692,7 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
         inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
                 model.neighbor_offsets, model.neighbor_bond, model.particle_thickness, model.thickness, s.count,
                 structure_shape(s), s.moment_offset, s.contact_k, s.hertz_k, s.friction, s.crush_pressure, s.crush_iso,
-                law,
+                crushing_rate(s, state, dt), law,
                 damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
                 state.structure_turn, state.particle_active, state.structure_contact_slip, state.structure_contact_crush,

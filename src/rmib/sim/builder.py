@@ -417,7 +417,8 @@ def structure_state(model: Model) -> dict:
                                        if count else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=dev),
             "structure_f_sum": z3(rows), "structure_m_sum": z3(rows), "structure_f_peak": z3(rows),
             "structure_contact_slip": z3(model.particle_count * count),
-            "structure_contact_crush": wp.zeros(model.particle_count * count, dtype=float, device=dev)}
+            "structure_contact_crush": wp.zeros(model.particle_count * count, dtype=float, device=dev),
+            "structure_contact_rate": wp.full(model.particle_count * count, -1.0, dtype=float, device=dev)}
 
 
 __all__ = ["build_model", "initial_state", "mesh_case", "select_region", "choose_device"]

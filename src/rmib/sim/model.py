@@ -199,6 +199,8 @@ class State:
     "Tangential spring of each (particle, structure) contact [m], shape (n*s,) vec3."
     structure_contact_crush: wp.array | None = None
     "Crushed depth of each (particle, structure) contact [m], shape (n*s,)."
+    structure_contact_rate: wp.array | None = None
+    "Low-passed indentation speed of each (particle, structure) contact [m/s] (contact.crushing_rate; -1: apart), shape (n*s,)."
     time: float = 0.0
     "Host mirror of `clock` [s] (bitwise equal: both advance by the same float64 t + dt each step)."
     step: int = 0

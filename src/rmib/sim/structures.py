@@ -86,6 +86,12 @@ class StructureModel:
     "Dashpot per frame axis c = 2 zeta sqrt(k m) [N s/m], shape (s,) vec3."
     dynamics_thrust: wp.array
     "(Bollard pull T_B [N], open-water speed v_ow [m/s]) of a ship's net thrust along its heading (T_B = 0: none), shape (s,) vec2."
+    rate_speed: wp.array | None = None
+    "Indentation speeds of contact.crushing_rate's table [m/s], shape (r,) (r = 0: rate-independent crushing)."
+    rate_factor: wp.array | None = None
+    "Factors on the crushing pressure at those speeds [-], shape (r,)."
+    rate_filter_time: float = 0.0
+    "Time constant of the contacts' indentation-speed filter [s] (0: no rate law)."
     surfaces: list = field(default_factory=list)
     "The wp.Mesh objects (kept alive: the kernel holds only their ids)."
     # Host facts
@@ -288,6 +294,7 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
     if not times:
         times, positions, turns, offsets = [0.0], [np.zeros(3)], [0.0], [0, 1]
 
+    rate = case.contact.crushing_rate
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
     v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
@@ -301,7 +308,9 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
         surface_id=wp.array(surface_id, dtype=wp.uint64, device=device), surface_lo=v3(surface_lo),
         surface_hi=v3(surface_hi), heading=v3(headings), dynamics_inv_mass=v3(inv_mass),
         dynamics_stiffness=v3(stiffness), dynamics_damping=v3(damping),
-        dynamics_thrust=wp.array(thrust.astype(np.float32), dtype=wp.vec2, device=device), surfaces=meshes,
+        dynamics_thrust=wp.array(thrust.astype(np.float32), dtype=wp.vec2, device=device),
+        rate_speed=f32(rate.speed if rate else [0.0]), rate_factor=f32(rate.factor if rate else [1.0]),
+        rate_filter_time=rate.filter_time if rate else 0.0, surfaces=meshes,
         host={"facts": facts, "surfaces": placed, "times": np.asarray(times), "positions": np.asarray(positions),
               "offsets": np.asarray(offsets), "turns": np.asarray(turns), "extrapolate": extrapolate, "ramp": ramp,
               "contact_k": k_lin, "headings": headings,
