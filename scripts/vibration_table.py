@@ -4,7 +4,9 @@
 
 Per completed run with [structure.dynamics] on its first structure: from 2 s after the first contact on, the
 load against the motion H (mean, std, peak), the displacement against the motion q (mean, std), the static
-part F/k, and the vibration beyond it, q - F/k (std, and the peak of its Welch spectrum: 128-row segments).
+part F/k, and the vibration beyond it, q - F/k (std, and the peak of its Welch spectrum: 128-row segments);
+the structure's velocity q' (std, and its ratio to the ice speed v: near 1/sqrt 2 where the structure's speed
+swings through the ice's, as in frequency lock-in).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ def run_rows(sweep_dir: Path, settle: float = 2.0) -> list[dict]:
         a = math.radians(structure["heading_deg"])
         h = -(np.array([float(r["fx"]) for r in rows]) * math.cos(a) + np.array([float(r["fy"]) for r in rows]) * math.sin(a))
         q = -np.array([float(r["displacement_along"]) for r in rows])
+        qdot = -np.array([float(r["velocity_along"]) for r in rows])
         k, m = structure["dynamics"]["stiffness"], structure["dynamics"]["mass"]
         k, m = (k if isinstance(k, (int, float)) else k[0]), (m if isinstance(m, (int, float)) else m[0])
         w = t >= summary["structures"][name]["contact_start_time"] + settle
@@ -47,18 +50,20 @@ def run_rows(sweep_dir: Path, settle: float = 2.0) -> list[dict]:
                     "window": float(t[w][-1] - t[w][0]), "h_mean": h[w].mean(), "h_std": h[w].std(),
                     "h_peak": h.max(), "q_mean": q[w].mean(), "static": (h[w] / k).mean(), "q_std": q[w].std(),
                     "vib_std": vibration.std(), "vib_peak": float(freq[1 + np.argmax(power[1:])]),
-                    "spectrum": (freq, power), "broken": summary["broken_bond_count"]})
+                    "spectrum": (freq, power), "broken": summary["broken_bond_count"], "qdot_std": qdot[w].std()})
     return sorted(out, key=lambda r: (r["k"], r["v"]))
 
 
 def table(rows: list[dict]) -> str:
     lines = ["| v [m/s] | f_n [Hz] | window [s] | H mean [MN] | H std [MN] | H peak [MN] | q mean [mm] | F/k mean [mm] "
-             "| q std [mm] | q − F/k std [mm] | its spectral peak [Hz] | broken bonds |", "|---" * 12 + "|"]
+             "| q std [mm] | q − F/k std [mm] | its spectral peak [Hz] | broken bonds | q' std [m/s] | q' std / v |",
+             "|---" * 14 + "|"]
     for r in rows:
         peak = "—" if r["f_n"] > 20.0 else f"{r['vib_peak']:.2f}"  # the all-but-rigid spring: nothing rings
         lines.append(f"| {r['v']} | {r['f_n']:.3g} | {r['window']:.1f} | {r['h_mean'] / 1e6:.2f} | {r['h_std'] / 1e6:.2f} "
                      f"| {r['h_peak'] / 1e6:.2f} | {r['q_mean'] * 1e3:.2f} | {r['static'] * 1e3:.2f} | {r['q_std'] * 1e3:.2f} "
-                     f"| {r['vib_std'] * 1e3:.2f} | {peak} | {r['broken']} |")
+                     f"| {r['vib_std'] * 1e3:.2f} | {peak} | {r['broken']} | {r['qdot_std']:.3f} "
+                     f"| {r['qdot_std'] / r['v']:.2f} |")
     return "\n".join(lines)
 
 
