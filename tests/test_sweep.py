@@ -375,6 +375,23 @@ def test_shipped_compliant_cylinder_sweep_expands():
     assert d.axes == ["along"] and math.sqrt(7.9e7 / d.per_axis("mass")[0]) / (2 * math.pi) == pytest.approx(1.0, abs=0.01)
 
 
+def test_shipped_lock_in_sweep_expands():
+    """Ice speed x rate law on the compliant cylinder: 14 runs, the rate table made from two dotted keys (its
+    speeds fixed, its factors varied: the rate-dependent one and the factor 1 throughout), an unbreakable
+    sheet, every run starting clear of the ice."""
+    from rmib import Simulation
+    from rmib.config import build_case
+
+    runs = expand(load_sweep("compliant_cylinder_lock_in"))
+    assert len(runs) == 14 and len({r.run_id for r in runs}) == 14 and not any(r.error for r in runs)
+    cases = [build_case(r.case) for r in runs]
+    tables = {tuple(c.contact.crushing_rate.factor) for c in cases}
+    assert tables == {(1.0, 2.0, 2.0, 1.0), (1.0, 1.0, 1.0, 1.0)}
+    assert all(c.contact.crushing_rate.speed == [0.0, 0.02, 0.04, 0.12] and not c.bond.breakable for c in cases)
+    gap = Simulation(cases[0], device="cpu").structure_gaps().min()
+    assert 0.0 < gap < 0.1  # contact within 5 s at 0.02 m/s
+
+
 def test_gpu_device_per_local_worker():
     from rmib.sweep.execute import pick_device
 

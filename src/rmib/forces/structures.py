@@ -6,7 +6,8 @@ radius h/2 (physics.md §5.1), so the rim is rounded and the sheet keeps its thi
 k_n = pi/4 E* h or Hertz on the rim; dashpot from the restitution; incremental tangential spring
 (k_t = 0.8 k_n) with a Coulomb cap; a contact-pressure cap p_c over the particle's edge area h x 2 r_p
 models crushing (elastic-perfectly plastic: the excess indentation is stored as crushed depth). A particle
-crushed through (its area over 2 r_p deep) is removed (bonds released, frozen, no more contact).
+crushed through (its area over 2 r_p deep) is removed (bonds released, frozen, no more contact). With
+contact.crushing_rate the cap is scaled by a factor of each contact's low-passed indentation speed.
 Forces on the structure (minus the sum over particles) and moments about its reference point are
 accumulated per step.
 """
