@@ -447,6 +447,8 @@ def test_rate_dependent_crushing_load_is_the_table_factor_at_the_speed(device):
         speeds = sim.state.structure_contact_rate.numpy()
         touching = speeds >= 0
         assert touching.sum() >= 3 and np.median(speeds[touching]) == pytest.approx(v, rel=0.2), speeds[touching]
+    assert sim.model.info["structures"][0]["crushing_rate"] == {"speed": [0.0, 0.3, 0.4], "factor": [1.6, 1.6, 1.0],
+                                                                "filter_time": 0.02}  # summary.json's model facts
 
 
 # ----------------------------------------------------------------------------------------------

@@ -290,6 +290,8 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
         facts.append({"name": names[k], "kind": s.kind, "effective_modulus": e_star, "contact_k": k_lin[k],
                       "waterline_width": width, "crushing_pressure": p_c[k], "friction": mu[k],
                       "reference_point": ref0.tolist(),
+                      **({"crushing_rate": case.contact.crushing_rate.model_dump()}
+                         if case.contact.crushing_rate is not None else {}),
                       **({"dynamics": dynamics_facts(s.dynamics)} if s.dynamics is not None else {})})
     if not times:
         times, positions, turns, offsets = [0.0], [np.zeros(3)], [0.0], [0, 1]
