@@ -7,7 +7,8 @@ Per completed run with [structure.dynamics] on its first structure: from 2 s aft
 load against the motion H (mean, std, peak), the displacement against the motion q (mean, std), the static
 part F/k, and the vibration beyond it, q - F/k (std, and the peak of its Welch spectrum: 128-row segments);
 the structure's velocity q' (std, and its ratio to the ice speed v: near 1/sqrt 2 where the structure's speed
-swings through the ice's, as in frequency lock-in); whether the crushing depends on the rate
+swings through the ice's, as in frequency lock-in) and the share of the time the structure stands still or
+moves back (v - q' <= 0, v the path's speed); whether the crushing depends on the rate
 (contact.crushing_rate with factors that differ).
 """
 
@@ -54,6 +55,7 @@ def run_rows(sweep_dir: Path, settle: float = 2.0) -> list[dict]:
                     "h_peak": h.max(), "q_mean": q[w].mean(), "static": (h[w] / k).mean(), "q_std": q[w].std(),
                     "vib_std": vibration.std(), "vib_peak": float(freq[1 + np.argmax(power[1:])]),
                     "spectrum": (freq, power), "broken": summary["broken_bond_count"], "qdot_std": qdot[w].std(),
+                    "standstill": float(np.mean(structure["velocity"] - qdot[w] <= 0.0)),
                     "series": (t, q, qdot)})
     return sorted(out, key=lambda r: (r["k"], not r["rate"], r["v"]))
 
@@ -61,13 +63,14 @@ def run_rows(sweep_dir: Path, settle: float = 2.0) -> list[dict]:
 def table(rows: list[dict]) -> str:
     lines = ["| v [m/s] | f_n [Hz] | window [s] | H mean [MN] | H std [MN] | H peak [MN] | q mean [mm] | F/k mean [mm] "
              "| q std [mm] | q − F/k std [mm] | its spectral peak [Hz] | broken bonds | q' std [m/s] | q' std / v "
-             "| crushing |", "|---" * 15 + "|"]
+             "| stands still [%] | crushing |", "|---" * 16 + "|"]
     for r in rows:
         peak = "—" if r["f_n"] > 20.0 else f"{r['vib_peak']:.2f}"  # the all-but-rigid spring: nothing rings
         lines.append(f"| {r['v']} | {r['f_n']:.3g} | {r['window']:.1f} | {r['h_mean'] / 1e6:.2f} | {r['h_std'] / 1e6:.2f} "
                      f"| {r['h_peak'] / 1e6:.2f} | {r['q_mean'] * 1e3:.2f} | {r['static'] * 1e3:.2f} | {r['q_std'] * 1e3:.2f} "
                      f"| {r['vib_std'] * 1e3:.2f} | {peak} | {r['broken']} | {r['qdot_std']:.3f} "
-                     f"| {r['qdot_std'] / r['v']:.2f} | {'rate-dependent' if r['rate'] else 'rate-independent'} |")
+                     f"| {r['qdot_std'] / r['v']:.2f} | {100 * r['standstill']:.0f} "
+                     f"| {'rate-dependent' if r['rate'] else 'rate-independent'} |")
     return "\n".join(lines)
 
 
