@@ -87,7 +87,7 @@ class StructureModel:
     dynamics_thrust: wp.array
     "(Bollard pull T_B [N], open-water speed v_ow [m/s]) of a ship's net thrust along its heading (T_B = 0: none), shape (s,) vec2."
     rate_speed: wp.array | None = None
-    "Indentation speeds of contact.crushing_rate's table [m/s], shape (r,) (r = 0: rate-independent crushing)."
+    "Indentation speeds of contact.crushing_rate's table [m/s], shape (r,) (a one-row placeholder without one)."
     rate_factor: wp.array | None = None
     "Factors on the crushing pressure at those speeds [-], shape (r,)."
     rate_filter_time: float = 0.0
