@@ -266,18 +266,26 @@ def test_compliant_structure_deflects_by_its_load_over_its_stiffness(tmp_path):
     assert "| 0.4 | 3 |" in script.table([row])
 
 
-def _crushing_cylinder_on_a_spring(tmp_path, tag, p_c, table=None, v=0.25):
-    """The structure's velocity along its motion after the first 0.5 s (contact from 0.2 s), for a cylinder on a
-    spring (f_n 3 Hz, zeta 5 %) crushing into a small held sheet at v (loads.csv every 5 ms)."""
+FALLING = {"speed": [0.0, 0.1, 0.4], "factor": [2.0, 2.0, 1.0]}  # a crushing strength falling past 0.1 m/s
+
+
+def _spring_cylinder_case(p_c, table=None, v=0.25):
+    """A cylinder on a spring (f_n 3 Hz, zeta 5 %) crushing at v into a small sheet held on three sides, its
+    wall 0.05 m clear of the edge particles (contact from 0.2 s); loads.csv every 5 ms over 3 s."""
     m, f_n = 5.0e4, 3.0
-    case = load_case(None, {
+    return load_case(None, {
         **SMALL, "mesh.width": 8, "mesh.height": 5, "run.duration": 3.0, "run.load_interval": 0.005,
         "contact.crushing_pressure": p_c, **({"contact.crushing_rate": table} if table else {}),
         "hold": [{"shape": "edge", "side": s, "depth": 0.5} for s in ("top", "left", "right")],
         "structure": {"kind": "cylinder", "radius": 2.0, "center": [4.0, -2.55], "heading_deg": 90.0, "velocity": v,
                       "length_below": 1.0, "length_above": 1.0,
                       "dynamics": {"mass": m, "stiffness": m * (2.0 * math.pi * f_n) ** 2, "damping_ratio": 0.05}}})
-    run_case(case, tmp_path / tag, device="cpu", progress=False, console=Console(quiet=True))
+
+
+def _crushing_cylinder_on_a_spring(tmp_path, tag, p_c, table=None, v=0.25):
+    """The structure's velocity along its motion after the first 0.5 s of _spring_cylinder_case's run."""
+    run_case(_spring_cylinder_case(p_c, table, v), tmp_path / tag, device="cpu", progress=False,
+             console=Console(quiet=True))
     with open(tmp_path / tag / "loads.csv") as fh:
         rows = [r for r in csv.DictReader(fh) if float(r["time"]) > 0.5]
     return np.array([float(r["velocity_along"]) for r in rows])
@@ -291,10 +299,9 @@ def test_crushing_strength_falling_with_speed_drives_the_vibration(tmp_path):
     Measured (session 19, the structure's velocity std after 0.5 s): falling 0.330, rate-independent 0.130,
     rising 0.063 m/s (over three meshes 2.35-2.59x and 0.44-0.49x; at 0.2 m/s 2.2-2.3x and 0.49-0.53x).
     Tolerance: falling at least 1.8x, rising at most 0.7x the rate-independent run's."""
-    speeds = [0.0, 0.1, 0.4]
     plain = _crushing_cylinder_on_a_spring(tmp_path, "plain", 1.5e6).std()
-    falling = _crushing_cylinder_on_a_spring(tmp_path, "falling", 1.0e6, {"speed": speeds, "factor": [2.0, 2.0, 1.0]})
-    rising = _crushing_cylinder_on_a_spring(tmp_path, "rising", 1.0e6, {"speed": speeds, "factor": [1.0, 1.0, 2.0]})
+    falling = _crushing_cylinder_on_a_spring(tmp_path, "falling", 1.0e6, FALLING)
+    rising = _crushing_cylinder_on_a_spring(tmp_path, "rising", 1.0e6, {**FALLING, "factor": [1.0, 1.0, 2.0]})
     assert falling.std() >= 1.8 * plain, (falling.std(), plain)
     assert rising.std() <= 0.7 * plain, (rising.std(), plain)
     # Driven, the structure is pushed back at times (its speed v + q' below zero: -0.23 m/s measured, the
@@ -304,13 +311,7 @@ def test_crushing_strength_falling_with_speed_drives_the_vibration(tmp_path):
 
 def test_restart_with_rate_dependent_crushing_is_bit_identical(bit_identical_restart):
     """The contacts' filtered indentation speeds are State: a restart in mid-crush continues bit for bit."""
-    case = load_case(None, {
-        **SMALL, "mesh.width": 8, "mesh.height": 5, "contact.crushing_pressure": 1.0e6,
-        "contact.crushing_rate": {"speed": [0.0, 0.1, 0.4], "factor": [2.0, 2.0, 1.0]},
-        "hold": [{"shape": "edge", "side": "top", "depth": 0.5}],
-        "structure": {"kind": "cylinder", "radius": 2.0, "center": [4.0, -2.55], "heading_deg": 90.0,
-                      "velocity": 0.25, "length_below": 1.0, "length_above": 1.0,
-                      "dynamics": {"mass": 5.0e4, "stiffness": 1.8e7, "damping_ratio": 0.05}}})
+    case = _spring_cylinder_case(1.0e6, FALLING)
     probe = Simulation(case, device="cpu")
     steps = 2 * int(round(0.3 / probe.dt))  # the checkpoint 0.1 s into the contact
     straight = bit_identical_restart(case, steps)
