@@ -31,18 +31,20 @@ def far_cylinder(dynamics: dict, **structure) -> dict:
 
 
 def test_motion_kernel_is_the_oracle(device):
-    """Random loads, displacements, velocities, turned frames, per-axis masses, springs, dashpots and thrust:
-    the device step equals the float64 oracle (float32 tolerance), and a rigid structure is left alone."""
+    """Random loads, moments, displacements, velocities, yaws, turned frames, per-axis masses, springs,
+    dashpots, thrust and yaw inertias, torsional springs and dashpots: the device step equals the float64
+    oracle (float32 tolerance), and a rigid structure is left alone."""
     import warp as wp
 
     from rmib.forces.structures import move_structure
 
     @wp.kernel
-    def one_step(dt: float, f: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), turn: wp.array(dtype=wp.vec4),
+    def one_step(dt: wp.float64, f: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), turn: wp.array(dtype=wp.vec4),
                  heading: wp.array(dtype=wp.vec3), w: wp.array(dtype=wp.vec3), k: wp.array(dtype=wp.vec3),
-                 c: wp.array(dtype=wp.vec3), thrust: wp.array(dtype=wp.vec2), q: wp.array(dtype=wp.vec3),
-                 qdot: wp.array(dtype=wp.vec3)):
-        move_structure(wp.tid(), dt, f, v, turn, heading, w, k, c, thrust, q, qdot)
+                 c: wp.array(dtype=wp.vec3), thrust: wp.array(dtype=wp.vec2), yaw: wp.array(dtype=wp.vec3),
+                 m: wp.array(dtype=wp.vec3), offset: wp.array(dtype=wp.vec3), q: wp.array(dtype=wp.vec3),
+                 qdot: wp.array(dtype=wp.vec3), psi: wp.array(dtype=wp.vec2d)):
+        move_structure(wp.tid(), dt, f, v, turn, heading, w, k, c, thrust, yaw, m, offset, q, qdot, psi)
 
     rng = np.random.default_rng(5)
     n, dt = 64, 1e-3
@@ -58,22 +60,36 @@ def test_motion_kernel_is_the_oracle(device):
     load, v_ref = rng.normal(0, 5e5, (n, 3)), rng.normal(0, 2.0, (n, 3))
     q, qdot = rng.normal(0, 0.5, (n, 3)), rng.normal(0, 1.0, (n, 3))
     turn = np.stack([angle, np.zeros(n), np.cos(angle), np.sin(angle)], axis=1)
+    # Half of them yaw (some of those with no moving axis besides), under a moment about an offset point.
+    inertia = rng.uniform(1e6, 1e8, n)
+    yaw = np.stack([np.where(rng.random(n) < 0.5, 1.0 / inertia, 0.0), rng.uniform(0, 1e8, n),
+                    rng.uniform(0, 1e7, n)], axis=1)
+    yaw[:2, 0] = 0.0
+    yaw[[4, 5, 6], 0] = 1.0 / inertia[[4, 5, 6]]
+    inv_mass[[4, 5]] = 0.0  # yaw only
+    moment, offset = rng.normal(0, 5e6, (n, 3)), rng.normal(0, 5.0, (n, 3))
+    psi = np.stack([rng.normal(0, 0.3, n), rng.normal(0, 0.2, n)], axis=1)
     arr = lambda a, t=wp.vec3: wp.array(np.asarray(a, np.float32), dtype=t, device=device)  # noqa: E731
-    q_d, qdot_d = arr(q), arr(qdot)
+    q_d, qdot_d, psi_d = arr(q), arr(qdot), wp.array(psi, dtype=wp.vec2d, device=device)
     wp.launch(one_step, dim=n, device=device,
               inputs=[dt, arr(load), arr(v_ref), arr(turn, wp.vec4), arr(heading), arr(inv_mass), arr(stiffness),
-                      arr(damping), arr(thrust, wp.vec2), q_d, qdot_d])
-    q32, qdot32 = (a.astype(np.float64) for a in (np.float32(q), np.float32(qdot)))
+                      arr(damping), arr(thrust, wp.vec2), arr(yaw), arr(moment), arr(offset), q_d, qdot_d, psi_d])
+    f32 = lambda a: np.float32(a).astype(np.float64)  # noqa: E731
     for i in range(n):
-        f32 = lambda a: np.float32(a).astype(np.float64)  # noqa: E731
-        q_ref, qdot_ref = structure_motion_step(
-            q32[i], qdot32[i], f32(load[i]), f32(v_ref[i]), f32(heading[i]), angle[i], f32(inv_mass[i]),
-            f32(stiffness[i]), f32(damping[i]), f32(thrust[i]), dt)
+        q_ref, qdot_ref, psi_ref = structure_motion_step(
+            f32(q[i]), f32(qdot[i]), f32(load[i]), f32(v_ref[i]), f32(heading[i]), angle[i], f32(inv_mass[i]),
+            f32(stiffness[i]), f32(damping[i]), f32(thrust[i]), dt, f32(yaw[i]), f32(moment[i]), f32(offset[i]),
+            psi[i])
         scale = 1.0 + np.abs(qdot_ref).max()
         np.testing.assert_allclose(qdot_d.numpy()[i], qdot_ref, atol=2e-5 * scale, err_msg=f"structure {i}")
         np.testing.assert_allclose(q_d.numpy()[i], q_ref, atol=2e-5 * (1.0 + np.abs(q_ref).max()))
-    np.testing.assert_array_equal(qdot_d.numpy()[:4], np.float32(qdot[:4]))  # rigid: untouched
-    np.testing.assert_array_equal(q_d.numpy()[:4], np.float32(q[:4]))
+        np.testing.assert_allclose(psi_d.numpy()[i], psi_ref, atol=2e-5 * (1.0 + np.abs(psi_ref).max()),
+                                   err_msg=f"structure {i}'s yaw")
+    assert np.abs(psi_d.numpy()[yaw[:, 0] > 0] - psi[yaw[:, 0] > 0]).max() > 1e-3  # they did turn
+    still = [0, 1, 2, 3, 4, 5]  # no moving axis (4, 5 only yaw): the point stays
+    np.testing.assert_array_equal(q_d.numpy()[still], np.float32(q[still]))
+    np.testing.assert_array_equal(qdot_d.numpy()[still], np.float32(qdot[still]))
+    np.testing.assert_array_equal(psi_d.numpy()[:2], psi[:2])  # rigid: does not turn either
 
 
 def test_free_vibration_is_the_damped_oscillator(tmp_path):
@@ -111,13 +127,83 @@ def test_free_vibration_is_the_damped_oscillator(tmp_path):
         float(np.abs([float(r["displacement_along"]) for r in rows]).max()))
 
 
-def test_ship_in_open_water_makes_its_open_water_speed(tmp_path):
+def test_free_yaw_vibration_is_the_damped_oscillator(tmp_path):
+    """A structure on a torsional spring, set turning and left alone, is the damped oscillator in its yaw
+    (psi = w0/w_d e^(-zeta w t) sin w_d t); loads.csv's yaw and heading and summary.json carry it."""
+    inertia, k, zeta, w0, heading = 2.0e6, 8.0e6, 0.05, 0.1, 30.0  # f_n = 0.318 Hz
+    case = load_case(None, {**far_cylinder({"axes": ["yaw"], "yaw_inertia": inertia, "yaw_stiffness": k,
+                                            "yaw_damping_ratio": zeta, "initial_yaw_rate": w0},
+                                           heading_deg=heading),
+                            "run.duration": 3.0, "run.load_interval": 0.01})
+    run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
+    with open(tmp_path / "loads.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["time"]) for r in rows])
+    w = math.sqrt(k / inertia)
+    wd = w * math.sqrt(1.0 - zeta**2)
+    expected = np.degrees(w0 / wd * np.exp(-zeta * w * t) * np.sin(wd * t))
+    yaw = np.array([float(r["yaw_deg"]) for r in rows])
+    np.testing.assert_allclose(yaw, expected, atol=1e-3 * np.abs(expected).max())
+    np.testing.assert_allclose([float(r["heading_deg"]) for r in rows], heading + expected,
+                               atol=1e-3 * np.abs(expected).max())
+    rate = np.degrees(w0 * np.exp(-zeta * w * t) * (np.cos(wd * t) - zeta * w / wd * np.sin(wd * t)))
+    np.testing.assert_allclose([float(r["yaw_rate_deg_per_s"]) for r in rows], rate, atol=2e-3 * np.degrees(w0))
+    np.testing.assert_allclose([[float(r["x"]), float(r["y"])] for r in rows], [[30.0, 2.0]] * len(rows))  # pinned
+    motion = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["motion"]
+    assert set(motion) == {"yaw"}
+    assert motion["yaw"]["displacement_peak"] == pytest.approx(yaw[np.argmax(np.abs(yaw))])
+    model = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["model"]
+    assert model["dynamics"]["yaw_natural_frequency"] == pytest.approx(w / (2.0 * math.pi))
+
+
+def test_floe_striking_a_pivoted_plane_conserves_angular_momentum():
+    """A dry, weightless floe drifting at 0.5 m/s onto a vertical plane pinned at its mid-point, free to turn
+    ('yaw' only), striking one half of it, frictionless: the angular momentum of the ice about the pin plus
+    the plane's I psi' is conserved to round-off (the pin carries force, no moment), the kinetic energy does
+    not grow, and the plane turns away from the blow (clockwise: the floe hits its +y half moving +x)."""
+    inertia, v0 = 5.0e4, 0.5
+    pin = np.array([6.7, 0.0, 0.0])
+    sim = Simulation("default", device="cpu", overrides=[
+        "water.enabled=false", "run.gravity=0", "run.viscous_damping=0", "bond.breakable=false", "load=[]",
+        "mesh.refine=[]", "mesh.width=6", "mesh.height=4", "mesh.origin=[0,0]", "mesh.spacing=1.0",
+        f"ice.initial_velocity=[{v0},0.0]", "contact.detection=none", "contact.ice_structure_friction=0",
+        "structure={kind='plane', slope_deg=90.0, width=6.0, center=[6.7,0.0], heading_deg=180.0, velocity=0.0, "
+        f"length_below=1.0, length_above=1.0, dynamics={{axes=['yaw'], yaw_inertia={inertia}}}}}"])
+    m = sim.model.host["mass"]
+    assert sim.structure_gaps().min() > 0.0  # apart at the start
+
+    def angular_momentum():
+        r = sim.positions - pin
+        return float((m * (r[:, 0] * sim.velocities[:, 1] - r[:, 1] * sim.velocities[:, 0])).sum()
+                     + inertia * sim.structure_yaws()[0, 1])
+
+    def kinetic():
+        return 0.5 * (m[:, None] * sim.velocities**2).sum() + 0.5 * inertia * sim.structure_yaws()[0, 1] ** 2
+
+    l0, e0 = angular_momentum(), kinetic()
+    sim.step(16000)
+    psi, rate = sim.structure_yaws()[0]
+    assert rate < 0.0 and psi < -0.01  # it turned, away from the blow
+    r = np.linalg.norm((sim.positions - pin)[:, :2], axis=1)
+    scale = float((m * r * np.linalg.norm(sim.velocities, axis=1)).sum() + inertia * abs(rate))
+    assert abs(angular_momentum() - l0) / scale < 1e-5
+    assert kinetic() <= e0 * (1.0 + 1e-5)
+    np.testing.assert_allclose(sim.structure_positions()[0], pin)  # the pin holds
+
+
+@pytest.mark.parametrize("turn", ["path", "yaw"])
+def test_ship_in_open_water_makes_its_open_water_speed(tmp_path, turn):
     """A ship under its net thrust alone (no ice) accelerates as m u' = T_net(u) from rest towards v_ow, and
-    its track follows its heading through a turn (the path point stays; the frame turns 30 deg/s)."""
+    its track follows its heading through a turn (the path point stays; the frame turns 30 deg/s): a turn of
+    its path's heading, or its own yaw, free and set turning at the start (no moment: it keeps its rate)."""
     m, t_b, v_ow = 1.0e5, 1.0e6, 5.0
-    case = load_case(None, {**far_cylinder({"mass": m, "bollard_pull": t_b, "open_water_speed": v_ow},
-                                           path=[[0.0, 30.0, 2.0, 0.0, 0.0], [1.5, 30.0, 2.0, 0.0, 45.0]]),
-                            "run.duration": 1.5, "run.load_interval": 0.01})
+    dynamics = {"mass": m, "bollard_pull": t_b, "open_water_speed": v_ow}
+    if turn == "path":
+        how = {"path": [[0.0, 30.0, 2.0, 0.0, 0.0], [1.5, 30.0, 2.0, 0.0, 45.0]]}
+    else:
+        dynamics.update(axes=["along", "yaw"], yaw_inertia=1.0e7, initial_yaw_rate=math.radians(30.0))
+        how = {"center": [30.0, 2.0]}
+    case = load_case(None, {**far_cylinder(dynamics, **how), "run.duration": 1.5, "run.load_interval": 0.01})
     run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
     with open(tmp_path / "loads.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -177,15 +263,17 @@ def test_momentum_is_exchanged_with_the_ice():
 
 
 def test_restart_of_a_moving_structure_is_bit_identical(bit_identical_restart):
-    """A small bow under thrust breaking through a floe: the restart continues bit for bit (its
-    displacement and velocity are State and live in the checkpoint)."""
+    """A small bow under thrust breaking through a floe, free to yaw: the restart continues bit for bit (its
+    displacement, velocity and yaw are State and live in the checkpoint)."""
     case = load_case(None, {**SMALL, "mesh.width": 8, "mesh.height": 6, "structure": {
         "kind": "wedge_bow", "width": 3.0, "length_below": 1.0, "length_above": 1.0, "parallel_length": 2.0,
         "entrance_deg": 30.0, "center": [4.0, -0.3], "heading_deg": 90.0, "velocity": 0.0,
-        "dynamics": {"mass": 2.0e4, "bollard_pull": 2.0e4, "open_water_speed": 3.0, "initial_velocity": 1.0}}})
+        "dynamics": {"axes": ["along", "yaw"], "mass": 2.0e4, "bollard_pull": 2.0e4, "open_water_speed": 3.0,
+                     "initial_velocity": 1.0, "yaw_inertia": 3.0e4, "initial_yaw_rate": 0.05}}})
     straight = bit_identical_restart(case)
     assert straight.broken_bond_count > 0
     assert straight.state.structure_f_sum.numpy()[0, 1] < 0.0  # the ice pushed back
+    assert straight.structure_yaws()[0, 0] != 0.0
 
 
 def test_too_light_a_structure_stops_with_its_cause():
@@ -200,6 +288,21 @@ def test_too_light_a_structure_stops_with_its_cause():
         sim.advance(0.3)
 
 
+def test_too_small_a_yaw_inertia_stops_with_its_cause():
+    """A plate pinned at its middle with a tiny moment of inertia, pushed into a held sheet off its centre
+    (elastic contact: no crushing cap to bound the contact stiffness): its yaw blows up and the run stops
+    naming the inertia."""
+    from rmib import InstabilityError
+
+    sim = Simulation(load_case(None, {**SMALL, "contact.crushing_pressure": "off", "hold": [
+        {"shape": "edge", "side": s, "depth": 0.5} for s in ("top", "left", "right")], "structure": {
+        "kind": "plane", "slope_deg": 90.0, "width": 4.0, "center": [1.0, -0.6], "heading_deg": 90.0,
+        "velocity": 0.2, "length_below": 1.0, "length_above": 1.0,
+        "dynamics": {"axes": ["yaw"], "yaw_inertia": 1e-2, "yaw_stiffness": 1.0}}}), device="cpu")
+    with pytest.raises(InstabilityError, match=r"structure 'plane' turns at .* structure.dynamics.yaw_inertia = 0.01"):
+        sim.advance(0.5)
+
+
 @pytest.mark.parametrize("dynamics, message", [
     ({"mass": 1e5, "axes": []}, r"structure.dynamics.axes = \[\]: give each"),
     ({"mass": 1e5, "axes": ["along", "along"]}, "at most once"),
@@ -212,6 +315,13 @@ def test_too_light_a_structure_stops_with_its_cause():
     ({"mass": 1e5, "axes": ["across"], "bollard_pull": 1e6, "open_water_speed": 5.0}, "add 'along' to axes"),
     ({"mass": 1e5, "bollard_pull": 1e6}, "open_water_speed: missing"),
     ({"mass": 1e5, "open_water_speed": 5.0}, "only used with a bollard_pull"),
+    ({"axes": ["yaw"]}, "yaw_inertia: missing"),
+    ({"axes": ["along", "yaw"], "yaw_inertia": 1e6}, "mass: missing"),
+    ({"axes": ["yaw"], "yaw_inertia": 1e6, "mass": 1e5}, r"mass = 100000.0: the reference point does not move"),
+    ({"mass": 1e5, "yaw_inertia": 1e6}, r"yaw_inertia = 1000000.0: the body does not turn .* add 'yaw'"),
+    ({"mass": 1e5, "initial_yaw_rate": 0.1}, "initial_yaw_rate = 0.1: the body does not turn"),
+    ({"axes": ["yaw"], "yaw_inertia": 1e6, "yaw_damping_ratio": 0.1}, "yaw has no spring"),
+    ({"axes": ["yaw"], "yaw_inertia": -1.0}, "yaw_inertia"),
 ])
 def test_bad_dynamics_input_is_named(dynamics, message):
     with pytest.raises(CaseError, match=message):
@@ -264,6 +374,37 @@ def test_compliant_structure_deflects_by_its_load_over_its_stiffness(tmp_path):
     assert row["h_mean"] == pytest.approx(-float(fy[late].mean()), rel=1e-9) and row["f_n"] == pytest.approx(f_n)
     assert row["q_mean"] == pytest.approx(row["static"], rel=0.05)
     assert "| 0.4 | 3 |" in script.table([row])
+
+
+def test_torsional_spring_turns_by_the_ice_moment_over_its_stiffness(tmp_path):
+    """A vertical plate on a torsional spring (f_n 32 Hz alone, zeta 5 %) crushing into a sheet held on three
+    sides, which loads its half by the held edge more: over the settled contact its mean yaw is the mean ice
+    moment about its pivot over k_psi (I psi'' + c psi' + k psi = M_z averaged), the moment taken from the
+    loads' moment reference 1.5 m off the pivot (M_pivot = M_ref + offset x F); summary.json's static part
+    is the same."""
+    k = 4.0e7
+    offset = np.array([1.5, 0.5, 0.0])
+    case = load_case(None, {
+        **SMALL, "mesh.width": 8, "mesh.height": 5, "run.duration": 1.2, "run.load_interval": 0.005,
+        "hold": [{"shape": "edge", "side": s, "depth": 0.5} for s in ("top", "left", "right")],
+        "structure": {"kind": "plane", "slope_deg": 90.0, "width": 4.0, "center": [2.0, -0.6], "heading_deg": 90.0,
+                      "velocity": 0.2, "length_below": 1.0, "length_above": 1.0,
+                      "moment_reference": [2.0 + offset[0], -0.6 + offset[1], 0.0],
+                      "dynamics": {"axes": ["yaw"], "yaw_inertia": 1.0e3, "yaw_stiffness": k,
+                                   "yaw_damping_ratio": 0.05}}})
+    run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
+    with open(tmp_path / "loads.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    col = lambda c: np.array([float(r[c]) for r in rows])  # noqa: E731
+    t, fx, fy = col("time"), col("fx"), col("fy")
+    m_pivot = col("mz") + offset[0] * fy - offset[1] * fx
+    window = t >= 0.5  # the face well in the sheet (contact from 0.17 s)
+    assert float(m_pivot[window].mean()) > 2e5  # the held left edge carries more
+    yaw = np.radians(col("yaw_deg"))
+    assert float(yaw[window].mean()) == pytest.approx(float(m_pivot[window].mean()) / k, rel=0.02)
+    motion = json.loads((tmp_path / "summary.json").read_text())["structures"]["plane"]["motion"]["yaw"]
+    assert motion["displacement_mean"] == pytest.approx(motion["static_displacement_mean"], rel=0.02)
+    np.testing.assert_allclose(col("x"), 2.0)  # the pivot holds
 
 
 FALLING = {"speed": [0.0, 0.1, 0.4], "factor": [2.0, 2.0, 1.0]}  # a crushing strength falling past 0.1 m/s

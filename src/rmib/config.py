@@ -232,17 +232,24 @@ class Contact(_Section):
 AXES = ("along", "across", "vertical")
 
 
+def _values(value) -> tuple:
+    "A key's number or per-axis numbers as a tuple (none for None)."
+    return () if value is None else tuple(value) if isinstance(value, (tuple, list)) else (value,)
+
+
 class StructureDynamics(_Section):
     """A structure that moves under its ice load: a rigid body of mass m on springs and dashpots to its path
     point (a compliant offshore structure, a moored vessel), and/or driven by a ship's net thrust (the
     speed it makes in the ice is then a result). Its reference point is the path point plus q, which moves on
     the moving axes e_a of the structure's frame (along its heading, across it, vertical; the frame turns with
-    a path's heading): m_a a_a = F_ice.e_a + T_net(u) - k_a q.e_a - c_a q'.e_a (docs/structures.md)."""
+    a path's heading): m_a a_a = F_ice.e_a + T_net(u) - k_a q.e_a - c_a q'.e_a; with 'yaw' it also turns about
+    the vertical through its reference point by psi beyond its path's heading:
+    I psi'' = M_z - k_psi psi - c_psi psi' (docs/structures.md)."""
 
-    axes: list[Literal["along", "across", "vertical"]] = ["along"]
-    "The frame axes on which the structure moves (along its heading, across it, vertical); the others follow its path rigidly."
-    mass: Positive | tuple[NonNegative, NonNegative, NonNegative]
-    "Mass of the moving body including its added mass [kg], one value or [along, across, vertical] (positive on the moving axes; the modal mass of a compliant structure's mode)."
+    axes: list[Literal["along", "across", "vertical", "yaw"]] = ["along"]
+    "The frame axes on which the structure moves (along its heading, across it, vertical) and 'yaw' (it turns about the vertical through its reference point); the others follow its path rigidly."
+    mass: Positive | tuple[NonNegative, NonNegative, NonNegative] | None = None
+    "Mass of the moving body including its added mass [kg], one value or [along, across, vertical] (positive on the moving axes; the modal mass of a compliant structure's mode); needed when along, across or vertical move."
     stiffness: NonNegative | tuple[NonNegative, NonNegative, NonNegative] = 0.0
     "Spring to the path point [N/m], one value or per axis; 0: free (a ship under thrust). Natural frequency f_n = sqrt(k/m)/2 pi."
     damping_ratio: NonNegative | tuple[NonNegative, NonNegative, NonNegative] = 0.0
@@ -253,14 +260,34 @@ class StructureDynamics(_Section):
     "The ship's open-water speed at that thrust v_ow [m/s] (T_net = 0 there); needed with bollard_pull."
     initial_velocity: float | Vec3 = 0.0
     "Velocity of the body relative to its path point at the start [m/s]: a number along the heading, or [along, across, vertical]."
+    yaw_inertia: Positive | None = None
+    "Moment of inertia about the vertical through the reference point, added inertia included [kg m^2]; needed with 'yaw' (the body turns about its reference point: put it at the centre of mass, or where the body is pinned: a turret)."
+    yaw_stiffness: NonNegative = 0.0
+    "Torsional spring to the path's heading k_psi [N m/rad]; 0: free to turn (a ship, a turret-moored vessel weathervaning)."
+    yaw_damping_ratio: NonNegative = 0.0
+    "Damping of the yaw as a fraction of critical, c_psi = 2 zeta sqrt(k_psi I) [-] (needs a yaw_stiffness)."
+    initial_yaw_rate: float = 0.0
+    "Yaw rate relative to the path's heading at the start [rad/s] (positive: to the left, about +z)."
 
     def per_axis(self, key: str) -> Vec3:
         """`key` (mass, stiffness, damping_ratio, initial_velocity) as [along, across, vertical], 0 on the axes that
         do not move: a number is every moving axis' value (initial_velocity's: the along axis')."""
         value = getattr(self, key)
+        if value is None:  # no mass: only the yaw moves
+            value = 0.0
         if isinstance(value, (int, float)):
             value = (value, 0.0, 0.0) if key == "initial_velocity" else (value,) * 3
         return tuple(float(v) if a in self.axes else 0.0 for a, v in zip(AXES, value))
+
+    @property
+    def translates(self) -> bool:
+        "Whether the reference point moves (along, across or vertical is among the axes)."
+        return any(a in self.axes for a in AXES)
+
+    @property
+    def yaws(self) -> bool:
+        "Whether the body turns under its load ('yaw' is among the axes)."
+        return "yaw" in self.axes
 
     @model_validator(mode="after")
     def _consistent(self) -> "StructureDynamics":
@@ -270,12 +297,16 @@ class StructureDynamics(_Section):
         for key in ("mass", "stiffness", "damping_ratio", "initial_velocity"):
             value = getattr(self, key)
             given = (value, 0.0, 0.0) if key == "initial_velocity" and isinstance(value, (int, float)) else value
-            if isinstance(given, (int, float)):
+            if given is None or isinstance(given, (int, float)):
                 continue
             still = [a for a, v in zip(AXES, given) if v != 0.0 and a not in self.axes and key != "mass"]
             if still:
                 raise ValueError(f"structure.dynamics.{key} = {value}: axis '{still[0]}' does not move "
                                  f"(axes = {self.axes}); allowed: 0 there, or add it to axes")
+        if self.translates and self.mass is None:
+            raise ValueError(f"structure.dynamics.mass: missing; axes = {self.axes} move the reference point and "
+                             "need the body's mass with its added mass [kg]")
+        self._check_yaw()
         massless = [a for a, m in zip(AXES, self.per_axis("mass")) if a in self.axes and m <= 0.0]
         if massless:
             raise ValueError(f"structure.dynamics.mass = {self.mass}: axis '{massless[0]}' moves (axes = {self.axes}) "
@@ -296,6 +327,28 @@ class StructureDynamics(_Section):
             raise ValueError(f"structure.dynamics.open_water_speed = {self.open_water_speed}: only used with a "
                              "bollard_pull > 0")
         return self
+
+    def _check_yaw(self) -> None:
+        if not self.translates:
+            given = [k for k in ("mass", "stiffness", "damping_ratio", "initial_velocity")
+                     if any(v != 0.0 for v in _values(getattr(self, k)))]
+            if given:
+                raise ValueError(f"structure.dynamics.{given[0]} = {getattr(self, given[0])}: the reference point "
+                                 f"does not move (axes = {self.axes}); allowed: leave it out (the yaw has its own "
+                                 "yaw_* keys), or add along, across or vertical to axes")
+        if self.yaws:
+            if self.yaw_inertia is None:
+                raise ValueError(f"structure.dynamics.yaw_inertia: missing; axes = {self.axes} turn the body about "
+                                 "its reference point and need its moment of inertia there [kg m^2]")
+        else:
+            given = [k for k in ("yaw_inertia", "yaw_stiffness", "yaw_damping_ratio", "initial_yaw_rate")
+                     if getattr(self, k) not in (None, 0.0)]
+            if given:
+                raise ValueError(f"structure.dynamics.{given[0]} = {getattr(self, given[0])}: the body does not "
+                                 f"turn (axes = {self.axes}); allowed: leave it out, or add 'yaw' to axes")
+        if self.yaw_damping_ratio > 0.0 and self.yaw_stiffness == 0.0:
+            raise ValueError(f"structure.dynamics.yaw_damping_ratio = {self.yaw_damping_ratio}: the yaw has no "
+                             "spring (yaw_stiffness 0), so no critical damping; allowed: 0")
 
 
 class Structure(_Section):

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis.loads import breaking_summary, motion_summary
+from .analysis.loads import axis_motion, breaking_summary, motion_summary
 from .config import AXES, Case, case_to_dict
 from .io import PvdWriter, write_json_atomic, write_text_atomic
 from .io.vtk import SurfacePvdWriter, VtkHdfSeriesWriter, run_pvd_text
 from .sim.model import BOND_BROKEN, BOND_INTACT
-from .sim.structures import host_position, host_turn, initial_heading_deg
+from .sim.structures import host_position, initial_heading_deg
 from .simulation import InstabilityError, Simulation
 
 HISTORY_FIELDS = ["time", "step", "broken_bond_count", "kinetic_energy", "elastic_energy", "load_fx", "load_fy",
@@ -30,6 +30,8 @@ HISTORY_FIELDS = ["time", "step", "broken_bond_count", "kinetic_energy", "elasti
 LOAD_COMPONENTS = ["fx", "fy", "fz", "mx", "my", "mz"]
 MOTION_FIELDS = [f"{q}_{a}" for q in ("displacement", "velocity") for a in AXES]
 "loads.csv columns of a structure that moves under its load ([structure.dynamics]): q and q' from its path point."
+YAW_FIELDS = ["yaw_deg", "yaw_rate_deg_per_s"]
+"loads.csv columns of a structure that turns under its load: its yaw beyond its path's heading and its rate."
 DYNAMIC_FIELDS = ["time", "dynamic_count", "in_range_count", "contact_count", "static_bond_count", "rebuild_count",
                   "repair_count", "fallback_count"]
 
@@ -112,8 +114,8 @@ class Recorder:
         sums, peak = sim.take_load_sums()
         positions = sim.structure_positions()
         q, qdot = sim.structure_displacements(frame=True)
-        headings = [initial_heading_deg(s) + math.degrees(host_turn(sim.structures, k, sim.state.time))
-                    for k, s in enumerate(sim.case.structure)]
+        turns, yaws = sim.structure_turns(), sim.structure_yaws()
+        headings = [initial_heading_deg(s) + math.degrees(turns[k]) for k, s in enumerate(sim.case.structure)]
         for k, rows in enumerate(self.load_rows):
             row = {"time": sim.state.time}
             row.update({c: sums[k, q] / steps for q, c in enumerate(LOAD_COMPONENTS)})
@@ -121,6 +123,8 @@ class Recorder:
             row.update({"x": positions[k, 0], "y": positions[k, 1], "z": positions[k, 2], "heading_deg": headings[k]})
             if sim.structures.host["dynamic"][k]:
                 row.update(zip(MOTION_FIELDS, [*q[k], *qdot[k]]))
+            if sim.structures.host["yawing"][k]:
+                row.update(zip(YAW_FIELDS, np.degrees(yaws[k])))
             rows.append(row)
 
     def _load_files(self) -> list[tuple[str, Path]]:
@@ -132,7 +136,8 @@ class Recorder:
     def write_loads(self) -> None:
         fields = ["time", *LOAD_COMPONENTS, "fx_step_peak", "fy_step_peak", "fz_step_peak", "x", "y", "z", "heading_deg"]
         for k, ((_, path), rows) in enumerate(zip(self._load_files(), self.load_rows)):
-            extra = MOTION_FIELDS if self.sim.structures.host["dynamic"][k] else []
+            extra = ((MOTION_FIELDS if self.sim.structures.host["dynamic"][k] else [])
+                     + (YAW_FIELDS if self.sim.structures.host["yawing"][k] else []))
             write_text_atomic(path, _csv_text(fields + extra, rows))
 
     def load_summary(self) -> dict:
@@ -164,10 +169,16 @@ class Recorder:
                 heading = np.radians([r["heading_deg"] for r in rows])  # the frame at each row's time
                 along = data[:, 0] * np.cos(heading) + data[:, 1] * np.sin(heading)
                 across = -data[:, 0] * np.sin(heading) + data[:, 1] * np.cos(heading)
-                stats["motion"] = motion_summary(t, np.array([[r[c] for c in MOTION_FIELDS] for r in rows]),
-                                                 dynamics.axes, dynamics.per_axis("stiffness"),
-                                                 start if len(touching) else 0,
+                first = start if len(touching) else 0
+                stats["motion"] = motion_summary(t, np.array([[r.get(c, 0.0) for c in MOTION_FIELDS] for r in rows]),
+                                                 dynamics.axes, dynamics.per_axis("stiffness"), first,
                                                  load=np.stack([along, across, data[:, 2]], axis=1))
+                if dynamics.yaws:  # in degrees, its static part M_z/k_psi from the moment about the reference point
+                    o = self.sim.structures.host["moment_offset"][k]
+                    m_z = data[:, 5] + o[0] * data[:, 1] - o[1] * data[:, 0]
+                    yaw = np.array([[r[c] for c in YAW_FIELDS] for r in rows])
+                    stats["motion"]["yaw"] = axis_motion(t, yaw[:, 0], yaw[:, 1], dynamics.yaw_stiffness, first,
+                                                         np.degrees(m_z))
             out[name] = stats
         return out
 
@@ -312,6 +323,8 @@ class Recorder:
         sim = self.sim
         out = sim.summary()
         out["structures"] = self.load_summary()
+        for facts in sim.structures.host["facts"]:  # what the model made of each (the model info's own list)
+            out["structures"].setdefault(facts["name"], {})["model"] = {k: v for k, v in facts.items() if k != "name"}
         out.update(self.dynamic_summary(wall_s))
         if final or status != "running":
             out.update(self.crack_summary())

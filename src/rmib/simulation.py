@@ -261,6 +261,17 @@ class Simulation:
                 f"cause: structure.dynamics.mass = {d.mass} kg too light for the contact stiffness of the particles "
                 f"touching it (k_n = {self.structures.host['contact_k'][k]:.3g} N/m each) at dt = {self.dt:.3g} s; "
                 f"give the mass of the structure with its added mass, or lower run.dt_safety")
+        yaw_rate = np.abs(self.structure_yaws()[:, 1])
+        reach = np.array([max(f["waterline_width"], 1.0) for f in self.structures.host["facts"]])
+        if len(yaw_rate) and not (np.isfinite(yaw_rate).all() and (yaw_rate * reach).max() <= self._max_speed):
+            k = int(np.argmax(np.where(np.isfinite(yaw_rate), yaw_rate * reach, np.inf)))
+            d = self.case.structure[k].dynamics
+            raise InstabilityError(
+                f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): structure "
+                f"'{self.structure_names[k]}' turns at {yaw_rate[k]:.3g} rad/s relative to its path's heading. "
+                f"Likely cause: structure.dynamics.yaw_inertia = {d.yaw_inertia} kg m^2 too small for the contact "
+                f"stiffness of the particles touching it (k_n = {self.structures.host['contact_k'][k]:.3g} N/m each) "
+                f"at dt = {self.dt:.3g} s; give its moment of inertia with the added inertia, or lower run.dt_safety")
         if not np.isfinite(speed) or speed > self._max_speed:
             where = self.model.particle_X[worst, :2] if len(v) else np.zeros(2)
             raise InstabilityError(
@@ -329,10 +340,21 @@ class Simulation:
         q = self.state.structure_q.numpy()[:count].astype(np.float64)
         qdot = self.state.structure_qdot.numpy()[:count].astype(np.float64)
         if frame:
+            turns = self.structure_turns()
             for k in range(count):
-                axes = frame_axes(self.structures, k, host_turn(self.structures, k, self.state.time))
+                axes = frame_axes(self.structures, k, turns[k])
                 q[k], qdot[k] = axes @ q[k], axes @ qdot[k]
         return q, qdot
+
+    def structure_yaws(self) -> np.ndarray:
+        """(psi, psi') of each structure: its yaw beyond its path's heading [rad] and yaw rate [rad/s], (s, 2);
+        zeros for a structure that keeps its path's heading."""
+        return self.state.structure_yaw.numpy()[:self.structures.count].astype(np.float64)
+
+    def structure_turns(self) -> np.ndarray:
+        """Angle each structure has turned about z since the start [rad], (s,): its path's turn plus its yaw."""
+        yaw = self.structure_yaws()[:, 0]
+        return np.array([host_turn(self.structures, k, self.state.time, yaw[k]) for k in range(len(yaw))])
 
     def structure_gaps(self) -> np.ndarray:
         """(n, s) gap of each particle to each structure where they stand now [m] (negative: overlap; 1: out of
@@ -489,9 +511,10 @@ class Simulation:
 
         out = []
         positions = self.structure_positions()
+        turns = self.structure_turns()
         for k, (name, s) in enumerate(zip(self.structure_names, self.case.structure)):
             p = positions[k]
-            turned = host_turn(self.structures, k, self.state.time)
+            turned = turns[k]
             if s.kind in ("wedge_bow", "mesh"):  # its own triangles, carried and turned by the reference point
                 points, tris = self.structures.host["surfaces"][name]
                 out.append((name, turn_z(points, turned) + p, tris))

@@ -314,14 +314,23 @@ def iso_crushing_pressure(h, w, c_r=2.8e6):
     return c_r * (h**n * (w / h) ** -0.16 + np.exp(-w / (3 * h)) * np.sqrt(1 + 5 * h / w))
 
 
-def structure_motion_step(q, qdot, load, v_ref, heading, turned, inv_mass, stiffness, damping, thrust, dt):
+def structure_motion_step(q, qdot, load, v_ref, heading, turned, inv_mass, stiffness, damping, thrust, dt,
+                          yaw=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0), moment_offset=(0.0, 0.0, 0.0), psi=(0.0, 0.0)):
     """One step of a structure that moves under its load ([structure.dynamics]), float64: on each moving axis
     e_a of its frame (the heading turned by `turned`, across to its left, vertical), m_a a_a = F.e_a +
     T_net - k_a q.e_a - c_a q'.e_a; the relative velocity is kept on the moving axes only (semi-implicit
     Euler: velocity first, then q += dt q'). thrust = (T_B, v_ow): T_net = T_B (1 - u/3v - 2/3 (u/v)^2) at
-    the speed u = v_ref.e_along (Juva and Riska 2002). A rigid structure (no moving axis) is left alone."""
+    the speed u = v_ref.e_along (Juva and Riska 2002). yaw = (1/I, k_psi, c_psi): I psi'' = M_z - k_psi psi
+    - c_psi psi', M_z the moment about the vertical through the reference point (`moment` is about the
+    point `moment_offset` from it: M_ref = M + offset x F). Returns (q, q', (psi, psi')); a structure with
+    no moving axis is left alone."""
+    psi = np.asarray(psi, float)
+    if yaw[0] != 0.0:
+        m_z = moment[2] + np.cross(moment_offset, load)[2]
+        rate = psi[1] + dt * yaw[0] * (m_z - yaw[1] * psi[0] - yaw[2] * psi[1])
+        psi = np.array([psi[0] + dt * rate, rate])
     if not np.any(inv_mass):  # rigid: follows its path
-        return q, qdot
+        return q, qdot, psi
     c, s = np.cos(turned), np.sin(turned)
     e1 = np.array([c * heading[0] - s * heading[1], s * heading[0] + c * heading[1], 0.0])
     axes = [e1, np.array([-e1[1], e1[0], 0.0]), np.array([0.0, 0.0, 1.0])]
@@ -334,4 +343,4 @@ def structure_motion_step(q, qdot, load, v_ref, heading, turned, inv_mass, stiff
             r = (v_ref @ e) / thrust[1]
             f += thrust[0] * (1.0 - r / 3.0 - 2.0 / 3.0 * r * r)
         new_qdot += (qdot @ e + dt * inv_mass[a] * f) * e
-    return q + dt * new_qdot, new_qdot
+    return q + dt * new_qdot, new_qdot, psi

@@ -75,37 +75,47 @@ def dominant_frequency(time: np.ndarray, signal: np.ndarray) -> float | None:
 
 def motion_summary(time: np.ndarray, motion: np.ndarray, axes: list[str], stiffness, start: int = 0,
                    load: np.ndarray | None = None) -> dict:
-    """Per moving axis of a structure ([structure.dynamics]): the displacement from its path point (mean,
-    standard deviation, largest |value| signed) and its rate (mean, mean over the second half: a ship's
-    settled speed relative to its path; standard deviation), from row `start` on (the first contact; the
-    runner gives 0 for a run without any), and the dominant frequency there: of the displacement on a sprung
-    axis, of the velocity on a free one (a ship's speed fluctuating with the breaking). On a sprung axis with
-    the ice `load` on the frame's axes (rows of along, across, vertical [N]), also the static displacement
-    F/k (its mean), and the vibration q - F/k (the response beyond the static one: standard deviation and
-    dominant frequency, near f_n when the structure rings). `motion`: rows of (displacement along, across,
-    vertical, then their rates); `stiffness` per axis [N/m]."""
+    """Per moving axis of a structure ([structure.dynamics]): `axis_motion` of its displacement from its path
+    point, from row `start` on (the first contact; the runner gives 0 for a run without any). `motion`: rows
+    of (displacement along, across, vertical, then their rates); `stiffness` per axis [N/m]; `load`: the ice
+    load on the frame's axes (rows of along, across, vertical [N]). Axes other than those three ('yaw') are
+    left to the caller."""
     from ..config import AXES
 
     out = {}
-    t = np.asarray(time, float)[start:]
     for axis in axes:
-        a = AXES.index(axis)
-        q, qdot = motion[start:, a], motion[start:, 3 + a]
-        if not len(q):
+        if axis not in AXES:
             continue
-        k = stiffness[a]
-        out[axis] = {"displacement_mean": float(q.mean()), "displacement_std": float(q.std()),
-                     "displacement_peak": float(q[np.argmax(np.abs(q))]), "velocity_mean": float(qdot.mean()),
-                     "velocity_mean_settled": float(qdot[len(qdot) // 2:].mean()),
-                     "velocity_std": float(qdot.std()),
-                     "dominant_frequency": dominant_frequency(t, q if k > 0.0 else qdot)}
-        if k > 0.0 and load is not None:
-            static = np.asarray(load, float)[start:, a] / k
-            vibration = q - static
-            out[axis].update(static_displacement_mean=float(static.mean()), vibration_std=float(vibration.std()),
-                             vibration_frequency=dominant_frequency(t, vibration))
+        a = AXES.index(axis)
+        if len(motion) > start:
+            out[axis] = axis_motion(time, motion[:, a], motion[:, 3 + a], stiffness[a], start,
+                                    None if load is None else np.asarray(load, float)[:, a])
     return out
 
 
-__all__ = ["PEAK_PROMINENCE", "breaking_summary", "dominant_frequency", "effective_slope_deg", "load_cycles",
+def axis_motion(time: np.ndarray, q: np.ndarray, qdot: np.ndarray, stiffness: float, start: int = 0,
+                load: np.ndarray | None = None) -> dict:
+    """One moving axis' displacement q (mean, standard deviation, largest |value| signed) and its rate (mean,
+    mean over the second half: a ship's settled speed relative to its path; standard deviation), from row
+    `start` on, and the dominant frequency there: of the displacement on a sprung axis, of the rate on a free
+    one (a ship's speed fluctuating with the breaking). On a sprung axis with the ice `load` on it, also the
+    static displacement F/k (its mean), and the vibration q - F/k (the response beyond the static one:
+    standard deviation and dominant frequency, near f_n when the structure rings). The yaw is an axis too:
+    its angle, its rate, its torsional stiffness and the ice moment."""
+    t = np.asarray(time, float)[start:]
+    q, qdot = np.asarray(q, float)[start:], np.asarray(qdot, float)[start:]
+    out = {"displacement_mean": float(q.mean()), "displacement_std": float(q.std()),
+           "displacement_peak": float(q[np.argmax(np.abs(q))]), "velocity_mean": float(qdot.mean()),
+           "velocity_mean_settled": float(qdot[len(qdot) // 2:].mean()),
+           "velocity_std": float(qdot.std()),
+           "dominant_frequency": dominant_frequency(t, q if stiffness > 0.0 else qdot)}
+    if stiffness > 0.0 and load is not None:
+        static = np.asarray(load, float)[start:] / stiffness
+        vibration = q - static
+        out.update(static_displacement_mean=float(static.mean()), vibration_std=float(vibration.std()),
+                   vibration_frequency=dominant_frequency(t, vibration))
+    return out
+
+
+__all__ = ["PEAK_PROMINENCE", "axis_motion", "breaking_summary", "dominant_frequency", "effective_slope_deg", "load_cycles",
            "motion_summary"]

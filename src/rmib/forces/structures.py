@@ -208,6 +208,7 @@ def place_structure(
     heading: wp.array(dtype=wp.vec3),
     structure_q: wp.array(dtype=wp.vec3),
     structure_qdot: wp.array(dtype=wp.vec3),
+    structure_yaw: wp.array(dtype=wp.vec2d),
     structure_x: wp.array(dtype=wp.vec3),
     structure_v: wp.array(dtype=wp.vec3),
     structure_turn: wp.array(dtype=wp.vec4),
@@ -215,10 +216,12 @@ def place_structure(
     structure_m: wp.array(dtype=wp.vec3),
 ):
     """Structure k to the clock's time, its per-step load zeroed (before the step's contacts add to it): its
-    path point, plus a moving structure's displacement from it (0 for a rigid one)."""
+    path point and heading, plus a moving structure's displacement and yaw from them (0 for a rigid one)."""
     t = clock_time(clock)
     p, v = path_state(k, t, path_offsets, path_time, path_position, path_extrapolate[k], ramp_time[k])
-    turn = path_turn_state(k, t, path_offsets, path_time, path_turn, path_extrapolate[k])
+    psi = structure_yaw[k]
+    turn = path_turn_state(k, t, path_offsets, path_time, path_turn, path_extrapolate[k]) + wp.vec2(
+        wp.float32(psi[0]), wp.float32(psi[1]))
     structure_x[k] = p + structure_q[k]
     structure_v[k] = v + structure_qdot[k]
     # The angle's cosine and sine once a step here, not once a particle in the contact kernel.
@@ -230,7 +233,7 @@ def place_structure(
 @wp.func
 def move_structure(
     k: int,
-    dt: float,
+    dt64: wp.float64,
     structure_f: wp.array(dtype=wp.vec3),
     structure_v: wp.array(dtype=wp.vec3),
     structure_turn: wp.array(dtype=wp.vec4),
@@ -239,14 +242,29 @@ def move_structure(
     stiffness: wp.array(dtype=wp.vec3),
     damping: wp.array(dtype=wp.vec3),
     thrust: wp.array(dtype=wp.vec2),
+    yaw: wp.array(dtype=wp.vec3),
+    structure_m: wp.array(dtype=wp.vec3),
+    moment_offset: wp.array(dtype=wp.vec3),
     structure_q: wp.array(dtype=wp.vec3),
     structure_qdot: wp.array(dtype=wp.vec3),
+    structure_yaw: wp.array(dtype=wp.vec2d),
 ):
     """A moving structure one step on under this step's ice load (semi-implicit Euler, as the particles):
     m_a a_a = F_ice.e_a + T_net(u) - k_a q.e_a - c_a q'.e_a on each moving axis e_a of its (turned) frame;
     its velocity relative to the path point is kept on the moving axes only (a ship has no sway velocity
     unless 'across' moves). q, q' are world vectors: a ship's track follows its heading through a turn. A
-    rigid structure (1/m = 0 on every axis) is left alone."""
+    yawing one (yaw = (1/I, k_psi, c_psi), 1/I > 0) also turns: I psi'' = M_z - k_psi psi - c_psi psi', M_z
+    the ice moment about the vertical through its reference point; psi is summed in float64 (a small
+    increment on a large angle, over millions of steps). A rigid structure is left alone."""
+    dt = wp.float32(dt64)
+    y = yaw[k]
+    if y[0] != 0.0:
+        # The step's moment is about the moment reference, `moment_offset` from the reference point.
+        m_z = structure_m[k][2] + wp.cross(moment_offset[k], structure_f[k])[2]
+        psi = structure_yaw[k]
+        torque = wp.float64(m_z) - wp.float64(y[1]) * psi[0] - wp.float64(y[2]) * psi[1]
+        rate = psi[1] + dt64 * wp.float64(y[0]) * torque
+        structure_yaw[k] = wp.vec2d(psi[0] + dt64 * rate, rate)
     w = inv_mass[k]
     if w[0] == 0.0 and w[1] == 0.0 and w[2] == 0.0:
         return
@@ -284,6 +302,7 @@ def structure_motion_kernel(
     heading: wp.array(dtype=wp.vec3),
     structure_q: wp.array(dtype=wp.vec3),
     structure_qdot: wp.array(dtype=wp.vec3),
+    structure_yaw: wp.array(dtype=wp.vec2d),
     clock: wp.array(dtype=wp.float64),
     # Out:
     structure_x: wp.array(dtype=wp.vec3),
@@ -293,8 +312,8 @@ def structure_motion_kernel(
     structure_m: wp.array(dtype=wp.vec3),
 ):
     place_structure(wp.tid(), clock, path_offsets, path_time, path_position, path_turn, path_extrapolate, ramp_time,
-                    heading, structure_q, structure_qdot, structure_x, structure_v, structure_turn, structure_f,
-                    structure_m)
+                    heading, structure_q, structure_qdot, structure_yaw, structure_x, structure_v, structure_turn,
+                    structure_f, structure_m)
 
 
 @wp.func
@@ -678,7 +697,7 @@ def update_structures(structures: StructureModel, state: State) -> None:
     wp.launch(structure_motion_kernel, dim=structures.count, device=state.particle_u.device,
               inputs=[structures.path_offsets, structures.path_time, structures.path_position, structures.path_turn,
                       structures.path_extrapolate, structures.ramp_time, structures.heading, state.structure_q,
-                      state.structure_qdot, state.clock],
+                      state.structure_qdot, state.structure_yaw, state.clock],
               outputs=[state.structure_x, state.structure_v, state.structure_turn, state.structure_f,
                        state.structure_m])
 

@@ -415,6 +415,8 @@ def structure_state(model: Model) -> dict:
             "structure_q": z3(rows),
             "structure_qdot": wp.array(np.asarray(model.structures.host["initial_velocity"], np.float32).reshape(-1, 3)
                                        if count else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=dev),
+            "structure_yaw": wp.array(np.asarray(model.structures.host["initial_yaw"], np.float64).reshape(-1, 2)
+                                      if count else np.zeros((1, 2)), dtype=wp.vec2d, device=dev),
             "structure_f_sum": z3(rows), "structure_m_sum": z3(rows), "structure_f_peak": z3(rows),
             "structure_contact_slip": z3(model.particle_count * count),
             "structure_contact_crush": wp.zeros(model.particle_count * count, dtype=float, device=dev),

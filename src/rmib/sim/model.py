@@ -185,6 +185,8 @@ class State:
     "Displacement of a moving structure's reference point from its path point [m], shape (s,) vec3 (0: rigid)."
     structure_qdot: wp.array | None = None
     "Its velocity relative to the path point [m/s], shape (s,) vec3."
+    structure_yaw: wp.array | None = None
+    "(Yaw psi [rad], yaw rate [rad/s]) of a yawing structure beyond its path's heading, shape (s,) vec2 (0: it keeps the path's)."
     structure_f: wp.array | None = None
     "Ice load on each structure this step [N], shape (s,) vec3."
     structure_m: wp.array | None = None

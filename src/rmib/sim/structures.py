@@ -86,6 +86,8 @@ class StructureModel:
     "Dashpot per frame axis c = 2 zeta sqrt(k m) [N s/m], shape (s,) vec3."
     dynamics_thrust: wp.array
     "(Bollard pull T_B [N], open-water speed v_ow [m/s]) of a ship's net thrust along its heading (T_B = 0: none), shape (s,) vec2."
+    dynamics_yaw: wp.array
+    "(1/I [1/(kg m^2)], k_psi [N m/rad], c_psi [N m s/rad]) of a structure that turns under its load (1/I = 0: it keeps its path's heading), shape (s,) vec3."
     rate_speed: wp.array | None = None
     "Indentation speeds of contact.crushing_rate's table [m/s], shape (r,) (a one-row placeholder without one)."
     rate_factor: wp.array | None = None
@@ -240,6 +242,7 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
     headings = np.zeros((rows, 3))
     inv_mass, stiffness, damping = np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, 3))
     thrust = np.zeros((rows, 2))
+    yaw, initial_yaw = np.zeros((rows, 3)), np.zeros((rows, 2))
     meshes, placed = [], {}
     facts = []
     h = ice.thickness
@@ -266,6 +269,8 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
         headings[k] = heading(s)
         if s.dynamics is not None:
             inv_mass[k], stiffness[k], damping[k], thrust[k] = dynamics_arrays(s.dynamics)
+            yaw[k] = yaw_arrays(s.dynamics)
+            initial_yaw[k] = (0.0, s.dynamics.initial_yaw_rate)
         t, p, ext, turned = motion_table(s, case.water.level, case.run.duration)
         times.extend(t)
         positions.extend(p)
@@ -311,12 +316,15 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
         surface_hi=v3(surface_hi), heading=v3(headings), dynamics_inv_mass=v3(inv_mass),
         dynamics_stiffness=v3(stiffness), dynamics_damping=v3(damping),
         dynamics_thrust=wp.array(thrust.astype(np.float32), dtype=wp.vec2, device=device),
+        dynamics_yaw=v3(yaw),
         rate_speed=f32(rate.speed if rate else [0.0]), rate_factor=f32(rate.factor if rate else [1.0]),
         rate_filter_time=rate.filter_time if rate else 0.0, surfaces=meshes,
         host={"facts": facts, "surfaces": placed, "times": np.asarray(times), "positions": np.asarray(positions),
               "offsets": np.asarray(offsets), "turns": np.asarray(turns), "extrapolate": extrapolate, "ramp": ramp,
               "contact_k": k_lin, "headings": headings,
-              "dynamic": [s.dynamics is not None for s in structures],
+              "dynamic": [s.dynamics is not None and s.dynamics.translates for s in structures],
+              "yawing": [s.dynamics is not None and s.dynamics.yaws for s in structures],
+              "initial_yaw": initial_yaw, "moment_offset": moment_offset,
               "initial_velocity": [np.asarray(s.dynamics.per_axis("initial_velocity")) @ frame_axes_at(heading(s))
                                    if s.dynamics is not None else np.zeros(3) for s in structures]},
     )
@@ -331,13 +339,24 @@ def dynamics_arrays(d) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     return inv_mass, k, damping, np.array([d.bollard_pull, d.open_water_speed or 0.0])
 
 
+def yaw_arrays(d) -> np.ndarray:
+    """(1/I, k_psi, c_psi) of [structure.dynamics] `d`'s yaw (zeros: it does not turn under its load)."""
+    if not d.yaws:
+        return np.zeros(3)
+    inertia, k = d.yaw_inertia, d.yaw_stiffness
+    return np.array([1.0 / inertia, k, 2.0 * d.yaw_damping_ratio * math.sqrt(k * inertia)])
+
+
 def dynamics_facts(d) -> dict:
-    """Natural frequencies and damping of a moving structure's axes, for model_info.json."""
+    """Natural frequencies and damping of a moving structure's axes (summary.json: structures.<name>.model)."""
     m, k = np.asarray(d.per_axis("mass")), np.asarray(d.per_axis("stiffness"))
     out = {"axes": list(d.axes), "mass": m.tolist(), "stiffness": k.tolist(),
            "natural_frequency": [math.sqrt(kk / mm) / (2.0 * math.pi) if mm > 0 and kk > 0 else 0.0
                                  for kk, mm in zip(k, m)],
            "damping_ratio": list(d.per_axis("damping_ratio"))}
+    if d.yaws:
+        out.update(yaw_inertia=d.yaw_inertia, yaw_stiffness=d.yaw_stiffness, yaw_damping_ratio=d.yaw_damping_ratio,
+                   yaw_natural_frequency=math.sqrt(d.yaw_stiffness / d.yaw_inertia) / (2.0 * math.pi))
     if d.bollard_pull > 0.0:
         out.update(bollard_pull=d.bollard_pull, open_water_speed=d.open_water_speed)
     return out
@@ -353,13 +372,14 @@ def frame_axes(structures: StructureModel, k: int, turned: float) -> np.ndarray:
     return frame_axes_at(turn_z(structures.host["headings"][k], turned))
 
 
-def host_turn(structures: StructureModel, k: int, t: float) -> float:
-    """Angle structure k has turned about z by time t [rad] (the same rule as the device kernel)."""
+def host_turn(structures: StructureModel, k: int, t: float, yaw: float = 0.0) -> float:
+    """Angle structure k has turned about z by time t [rad] (the same rule as the device kernel): its path's
+    turn, plus a yawing structure's `yaw` beyond it (State.structure_yaw's angle) [rad]."""
     h = structures.host
     if h["extrapolate"][k]:
-        return 0.0
+        return yaw
     lo, hi = h["offsets"][k], h["offsets"][k + 1]
-    return float(np.interp(t, h["times"][lo:hi], h["turns"][lo:hi]))
+    return float(np.interp(t, h["times"][lo:hi], h["turns"][lo:hi])) + yaw
 
 
 def turn_z(v: np.ndarray, angle: float) -> np.ndarray:
@@ -386,6 +406,6 @@ def host_position(structures: StructureModel, k: int, t: float, displacement=Non
 
 
 __all__ = ["StructureModel", "build_structures", "crushing_pressure", "host_position", "host_turn", "turn_z",
-           "dynamics_arrays", "frame_axes", "frame_axes_at",
+           "dynamics_arrays", "yaw_arrays", "frame_axes", "frame_axes_at",
            "initial_heading_deg", "iso_crushing_pressure", "effective_modulus",
            "structure_surface", "SPHERE", "PLANE", "CYLINDER", "CONE", "SURFACE", "KIND_CODES"]

@@ -102,6 +102,8 @@ def end_step_kernel(
     stiffness: wp.array(dtype=wp.vec3),
     damping: wp.array(dtype=wp.vec3),
     thrust: wp.array(dtype=wp.vec2),
+    yaw: wp.array(dtype=wp.vec3),
+    moment_offset: wp.array(dtype=wp.vec3),
     dt: wp.float64,
     # Out:
     f_sum: wp.array(dtype=wp.vec3),
@@ -109,6 +111,7 @@ def end_step_kernel(
     f_max: wp.array(dtype=wp.vec3),
     structure_q: wp.array(dtype=wp.vec3),
     structure_qdot: wp.array(dtype=wp.vec3),
+    structure_yaw: wp.array(dtype=wp.vec2d),
     clock: wp.array(dtype=wp.float64),
 ):
     """The step's single-thread tail, one launch: the structures' loads into the recorder's sums, the moving
@@ -116,8 +119,8 @@ def end_step_kernel(
     step's time)."""
     for k in range(structure_count):
         accumulate_load(k, structure_f, structure_m, f_sum, m_sum, f_max)
-        move_structure(k, wp.float32(dt), structure_f, structure_v, structure_turn, heading, inv_mass, stiffness,
-                       damping, thrust, structure_q, structure_qdot)
+        move_structure(k, dt, structure_f, structure_v, structure_turn, heading, inv_mass, stiffness,
+                       damping, thrust, yaw, structure_m, moment_offset, structure_q, structure_qdot, structure_yaw)
     advance(clock, dt)
 
 
@@ -127,13 +130,14 @@ def end_step(model: Model, state: State, dt: float) -> None:
     st = model.structures
     count = st.count if st is not None else 0
     if st is not None:
-        dyn = [st.heading, st.dynamics_inv_mass, st.dynamics_stiffness, st.dynamics_damping, st.dynamics_thrust]
+        dyn = [st.heading, st.dynamics_inv_mass, st.dynamics_stiffness, st.dynamics_damping, st.dynamics_thrust,
+               st.dynamics_yaw, st.moment_offset]
     else:  # no structures: the loop is empty, any arrays of the right types do
-        dyn = [state.structure_f] * 4 + [wp.zeros(1, dtype=wp.vec2, device=state.clock.device)]
+        dyn = [state.structure_f] * 4 + [wp.zeros(1, dtype=wp.vec2, device=state.clock.device)] + [state.structure_f] * 2
     wp.launch(end_step_kernel, dim=1, device=state.clock.device,
               inputs=[count, state.structure_f, state.structure_m, state.structure_v, state.structure_turn, *dyn,
                       float(dt)],
               outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.structure_q,
-                       state.structure_qdot, state.clock])
+                       state.structure_qdot, state.structure_yaw, state.clock])
 
 

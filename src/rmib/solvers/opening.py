@@ -33,6 +33,7 @@ class StepOpening:
     heading: wp.array(dtype=wp.vec3)
     structure_q: wp.array(dtype=wp.vec3)
     structure_qdot: wp.array(dtype=wp.vec3)
+    structure_yaw: wp.array(dtype=wp.vec2d)
     structure_x: wp.array(dtype=wp.vec3)
     structure_v: wp.array(dtype=wp.vec3)
     structure_turn: wp.array(dtype=wp.vec4)
@@ -50,7 +51,7 @@ def open_step(i: int, s: StepOpening):
         for k in range(s.structure_count):
             place_structure(k, s.clock, s.path_offsets, s.path_time, s.path_position, s.path_turn,
                             s.path_extrapolate, s.ramp_time, s.heading, s.structure_q, s.structure_qdot,
-                            s.structure_x, s.structure_v, s.structure_turn, s.structure_f, s.structure_m)
+                            s.structure_yaw, s.structure_x, s.structure_v, s.structure_turn, s.structure_f, s.structure_m)
 
 
 def step_opening(model: Model, state: State) -> StepOpening:
@@ -65,6 +66,7 @@ def step_opening(model: Model, state: State) -> StepOpening:
         s.path_offsets, s.path_time, s.path_position = st.path_offsets, st.path_time, st.path_position
         s.path_turn, s.path_extrapolate, s.ramp_time = st.path_turn, st.path_extrapolate, st.ramp_time
         s.heading, s.structure_q, s.structure_qdot = st.heading, state.structure_q, state.structure_qdot
+        s.structure_yaw = state.structure_yaw
         s.structure_x, s.structure_v, s.structure_turn = state.structure_x, state.structure_v, state.structure_turn
         s.structure_f, s.structure_m = state.structure_f, state.structure_m
     return s
