@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rmib.analysis.loads import breaking_summary, load_cycles
+from rmib.analysis.loads import breaking_summary, load_cycles, settling_time, yaw_balance
 from rmib.analysis.crushing import crushing_envelope
 from rmib.analysis.resistance import attainable_speed, lindqvist_resistance, net_thrust, wedge_bow_length
 from rmib.analysis.rideup import iso_load_band, ride_up_history
@@ -67,6 +67,8 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
         out += resistance_rows(case, k, t, h, start)
     elif kind == "mesh":
         pass  # a surface of any shape: no analytic bound
+    if case.structure[k].dynamics is not None and case.structure[k].dynamics.yaws:
+        out += yaw_rows(case, k, L, start)
     else:  # a sphere or a cylinder: the crushing bound of its water-line circle
         out += crushing_rows(case, k, t, h, start)
     c = s.get("cracks") or {}
@@ -196,6 +198,28 @@ def resistance_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int
              f"at {speed:.2f} m/s: {r.breaking / 1e3:.1f} kN), {mean / (r.breaking + r.submersion_dynamic):.2f} x "
              f"that plus the submersion of the modelled {length:.1f} m ({r.submersion_dynamic / 1e3:.1f} kN); "
              f"psi {r.normal_angle_deg:.1f} deg, mu {mu:.2f}")]
+
+
+def yaw_rows(case: Case, k: int, loads: dict, start: int) -> list[tuple[str, str]]:
+    """A structure turning under its ice moment ('yaw' in [structure.dynamics]): its yaw beyond its path's
+    heading per 10 s, when it stays within 5 deg of it (a weathervaning vessel turned into the drift), and
+    the angular-momentum balance of the records (analysis.loads.yaw_balance)."""
+    dyn = case.structure[k].dynamics
+    t, psi, rate, mz = loads["time"], loads["yaw_deg"], loads["yaw_rate_deg_per_s"], loads["mz"]
+    within = settling_time(t, psi, 0.0, 5.0)
+    per = "; ".join(f"{a:.0f} s: {np.interp(a, t, psi):.1f}" for a in np.arange(0.0, t[-1] + 1e-9, 10.0))
+    bal = yaw_balance(np.r_[0.0, t], np.radians(np.r_[dyn.initial_yaw_deg, psi]),
+                      np.radians(np.r_[math.degrees(dyn.initial_yaw_rate), rate]), np.r_[0.0, mz], dyn.yaw_inertia,
+                      dyn.yaw_stiffness, dyn.yaw_damping)
+    sel = np.arange(len(t)) >= start
+    return [("yaw beyond the path's heading [deg]", f"{per}; largest rate {np.abs(rate).max():.2f} deg/s; "
+                                                     + (f"within 5 deg from {within:.1f} s" if within is not None
+                                                        else f"not within 5 deg at the end ({psi[-1]:.1f})")),
+            ("ice moment about the reference point", f"M_z mean {mz[sel].mean() / 1e3:.0f} kN m (largest "
+                                                      f"{mz[np.argmax(np.abs(mz))] / 1e3:.0f}); angular impulse "
+                                                      f"{bal['ice_angular_impulse'] / 1e6:.2f} MN m s = I dpsi' "
+                                                      f"{bal['inertia_rate_change'] / 1e6:.2f} + restoring "
+                                                      f"{bal['restoring_impulse'] / 1e6:.2f} MN m s")]
 
 
 def transit_rows(case: Case, k: int, loads: dict, start: int) -> list[tuple[str, str]]:

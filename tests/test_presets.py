@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from rmib.analysis.loads import yaw_balance
 from rmib.cli import app
 from rmib.config import load_case, preset_names
 
@@ -28,6 +29,8 @@ BROKEN_ICE = ["broken_ice", "drifting_ice"]
 # A ship's wedge bow (a triangulated surface) through the thesis' field at 1 m/s for 40 s, and the same bow
 # under its own thrust (its speed a result).
 SHIP = ["ship_bow", "ship_transit"]
+# The same bow moored at its stem, 30 deg off a level-ice drift: it turns under the ice's moment.
+MOORED = ["moored_vessel"]
 
 
 def test_presets_listed_and_valid():
@@ -58,7 +61,7 @@ def test_presets_listed_and_valid():
     assert shallow.center_z == pytest.approx(shallow.radius - 0.5) and deep.center_z == pytest.approx(0.5)
 
 
-@pytest.mark.parametrize("preset", STRUCTURE_PRESETS + BROKEN_ICE + SHIP)
+@pytest.mark.parametrize("preset", STRUCTURE_PRESETS + BROKEN_ICE + SHIP + MOORED)
 def test_quick_preset_runs(tmp_path, preset):
     out = tmp_path / preset
     result = CliRunner().invoke(app, ["run", preset, "--quick", "--out", str(out), "--no-progress", "--device", "cpu"])
@@ -90,6 +93,17 @@ def test_quick_preset_runs(tmp_path, preset):
         assert float(rows[-1]["y"]) - float(rows[0]["y"]) > 5.0 and speed.min() > 0.5
         touching = np.array([float(r["time"]) for r in rows]) >= loads["contact_start_time"]
         assert loads["motion"]["along"]["velocity_mean"] == pytest.approx(speed[touching].mean(), rel=1e-6)
+    if preset in MOORED:  # the ice's moment about the stem turns the hull towards the drift (yaw 30 -> 0)
+        col = lambda c: np.array([float(r[c]) for r in rows])  # noqa: E731
+        dyn = load_case(preset, quick=True).structure[0].dynamics
+        assert col("mz").mean() < 0 and col("yaw_rate_deg_per_s")[-1] < 0 and col("yaw_deg")[-1] < dyn.initial_yaw_deg
+        assert col("heading_deg")[-1] == pytest.approx(90.0 + col("yaw_deg")[-1])
+        bal = yaw_balance(np.r_[0.0, col("time")], np.radians(np.r_[dyn.initial_yaw_deg, col("yaw_deg")]),
+                          np.radians(np.r_[0.0, col("yaw_rate_deg_per_s")]), np.r_[0.0, col("mz")],
+                          dyn.yaw_inertia, damping=dyn.yaw_damping)
+        assert bal["ice_angular_impulse"] < 0  # the impulse turns it
+        assert bal["inertia_rate_change"] + bal["restoring_impulse"] == pytest.approx(bal["ice_angular_impulse"],
+                                                                                      rel=0.01)
     fy = np.array([float(r["fy"]) for r in rows])
     # A pushed structure stays in contact; a drifting floe hits the fixed cylinder, is stopped and rebounds
     # (the current brings it back only slowly): a few load intervals per impact.
@@ -107,6 +121,7 @@ def test_quick_preset_runs(tmp_path, preset):
     assert ("| largest H against the crushing bound p_c h w(t) |" in table.stdout) == (preset in CRUSHING)
     assert ("| floes |" in table.stdout) == (preset in BROKEN_ICE)
     assert ("against Lindqvist |" in table.stdout) == (preset in SHIP)
+    assert ("| yaw beyond the path's heading [deg] |" in table.stdout) == (preset in MOORED)
     bad = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "case_table.py"),
                           str(out), "--structure", "nope"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--structure = 'nope': allowed" in bad.stderr

@@ -156,6 +156,53 @@ def test_free_yaw_vibration_is_the_damped_oscillator(tmp_path):
     assert model["dynamics"]["yaw_natural_frequency"] == pytest.approx(w / (2.0 * math.pi))
 
 
+def test_water_yaw_damping_brings_a_free_hull_to_rest(tmp_path):
+    """A free (spring-less) body set turning with only the water's yaw damping c_w: its yaw rate decays as
+    w0 e^(-c_w t/I) and it comes to rest turned by w0 I/c_w."""
+    inertia, c, w0, yaw0 = 2.0e6, 4.0e6, 0.1, -25.0  # time constant I/c = 0.5 s
+    case = load_case(None, {**far_cylinder({"axes": ["yaw"], "yaw_inertia": inertia, "yaw_damping": c,
+                                            "initial_yaw_rate": w0, "initial_yaw_deg": yaw0}),
+                            "run.duration": 3.0, "run.load_interval": 0.01})
+    run_case(case, tmp_path, device="cpu", progress=False, console=Console(quiet=True))
+    with open(tmp_path / "loads.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["time"]) for r in rows])
+    decay = np.exp(-c / inertia * t)
+    np.testing.assert_allclose([float(r["yaw_rate_deg_per_s"]) for r in rows], np.degrees(w0 * decay),
+                               atol=1e-3 * np.degrees(w0))
+    np.testing.assert_allclose([float(r["yaw_deg"]) for r in rows],
+                               yaw0 + np.degrees(w0 * inertia / c * (1.0 - decay)),
+                               atol=1e-3 * np.degrees(w0 * inertia / c))
+    model = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["model"]
+    assert model["dynamics"]["yaw_damping"] == c
+
+
+def test_a_body_starting_yawed_stands_as_if_its_path_were_turned():
+    """initial_yaw_deg turns the body about its reference point before the first step: a plane pinned at
+    [3, -1], heading 90 deg and yawed -20 deg, is where the same plane heading 70 deg stands (its gaps to
+    every particle), and not where the unturned one stands."""
+    plane = {"kind": "plane", "slope_deg": 60.0, "width": 4.0, "center": [3.0, -1.0], "velocity": 0.0}
+
+    def gaps(heading, dynamics=None):
+        structure = {**plane, "heading_deg": heading, **({"dynamics": dynamics} if dynamics else {})}
+        return Simulation(load_case(None, {**SMALL, "structure": structure}), device="cpu").structure_gaps()[:, 0]
+
+    yawed = gaps(90.0, {"axes": ["yaw"], "yaw_inertia": 1e6, "initial_yaw_deg": -20.0})
+    assert (yawed < 0.999).sum() >= 5  # particles within reach (1: out of reach)
+    np.testing.assert_allclose(yawed, gaps(70.0), atol=1e-5)
+    assert np.abs(yawed - gaps(90.0)).max() > 0.2
+
+
+def test_a_yaw_dashpot_too_strong_for_the_step_stops_with_its_cause():
+    """c_w dt / I > 1: the explicit dashpot overshoots every step; the run stops naming yaw_damping."""
+    from rmib import InstabilityError
+
+    sim = Simulation(load_case(None, far_cylinder({"axes": ["yaw"], "yaw_inertia": 1.0, "yaw_damping": 1e9,
+                                                   "initial_yaw_rate": 0.1})), device="cpu")
+    with pytest.raises(InstabilityError, match=r"structure.dynamics.yaw_damping = 1000000000.0 .* allowed: below 1"):
+        sim.advance(0.5)
+
+
 def test_floe_striking_a_pivoted_plane_conserves_angular_momentum():
     """A dry, weightless floe drifting at 0.5 m/s onto a vertical plane pinned at its mid-point, free to turn
     ('yaw' only), striking one half of it, frictionless: the angular momentum of the ice about the pin plus
@@ -320,7 +367,11 @@ def test_too_small_a_yaw_inertia_stops_with_its_cause():
     ({"axes": ["yaw"], "yaw_inertia": 1e6, "mass": 1e5}, r"mass = 100000.0: the reference point does not move"),
     ({"mass": 1e5, "yaw_inertia": 1e6}, r"yaw_inertia = 1000000.0: the body does not turn .* add 'yaw'"),
     ({"mass": 1e5, "initial_yaw_rate": 0.1}, "initial_yaw_rate = 0.1: the body does not turn"),
-    ({"axes": ["yaw"], "yaw_inertia": 1e6, "yaw_damping_ratio": 0.1}, "yaw has no spring"),
+    ({"axes": ["yaw"], "yaw_inertia": 1e6, "yaw_damping_ratio": 0.1}, "yaw has no spring.* a yaw_damping"),
+    ({"mass": 1e5, "yaw_damping": 1e6}, "yaw_damping = 1000000.0: the body does not turn"),
+    ({"mass": 1e5, "initial_yaw_deg": 10.0}, "initial_yaw_deg = 10.0: the body does not turn"),
+    ({"axes": ["yaw"], "yaw_inertia": 1e6, "initial_yaw_deg": 200.0}, "initial_yaw_deg"),
+    ({"axes": ["yaw"], "yaw_inertia": 1e6, "yaw_damping": -1.0}, "yaw_damping"),
     ({"axes": ["yaw"], "yaw_inertia": -1.0}, "yaw_inertia"),
 ])
 def test_bad_dynamics_input_is_named(dynamics, message):

@@ -266,6 +266,10 @@ class StructureDynamics(_Section):
     "Torsional spring to the path's heading k_psi [N m/rad]; 0: free to turn (a ship, a turret-moored vessel weathervaning)."
     yaw_damping_ratio: NonNegative = 0.0
     "Damping of the yaw as a fraction of critical, c_psi = 2 zeta sqrt(k_psi I) [-] (needs a yaw_stiffness)."
+    yaw_damping: NonNegative = 0.0
+    "Linear yaw damping of the water on the turning hull c_w [N m s/rad] (a manoeuvring model's -N_r); adds to the ratio's: c_psi = c_w + 2 zeta sqrt(k_psi I). Lets a free (spring-less) weathervaning hull settle."
+    initial_yaw_deg: Annotated[float, Field(gt=-180.0, le=180.0)] = 0.0
+    "Yaw relative to the path's heading at the start [deg] (positive: to the left, about +z): a vessel heading off the drift, the torsional spring's rest at 0."
     initial_yaw_rate: float = 0.0
     "Yaw rate relative to the path's heading at the start [rad/s] (positive: to the left, about +z)."
 
@@ -341,14 +345,16 @@ class StructureDynamics(_Section):
                 raise ValueError(f"structure.dynamics.yaw_inertia: missing; axes = {self.axes} turn the body about "
                                  "its reference point and need its moment of inertia there [kg m^2]")
         else:
-            given = [k for k in ("yaw_inertia", "yaw_stiffness", "yaw_damping_ratio", "initial_yaw_rate")
+            given = [k for k in ("yaw_inertia", "yaw_stiffness", "yaw_damping_ratio", "yaw_damping", "initial_yaw_deg",
+                                "initial_yaw_rate")
                      if getattr(self, k) not in (None, 0.0)]
             if given:
                 raise ValueError(f"structure.dynamics.{given[0]} = {getattr(self, given[0])}: the body does not "
                                  f"turn (axes = {self.axes}); allowed: leave it out, or add 'yaw' to axes")
         if self.yaw_damping_ratio > 0.0 and self.yaw_stiffness == 0.0:
             raise ValueError(f"structure.dynamics.yaw_damping_ratio = {self.yaw_damping_ratio}: the yaw has no "
-                             "spring (yaw_stiffness 0), so no critical damping; allowed: 0")
+                             "spring (yaw_stiffness 0), so no critical damping; allowed: 0, and a yaw_damping "
+                             "[N m s/rad] for the water's damping of a free hull")
 
 
 class Structure(_Section):

@@ -266,6 +266,13 @@ class Simulation:
         if len(yaw_rate) and not (np.isfinite(yaw_rate).all() and (yaw_rate * reach).max() <= self._max_speed):
             k = int(np.argmax(np.where(np.isfinite(yaw_rate), yaw_rate * reach, np.inf)))
             d = self.case.structure[k].dynamics
+            if d.yaw_damping * self.dt / d.yaw_inertia > 1.0:  # the explicit dashpot overshoots within a step
+                raise InstabilityError(
+                    f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): structure "
+                    f"'{self.structure_names[k]}' turns at {yaw_rate[k]:.3g} rad/s. Likely cause: "
+                    f"structure.dynamics.yaw_damping = {d.yaw_damping} N m s/rad over yaw_inertia = {d.yaw_inertia} "
+                    f"kg m^2 damps {d.yaw_damping * self.dt / d.yaw_inertia:.3g} of the yaw rate per step "
+                    f"(dt = {self.dt:.3g} s); allowed: below 1 (a smaller yaw_damping or the full inertia)")
             raise InstabilityError(
                 f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): structure "
                 f"'{self.structure_names[k]}' turns at {yaw_rate[k]:.3g} rad/s relative to its path's heading. "

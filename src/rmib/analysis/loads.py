@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.integrate import trapezoid
 from scipy.signal import detrend, find_peaks, periodogram
 
 PEAK_PROMINENCE = 0.25
@@ -117,5 +118,28 @@ def axis_motion(time: np.ndarray, q: np.ndarray, qdot: np.ndarray, stiffness: fl
     return out
 
 
+def settling_time(time: np.ndarray, value: np.ndarray, target: float, tolerance: float) -> float | None:
+    """The time from which `value` stays within `tolerance` of `target` to the end (None: it is not there at
+    the end): a weathervaning vessel's time to turn into the drift."""
+    outside = np.flatnonzero(np.abs(np.asarray(value, float) - target) > tolerance)
+    if not len(outside):
+        return float(time[0])
+    return None if outside[-1] == len(value) - 1 else float(time[outside[-1] + 1])
+
+
+def yaw_balance(time: np.ndarray, yaw: np.ndarray, yaw_rate: np.ndarray, moment: np.ndarray, inertia: float,
+                stiffness: float = 0.0, damping: float = 0.0) -> dict:
+    """The yaw's angular-momentum balance [N m s] from records at `time` (the first row the start):
+    psi, psi' [rad, rad/s] at each time and `moment` M_z [N m] the mean over the interval that ends there
+    (loads.csv's; moment[0] unused). The ice's angular impulse sum M_z dt equals I (psi'(end) - psi'(0)) plus
+    the restoring impulse int k psi dt + c (psi(end) - psi(0)); only the spring's integral (trapezoid over the
+    records) is not exact."""
+    t, psi, rate = (np.asarray(a, float) for a in (time, yaw, yaw_rate))
+    impulse = float(np.sum(np.asarray(moment, float)[1:] * np.diff(t)))
+    restoring = stiffness * float(trapezoid(psi, t)) + damping * float(psi[-1] - psi[0])
+    return {"ice_angular_impulse": impulse, "inertia_rate_change": float(inertia * (rate[-1] - rate[0])),
+            "restoring_impulse": restoring}
+
+
 __all__ = ["PEAK_PROMINENCE", "axis_motion", "breaking_summary", "dominant_frequency", "effective_slope_deg", "load_cycles",
-           "motion_summary"]
+           "motion_summary", "settling_time", "yaw_balance"]

@@ -270,7 +270,7 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
         if s.dynamics is not None:
             inv_mass[k], stiffness[k], damping[k], thrust[k] = dynamics_arrays(s.dynamics)
             yaw[k] = yaw_arrays(s.dynamics)
-            initial_yaw[k] = (0.0, s.dynamics.initial_yaw_rate)
+            initial_yaw[k] = (math.radians(s.dynamics.initial_yaw_deg), s.dynamics.initial_yaw_rate)
         t, p, ext, turned = motion_table(s, case.water.level, case.run.duration)
         times.extend(t)
         positions.extend(p)
@@ -344,7 +344,7 @@ def yaw_arrays(d) -> np.ndarray:
     if not d.yaws:
         return np.zeros(3)
     inertia, k = d.yaw_inertia, d.yaw_stiffness
-    return np.array([1.0 / inertia, k, 2.0 * d.yaw_damping_ratio * math.sqrt(k * inertia)])
+    return np.array([1.0 / inertia, k, d.yaw_damping + 2.0 * d.yaw_damping_ratio * math.sqrt(k * inertia)])
 
 
 def dynamics_facts(d) -> dict:
@@ -356,6 +356,7 @@ def dynamics_facts(d) -> dict:
            "damping_ratio": list(d.per_axis("damping_ratio"))}
     if d.yaws:
         out.update(yaw_inertia=d.yaw_inertia, yaw_stiffness=d.yaw_stiffness, yaw_damping_ratio=d.yaw_damping_ratio,
+                   yaw_damping=d.yaw_damping,
                    yaw_natural_frequency=math.sqrt(d.yaw_stiffness / d.yaw_inertia) / (2.0 * math.pi))
     if d.bollard_pull > 0.0:
         out.update(bollard_pull=d.bollard_pull, open_water_speed=d.open_water_speed)
