@@ -56,6 +56,10 @@ def test_presets_listed_and_valid():
     assert load_case("broken_ice").structure[0] == load_case("sphere_bow").structure[0]  # the level-ice bow
     drift, pier = load_case("drifting_ice"), load_case("vertical_cylinder").structure[0]
     assert drift.structure[0].velocity == 0.0 and drift.structure[0].radius == pier.radius and not drift.hold
+    moored = load_case("moored_vessel")
+    bow = moored.structure[0]
+    assert bow.kind == "wedge_bow" and bow.dynamics.axes == ["yaw"] and bow.dynamics.initial_yaw_deg == 30.0
+    assert bow.center[1] + bow.velocity * moored.run.duration < moored.mesh.height - 10.0  # the drift fits the field
     deep = load_case("sphere_bow_deep").structure[0]
     shallow = load_case("sphere_bow").structure[0]
     assert shallow.center_z == pytest.approx(shallow.radius - 0.5) and deep.center_z == pytest.approx(0.5)

@@ -154,6 +154,12 @@ def test_free_yaw_vibration_is_the_damped_oscillator(tmp_path):
     assert motion["yaw"]["displacement_peak"] == pytest.approx(yaw[np.argmax(np.abs(yaw))])
     model = json.loads((tmp_path / "summary.json").read_text())["structures"]["cylinder"]["model"]
     assert model["dynamics"]["yaw_natural_frequency"] == pytest.approx(w / (2.0 * math.pi))
+    import matplotlib.pyplot as plt
+
+    from rmib.io.plots import DPI, plot_loads
+
+    figure = plt.imread(plot_loads(tmp_path, tmp_path / "loads.png"))
+    assert round(figure.shape[0] / (2.8 * DPI)) == 4  # forces, moments, yaw, yaw rate
 
 
 def test_water_yaw_damping_brings_a_free_hull_to_rest(tmp_path):

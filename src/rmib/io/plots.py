@@ -194,10 +194,12 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, defor
 
 
 COMPONENTS = (("fx", "fy", "fz"), ("mx", "my", "mz"))
-MOTION = tuple(tuple(f"{q}_{a}" for a in ("along", "across", "vertical")) for q in ("displacement", "velocity"))
-"loads.csv columns of a structure that moves under its load, plotted under its loads."
+MOTION = tuple(tuple(f"{q}_{a}" for a in ("along", "across", "vertical")) for q in ("displacement", "velocity")) + (
+    ("yaw_deg",), ("yaw_rate_deg_per_s",))
+"loads.csv columns of a structure that moves under its load (and turns), plotted under its loads."
 PANEL = {"fx": ("force [kN]", 1e-3), "mx": ("moment [kN m]", 1e-3), "displacement_along": ("displacement [m]", 1.0),
-         "velocity_along": ("velocity [m/s]", 1.0)}
+         "velocity_along": ("velocity [m/s]", 1.0), "yaw_deg": ("yaw [deg]", 1.0),
+         "yaw_rate_deg_per_s": ("yaw rate [deg/s]", 1.0)}
 "Axis label and scale of each panel, by its first column."
 
 
