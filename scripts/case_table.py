@@ -67,10 +67,10 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
         out += resistance_rows(case, k, t, h, start)
     elif kind == "mesh":
         pass  # a surface of any shape: no analytic bound
-    if case.structure[k].dynamics is not None and case.structure[k].dynamics.yaws:
-        out += yaw_rows(case, k, L, start)
     else:  # a sphere or a cylinder: the crushing bound of its water-line circle
         out += crushing_rows(case, k, t, h, start)
+    if case.structure[k].dynamics is not None and case.structure[k].dynamics.yaws:
+        out += yaw_rows(case, k, L, start)
     c = s.get("cracks") or {}
     if c:
         out.append(("cracks", f"first radial {c.get('first_radial_time') or float('nan'):.2f} s, first circumferential "
