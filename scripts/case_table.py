@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rmib.analysis.loads import breaking_summary, load_cycles, settling_time, yaw_balance
+from rmib.analysis.loads import breaking_summary, load_cycles, run_yaw_balance, settling_time
 from rmib.analysis.crushing import crushing_envelope
 from rmib.analysis.resistance import attainable_speed, lindqvist_resistance, net_thrust, wedge_bow_length
 from rmib.analysis.rideup import iso_load_band, ride_up_history
@@ -203,14 +203,11 @@ def resistance_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int
 def yaw_rows(case: Case, k: int, loads: dict, start: int) -> list[tuple[str, str]]:
     """A structure turning under its ice moment ('yaw' in [structure.dynamics]): its yaw beyond its path's
     heading per 10 s, when it stays within 5 deg of it (a weathervaning vessel turned into the drift), and
-    the angular-momentum balance of the records (analysis.loads.yaw_balance)."""
-    dyn = case.structure[k].dynamics
+    the angular-momentum balance of the records (analysis.loads.run_yaw_balance)."""
     t, psi, rate, mz = loads["time"], loads["yaw_deg"], loads["yaw_rate_deg_per_s"], loads["mz"]
     within = settling_time(t, psi, 0.0, 5.0)
     per = "; ".join(f"{a:.0f} s: {np.interp(a, t, psi):.1f}" for a in np.arange(0.0, t[-1] + 1e-9, 10.0))
-    bal = yaw_balance(np.r_[0.0, t], np.radians(np.r_[dyn.initial_yaw_deg, psi]),
-                      np.radians(np.r_[math.degrees(dyn.initial_yaw_rate), rate]), np.r_[0.0, mz], dyn.yaw_inertia,
-                      dyn.yaw_stiffness, dyn.yaw_damping)
+    bal = run_yaw_balance(loads, case.structure[k].dynamics)
     sel = np.arange(len(t)) >= start
     return [("yaw beyond the path's heading [deg]", f"{per}; largest rate {np.abs(rate).max():.2f} deg/s; "
                                                      + (f"within 5 deg from {within:.1f} s" if within is not None

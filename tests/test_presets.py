@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from rmib.analysis.loads import yaw_balance
+from rmib.analysis.loads import run_yaw_balance
 from rmib.cli import app
 from rmib.config import load_case, preset_names
 
@@ -102,9 +102,7 @@ def test_quick_preset_runs(tmp_path, preset):
         dyn = load_case(preset, quick=True).structure[0].dynamics
         assert col("mz").mean() < 0 and col("yaw_rate_deg_per_s")[-1] < 0 and col("yaw_deg")[-1] < dyn.initial_yaw_deg
         assert col("heading_deg")[-1] == pytest.approx(90.0 + col("yaw_deg")[-1])
-        bal = yaw_balance(np.r_[0.0, col("time")], np.radians(np.r_[dyn.initial_yaw_deg, col("yaw_deg")]),
-                          np.radians(np.r_[0.0, col("yaw_rate_deg_per_s")]), np.r_[0.0, col("mz")],
-                          dyn.yaw_inertia, damping=dyn.yaw_damping)
+        bal = run_yaw_balance({c: col(c) for c in ("time", "yaw_deg", "yaw_rate_deg_per_s", "mz")}, dyn)
         assert bal["ice_angular_impulse"] < 0  # the impulse turns it
         assert bal["inertia_rate_change"] + bal["restoring_impulse"] == pytest.approx(bal["ice_angular_impulse"],
                                                                                       rel=0.01)

@@ -266,19 +266,20 @@ class Simulation:
         if len(yaw_rate) and not (np.isfinite(yaw_rate).all() and (yaw_rate * reach).max() <= self._max_speed):
             k = int(np.argmax(np.where(np.isfinite(yaw_rate), yaw_rate * reach, np.inf)))
             d = self.case.structure[k].dynamics
-            if d.yaw_damping * self.dt / d.yaw_inertia > 1.0:  # the explicit dashpot overshoots within a step
-                raise InstabilityError(
-                    f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): structure "
-                    f"'{self.structure_names[k]}' turns at {yaw_rate[k]:.3g} rad/s. Likely cause: "
-                    f"structure.dynamics.yaw_damping = {d.yaw_damping} N m s/rad over yaw_inertia = {d.yaw_inertia} "
-                    f"kg m^2 damps {d.yaw_damping * self.dt / d.yaw_inertia:.3g} of the yaw rate per step "
-                    f"(dt = {self.dt:.3g} s); allowed: below 1 (a smaller yaw_damping or the full inertia)")
+            per_step = d.yaw_damping * self.dt / d.yaw_inertia
+            if per_step > 1.0:  # the explicit dashpot overshoots within a step
+                cause = (f"structure.dynamics.yaw_damping = {d.yaw_damping} N m s/rad over yaw_inertia = "
+                         f"{d.yaw_inertia} kg m^2 damps {per_step:.3g} of the yaw rate per step (dt = {self.dt:.3g} s);"
+                         f" allowed: below 1 (a smaller yaw_damping or the full inertia)")
+            else:
+                cause = (f"structure.dynamics.yaw_inertia = {d.yaw_inertia} kg m^2 too small for the contact stiffness "
+                         f"of the particles touching it (k_n = {self.structures.host['contact_k'][k]:.3g} N/m each) at "
+                         f"dt = {self.dt:.3g} s; give its moment of inertia with the added inertia, or lower "
+                         f"run.dt_safety")
             raise InstabilityError(
                 f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): structure "
                 f"'{self.structure_names[k]}' turns at {yaw_rate[k]:.3g} rad/s relative to its path's heading. "
-                f"Likely cause: structure.dynamics.yaw_inertia = {d.yaw_inertia} kg m^2 too small for the contact "
-                f"stiffness of the particles touching it (k_n = {self.structures.host['contact_k'][k]:.3g} N/m each) "
-                f"at dt = {self.dt:.3g} s; give its moment of inertia with the added inertia, or lower run.dt_safety")
+                f"Likely cause: {cause}")
         if not np.isfinite(speed) or speed > self._max_speed:
             where = self.model.particle_X[worst, :2] if len(v) else np.zeros(2)
             raise InstabilityError(

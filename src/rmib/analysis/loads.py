@@ -141,5 +141,13 @@ def yaw_balance(time: np.ndarray, yaw: np.ndarray, yaw_rate: np.ndarray, moment:
             "restoring_impulse": restoring}
 
 
+def run_yaw_balance(loads: dict, dynamics) -> dict:
+    """yaw_balance of one structure's loads.csv columns (`RunDir.loads()[name]`: yaw in degrees) from the start
+    of `dynamics` ([structure.dynamics]: its initial yaw and rate, inertia, spring and water damping)."""
+    return yaw_balance(np.r_[0.0, loads["time"]], np.radians(np.r_[dynamics.initial_yaw_deg, loads["yaw_deg"]]),
+                       np.r_[dynamics.initial_yaw_rate, np.radians(loads["yaw_rate_deg_per_s"])],
+                       np.r_[0.0, loads["mz"]], dynamics.yaw_inertia, dynamics.yaw_stiffness, dynamics.yaw_damping)
+
+
 __all__ = ["PEAK_PROMINENCE", "axis_motion", "breaking_summary", "dominant_frequency", "effective_slope_deg", "load_cycles",
-           "motion_summary", "settling_time", "yaw_balance"]
+           "motion_summary", "run_yaw_balance", "settling_time", "yaw_balance"]
