@@ -319,9 +319,13 @@ def test_bending_alone(device):
 # ----------------------------------------------------------------------------------------------
 # failure (calibrated model): criterion, state, break time, and the broken law in the same call
 # ----------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("rotate", [False, True])
-def test_failure(device, rotate):
-    sim = make_sim(device)
+VARIED = "ice.strength_variation={cv=0.3, correlation_length=2.0, seed=5}"
+
+
+@pytest.mark.parametrize("rotate, varied", [(False, False), (True, False), (False, True)],
+                         ids=["plain", "rotated", "varied_strength"])
+def test_failure(device, rotate, varied):
+    sim = make_sim(device, *([VARIED] if varied else []))
     h = Host(sim)
     ice, m = sim.case.ice, sim.model
     rng = np.random.default_rng(4)
@@ -355,6 +359,12 @@ def test_failure(device, rotate):
     fix = m.particle_fix.numpy()
     args = (u, h.rest, h.bi, h.bj, state0, S, fix, ice.youngs_modulus, ice.tensile_strength, ice.flexural_strength)
     c_T, c_F = m.tensile_factor, m.flexural_factor
+    if varied:  # each bond's own strength scales both limits
+        strength = m.bond_strength.numpy().astype(np.float64)
+        assert strength.shape == (h.nb,) and strength.std() > 0.1
+        c_T, c_F = c_T * strength, c_F * strength
+    else:
+        assert m.bond_strength.shape == (0,)
     margin = 1e-3  # bonds whose failure index is within 0.1 % of 1 may go either way in float32
     sure = ref.failure_mask(*args, c_T * (1 + margin), c_F * (1 + margin))
     maybe = ref.failure_mask(*args, c_T * (1 - margin), c_F * (1 - margin))
@@ -512,12 +522,15 @@ def test_thesis_normals_and_forces(device, rotate):
     assert_forces_close(F, F_ref, "thesis intact bonds")
 
 
-def test_thesis_failure_and_broken(device):
-    sim = make_sim(device, *THESIS, "bond.thesis_delta0=2e-3")
+@pytest.mark.parametrize("varied", [False, True], ids=["uniform", "varied_strength"])
+def test_thesis_failure_and_broken(device, varied):
+    sim = make_sim(device, *THESIS, "bond.thesis_delta0=2e-3", *([VARIED] if varied else []))
     h = Host(sim)
     m = sim.model
     delta0 = m.info["thesis"]["delta0"]
     assert delta0 == pytest.approx(2e-3)
+    if varied:  # each bond's own delta0
+        delta0 = delta0 * m.bond_strength.numpy().astype(np.float64)
     u, v = random_fields(h, seed=8, strain=1e-3, w=1e-3)
     u[:, :2] -= 1e-3 * (h.X[:, :2] - h.X[:, :2].mean(axis=0))  # closes most bonds that break
     rng = np.random.default_rng(8)

@@ -32,6 +32,21 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class StrengthVariation(_Section):
+    """Spatial variation of the ice's strength ([ice.strength_variation]): a random field of strength factors,
+    mean 1, sampled at each bond's midpoint; it scales the bond's tensile and flexural limits (the thesis
+    model: its delta0). See sim.strength_field and docs/model.md."""
+
+    cv: Annotated[float, Field(ge=0, le=1)]
+    "Coefficient of variation of the local strength [-]; 0 = uniform ice."
+    correlation_length: NonNegative
+    "Distance at which the correlation of the field's Gaussian core falls to 1/e [m] (covariance exp(-r^2/l^2)); it makes the field, and so the sheet's strength, independent of the mesh. 0 = an independent draw per bond (the sheet's strength then falls as the mesh is refined: weakest link)."
+    distribution: Literal["lognormal", "weibull"] = "lognormal"
+    "One-point distribution of the factor, mean 1: 'lognormal' or 'weibull' (its modulus from cv)."
+    seed: Annotated[int, Field(ge=0)] | None = None
+    "Random seed of the field [-]; default mesh.seed (a sweep's repeats then draw a new mesh and a new field)."
+
+
 class Ice(_Section):
     thickness: Positive = 0.3
     "Ice thickness h [m]."
@@ -47,6 +62,8 @@ class Ice(_Section):
     "Tensile strength sigma_t [Pa]."
     initial_velocity: Vec2 | Literal["free_drift"] = (0.0, 0.0)
     "Horizontal velocity of the ice at the start [m/s] (held particles take their hold's), or 'free_drift': the steady drift under [wind] and water.current (the two drags in balance, no Coriolis)."
+    strength_variation: StrengthVariation | None = None
+    "Spatial variation of the strengths ([ice.strength_variation]); none by default: uniform ice."
 
 
 class Water(_Section):

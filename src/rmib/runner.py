@@ -286,6 +286,12 @@ class Recorder:
         """Each particle's floe (0 for a single sheet; broken ice: one id per initial floe)."""
         return self.sim.mesh.floe_labels()[1].astype(np.int32)
 
+    @cached_property
+    def _strength_field(self) -> dict:
+        """The bonds' strength factors (ice.strength_variation) as a frame field; none for uniform ice."""
+        factors = self.sim.model.bond_strength.numpy()
+        return {"strength_factor": factors} if len(factors) else {}
+
     def _frame(self, wall_s: float) -> None:
         sim = self.sim
         u = sim.displacements
@@ -297,7 +303,7 @@ class Recorder:
              "normal": sim.state.particle_normal.numpy(), "area": sim.mesh.particle_area, "active": sim.active,
              "floe": self.floe_ids, "thickness": sim.model.host["thickness"]},
             sim.mesh.bonds, {"bond_state": state, "break_time": sim.state.bond_break_time.numpy(),
-                             **self._bond_fields(u, state)},
+                             **self._bond_fields(u, state), **self._strength_field},
         )
         self.structures.write_frame(sim.state.time, sim.structure_surfaces())
         if isinstance(self.pvd, PvdWriter) and not isinstance(self.pvd, VtkHdfSeriesWriter):

@@ -299,6 +299,7 @@ def bond_force_kernel(
     bond_rest_length: wp.array(dtype=float),
     bond_k: wp.array(dtype=float),
     bond_c: wp.array(dtype=float),
+    bond_strength: wp.array(dtype=float),
     particle_bend_k: wp.array(dtype=float),
     particle_bend_c: wp.array(dtype=float),
     bending_damped: int,
@@ -358,7 +359,10 @@ def bond_force_kernel(
                                   flexural_limit)
             # A bond between two fully held particles cannot deform: it is part of the clamp, not the
             # body (checked only for the rare bond at failure: two fewer gathers per bond).
-            if index >= 1.0 and (particle_fix[i] != 7 or particle_fix[j] != 7):
+            limit = 1.0
+            if bond_strength.shape[0] > 0:  # ice.strength_variation: the bond's own strength
+                limit = bond_strength[b]
+            if index >= limit and (particle_fix[i] != 7 or particle_fix[j] != 7):
                 state = BROKEN
                 bond_state[b] = BROKEN
                 bond_break_time[b] = clock_time(clock)
@@ -390,6 +394,7 @@ def thesis_bond_force_kernel(
     bond_rest_length: wp.array(dtype=float),
     bond_k: wp.array(dtype=float),
     bond_c: wp.array(dtype=float),
+    bond_strength: wp.array(dtype=float),
     shear_k: float,
     delta0: float,
     thickness: float,
@@ -431,7 +436,10 @@ def thesis_bond_force_kernel(
     e = d / wp.max(length, 1.0e-12)
     k = bond_k[b]
     if state == INTACT:
-        if breakable != 0 and wp.length(u) > delta0:
+        limit = delta0
+        if bond_strength.shape[0] > 0:  # ice.strength_variation: the bond's own strength
+            limit = delta0 * bond_strength[b]
+        if breakable != 0 and wp.length(u) > limit:
             state = BROKEN
             bond_state[b] = BROKEN
             bond_break_time[b] = clock_time(clock)
@@ -505,7 +513,7 @@ def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactC
         wp.launch(
             thesis_bond_force_kernel, dim=model.bond_count + pair_threads, device=model.device,
             inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
-                    model.thesis_shear_k, model.thesis_delta0, model.thickness, int(model.breakable),
+                    model.bond_strength, model.thesis_shear_k, model.thesis_delta0, model.thickness, int(model.breakable),
                     model.friction_ice_ice, dt, state.clock,
                     state.particle_u, state.particle_v, state.particle_normal, state.particle_active, pairs,
                     state.bond_state, state.bond_slip, state.bond_break_time],
@@ -515,7 +523,7 @@ def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactC
     wp.launch(
         bond_force_kernel, dim=model.bond_count + pair_threads, device=model.device,
         inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k, model.bond_c,
-                model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
+                model.bond_strength, model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
                 int(model.breakable), model.friction_ice_ice, dt, state.clock,

@@ -359,7 +359,14 @@ def t3b_heave(sp: Specimen) -> list[dict]:
 
 def t4_tension_bar(sp: Specimen) -> list[dict]:
     ice, _ = sp.material()
-    W, H = 20.0, 5.0
+    sigma, _ = tension_bar(sp)
+    return [record("T4.tensile_strength", sigma, ice.tensile_strength, "Pa", 0.10)]
+
+
+def tension_bar(sp: Specimen, W: float = 20.0, H: float = 5.0) -> tuple[float, Simulation]:
+    """A W x H bar (no water, gravity off) pulled along x at a strain rate of 1e-3/s until it fails: the
+    largest mean stress it carried [Pa] and the simulation at its end (its broken bonds show the crack)."""
+    ice, _ = sp.material()
     l = _spacing(sp, 0.5)
     strain_rate = 1.0e-3
     sim = sp.simulation({
@@ -380,8 +387,7 @@ def t4_tension_bar(sp: Specimen) -> list[dict]:
         f_max = max(f_max, -float(sim.state.particle_f.numpy()[right, 0].sum()))
         if sim.broken_bond_count > 0.5 * H / l and -sim.state.particle_f.numpy()[right, 0].sum() < 0.2 * f_max:
             break
-    sigma = f_max / (H * ice.thickness)
-    return [record("T4.tensile_strength", sigma, ice.tensile_strength, "Pa", 0.10)]
+    return f_max / (H * ice.thickness), sim
 
 
 TESTS = {
