@@ -362,6 +362,22 @@ def test_shipped_broken_ice_sweep_expands():
         (cv, s) for cv in (0.0, 0.25, 0.5) for s in (1, 2, 3)}
 
 
+def test_shipped_strength_variation_sweep_expands():
+    """Strength spread x realisation on the wedge bow: 9 runs, each (seed, cv) its own mesh and field (the
+    field's seed follows mesh.seed), cv = 0 uniform ice."""
+    from rmib import Simulation
+    from rmib.config import build_case
+
+    runs = expand(load_sweep("ship_bow_strength_variation"))
+    assert len(runs) == 9 and len({r.run_id for r in runs}) == 9 and not any(r.error for r in runs)
+    cases = {(r.seed, r.params["ice.strength_variation.cv"]): build_case(r.case) for r in runs}
+    assert set(cases) == {(s, cv) for s in (0, 1, 2) for cv in (0.0, 0.2, 0.4)}
+    assert all(c.ice.strength_variation.correlation_length == 5.0 for c in cases.values())
+    assert Simulation(cases[0, 0.0], device="cpu").model.bond_strength.shape == (0,)
+    a, b = (Simulation(cases[s, 0.2], device="cpu").model.info["strength_variation"] for s in (1, 2))
+    assert (a["seed"], b["seed"]) == (1, 2) and a["factor_min"] != b["factor_min"]
+
+
 def test_shipped_compliant_cylinder_sweep_expands():
     """Ice speed x spring on the vertical cylinder: 8 runs, each a moving structure (the dynamics section made
     from dotted keys on a preset without one), the soft spring at f_n = 1.0 Hz."""
