@@ -134,11 +134,12 @@ def _draw_structures(ax, run: RunDir, time: float | None) -> bool:
 def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, deformed: bool = False,
                    zoom: float | None = None) -> Path:
     """Top view of the sheet at the frames nearest to `times` (None: the last frame): intact bonds
-    light grey, broken/released bonds coloured by break time, structures' footprints in blue.
+    light grey (with [ice.strength_variation]: shaded by their strength factor, weaker darker),
+    broken/released bonds coloured by break time, structures' footprints in blue.
     Bonds are drawn at their reference positions (a crack map), or displaced with `deformed`.
     zoom: show only the broken region with this margin [m] (large fields)."""
     from matplotlib.collections import LineCollection
-    from matplotlib.colors import Normalize
+    from matplotlib.colors import ListedColormap, Normalize
 
     plt = _plt()
     run = _run(run_dir)
@@ -154,6 +155,11 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, defor
     tmax = max(float(run.summary.get("time", 0.0)) or 0.0, max(f["time"] for f in data), 1e-12)
     norm = Normalize(0.0, tmax)
     cmap = plt.get_cmap("plasma")
+    strength = [np.asarray(f["bond_data"]["strength_factor"], float) for f in data
+                if "strength_factor" in f["bond_data"]]
+    # Weak ice darker, in greys light enough for the cracks' colours to stand out.
+    shade = ListedColormap(plt.get_cmap("Greys")(np.linspace(0.6, 0.1, 256)))
+    strength_norm = Normalize(min(a.min() for a in strength), max(a.max() for a in strength)) if strength else None
     n = len(data)
     nc = min(ncols or (2 if n == 4 else 3), n)
     nr = -(-n // nc)
@@ -169,7 +175,9 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, defor
         bt = np.asarray(f["bond_data"].get("break_time", np.full(len(bonds), -1.0)), float)
         seg = xy[bonds]
         intact = state == 0
-        ax.add_collection(LineCollection(seg[intact], colors="0.82", linewidths=0.5, zorder=1))
+        f_b = f["bond_data"].get("strength_factor")
+        grey = "0.82" if f_b is None else shade(strength_norm(np.asarray(f_b, float)[intact]))
+        ax.add_collection(LineCollection(seg[intact], colors=grey, linewidths=0.5, zorder=1))
         if (~intact).any():
             ax.add_collection(LineCollection(seg[~intact], colors=cmap(norm(np.maximum(bt[~intact], 0.0))),
                                              linewidths=1.6, zorder=2))
@@ -185,6 +193,9 @@ def plot_crack_map(run_dir, out_png, times=None, ncols: int | None = None, defor
         ax.set_title(f"t = {f['time']:.3g} s: {int((~intact).sum())} of {len(bonds)} bonds broken", fontsize=10)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=axes.ravel().tolist(), shrink=0.8, label="break time [s]")
+    if strength_norm is not None:
+        fig.colorbar(plt.cm.ScalarMappable(norm=strength_norm, cmap=shade), ax=axes.ravel().tolist(), shrink=0.8,
+                     label="strength factor (intact bonds)")
     where = "deformed" if deformed else "reference positions"
     fig.suptitle(f"Crack map: {run.summary.get('case', run.path.name)} ({where})")
     return _save(fig, out_png)
