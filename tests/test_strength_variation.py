@@ -157,5 +157,7 @@ def test_a_run_writes_the_field_and_its_facts(tmp_path):
     facts = json.loads((tmp_path / "summary.json").read_text())["strength_variation"]
     from rmib.io.plots import plot_crack_map
     assert plot_crack_map(tmp_path, tmp_path / "cracks.png").stat().st_size > 1000  # intact bonds shaded by f_b
+    from rmib.report.build import build_report
+    assert "factor_min" in build_report(tmp_path, tmp_path / "report").read_text()
     f = sim.model.bond_strength.numpy()
     assert facts["correlation_length"] == 3.0 and facts["factor_cv"] == pytest.approx(f.std() / f.mean(), rel=1e-5)

@@ -164,6 +164,8 @@ def _case_section(run: RunDir) -> str:
     extra = [(f"dt {k} [s]", v) for k, v in ts.items()] + [(k, v) for k, v in fac.items()]
     if extra:
         body += _table(extra, ["time step & calibration", ""])
+    if s.get("strength_variation"):
+        body += _table(list(s["strength_variation"].items()), ["strength variation", ""])
     body += "</div>"
     if not mesh:
         body += _note("summary.json has no mesh statistics")
