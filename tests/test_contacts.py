@@ -111,6 +111,8 @@ WEDGE = ["structure.kind='wedge_bow'", "structure.center=[3.5,2.0]", "structure.
 # Turning about the reference point (a path with headings): at t = 0 the structure is 0.6 rad round from
 # its first heading and turning at 0.5 rad/s (the face's velocity at a contact then has an omega x r part).
 TURNING = ["structure.heading_deg=0", "structure.path=[[-1.2, 3.0, 2.0, 0.0, -34.38], [4.0, 3.0, 2.0, 0.0, 114.6]]"]
+# Crushing strength that varies per particle (independent draws: every particle its own cap).
+VARIED_CRUSHING = "ice.strength_variation={cv=0.3, correlation_length=0.0, seed=4, crushing=true}"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -128,7 +130,9 @@ TURNING = ["structure.heading_deg=0", "structure.path=[[-1.2, 3.0, 2.0, 0.0, -34
     (WEDGE + ["contact.crushing_pressure='iso'"], LAW_LINEAR, "per_particle"),
     (WEDGE + TURNING, LAW_LINEAR, "uniform"), (PLANE + TURNING, LAW_LINEAR, "uniform"),
     (CYLINDER + TURNING, LAW_HERTZ, "uniform"), (CYLINDER + RATE, LAW_LINEAR, "uniform"),
-    (PLANE + RATE + ["contact.crushing_pressure='iso'"], LAW_HERTZ, "per_particle")])
+    (PLANE + RATE + ["contact.crushing_pressure='iso'"], LAW_HERTZ, "per_particle"),
+    (CYLINDER + RATE + [VARIED_CRUSHING], LAW_LINEAR, "uniform"),
+    (WEDGE + [VARIED_CRUSHING, "contact.crushing_pressure='iso'"], LAW_HERTZ, "per_particle")])
 def test_structure_contact_matches_reference(device, geometry, law, thickness):
     sim = free_particles(device, ["contact.crushing_pressure=4e5", *geometry])
     n = sim.model.particle_count
@@ -179,12 +183,15 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
     contacts = 0
     removed = np.zeros(n, bool)
     filtered = np.full(n, -1.0)
+    crush = sim.model.particle_crush_factor.numpy().astype(np.float64)
+    assert (len(crush) == n and crush.std() > 0.1) if VARIED_CRUSHING in geometry else len(crush) == 0
     for i in range(n):
         rate = None if table is None else {"speed": table.speed, "factor": table.factor, "filtered": float(filtered0[i]),
                                            "blend": min(sim.dt / table.filter_time, 1.0)}
         fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], area[i], r[i], h[i], st,
                                             s0[i], c0[i], sim.dt, sim.model.contact_damping_ratio,
-                                            hertz=law == LAW_HERTZ, h_ref=sim.model.thickness, rate=rate)
+                                            hertz=law == LAW_HERTZ, h_ref=sim.model.thickness, rate=rate,
+                                            crush_factor=crush[i] if len(crush) else 1.0)
         filtered[i] = filtered0[i] if rate is None else rate["filtered"]
         if isinstance(fi, str):
             removed[i] = True
@@ -414,6 +421,26 @@ def test_cylinder_crushing_load_is_p_c_h_w_whatever_the_mesh(device):
         assert (sim.active == 0).sum() >= 3, (spacing, (sim.active == 0).sum())  # crushed through some
         means[spacing] = ratio.mean()
     assert abs(means[0.4] - means[0.6]) < 0.10, means
+
+
+def test_crushing_strength_follows_the_strength_field(device):
+    """ice.strength_variation.crushing: the cylinder's crushing load scales by the field's factor where it
+    crushes. A field constant over the sheet (l = 10 km, f = 1.063) scales the load by f; one varying over
+    l = 1.5 m (cv 0.3) gives the uniform load times the mean factor of the particles crushed through.
+    Measured (session 22, spacing 0.6 m, mu = 0): 1.0627 for 1.063; 0.633 for a crushed mean of 0.605.
+    Tolerance: 1 % (constant: only the cap changes); 10 % (the crushed-through particles stand for the ones
+    in contact at each moment)."""
+    _, uniform, _ = _cylinder_crushing_ratio(device, 0.6, 0.0)
+    for var, tol in (("{cv=0.2, correlation_length=1e4, seed=3, crushing=true}", 0.01),
+                     ("{cv=0.3, correlation_length=1.5, seed=3, crushing=true}", 0.10)):
+        _, ratio, sim = _cylinder_crushing_ratio(device, 0.6, 0.0, extra=[f"ice.strength_variation={var}"])
+        f = sim.model.particle_crush_factor.numpy().astype(np.float64)
+        crushed = sim.active == 0
+        assert crushed.sum() >= 5 and len(f) == sim.model.particle_count
+        assert ratio.mean() / uniform.mean() == pytest.approx(f[crushed].mean(), rel=tol), var
+    assert f[crushed].mean() < 0.8  # the varying field crushed weak ice here: the test sees the field
+    plain = Simulation("default", device=device, overrides=["ice.strength_variation={cv=0.3, correlation_length=1.5}"])
+    assert plain.model.particle_crush_factor.shape == (0,) and plain.model.bond_strength.shape[0] > 0
 
 
 @pytest.mark.parametrize("bad, words", [

@@ -45,6 +45,8 @@ class StrengthVariation(_Section):
     "One-point distribution of the factor, mean 1: 'lognormal' or 'weibull' (its modulus from cv)."
     seed: Annotated[int, Field(ge=0)] | None = None
     "Random seed of the field [-]; default mesh.seed (a sweep's repeats then draw a new mesh and a new field)."
+    crushing: bool = False
+    "Also scale the ice's crushing pressure against structures (contact.crushing_pressure, its cap per particle) by the field, read at each particle: crushing strength that varies along the ice the structure meets."
 
 
 class Ice(_Section):

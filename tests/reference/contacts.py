@@ -150,13 +150,14 @@ def filtered_speed(before, now, blend):
 
 
 def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, zeta, hertz=False, h_ref=None,
-                      rate=None):
+                      rate=None, crush_factor=1.0):
     """Force on one particle from one structure, and the new (slip, crushed); None force when apart.
     A particle crushed deeper than area / (2 r_p) (the face has done p_c h area of work on it) is removed.
     h: the particle's thickness; h_ref: the thickness the struct's stiffnesses hold at (default h).
     rate: contact.crushing_rate as {speed, factor, blend, filtered}: the cap is p_c h 2 r_p times the table's
     factor at the contact's filtered indentation speed; `filtered` (the speed before) is set to the new one
-    (-1 when apart).
+    (-1 when apart). crush_factor: the particle's crushing-strength factor (ice.strength_variation.crushing),
+    which scales the cap.
 
     struct: dict with kind ('sphere'|'plane'|'cylinder'|'cone'|'surface'), centre, velocity, radius | normal, up, across,
     extent (plane: length_below, length_above, half_width; cylinder: depth, height, -; cone: length_below,
@@ -210,7 +211,7 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     c_r, width = struct.get("iso", (0.0, 0.0))
     if c_r > 0 and h_ref is not None and h != h_ref:  # 'iso': ISO's p_G of the particle's own thickness
         p_c = iso_crushing_pressure(h, max(width, h), c_r)
-    cap = p_c * h * 2 * r_p
+    cap = p_c * h * 2 * r_p * crush_factor
     rel_v = v - struct["velocity"] - np.cross([0.0, 0.0, yaw_rate], c - centre)  # the face's velocity at c
     if rate is not None:
         rate["filtered"] = filtered_speed(rate["filtered"], -(rel_v @ n), rate["blend"])

@@ -523,6 +523,7 @@ def structure_kernels(surfaces: bool):
         friction: wp.array(dtype=float),
         crush_pressure: wp.array(dtype=float),
         crush_iso: wp.array(dtype=wp.vec2),
+        crush_factor: wp.array(dtype=float),
         rate: CrushingRate,
         law: int,
         damping_ratio: float,
@@ -577,6 +578,8 @@ def structure_kernels(surfaces: bool):
             if thickness != reference_thickness and crush_iso[k][0] > 0.0:
                 p_c = iso_pressure(thickness, crush_iso[k][1], crush_iso[k][0])  # ISO's p_G of this floe's own h
             cap = p_c * thickness * 2.0 * r_p
+            if crush_factor.shape[0] > 0:  # ice.strength_variation.crushing: the particle's own strength
+                cap = cap * crush_factor[i]
             # The face's own velocity at the contact point: the reference point's, plus the turn's.
             rel_v = particle_v[i] - structure_v[k] - wp.cross(wp.vec3(0.0, 0.0, turn[1]), c - centre)
             if rate.count > 0:
@@ -712,7 +715,7 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
         inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
                 model.neighbor_offsets, model.neighbor_bond, model.particle_thickness, model.thickness, s.count,
                 structure_shape(s), s.moment_offset, s.contact_k, s.hertz_k, s.friction, s.crush_pressure, s.crush_iso,
-                crushing_rate(s, state, dt), law,
+                model.particle_crush_factor, crushing_rate(s, state, dt), law,
                 damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
                 state.structure_turn, state.particle_active, state.structure_contact_slip, state.structure_contact_crush,

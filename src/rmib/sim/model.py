@@ -77,6 +77,8 @@ class Model:
     "Axial stiffness k_b (calibrated) or k_n (thesis) [N/m], shape (b,)."
     bond_c: wp.array
     "Axial dashpot c_b [N s/m], shape (b,)."
+    particle_crush_factor: wp.array
+    "Local crushing-strength factor of each particle [-] (ice.strength_variation.crushing: it scales the structures' crushing cap), shape (n,); shape (0,) otherwise."
     bond_strength: wp.array
     "Local strength factor of each bond [-] (ice.strength_variation: it scales the tensile and flexural limits, or the thesis' delta0), shape (b,); shape (0,) for uniform ice (the kernels then read nothing)."
 

@@ -92,10 +92,13 @@ def strength_factors(variation: StrengthVariation | None, midpoints: np.ndarray,
     return to_factors(g, variation.cv, variation.distribution)
 
 
-def summary(variation: StrengthVariation, factors: np.ndarray, mesh_seed: int) -> dict:
-    "Facts for the run's summary: the settings and what the bonds drew."
+def summary(variation: StrengthVariation, factors: np.ndarray, mesh_seed: int,
+            crushing: np.ndarray | None = None) -> dict:
+    "Facts for the run's summary: the settings and what the bonds (and, crushing, the particles) drew."
+    def stats(f: np.ndarray, prefix: str) -> dict:
+        return {f"{prefix}_min": float(f.min()), f"{prefix}_max": float(f.max()), f"{prefix}_mean": float(f.mean()),
+                f"{prefix}_cv": float(f.std() / f.mean())}
     return {"cv": variation.cv, "correlation_length": variation.correlation_length,
             "distribution": variation.distribution,
-            "seed": mesh_seed if variation.seed is None else variation.seed,
-            "factor_min": float(factors.min()), "factor_max": float(factors.max()),
-            "factor_mean": float(factors.mean()), "factor_cv": float(factors.std() / factors.mean())}
+            "seed": mesh_seed if variation.seed is None else variation.seed, "crushing": variation.crushing,
+            **stats(factors, "factor"), **(stats(crushing, "crushing_factor") if crushing is not None else {})}
