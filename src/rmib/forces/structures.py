@@ -560,6 +560,9 @@ def structure_kernels(surfaces: bool):
         if thickness != reference_thickness:
             k_scale = thickness / reference_thickness
         core = wp.max(r_p - half_h, 0.0)
+        strength = float(1.0)
+        if crush_factor.shape[0] > 0:  # ice.strength_variation.crushing: the particle's own crushing strength
+            strength = crush_factor[i]
         for k in range(structure_count):
             slot = i * structure_count + k
             centre = structure_x[k]
@@ -577,9 +580,7 @@ def structure_kernels(surfaces: bool):
             p_c = crush_pressure[k]
             if thickness != reference_thickness and crush_iso[k][0] > 0.0:
                 p_c = iso_pressure(thickness, crush_iso[k][1], crush_iso[k][0])  # ISO's p_G of this floe's own h
-            cap = p_c * thickness * 2.0 * r_p
-            if crush_factor.shape[0] > 0:  # ice.strength_variation.crushing: the particle's own strength
-                cap = cap * crush_factor[i]
+            cap = p_c * thickness * 2.0 * r_p * strength
             # The face's own velocity at the contact point: the reference point's, plus the turn's.
             rel_v = particle_v[i] - structure_v[k] - wp.cross(wp.vec3(0.0, 0.0, turn[1]), c - centre)
             if rate.count > 0:
