@@ -12,7 +12,7 @@ from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeFie
 from ..forces.environment import free_drift_velocity
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
-from .strength_field import strength_factors
+from .strength_field import mesh_strength_factors
 from .strength_field import summary as strength_summary
 
 
@@ -329,17 +329,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         if load.rate is not None:
             load_ramp[g], load_rate[g] = -1.0, load.rate
 
-    # One field read at the bond midpoints and, for the crushing pressure, at the particles.
-    variation = ice.strength_variation
-    crushing = variation is not None and variation.crushing
-    where = 0.5 * (mesh.points[bi] + mesh.points[bj])
-    factors_at = strength_factors(variation, np.vstack([where, mesh.points]) if crushing else where,
-                                  (*mesh.points.min(axis=0), *mesh.points.max(axis=0)), case.mesh.seed)
-    strength = crush_factor = None
-    if factors_at is not None:
-        strength = factors_at[:nb]
-        crush_factor = factors_at[nb:] if crushing else None
-        info["strength_variation"] = strength_summary(variation, strength, case.mesh.seed, crush_factor)
+    strength, crush_factor = mesh_strength_factors(ice.strength_variation, mesh.points, mesh.bonds, case.mesh.seed)
+    if strength is not None:
+        info["strength_variation"] = strength_summary(ice.strength_variation, strength, case.mesh.seed, crush_factor)
 
     contact_radius = mesh.contact_radius
     wind, air_drag = wind_drag(case)
@@ -362,7 +354,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         ring_triangles=i32(mesh.ring_triangles), triangles=i32(mesh.triangles.reshape(-1)),
         bond_i=i32(bi), bond_j=i32(bj), bond_rest=v3(rest), bond_rest_length=f32(L0), bond_k=f32(k_b),
         bond_c=f32(c_b), bond_strength=f32(strength if strength is not None else np.zeros(0)),
-        particle_crush_factor=f32(crush_factor if crush_factor is not None else np.zeros(0)), particle_fix=i32(fix), particle_fix_velocity=v3(fix_v), particle_fix_ramp=f32(fix_ramp),
+        particle_crush_factor=f32(crush_factor if crush_factor is not None else np.zeros(0)),
+        particle_fix=i32(fix), particle_fix_velocity=v3(fix_v), particle_fix_ramp=f32(fix_ramp),
         particle_load_share=f32(load_share), particle_load_group=i32(load_group), load_force=v3(load_force),
         load_ramp=f32(load_ramp), load_rate=v3(load_rate),
         bond_model=MODEL_THESIS if thesis else MODEL_CALIBRATED, thickness=h, youngs_modulus=E,

@@ -92,6 +92,19 @@ def strength_factors(variation: StrengthVariation | None, midpoints: np.ndarray,
     return to_factors(g, variation.cv, variation.distribution)
 
 
+def mesh_strength_factors(variation: StrengthVariation | None, points: np.ndarray, bonds: np.ndarray,
+                          mesh_seed: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(each bond's factor, each particle's crushing factor) of a mesh (points (n, 2), bonds (b, 2)): one field
+    read at the bond midpoints and, with variation.crushing, at the particles; None where not varied."""
+    midpoints = 0.5 * (points[bonds[:, 0]] + points[bonds[:, 1]])
+    crushing = variation is not None and variation.crushing
+    factors = strength_factors(variation, np.vstack([midpoints, points]) if crushing else midpoints,
+                               (*points.min(axis=0), *points.max(axis=0)), mesh_seed)
+    if factors is None:
+        return None, None
+    return factors[:len(bonds)], (factors[len(bonds):] if crushing else None)
+
+
 def summary(variation: StrengthVariation, factors: np.ndarray, mesh_seed: int,
             crushing: np.ndarray | None = None) -> dict:
     "Facts for the run's summary: the settings and what the bonds (and, crushing, the particles) drew."
