@@ -161,3 +161,17 @@ def test_a_run_writes_the_field_and_its_facts(tmp_path):
     assert "factor_min" in build_report(tmp_path, tmp_path / "report").read_text()
     f = sim.model.bond_strength.numpy()
     assert facts["correlation_length"] == 3.0 and facts["factor_cv"] == pytest.approx(f.std() / f.mean(), rel=1e-5)
+
+
+def test_restart_with_a_strength_field_is_bit_identical(bit_identical_restart):
+    """The field is rebuilt from the case and the stored mesh at a restart: the same factors, the same run.
+    The patch-loaded floe of tests/test_checkpoint.py with a sphere at its edge, its bonds and its crushing
+    cap varied; it breaks bonds in the run."""
+    case = rmib.load_case(None, {
+        "mesh.width": 8, "mesh.height": 6, "mesh.origin": [0, 0], "mesh.refine": [], "mesh.spacing": 1.0,
+        "load": [{"shape": "disk", "center": [4, 3], "radius": 1.0, "rate": [0, 0, -2e6]}],
+        "structure": {"kind": "sphere", "radius": 2.0, "center": [4.0, -1.25], "center_z": 1.5, "heading_deg": 90.0,
+                      "velocity": 2.0},
+        "ice.strength_variation": {"cv": 0.3, "correlation_length": 2.0, "crushing": True}})
+    straight = bit_identical_restart(case)
+    assert straight.broken_bond_count > 0 and straight.model.particle_crush_factor.shape == (straight.model.particle_count,)
