@@ -24,7 +24,7 @@ GRID_PER_LENGTH = 8
 TRUNCATE = 4.0
 "The smoothing kernel is cut at 4 standard deviations (2 l); the grid extends that far past the domain."
 MAX_GRID_CELLS = 40_000_000
-"Largest field grid (320 MB of float64): larger means a correlation length far below the domain's size."
+"Largest field grid (the noise and its smoothing, 320 MB of float64 each): larger means a correlation length far below the domain's size."
 
 
 def gaussian_field(points: np.ndarray, bounds: tuple[float, float, float, float], length: float,
