@@ -21,7 +21,7 @@ from rmib.analysis.resistance import attainable_speed, lindqvist_resistance, net
 from rmib.analysis.rideup import iso_load_band, ride_up_history
 from rmib.config import Case, build_case
 from rmib.io.results import RunDir, RunDirError
-from rmib.sim.builder import start_velocity
+from rmib.sim.builder import mesh_case, particle_thickness, start_velocity
 from rmib.sim.structures import crushing_pressure, reference_point
 from rmib.sweep.reference import iso_inclined_plane_load
 
@@ -262,9 +262,10 @@ def transit_rows(case: Case, k: int, loads: dict, start: int) -> list[tuple[str,
 def approach_drift(case: Case, s) -> float:
     """The ice's starting drift towards structure s [m/s] (along -heading; 0 for ice at rest). Drifting floes
     slow down once they touch, so the envelope at this speed is an upper bound on their indentation."""
-    v = start_velocity(case)
+    mesh = mesh_case(case)
+    v = np.atleast_2d(start_velocity(case, mesh, particle_thickness(case, mesh)))  # (floe by floe: per particle)
     a = math.radians(s.heading_deg)
-    return -(v[0] * math.cos(a) + v[1] * math.sin(a))
+    return float(np.max(-(v[:, 0] * math.cos(a) + v[:, 1] * math.sin(a))))  # the fastest bounds them all
 
 
 def crushing_rows(case: Case, k: int, t: np.ndarray, h: np.ndarray, start: int) -> list[tuple[str, str]]:

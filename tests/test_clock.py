@@ -39,13 +39,16 @@ SHEET_STEPS = 700
 # sphere_bow quick moved up to the ice edge: in contact (loads, crushing) within 2500 steps, Delaunay rebuilds.
 SPHERE = ["structure.center=[0.0,-5.15]", "run.duration=0.2"]
 SPHERE_STEPS = 2500
+NO_FORM_DRAG = {"water.form_drag": 0}  # the fingerprints' code had none
 
 
-def make(name: str) -> Simulation:
-    """The case stepped kernel by kernel (run.graph = false); with_graph() adds the graph."""
+def make(name: str, extra: dict | None = None) -> Simulation:
+    """The case stepped kernel by kernel (run.graph = false); with_graph() adds the graph. extra: overrides."""
+    extra = extra or {}
     if name == "sheet":
-        return Simulation(load_case(None, {**SHEET, "run.graph": False}), device="cpu")
-    return Simulation(load_case("sphere_bow", [*SPHERE, "run.graph=false"], quick=True), device="cpu")
+        return Simulation(load_case(None, {**SHEET, "run.graph": False, **extra}), device="cpu")
+    return Simulation(load_case("sphere_bow", [*SPHERE, "run.graph=false", *(f"{k}={v}" for k, v in extra.items())],
+                                quick=True), device="cpu")
 
 
 def with_graph(sim: Simulation) -> Simulation:
@@ -72,7 +75,7 @@ def fingerprint(sim: Simulation) -> dict:
 
 
 def reference_run(name: str) -> Simulation:
-    sim = make(name)
+    sim = make(name, NO_FORM_DRAG)
     sim.step(SHEET_STEPS if name == "sheet" else SPHERE_STEPS)
     return sim
 
@@ -123,9 +126,10 @@ FINGERPRINT_WARP = ("1.19.", "1.20.")
 @pytest.mark.parametrize("name", ["sheet", "sphere"])
 @pytest.mark.parametrize("graph", [False, True], ids=["plain", "graph"])
 def test_results_equal_code_before_clock(name, graph):
-    """Bitwise equal to fingerprints written by the code before the device clock (commit 32078f4)."""
+    """Bitwise equal to fingerprints written by the code before the device clock (commit 32078f4), which had
+    no form drag on the exposed faces (water.form_drag = 0 here; the other tests step with it)."""
     want = json.loads(REFERENCE.read_text())[name]
-    sim = make(name)
+    sim = make(name, NO_FORM_DRAG)
     if graph:
         with_graph(sim)
     sim.step(SHEET_STEPS if name == "sheet" else SPHERE_STEPS)

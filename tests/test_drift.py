@@ -1,9 +1,11 @@
 """Drifting ice: ocean current, wind and the free-drift start (water.current, [wind], ice.initial_velocity).
 
-A free floe feels the same drag per unit mass at every particle, so it moves as a rigid body and its
-velocity follows the one-particle ODE  rho_i h dv/dt = rho_a C_a |U_a - v| (U_a - v) - rho_w C_w |v - U_w| (v - U_w).
-Tolerances: 0.5 % of the velocity against the ODE (explicit steps of ~1e-3 s over tens of seconds); the
-free-drift start holds its velocity to 1e-5 relative.
+A free W x H floe moves as a rigid body: its velocity follows the ODE
+  rho_i h W H dv/dt = W H [rho_a C_a |U_a - v| (U_a - v) - rho_w C_w |w| w] - 1/2 rho_w C_f d (H |w_x| + W |w_y|) w
+with w = v - U_w and d the draft: skin drag on the bottom, form drag on the frontal length of the two
+faces that lead (the floe's edges lie along x and y). Tolerances: 0.5 % of the velocity against the ODE (explicit steps of
+~1e-3 s over tens of seconds); the free-drift start holds its mean velocity to 3e-5 relative (measured
+1.1e-5: the edge particles' form drag makes the sheet ring a little, and the drags are not linear).
 """
 
 import numpy as np
@@ -18,25 +20,32 @@ FLOE = ["mesh.width=10", "mesh.height=8", "mesh.origin=[0,0]", "mesh.spacing=2.0
         "hold=[]", "mesh.lloyd_iterations=3"]
 
 
+WIDTH, HEIGHT = 10.0, 8.0
+
+
 def _ode_velocity(case, times):
     ice, water = case.ice, case.water
     wind = np.array(case.wind.velocity) if case.wind else np.zeros(2)
     c_air = case.wind.air_density * case.wind.drag if case.wind else 0.0
     current = np.array(water.current)
+    form = 0.5 * water.density * water.form_drag * ice.density / water.density * ice.thickness / (WIDTH * HEIGHT)
 
     def rhs(t, v):
         a, w = wind - v, v - current
-        return (c_air * np.linalg.norm(a) * a - water.density * water.skin_drag * np.linalg.norm(w) * w) / (
-            ice.density * ice.thickness)
+        f = c_air * np.linalg.norm(a) * a - water.density * water.skin_drag * np.linalg.norm(w) * w
+        f -= form * (HEIGHT * abs(w[0]) + WIDTH * abs(w[1])) * w
+        return f / (ice.density * ice.thickness)
 
     return solve_ivp(rhs, (0, times[-1]), np.zeros(2), t_eval=times, rtol=1e-10, atol=1e-12).y.T
 
 
-@pytest.mark.parametrize("drive", [["water.current=[1.0,0.0]"],
+@pytest.mark.parametrize("drive", [["water.current=[1.0,0.0]", "water.form_drag=0"],
+                                   ["water.current=[1.0,0.0]"],
                                    ["wind={velocity=[15.0,10.0]}", "water.current=[0.0,-0.2]"]],
-                         ids=["current", "wind+current"])
+                         ids=["current-skin", "current", "wind+current"])
 def test_floe_spins_up_as_the_drag_law_says(drive):
-    """From rest: the current alone has the closed form v = U - 1/(1/U + k t), k = rho_w C_w/(rho_i h)."""
+    """From rest: the current alone has the closed form v = U - 1/(1/U + k t), k = (rho_w C_w + 1/2 rho_w
+    C_f d / W) / (rho_i h) (with C_f = 1 the two faces' form drag is 2.4 x the skin drag of this floe)."""
     sim = rmib.Simulation("default", device="cpu", overrides=[*FLOE, *drive])
     times = np.array([5.0, 10.0, 20.0])
     got = []
@@ -49,20 +58,33 @@ def test_floe_spins_up_as_the_drag_law_says(drive):
     want = _ode_velocity(sim.case, times)
     np.testing.assert_allclose(got, want, rtol=5e-3, atol=5e-3 * np.abs(want).max())
     if sim.case.wind is None:
-        k = sim.case.water.density * sim.case.water.skin_drag / (sim.case.ice.density * sim.case.ice.thickness)
+        ice, water = sim.case.ice, sim.case.water
+        draft = ice.density / water.density * ice.thickness
+        k = water.density * (water.skin_drag + 0.5 * water.form_drag * draft / WIDTH) / (ice.density * ice.thickness)
         np.testing.assert_allclose(want[:, 0], 1.0 - 1.0 / (1.0 + k * times), rtol=1e-6)
 
 
 def test_free_drift_start_holds_its_velocity():
-    """ice.initial_velocity = 'free_drift' starts the ice at the balance of the two drags, ~1.8 % of the wind
-    over still water (Nansen's rule of thumb: 2 %), and it stays there."""
+    """ice.initial_velocity = 'free_drift' starts the ice at the balance of the drags, ~1.8 % of the wind
+    over still water without form drag (Nansen's rule of thumb: 2 %), and it stays there. The floe's two
+    leading faces join the balance: checked against the ODE's right-hand side."""
     sim = rmib.Simulation("default", device="cpu", overrides=[
         *FLOE, "wind={velocity=[20.0,0.0]}", "water.current=[0.1,0.05]", "ice.initial_velocity='free_drift'"])
-    want = free_drift_velocity((0.1, 0.05), (20.0, 0.0), 1025.0, 0.0055, 1.3 * 1.5e-3)
-    np.testing.assert_allclose(sim.model.info["free_drift_velocity"], want, rtol=1e-12)
+    want = np.asarray(sim.model.info["free_drift_velocity"])
+    skin_only = free_drift_velocity((0.1, 0.05), (20.0, 0.0), 1025.0, 0.0055, 1.3 * 1.5e-3)
+    assert np.linalg.norm(want - (0.1, 0.05)) < 0.8 * np.linalg.norm(skin_only - (0.1, 0.05))  # the faces slow it
+    ice, water = sim.case.ice, sim.case.water
+    form = 0.5 * water.density * water.form_drag * ice.density / water.density * ice.thickness / (WIDTH * HEIGHT)
+    a, w = np.array([20.0, 0.0]) - want, want - np.array([0.1, 0.05])
+    balance = (1.3 * 1.5e-3 * np.linalg.norm(a) * a - water.density * water.skin_drag * np.linalg.norm(w) * w
+               - form * (HEIGHT * abs(w[0]) + WIDTH * abs(w[1])) * w)
+    assert np.abs(balance).max() < 1e-10 * 1.3 * 1.5e-3 * 400.0
     sim.advance(5.0)
     v = sim.state.particle_v.numpy().astype(np.float64)[:, :2]
-    np.testing.assert_allclose(v, np.broadcast_to(want, v.shape), rtol=1e-5, atol=1e-6)
+    mass = sim.model.host["mass"]
+    np.testing.assert_allclose(mass @ v / mass.sum(), want, rtol=3e-5, atol=1e-6)
+    # the faces' drag acts on the edge particles alone: the sheet rings in-plane about the drift (measured: up to 1.8e-3 of it at a corner)
+    assert np.abs(v - want).max() < 5e-3 * np.linalg.norm(want)
     beta = free_drift_velocity((0.0, 0.0), (1.0, 0.0), 1025.0, 0.0055, 1.3 * 1.5e-3)[0]
     assert 0.015 < beta < 0.025
 

@@ -29,6 +29,7 @@ from scipy.spatial.transform import Rotation
 
 from rmib.forces.bonds import eval_bond_forces, eval_normals
 from rmib.forces.environment import eval_environment_forces
+from rmib.forces.environment import eval_form_drag
 from rmib.simulation import Simulation
 from rmib.sim.model import SYM6_INDEX
 
@@ -597,6 +598,9 @@ def test_environment(device, drift):
                                    case.water.level, case.water.vertical_drag, case.water.skin_drag,
                                    case.water.heave_damping_ratio, current=m.current, wind=m.wind,
                                    air_drag=m.air_drag)
+    crack, outline = ref.cell_face_chords(h.X, h.tri, h.bi, h.bj)  # the outline faces' form drag, C_f = 1
+    F_ref += ref.form_drag_forces(u, v, h.rest, h.bi, h.bj, h.bond_state, crack, outline, z, hh, case.water.level,
+                                  case.water.density, case.water.form_drag, current=m.current)
     assert_forces_close(F, F_ref, "environment")
     # the heave dashpot coefficient on the device is the reference one
     np.testing.assert_allclose(
@@ -615,3 +619,71 @@ def test_environment(device, drift):
     want = np.zeros((hd.n, 3))
     want[:, 2] = -hd.mass * 9.81
     assert_forces_close(F_dry, want, "dry sheet: gravity")
+
+
+# ----------------------------------------------------------------------------------------------
+# form drag of the exposed faces
+# ----------------------------------------------------------------------------------------------
+def test_cell_faces_match_reference(device):
+    """The mesh's face vectors on the device (per CSR entry, signed out of the entry's particle) are the
+    reference chords; every cell closes."""
+    h = Host(make_sim(device))
+    m = h.model
+    crack, outline = ref.cell_face_chords(h.X, h.tri, h.bi, h.bj)
+    offsets, index, bond, sign = h.csr
+    face, half = m.neighbor_face.numpy().astype(np.float64), m.neighbor_outline.numpy().astype(np.float64)
+    dev_bond = m.neighbor_bond.numpy()
+    for e_dev in range(len(dev_bond)):
+        b = dev_bond[e_dev]
+        owner = int(np.searchsorted(m.neighbor_offsets.numpy(), e_dev, side="right") - 1)
+        s = 1.0 if h.bi[b] == owner else -1.0
+        np.testing.assert_allclose(face[e_dev, :2], s * crack[b], atol=1e-6)
+        np.testing.assert_allclose(half[e_dev, :2], outline[b], atol=1e-6)
+    closure = np.zeros((h.n, 2))
+    np.add.at(closure, h.bi, crack + outline)
+    np.add.at(closure, h.bj, -crack + outline)
+    assert np.abs(closure).max() < 1e-12
+    assert (np.linalg.norm(outline, axis=1) > 0).sum() == 2 * np.sum(m.particle_on_outline.numpy()) // 2
+
+
+@pytest.mark.parametrize("rotate", [False, True], ids=["plain", "rotated"])
+def test_form_drag(device, rotate):
+    """Outline faces, broken bonds at every opening (pressed shut, half open, past h) and released ones,
+    a crushed-away particle, depths from dry to submerged, a current; optionally a 0.7 rad turn of the
+    sheet about z, which turns every face with it."""
+    sim = make_sim(device, "water.enabled=true", "water.form_drag=1.3", "water.current=[0.2,-0.1]")
+    h = Host(sim)
+    m = h.model
+    rng = np.random.default_rng(21)
+    u, v = random_fields(h, seed=22, strain=2e-3, speed=0.6, rotation=((0.0, 0.0, 1.0), 0.7) if rotate else None)
+    state = np.zeros(h.nb, np.int64)
+    broken = rng.choice(h.nb, size=h.nb // 4, replace=False)
+    state[broken[: len(broken) // 2]] = ref.BROKEN
+    state[broken[len(broken) // 2:]] = ref.RELEASED
+    # open the broken bonds by -h/2 .. 1.5 h along their current direction
+    hh = m.thickness
+    for b in broken[: len(broken) // 2]:
+        d = h.rest[b] + u[h.bj[b]] - u[h.bi[b]]
+        u[h.bj[b]] += rng.uniform(-0.5, 1.5) * hh * d / np.linalg.norm(d)
+    z0 = m.particle_z0.numpy().astype(np.float64)
+    u[:, 2] += rng.uniform(-1.2, 1.2, h.n) * hh
+    active = np.ones(h.n, np.int32)
+    active[rng.choice(h.n, 3, replace=False)] = 0
+    h.set(u=u, v=v, bond_state=state)
+    h.state.particle_active.assign(active)
+    h.state.particle_f.zero_()
+    eval_form_drag(m, h.state)
+    F = h.state.particle_f.numpy().astype(np.float64)
+    u, v = h.u, h.v
+    z = z0.astype(np.float32).astype(np.float64) + u[:, 2]
+    crack, outline = ref.cell_face_chords(h.X, h.tri, h.bi, h.bj)
+    F_ref = ref.form_drag_forces(u, v, h.rest, h.bi, h.bj, state, crack, outline, z, hh, m.water_level,
+                                 m.water_density, 1.3, current=m.current, active=active)
+    assert (np.abs(F_ref[:, :2]).sum(axis=1) > 0).sum() >= 20
+    assert_forces_close(F, F_ref, "form drag")
+    # off: C_f = 0 adds nothing
+    off = make_sim(device, "water.enabled=true", "water.form_drag=0")
+    Host(off).set(u=u, v=v, bond_state=state)
+    off.state.particle_f.zero_()
+    eval_form_drag(off.model, off.state)
+    assert not off.state.particle_f.numpy().any()

@@ -79,6 +79,8 @@ class Water(_Section):
     "Vertical form-drag coefficient C_dz [-]."
     skin_drag: NonNegative = 0.0055
     "Horizontal ice-ocean skin-drag coefficient C_w [-]."
+    form_drag: NonNegative = 1.0
+    "Form-drag coefficient C_f [-] of the exposed vertical faces (outline, open cracks): -1/2 rho_w C_f d L (w.n)^2 n on each face leading into the flow; 0 turns it off."
     heave_damping_ratio: NonNegative = 0.2
     "Heave dashpot damping ratio zeta_h [-] (stands in for wave radiation)."
     current: Vec2 = (0.0, 0.0)

@@ -75,6 +75,8 @@ __all__ = [
     "thesis_forces",
     "thesis_failure_mask",
     "environment_forces",
+    "cell_face_chords",
+    "form_drag_forces",
 ]
 
 INTACT, BROKEN, RELEASED = 0, 1, 2
@@ -674,4 +676,81 @@ def environment_forces(z, v, mass, area, h, rho_w, g, z_w, C_dz, C_w, zeta_h, cu
             rel = np.asarray(wind, float) - v[p, :2]
             F[p, :2] += air_drag * area[p] * np.linalg.norm(rel) * rel
         F[p, 2] = fz
+    return F
+
+
+def cell_face_chords(points, triangles, bond_i, bond_j):
+    """Face vectors (length x unit normal, (b, 2)) of the barycentric cells, bond by bond [m].
+
+    crack[b]: the chord of the cell boundary between the cells of bond_i[b] and bond_j[b] (from the centroid
+    of one adjacent triangle to the other's, or to the edge midpoint on the outline), normal towards
+    bond_j. outline[b]: for an outline edge, half its length times its outward normal (zero inside)."""
+    points = _f64(points)[:, :2]
+    triangles = np.asarray(triangles, np.int64)
+    crack, outline = np.zeros((len(bond_i), 2)), np.zeros((len(bond_i), 2))
+    for b, (i, j) in enumerate(zip(np.asarray(bond_i), np.asarray(bond_j))):
+        owners = [t for t in triangles if i in t and j in t]
+        mid = 0.5 * (points[i] + points[j])
+        ends = [points[t].mean(axis=0) for t in owners]
+        if len(ends) == 1:
+            ends.append(mid)
+            apex = points[[k for k in owners[0] if k not in (i, j)][0]]
+            edge = points[j] - points[i]
+            n_out = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)
+            if np.dot(n_out, apex - mid) > 0.0:
+                n_out = -n_out
+            outline[b] = 0.5 * np.linalg.norm(edge) * n_out
+        chord = ends[1] - ends[0]
+        normal = np.array([-chord[1], chord[0]])
+        crack[b] = normal if np.dot(normal, points[j] - points[i]) > 0.0 else -normal
+    return crack, outline
+
+
+def form_drag_forces(u, v, rest_vec, bond_i, bond_j, state, crack, outline, z, h, z_w, rho_w, C_f,
+                     current=(0.0, 0.0), active=None) -> np.ndarray:
+    """Form drag of the exposed vertical faces, shape (n, 3) (horizontal only).
+
+    Particle p's faces: the outline halves of its boundary bonds, and the crack faces of its broken
+    (state 1) and released (state 2) bonds, signed out of p and weighted by their opening
+    clamp((L - L0) / h, 0, 1) (released: 1). Each face vector A is turned about z by the least-squares
+    angle of p's intact neighbourhood, theta = atan2(sum R x d, sum R . d) over intact bonds (0 with none).
+    With w = v_h - U_w and depth d = clamp(z_w - (z - h/2), 0, h): the frontal length of the faces,
+        F_p = -1/2 rho_w C_f d |w| w sum_faces max(w . A / |w|, 0).
+    Nothing acts on an inactive particle. h: scalar or (n,)."""
+    u, v = _f64(u), _f64(v)
+    rest = _f64(rest_vec)
+    n = u.shape[0]
+    h = _per(h, n)
+    z = _f64(z).reshape(-1)
+    active = np.ones(n, bool) if active is None else np.asarray(active, bool)
+    F = np.zeros((n, 3))
+    for p in range(n):
+        if not active[p]:
+            continue
+        depth = min(max(z_w - (z[p] - 0.5 * h[p]), 0.0), h[p])
+        w = v[p, :2] - np.asarray(current, float)
+        mine = [b for b in range(len(bond_i)) if p in (bond_i[b], bond_j[b])]
+        cross = dot = 0.0
+        for b in mine:
+            sign = 1.0 if bond_i[b] == p else -1.0
+            R = sign * rest[b]
+            d = sign * (rest[b] + u[bond_j[b]] - u[bond_i[b]])
+            if state[b] == INTACT:
+                cross += R[0] * d[1] - R[1] * d[0]
+                dot += R[0] * d[0] + R[1] * d[1]
+        theta = np.arctan2(cross, dot) if (cross or dot) else 0.0
+        turn = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+        faces = []
+        for b in mine:
+            sign = 1.0 if bond_i[b] == p else -1.0
+            faces.append(outline[b])
+            if state[b] != INTACT:
+                stretch = np.linalg.norm(rest[b] + u[bond_j[b]] - u[bond_i[b]]) - np.linalg.norm(rest[b])
+                opening = 1.0 if state[b] == RELEASED else min(max(stretch / h[p], 0.0), 1.0)
+                faces.append(opening * sign * crack[b])
+        speed = np.linalg.norm(w)
+        if speed == 0.0:
+            continue
+        frontal = sum(max(np.dot(w / speed, turn @ A), 0.0) for A in faces)
+        F[p, :2] = -0.5 * rho_w * C_f * depth * frontal * speed * w
     return F

@@ -7,6 +7,7 @@ import warp as wp
 
 from ..sim.model import Model, State
 from ..solvers.clock import clock_time
+from .form_drag import Faces, faces_params, form_drag_force
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -74,18 +75,26 @@ class Environment:
     current: wp.vec3
     wind: wp.vec3
     c_air: float  # rho_a C_a [kg/m^3]; 0 without wind
+    faces: Faces  # the exposed faces' form drag (forces.form_drag)
 
 
 @wp.func
 def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64),
-                      particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3)):
-    """Gravity, water (buoyancy, drag, heave dashpot) and the external load share of particle i [N]."""
+                      particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
+                      bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32)):
+    """Gravity, water (buoyancy, drag, heave dashpot, the exposed faces' form drag) and the external load
+    share of particle i [N]."""
     m = env.mass[i]
     f = wp.vec3(0.0, 0.0, -m * env.gravity)
     z = env.z0[i] + particle_u[i][2]
     if env.water_enabled != 0:
-        f += water_force(z, particle_v[i], m, env.area[i], env.heave_c[i], env.thickness[i],
+        v = particle_v[i]
+        f += water_force(z, v, m, env.area[i], env.heave_c[i], env.thickness[i],
                          env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w, env.current)
+        if env.faces.pressure > 0.0 and particle_active[i] != 0:
+            w = wp.vec3(v[0] - env.current[0], v[1] - env.current[1], 0.0)
+            depth = submerged_depth(z, env.thickness[i], env.water_level)
+            f += form_drag_force(i, env.faces, w, depth, env.thickness[i], particle_u, bond_state)
     if env.c_air > 0.0:
         f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, env.water_level,
                         env.wind, env.c_air)
@@ -106,11 +115,14 @@ def environment_kernel(
     # State in:
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
+    bond_state: wp.array(dtype=wp.int32),
+    particle_active: wp.array(dtype=wp.int32),
     # Out:
     particle_f: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
-    particle_f[i] = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v)
+    particle_f[i] = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state,
+                                                      particle_active)
 
 
 def environment_params(model: Model) -> Environment:
@@ -124,22 +136,69 @@ def environment_params(model: Model) -> Environment:
     env.rho_w, env.water_level = model.water_density, model.water_level
     env.c_dz, env.c_w = model.drag_vertical, model.drag_skin
     env.current, env.wind, env.c_air = wp.vec3(*model.current, 0.0), wp.vec3(*model.wind, 0.0), model.air_drag
+    env.faces = faces_params(model)
     return env
 
 
-def free_drift_velocity(current, wind, rho_w: float, c_w: float, air_drag: float) -> np.ndarray:
+def free_drift_velocity(current, wind, rho_w: float, c_w: float, air_drag: float, outline=None,
+                        area: float = 1.0, form: float = 0.0) -> np.ndarray:
     """Steady horizontal drift [m/s] of free ice under wind and current with quadratic drags, no Coriolis:
     rho_a C_a |U_a - v| (U_a - v) = rho_w C_w |v - U_w| (v - U_w) puts v on the segment U_w -> U_a at
     v = U_w + beta (U_a - U_w), beta = sqrt(rho_a C_a) / (sqrt(rho_a C_a) + sqrt(rho_w C_w)) (~1.8 % of the
-    wind for the defaults: Nansen's 2 % rule). air_drag: rho_a C_a."""
+    wind for the defaults: Nansen's 2 % rule). air_drag: rho_a C_a.
+
+    With a floe's outline (k, 2) face vectors (length x outward normal) [m], its area [m^2] and
+    form = 1/2 rho_w C_f d [kg/m^3 m], the form drag of the faces leading into the flow joins the balance
+    (forces.form_drag), which is then solved numerically from the closed form: a floe drifts slower the
+    more edge it has per area."""
     current, wind = np.asarray(current, float), np.asarray(wind, float)
     beta = np.sqrt(air_drag) / (np.sqrt(air_drag) + np.sqrt(rho_w * c_w))
-    return current + beta * (wind - current)
+    v0 = current + beta * (wind - current)
+    if outline is None or form <= 0.0 or not len(outline):
+        return v0
+    from scipy.optimize import root
+
+    faces = np.asarray(outline, float)
+    scale = max(air_drag * np.dot(wind - current, wind - current), 1e-30) * area  # the wind's pull on still ice
+
+    def residual(v):
+        a, w = wind - v, v - current
+        frontal = np.maximum(faces @ w, 0.0).sum()  # |w| x the frontal length of the leading faces
+        return (air_drag * area * np.linalg.norm(a) * a - rho_w * c_w * area * np.linalg.norm(w) * w
+                - form * frontal * w) / scale
+
+    solution = root(residual, v0, method="hybr", options={"xtol": 1e-14})
+    return solution.x
 
 
 def eval_environment_forces(model: Model, state: State) -> None:
     if model.particle_count == 0:
         return
     wp.launch(environment_kernel, dim=model.particle_count, device=model.device,
-              inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v],
+              inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
+                      state.particle_active],
+              outputs=[state.particle_f])
+
+
+@wp.kernel
+def form_drag_kernel(env: Environment, particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
+                     bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
+                     particle_f: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    if env.water_enabled == 0 or env.faces.pressure <= 0.0 or particle_active[i] == 0:
+        return
+    v = particle_v[i]
+    w = wp.vec3(v[0] - env.current[0], v[1] - env.current[1], 0.0)
+    depth = submerged_depth(env.z0[i] + particle_u[i][2], env.thickness[i], env.water_level)
+    particle_f[i] = particle_f[i] + form_drag_force(i, env.faces, w, depth, env.thickness[i], particle_u, bond_state)
+
+
+def eval_form_drag(model: Model, state: State) -> None:
+    """Add the exposed faces' form drag alone to state.particle_f (tests, diagnostics; the step has it in
+    the environment force)."""
+    if model.particle_count == 0:
+        return
+    wp.launch(form_drag_kernel, dim=model.particle_count, device=model.device,
+              inputs=[environment_params(model), state.particle_u, state.particle_v, state.bond_state,
+                      state.particle_active],
               outputs=[state.particle_f])

@@ -135,6 +135,35 @@ class SheetMesh:
         """(t,) triangle areas [m^2]."""
         return triangle_areas(self.points, self.triangles)
 
+    def cell_faces(self) -> tuple[np.ndarray, np.ndarray]:
+        """The vertical faces of the particles' barycentric cells, as face vectors (length x unit normal) [m].
+
+        crack (b, 2): the face a bond's failure exposes, the chord of the cell boundary between the bond's two
+        ends (edge midpoint to the centroids of its triangles), its normal pointing from bond_i to bond_j.
+        outline (b, 2): half the outline edge of a boundary bond, normal pointing out of the ice (each end
+        owns one half); zero for an interior bond. Every cell closes: at each particle the sum of its
+        entries' crack faces (signed from the particle) and outline halves is zero."""
+        pts, tri = self.points, np.asarray(self.triangles, np.int64)
+        n = np.int64(max(self.node_count, 1))
+        edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+        apex = np.concatenate([tri[:, 2], tri[:, 0], tri[:, 1]])  # the vertex opposite each edge
+        centroid = np.tile(pts[tri].mean(axis=1), (3, 1))
+        lo, hi = edges.min(axis=1), edges.max(axis=1)
+        bond_key = self.bonds[:, 0].astype(np.int64) * n + self.bonds[:, 1]
+        bond = np.searchsorted(bond_key, lo * n + hi)
+        along = pts[hi] - pts[lo]
+        segment = centroid - 0.5 * (pts[lo] + pts[hi])  # edge midpoint -> triangle centroid
+        normal = np.stack([-segment[:, 1], segment[:, 0]], axis=1)
+        normal *= np.sign(np.sum(normal * along, axis=1))[:, None]  # from bond_i's cell into bond_j's
+        crack = np.zeros((self.bond_count, 2))
+        np.add.at(crack, bond, normal)
+        outline = np.zeros((self.bond_count, 2))
+        half = 0.5 * np.stack([along[:, 1], -along[:, 0]], axis=1)
+        half *= -np.sign(np.sum(half * (pts[apex] - pts[lo]), axis=1))[:, None]  # away from the triangle
+        boundary = self.bond_is_boundary[bond]
+        outline[bond[boundary]] = half[boundary]
+        return crack, outline
+
     def stats(self) -> MeshStats:
         length = self.bond_length
         area = float(self.triangle_area.sum())

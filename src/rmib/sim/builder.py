@@ -191,13 +191,30 @@ def wind_drag(case: Case) -> tuple[tuple[float, float], float]:
     return tuple(case.wind.velocity), case.wind.air_density * case.wind.drag
 
 
-def start_velocity(case: Case) -> np.ndarray:
-    """The ice's horizontal velocity at the start [m/s]: ice.initial_velocity, 'free_drift' resolved."""
+def start_velocity(case: Case, mesh: SheetMesh, thickness: np.ndarray) -> np.ndarray:
+    """The ice's horizontal velocity at the start [m/s], (2,) or per particle (n, 2): ice.initial_velocity,
+    'free_drift' resolved floe by floe (each floe's outline form drag joins the balance; forces.form_drag)."""
     v = case.ice.initial_velocity
     if v != "free_drift":
         return np.asarray(v, float)
     wind, air_drag = wind_drag(case)
-    return free_drift_velocity(case.water.current, wind, case.water.density, case.water.skin_drag, air_drag)
+    water = case.water
+    drift = lambda outline=None, area=1.0, form=0.0: free_drift_velocity(  # noqa: E731
+        water.current, wind, water.density, water.skin_drag, air_drag, outline, area, form)
+    if water.form_drag <= 0.0:
+        return drift()
+    count, label = mesh.floe_labels()
+    _, outline = mesh.cell_faces()
+    edge = mesh.bond_is_boundary
+    bond_floe = label[mesh.bonds[:, 0]]
+    velocity = np.zeros((mesh.node_count, 2))
+    for floe in range(count):
+        mine = label == floe
+        h = float(thickness[mine].mean())
+        draft = min(case.ice.density / water.density, 1.0) * h  # the hydrostatic draft of a floating floe
+        faces = 2.0 * outline[edge & (bond_floe == floe)]  # both halves: each outline edge whole
+        velocity[mine] = drift(faces, float(mesh.particle_area[mine].sum()), 0.5 * water.density * water.form_drag * draft)
+    return velocity
 
 
 def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndarray:
@@ -335,10 +352,12 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
 
     contact_radius = mesh.contact_radius
     wind, air_drag = wind_drag(case)
-    v_start = start_velocity(case)
-    if ice.initial_velocity == "free_drift":
-        info["free_drift_velocity"] = [float(c) for c in v_start]
+    v_start = start_velocity(case, mesh, h_p)
+    if ice.initial_velocity == "free_drift":  # the area-weighted mean over the floes
+        mean = v_start if v_start.ndim == 1 else area @ v_start / area.sum()
+        info["free_drift_velocity"] = [float(c) for c in mean]
 
+    faces = neighbor_faces(mesh)
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
     v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
@@ -350,7 +369,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         particle_bend_k=f32(bend_k), particle_bend_c=f32(bend_c), particle_moment_scale=f32(moment_scale),
         neighbor_offsets=i32(mesh.neighbor_offsets), neighbor_index=i32(mesh.neighbor_index),
         neighbor_bond=i32(mesh.neighbor_bond), neighbor_rest=v3(X[mesh.neighbor_index] - X[_csr_rows(mesh)]),
-        ring_offsets=i32(mesh.ring_offsets),
+        neighbor_face=v3(faces["crack"]), neighbor_outline=v3(faces["outline"]),
+        particle_on_outline=i32(mesh.node_is_boundary), ring_offsets=i32(mesh.ring_offsets),
         ring_triangles=i32(mesh.ring_triangles), triangles=i32(mesh.triangles.reshape(-1)),
         bond_i=i32(bi), bond_j=i32(bj), bond_rest=v3(rest), bond_rest_length=f32(L0), bond_k=f32(k_b),
         bond_c=f32(c_b), bond_strength=f32(strength if strength is not None else np.zeros(0)),
@@ -365,8 +385,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         friction_ice_ice=case.contact.ice_ice_friction, gravity=case.run.gravity,
         viscous_damping=case.run.viscous_damping,
         water_enabled=water.enabled, water_density=water.density, water_level=water.level,
-        drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, heave_damping=heave_c,
-        current=tuple(water.current), wind=tuple(wind), air_drag=air_drag, initial_velocity=tuple(v_start),
+        drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, form_drag=water.form_drag, heave_damping=heave_c,
+        current=tuple(water.current), wind=tuple(wind), air_drag=air_drag, initial_velocity=v_start,
         particle_heave_c=f32(heave_c), info=info,
         particle_thickness=f32(h_p),
         particle_contact_radius=f32(contact_radius), contact_radius_max=float(contact_radius.max()) if n else 0.0,
@@ -382,6 +402,16 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     model.structures = build_structures(case, device, surfaces)
     info["structures"] = model.structures.host["facts"]
     return model
+
+
+def neighbor_faces(mesh: SheetMesh) -> dict:
+    """The cells' crack and outline face vectors per CSR entry, (2b, 3) each, z = 0 (SheetMesh.cell_faces):
+    a crack face points out of the entry's own particle, so bond_j's entry takes the bond's face negated."""
+    crack, outline = mesh.cell_faces()
+    rows, bond = _csr_rows(mesh), mesh.neighbor_bond
+    sign = np.where(mesh.bonds[bond, 0] == rows, 1.0, -1.0)[:, None]
+    pad = lambda a: np.concatenate([a, np.zeros((len(a), 1))], axis=1)  # noqa: E731
+    return {"crack": pad(sign * crack[bond]), "outline": pad(outline[bond])}
 
 
 def _csr_rows(mesh: SheetMesh) -> np.ndarray:

@@ -58,6 +58,12 @@ class Model:
     "Bond id per CSR entry, shape (2b,)."
     neighbor_rest: wp.array
     "Rest vector X_j - X_i of each CSR entry [m], shape (2b,) vec3 (contiguous for the normal kernel)."
+    neighbor_face: wp.array
+    "Face its failure exposes, of each CSR entry: cell-face length x normal out of particle i, reference frame [m], shape (2b,) vec3."
+    neighbor_outline: wp.array
+    "Outline half-face of each CSR entry (boundary bonds; zero inside): length x outward normal [m], shape (2b,) vec3."
+    particle_on_outline: wp.array
+    "1 where the particle lies on the mesh outline (it has outline faces from the start), shape (n,)."
     ring_offsets: wp.array
     "CSR offsets over each particle's LMN triangles (thesis normals), shape (n+1,)."
     ring_triangles: wp.array
@@ -122,14 +128,16 @@ class Model:
     water_level: float = 0.0
     drag_vertical: float = 1.0
     drag_skin: float = 0.0055
+    form_drag: float = 1.0
+    "Form-drag coefficient C_f of the exposed vertical faces [-] (forces.form_drag); 0 off."
     current: tuple = (0.0, 0.0)
     "Ocean current U_w [m/s] (x, y)."
     wind: tuple = (0.0, 0.0)
     "Wind velocity U_a [m/s] (x, y)."
     air_drag: float = 0.0
     "rho_a C_a of the wind's drag [kg/m^3]; 0 without wind."
-    initial_velocity: tuple = (0.0, 0.0)
-    "Horizontal velocity of the particles that are not held at the start [m/s] (ice.initial_velocity)."
+    initial_velocity: np.ndarray | tuple = (0.0, 0.0)
+    "Horizontal velocity of the particles that are not held at the start [m/s], (2,) or per particle (n, 2) (ice.initial_velocity; 'free_drift' floe by floe)."
     heave_damping: np.ndarray | None = None
     "Heave dashpot c_h per particle [N s/m] (host copy); the device copy is particle_heave_c."
     particle_heave_c: wp.array | None = None

@@ -57,6 +57,7 @@ def environment_integrate_kernel(
     clock: wp.array(dtype=wp.float64),
     particle_u: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
+    bond_state: wp.array(dtype=wp.int32),
     # Integrator:
     particle_inv_inertia: wp.array(dtype=float),
     particle_fix: wp.array(dtype=wp.int32),
@@ -71,7 +72,7 @@ def environment_integrate_kernel(
     """The environment force and the leapfrog in one pass over the particles (one launch, one read of
     u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
     i = wp.tid()
-    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v)
+    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active)
     particle_f[i] = f
     leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
              velocity_decay, particle_active, particle_u, particle_v)
@@ -83,7 +84,7 @@ def integrate_with_environment(model: Model, state: State, dt: float) -> None:
         return
     wp.launch(
         environment_integrate_kernel, dim=model.particle_count, device=model.device,
-        inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v,
+        inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
                 model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
                 math.exp(-model.viscous_damping * dt), state.particle_active],
         outputs=[state.particle_f],
