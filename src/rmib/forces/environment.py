@@ -79,6 +79,18 @@ class Environment:
 
 
 @wp.func
+def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, particle_u: wp.array(dtype=wp.vec3),
+                       bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32)):
+    """Form drag of particle i's exposed faces at height z and velocity v [N] (forces.form_drag); zero with
+    C_f = 0 or no water (pressure 0) and for a crushed-away particle."""
+    if env.faces.pressure <= 0.0 or particle_active[i] == 0:
+        return wp.vec3(0.0)
+    w = wp.vec3(v[0] - env.current[0], v[1] - env.current[1], 0.0)
+    depth = submerged_depth(z, env.thickness[i], env.water_level)
+    return form_drag_force(i, env.faces, w, depth, env.thickness[i], particle_u, bond_state)
+
+
+@wp.func
 def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64),
                       particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
                       bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32)):
@@ -91,10 +103,7 @@ def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64
         v = particle_v[i]
         f += water_force(z, v, m, env.area[i], env.heave_c[i], env.thickness[i],
                          env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w, env.current)
-        if env.faces.pressure > 0.0 and particle_active[i] != 0:
-            w = wp.vec3(v[0] - env.current[0], v[1] - env.current[1], 0.0)
-            depth = submerged_depth(z, env.thickness[i], env.water_level)
-            f += form_drag_force(i, env.faces, w, depth, env.thickness[i], particle_u, bond_state)
+        f += exposed_faces_drag(i, env, z, v, particle_u, bond_state, particle_active)
     if env.c_air > 0.0:
         f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, env.water_level,
                         env.wind, env.c_air)
@@ -185,12 +194,8 @@ def form_drag_kernel(env: Environment, particle_u: wp.array(dtype=wp.vec3), part
                      bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
                      particle_f: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    if env.water_enabled == 0 or env.faces.pressure <= 0.0 or particle_active[i] == 0:
-        return
-    v = particle_v[i]
-    w = wp.vec3(v[0] - env.current[0], v[1] - env.current[1], 0.0)
-    depth = submerged_depth(env.z0[i] + particle_u[i][2], env.thickness[i], env.water_level)
-    particle_f[i] = particle_f[i] + form_drag_force(i, env.faces, w, depth, env.thickness[i], particle_u, bond_state)
+    particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i], particle_u,
+                                                       bond_state, particle_active)
 
 
 def eval_form_drag(model: Model, state: State) -> None:

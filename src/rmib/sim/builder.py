@@ -199,22 +199,21 @@ def start_velocity(case: Case, mesh: SheetMesh, thickness: np.ndarray) -> np.nda
         return np.asarray(v, float)
     wind, air_drag = wind_drag(case)
     water = case.water
-    drift = lambda outline=None, area=1.0, form=0.0: free_drift_velocity(  # noqa: E731
-        water.current, wind, water.density, water.skin_drag, air_drag, outline, area, form)
     if water.form_drag <= 0.0:
-        return drift()
+        return free_drift_velocity(water.current, wind, water.density, water.skin_drag, air_drag)
     count, label = mesh.floe_labels()
+    area = np.bincount(label, mesh.particle_area, count)
+    mean_h = np.bincount(label, thickness, count) / np.bincount(label, minlength=count)
+    draft = min(case.ice.density / water.density, 1.0) * mean_h  # the hydrostatic draft of each floe
+    # Each floe's outline edges, whole (both halves), grouped by floe.
     _, outline = mesh.cell_faces()
-    edge = mesh.bond_is_boundary
-    bond_floe = label[mesh.bonds[:, 0]]
-    velocity = np.zeros((mesh.node_count, 2))
-    for floe in range(count):
-        mine = label == floe
-        h = float(thickness[mine].mean())
-        draft = min(case.ice.density / water.density, 1.0) * h  # the hydrostatic draft of a floating floe
-        faces = 2.0 * outline[edge & (bond_floe == floe)]  # both halves: each outline edge whole
-        velocity[mine] = drift(faces, float(mesh.particle_area[mine].sum()), 0.5 * water.density * water.form_drag * draft)
-    return velocity
+    edges = np.flatnonzero(mesh.bond_is_boundary)
+    edges = edges[np.argsort(label[mesh.bonds[edges, 0]], kind="stable")]
+    bounds = np.searchsorted(label[mesh.bonds[edges, 0]], np.arange(count + 1))
+    velocity = np.array([free_drift_velocity(water.current, wind, water.density, water.skin_drag, air_drag,
+                                             2.0 * outline[edges[bounds[k]:bounds[k + 1]]], area[k],
+                                             0.5 * water.density * water.form_drag * draft[k]) for k in range(count)])
+    return velocity[label]
 
 
 def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndarray:
