@@ -256,7 +256,12 @@ def test_cache_roundtrip_and_hit(lloyd, tmp_path, monkeypatch):
     monkeypatch.setattr(cal_mod, "_measure", boom)
     c2 = calibrate(lloyd, ICE, cache_dir=tmp_path)
     assert c2 == c1
+    np.testing.assert_array_equal(c2.stencil_weights, c1.stencil_weights)
     assert Calibration.from_dict(c1.as_dict()) == c1
+    # weights lost or torn: the entry is recomputed, not used without them
+    files[0].with_suffix(".weights.npy").write_bytes(b"torn")
+    with pytest.raises(AssertionError, match="cache miss"):
+        calibrate(lloyd, ICE, cache_dir=tmp_path)
     # another material is another key -> miss
     with pytest.raises(AssertionError, match="cache miss"):
         calibrate(lloyd, ICE3, cache_dir=tmp_path)
@@ -329,9 +334,102 @@ def test_free_edge_moment_scale_regular_edge(lattice):
 
 
 def test_flexural_factor_median_near_one(lloyd, raw_q30):
-    """The model's c_F (median stencil of the moment-virial stress) is ~1 on CDT meshes; its tail (p99,
-    max) is the weakest-link spread and is reported, not used."""
+    """Unweighted, the median stencil reads the plate stress (~1) and the tail (p99, max) is the
+    weakest-link spread of the stencils; the model's c_F is the median of the weighted reading, which
+    samples the stress at the bond angles (a regular lattice's 0.92, see the next tests)."""
     for mesh, hi in ((lloyd, 1.04), (raw_q30, 1.08)):
         c = _cal(mesh)
-        assert 0.96 <= c.flexural_factor_median <= hi
-        assert c.flexural_factor >= c.flexural_factor_p99 >= c.flexural_factor_median
+        assert 0.96 <= c.flexural_factor_median_unweighted <= hi
+        assert c.flexural_factor_unweighted >= c.flexural_factor_p99_unweighted >= c.flexural_factor_median_unweighted
+        assert 0.90 <= c.flexural_factor_median <= 0.99
+
+
+def _stencil_spread(c):
+    return c.flexural_factor / c.flexural_factor_median, c.flexural_factor_p99 / c.flexural_factor_median
+
+
+def test_stencil_weights_even_out_uniform_bending(lloyd, raw_q30):
+    """With the stencil weights every interior stencil reads the plate stress of the three bending specimens
+    they are fitted to: the worst bond over the median stencil (the first failure in a uniform bending field)
+    drops from 1.34 to 1.07 on the Lloyd mesh and from 1.54 to 1.13 on the raw CDT (measured); the weights
+    stay in their box and are 1 within a bond of the outline (the specimens clamp those two rings)."""
+    for mesh, (worst, p99), raw_worst in ((lloyd, (1.10, 1.05), 1.30), (raw_q30, (1.17, 1.10), 1.45)):
+        c = _cal(mesh)
+        spread, spread99 = _stencil_spread(c)
+        assert spread <= worst and spread99 <= p99
+        assert c.flexural_factor_unweighted / c.flexural_factor_median_unweighted >= raw_worst
+        alpha = c.stencil_weights
+        lo, hi = cal_mod.STENCIL_WEIGHT_BOUNDS
+        assert alpha.shape == mesh.neighbor_index.shape and alpha.min() >= lo and alpha.max() <= hi
+        owner = np.repeat(np.arange(len(mesh.points)), np.diff(mesh.neighbor_offsets))
+        near = cal_mod._graph_hops(mesh, mesh.node_is_boundary, 1) <= 1
+        assert (alpha[near[owner]] == 1.0).all() and (alpha[~near[owner]] != 1.0).mean() > 0.5
+        assert alpha.std() > 0.1 and 0.0 < c.stencil_weight_bound_fraction < 0.6
+
+
+def test_stencil_weights_are_one_on_a_regular_lattice(lattice):
+    """A regular lattice's interior stencils already read the plate stress exactly: nothing to weigh."""
+    c = _cal(lattice)
+    np.testing.assert_allclose(c.stencil_weights, 1.0, atol=3e-3)
+    assert c.flexural_factor == pytest.approx(c.flexural_factor_unweighted, abs=3e-3)
+
+
+def test_stencil_weights_hold_for_a_load_they_were_not_fitted_to(lloyd):
+    """Held out: a clamped strip of the Lloyd mesh loaded by q = D k^4 cos(k x) (lambda = 30 m), whose plate
+    solution is w = cos(k x): moment, shear force and load vary along x, none of which the uniform specimens
+    had. Near the crests (|cos kx| > 0.8) the most loaded bond of each window stencil over the local plate
+    stress 6 D k^2 |w| / h^2: max / median 1.27 unweighted, 1.15 weighted (measured; the lattice's own
+    solution deviates 3 % from cos(kx), part of what remains)."""
+    c = _cal(lloyd)
+    op = cal_mod._bending_operator(lloyd)
+    k_s = c.bending_factor * bending_stiffness(lloyd, ICE)
+    D, h = ICE.flexural_rigidity, ICE.thickness
+    bnd = lloyd.node_is_boundary
+    fixed = cal_mod._graph_hops(lloyd, bnd, 1) <= 1
+    x = lloyd.points[:, 0] - lloyd.points[:, 0].mean()
+    k = 2.0 * np.pi / 30.0
+    w_exact = 1e-3 * np.cos(k * x)
+    K = bending_stiffness_matrix(lloyd, k_s).tocsc()
+    free = ~fixed
+    z = w_exact.copy()
+    z[free] = spla.spsolve(K[free][:, free], D * k**4 * (w_exact * lloyd.particle_area)[free]
+                           - K[free][:, fixed] @ w_exact[fixed])
+    assert np.abs(z - w_exact)[free].max() < 0.05e-3
+    scale = cal_mod.free_edge_moment_scale(lloyd, k_s, ICE)
+    win = _interior_window(lloyd, 3.0)
+    crest = win & (np.abs(np.cos(k * x)) > 0.8)
+    plate = 6.0 * D * k**2 * np.abs(w_exact) / h**2  # |M_xx| > |M_yy| = nu |M_xx|
+
+    def spread(weights):
+        sigma = cal_mod.bending_stress(lloyd, op, k_s, op.B @ z, h, scale, weights)
+        node = np.zeros(len(x))
+        np.maximum.at(node, lloyd.bonds[:, 0], sigma)
+        np.maximum.at(node, lloyd.bonds[:, 1], sigma)
+        ratio = node[crest] / plate[crest]
+        return ratio.max() / np.median(ratio)
+
+    raw, weighted = spread(None), spread(c.stencil_weights[op.edge])
+    assert raw >= 1.22 and weighted <= 1.20 and weighted < raw - 0.07
+
+
+def test_box_least_squares_matches_scipy():
+    """The batched bounded least squares agrees with scipy.optimize.lsq_linear problem by problem (random
+    problems with 9 equations and 3-10 unknowns, padded, some of them rank-deficient)."""
+    from scipy.optimize import lsq_linear
+
+    rng = np.random.default_rng(7)
+    p, k, m = 300, 9, 10
+    A = rng.normal(size=(p, k, m))
+    sizes = rng.integers(3, m + 1, p)
+    for q in range(p):
+        A[q, :, sizes[q]:] = 0.0
+    b = rng.normal(size=(p, k)) * 3.0 + A.sum(axis=2)  # solutions near 1, some far outside the box
+    x, converged = cal_mod.box_least_squares(A, b, 0.5, 1.5)
+    assert converged.all()
+    for q in range(p):
+        cols = slice(0, sizes[q])
+        ref = lsq_linear(A[q][:, cols], b[q], bounds=(0.5, 1.5), tol=1e-12).x
+        cost = lambda v: np.sum((A[q][:, cols] @ v - b[q]) ** 2)  # noqa: E731
+        assert cost(x[q, cols]) <= cost(ref) * (1.0 + 1e-6) + 1e-12
+        assert (x[q, sizes[q]:] == 1.0).all()
+    assert x.min() >= 0.5 and x.max() <= 1.5

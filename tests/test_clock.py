@@ -39,7 +39,8 @@ SHEET_STEPS = 700
 # sphere_bow quick moved up to the ice edge: in contact (loads, crushing) within 2500 steps, Delaunay rebuilds.
 SPHERE = ["structure.center=[0.0,-5.15]", "run.duration=0.2"]
 SPHERE_STEPS = 2500
-NO_FORM_DRAG = {"water.form_drag": 0}  # the fingerprints' code had none
+# The fingerprints' code had no form drag on exposed faces and read the bending stress unweighted.
+CODE_BEFORE = {"water.form_drag": 0, "bond.stencil_weights": "false"}
 
 
 def make(name: str, extra: dict | None = None) -> Simulation:
@@ -75,7 +76,7 @@ def fingerprint(sim: Simulation) -> dict:
 
 
 def reference_run(name: str) -> Simulation:
-    sim = make(name, NO_FORM_DRAG)
+    sim = make(name, CODE_BEFORE)
     sim.step(SHEET_STEPS if name == "sheet" else SPHERE_STEPS)
     return sim
 
@@ -127,9 +128,10 @@ FINGERPRINT_WARP = ("1.19.", "1.20.")
 @pytest.mark.parametrize("graph", [False, True], ids=["plain", "graph"])
 def test_results_equal_code_before_clock(name, graph):
     """Bitwise equal to fingerprints written by the code before the device clock (commit 32078f4), which had
-    no form drag on the exposed faces (water.form_drag = 0 here; the other tests step with it)."""
+    no form drag on the exposed faces and no stencil weights (water.form_drag = 0, bond.stencil_weights = false
+    here; the other tests step with both)."""
     want = json.loads(REFERENCE.read_text())[name]
-    sim = make(name, NO_FORM_DRAG)
+    sim = make(name, CODE_BEFORE)
     if graph:
         with_graph(sim)
     sim.step(SHEET_STEPS if name == "sheet" else SPHERE_STEPS)

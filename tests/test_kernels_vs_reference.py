@@ -128,6 +128,16 @@ class Host:
         return F
 
 
+def random_stress_weights(h: Host, seed: int) -> np.ndarray:
+    """Replace the model's stencil weights (empty with bond.calibrate = false) by random ones in the fitted
+    box [0.5, 1.5]; returns them (CSR order: the mesh's CSR is the reference's, asserted)."""
+    offsets, index, _, _ = h.csr
+    assert np.array_equal(h.model.neighbor_offsets.numpy(), offsets) and np.array_equal(h.model.neighbor_index.numpy(), index)
+    alpha = np.random.default_rng(seed).uniform(0.5, 1.5, len(index)).astype(np.float32)
+    h.model.neighbor_stress_weight = wp.array(alpha, dtype=float, device=h.model.device)
+    return alpha.astype(np.float64)
+
+
 def bending_with_normals(h: Host, u, v, state, a, valid):
     """ref.bending_forces, but with the normals given (those of the state before this call's failures).
 
@@ -323,12 +333,14 @@ def test_bending_alone(device):
 VARIED = "ice.strength_variation={cv=0.3, correlation_length=2.0, seed=5}"
 
 
-@pytest.mark.parametrize("rotate, varied", [(False, False), (True, False), (False, True)],
-                         ids=["plain", "rotated", "varied_strength"])
-def test_failure(device, rotate, varied):
+@pytest.mark.parametrize("rotate, varied, weighted", [(False, False, False), (True, False, False),
+                                                     (False, True, False), (True, False, True)],
+                         ids=["plain", "rotated", "varied_strength", "stencil_weights"])
+def test_failure(device, rotate, varied, weighted):
     sim = make_sim(device, *([VARIED] if varied else []))
     h = Host(sim)
     ice, m = sim.case.ice, sim.model
+    alpha = random_stress_weights(h, 41) if weighted else None
     rng = np.random.default_rng(4)
     # uniform stretch at ~0.8 of the failure strain sigma_t / E = 5e-4, plus jitter and w; rotated:
     # a rigid tilt of 0.6 rad on top (the one-pass moment virial must not lose the bending stress)
@@ -349,7 +361,11 @@ def test_failure(device, rotate, varied):
     a, ok = h.ref_lmn(u, state0)
     # bending stress of the state before this call's failures (what the kernel used)
     S = ref.bending_stress(u, h.rest, h.bi, h.bj, state0, a, ok, *h.csr,
-                           m.particle_moment_scale.numpy().astype(np.float64), h.area)
+                           m.particle_moment_scale.numpy().astype(np.float64), h.area, stress_weight=alpha)
+    if weighted:  # the weights matter here
+        S1 = ref.bending_stress(u, h.rest, h.bi, h.bj, state0, a, ok, *h.csr,
+                                m.particle_moment_scale.numpy().astype(np.float64), h.area)
+        assert np.abs(S - S1).max() > 0.05 * np.abs(S).max()
     S_kernel = h.state.particle_stress.numpy().astype(np.float64)[:, SYM6_INDEX]  # (n, 3, 3)
     sign = np.where(np.einsum("nk,nk->n", a, h.state.particle_normal.numpy()) < 0, -1.0, 1.0)
     # Tilted, float32 positions carry ~1e-7 |d| of noise in w: a few Pa here, with the former two-pass
@@ -711,6 +727,7 @@ def test_curved_rest_shape(device, turn):
     pass fits the rest planes of the whole stencils."""
     sim = make_sim(device, *CURVED)
     h = Host(sim)
+    alpha = random_stress_weights(h, 33) if turn in ("tilted", "broken") else None  # both paths of the second pass
     offsets, index, bond, sign = h.csr
     assert np.array_equal(h.model.neighbor_offsets.numpy(), offsets) and np.array_equal(h.model.neighbor_index.numpy(), index)
     intact = np.zeros(h.nb, np.int64)
@@ -751,7 +768,8 @@ def test_curved_rest_shape(device, turn):
     np.testing.assert_array_equal(s_kernel[ok], ref.orientation_sign(a, up)[ok])
     assert (s_kernel[ok] == -1).all() if turn == "flipped" else (s_kernel[ok] == 1).all()
     S = ref.bending_stress(u, h.rest, h.bi, h.bj, state, a, ok, *h.csr,
-                           h.model.particle_moment_scale.numpy().astype(np.float64), h.area, rest_w=w0, up=up)
+                           h.model.particle_moment_scale.numpy().astype(np.float64), h.area, rest_w=w0, up=up,
+                           stress_weight=alpha)
     S_kernel = h.state.particle_stress.numpy().astype(np.float64)[:, SYM6_INDEX]
     same = np.where(np.einsum("nk,nk->n", a, h.state.particle_normal.numpy()) < 0, -1.0, 1.0)
     assert_forces_close((same[:, None, None] * S_kernel).reshape(h.n, 9), S.reshape(h.n, 9),

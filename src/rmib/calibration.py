@@ -12,8 +12,9 @@ unstressed reference sheet:
 
 `calibrate` imposes affine in-plane fields and quadratic out-of-plane fields on the boundary, solves
 the interior equilibrium (scipy.sparse direct solves), measures the homogenised membrane stiffness and
-bending rigidity in an interior window and returns the correction factors c_E, c_B and the strain
-concentration factors c_T, c_F used by the failure criterion. Results are cached on disk.
+bending rigidity in an interior window and returns the correction factors c_E, c_B, the strain
+concentration factors c_T, c_F used by the failure criterion and the stencil weights of the bending-stress
+reading (`stencil_weights`). Results are cached on disk.
 
 SI units throughout: lengths [m], E [Pa], D [N m], k [N/m], membrane stress [N/m].
 """
@@ -21,10 +22,10 @@ SI units throughout: lengths [m], E [Pa], D [N m], k [N/m], membrane stress [N/m
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
-import tempfile
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 # Bump whenever the method or its numbers change, so old cache entries are ignored.
-CALIBRATION_VERSION = "4"  # 3: c_F of the smoothed moment-virial bending stress (median stencil)
+CALIBRATION_VERSION = "5"  # 5: stencil weights of the bending-stress reading; c_F measured with them
 
 # Interior window: nodes at least WINDOW_MARGIN mean bond lengths from the nearest boundary node.
 WINDOW_MARGIN = 3.0
@@ -44,6 +45,16 @@ COLLINEAR_TOL = 1e-6
 # meshes); far larger values (up to 90) come from corner stencils, where the one-edge bending mode does not
 # apply: with both edges free the plate moment at a corner is smaller, not larger, than along an edge.
 MAX_EDGE_MOMENT_SCALE = 1.5
+# Box of the stencil weights (docs/model.md): wide enough to take out most of the stencil-to-stencil
+# scatter (max/median reading 1.34 -> 1.06 on a Lloyd mesh; [0.7, 1.3]: 1.11, [0.33, 3]: 1.05), narrow
+# enough that a stencil left with a few of its bonds still reads a positive, near-raw sum.
+STENCIL_WEIGHT_BOUNDS = (0.5, 1.5)
+# Stencil weights are fitted for particles at least this many bonds from the outline. The specimens clamp
+# the outline and its first ring, whose stencils see the imposed field rather than the relaxed lattice, and
+# in a run those stencils sit at a free edge, where the specimens' uniform field does not hold: weighted
+# there, a 2 m cantilever strip at 0.5 m read up to 1.39 x the beam stress in its span (unweighted 1.19,
+# and the crack left the root).
+FIT_HOPS = 2
 
 
 @dataclass(frozen=True)
@@ -75,6 +86,11 @@ class Calibration:
     re-measured with c_E and c_B applied (a check: they must equal the targets).
     tensile/flexural_factor_p99: the 99th percentile instead of the maximum.
     flexural_factor_median: median over window particles of their most loaded bond's ratio (the model's c_F).
+    The three flexural factors are measured with the stencil weights; *_unweighted: the same without them
+    (the reading of `bond.stencil_weights = false`).
+    stencil_weight_bound_fraction: share of the fitted weights that sit on a bound of STENCIL_WEIGHT_BOUNDS.
+    stencil_weights: per CSR neighbour entry of the mesh (mesh.neighbor_index order) [-]; 1 where not fitted
+    (particles within a bond of the outline, free hinges). Not part of as_dict (an array per mesh, cached beside the JSON).
     bending_poisson_ratio_raw: "bending Poisson ratio" of the lattice from a two-parameter fit (1/3 ideal).
     D_measured is the mean of the three single-mode fits (z = x^2/2, y^2/2, xy) with nu fixed at the
     target nu.
@@ -96,9 +112,14 @@ class Calibration:
     bending_poisson_ratio_raw: float = float("nan")
     window_node_count: int = 0
     mean_bond_length: float = float("nan")
+    flexural_factor_unweighted: float = float("nan")
+    flexural_factor_p99_unweighted: float = float("nan")
+    flexural_factor_median_unweighted: float = float("nan")
+    stencil_weight_bound_fraction: float = float("nan")
+    stencil_weights: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "stencil_weights"}
 
     @classmethod
     def from_dict(cls, data: dict) -> "Calibration":
@@ -176,6 +197,7 @@ class _BendingOperator:
     neighbor: np.ndarray  # (e,) node j
     length: np.ndarray  # (e,) L0_ij [m]
     active: np.ndarray  # (n,) node has a bending spring
+    edge: np.ndarray  # (e,) the half-edge's entry in the mesh's CSR neighbour arrays
 
 
 def _bending_operator(mesh) -> _BendingOperator:
@@ -227,7 +249,7 @@ def _bending_operator(mesh) -> _BendingOperator:
     data = np.concatenate([pair_val, centre_val])
     B = sp.csr_matrix((data, (rows, cols)), shape=(len(e_idx), n))
     length = np.hypot(re[:, 0], re[:, 1])
-    return _BendingOperator(B=B, owner=own, neighbor=nbr[e_idx], length=length, active=active)
+    return _BendingOperator(B=B, owner=own, neighbor=nbr[e_idx], length=length, active=active, edge=e_idx)
 
 
 def free_edge_moment_scale(mesh, k_s: np.ndarray, material: Material) -> np.ndarray:
@@ -461,13 +483,16 @@ def _fit_rigidity(Kc, W, nu_target) -> tuple[float, float]:
 
 
 def bending_stress(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, h: float,
-                   scale: np.ndarray | None = None) -> np.ndarray:
+                   scale: np.ndarray | None = None, weights: np.ndarray | None = None) -> np.ndarray:
     """Failure measure of the model (docs/model.md), linearised: per bond sigma_b = max over its ends of
     |e^T S e| [Pa]. w: half-edge deviations (e,) or (e, c) [m]; returns (b,) or (b, c).
 
-    V_i = (3 s_i k_s,i / h^2) sum_j w_ij r_ij r_ij^T (moment virial, Voigt xx, xy, yy; s_i: `scale`,
-    default 1) and S_i = (V_i + sum_j V_j) / (A_i + sum_j A_j) over i and its bonded neighbours."""
+    V_i = (3 s_i k_s,i / h^2) sum_j alpha_ij w_ij r_ij r_ij^T (moment virial, Voigt xx, xy, yy; s_i: `scale`,
+    alpha: `weights` per half-edge of op, both default 1) and S_i = (V_i + sum_j V_j) / (A_i + sum_j A_j)
+    over i and its bonded neighbours."""
     w2 = w.reshape(len(op.owner), -1)
+    if weights is not None:
+        w2 = w2 * np.asarray(weights, dtype=np.float64)[:, None]
     pts = np.asarray(mesh.points, dtype=np.float64)
     n = len(pts)
     r = pts[op.neighbor] - pts[op.owner]
@@ -493,6 +518,109 @@ def bending_stress(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, h
     return out.reshape(-1) if w.ndim == 1 else out
 
 
+def _plate_stress_voigt(Kc: np.ndarray, material: Material) -> np.ndarray:
+    """Outer-fibre plate stress 6 M / h^2 (Voigt xx, xy, yy; columns = cases) of the curvatures Kc (3, c)."""
+    D, nu, h = material.flexural_rigidity, material.poisson_ratio, material.thickness
+    kxx, kyy, kxy = Kc[0], Kc[1], 0.5 * Kc[2]
+    return 6.0 * D / h**2 * np.stack([(1.0 - nu) * kxx + nu * (kxx + kyy), (1.0 - nu) * kxy,
+                                      (1.0 - nu) * kyy + nu * (kxx + kyy)])
+
+
+def box_least_squares(A: np.ndarray, b: np.ndarray, lo: float, hi: float, iterations: int = 200):
+    """Many small bounded least-squares problems at once: x_p = argmin |A_p x - b_p|, lo <= x <= hi.
+
+    A (p, k, m), b (p, k); a column of zeros is a padding variable (returned as 1). The Lawson-Hanson
+    active-set method with a feasible line search, batched: scipy.optimize.lsq_linear solves one problem
+    per call (~1 ms), too slow for a mesh's particles (a million on the GPU's sheets). A ridge of 1e-8 of the
+    mean diagonal pulls the free variables of rank-deficient problems (more neighbours than equations)
+    toward 1. Returns x (p, m) and whether each problem converged (p,)."""
+    p, _, m = A.shape
+    real = np.any(A != 0.0, axis=1)
+    N = np.einsum("pka,pkb->pab", A, A)
+    ridge = 1e-8 * np.einsum("paa->p", N) / m
+    N = N + ridge[:, None, None] * np.eye(m)
+    rhs = np.einsum("pka,pk->pa", A, b) + ridge[:, None]
+    eye = np.broadcast_to(np.eye(m), N.shape)
+    rows = np.arange(p)
+    x = np.ones((p, m))
+    at_lo = np.zeros((p, m), bool)
+    at_hi = np.zeros((p, m), bool)
+    done = ~real.any(axis=1)
+    for _ in range(iterations):
+        if done.all():
+            break
+        fixed = ~real | at_lo | at_hi
+        # Free variables solve the normal equations with the fixed ones at their values.
+        M = np.where(fixed[:, :, None] | fixed[:, None, :], eye, N)
+        r = np.where(fixed, x, rhs - np.einsum("pab,pb->pa", N * fixed[:, None, :], x * fixed))
+        z = np.linalg.solve(M, r[..., None])[..., 0]
+        low, high = ~fixed & (z < lo), ~fixed & (z > hi)
+        feasible = ~(low | high).any(axis=1)
+        # Infeasible: step from x toward z up to the first bound and fix the variables that reach it.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(low, (lo - x) / (z - x), np.where(high, (hi - x) / (z - x), np.inf))
+        step = np.where(feasible, 1.0, np.clip(t.min(axis=1), 0.0, 1.0))
+        hit = (low | high) & (t <= step[:, None] + 1e-12)
+        xn = np.where(hit & low, lo, np.where(hit & high, hi, x + step[:, None] * (z - x)))
+        # Feasible: free the bound variable whose gradient pulls it inward hardest (KKT), or stop.
+        g = np.einsum("pab,pb->pa", N, xn) - rhs
+        pull = np.where(at_lo, -g, 0.0) + np.where(at_hi, g, 0.0)
+        k = np.argmax(pull, axis=1)
+        release = feasible & (pull[rows, k] > 1e-12 * np.einsum("paa->p", N))
+        live = ~done
+        x[live] = xn[live]
+        at_lo[live] |= (hit & low)[live]
+        at_hi[live] |= (hit & high)[live]
+        free_now = live & release
+        at_lo[rows[free_now], k[free_now]] = False
+        at_hi[rows[free_now], k[free_now]] = False
+        done |= live & feasible & ~release
+    return np.where(real, x, 1.0), done
+
+
+def stencil_weights(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, Kc: np.ndarray,
+                    material: Material, bounds: tuple[float, float] = STENCIL_WEIGHT_BOUNDS) -> np.ndarray:
+    """Per-neighbour weights alpha_ij of the moment virial that make each stencil read the plate stress in
+    uniform bending: per interior particle, alpha in `bounds` minimises
+    sum over the three cases of |V_i(alpha) - A_i 6 M(kappa)/h^2|^2 (Voigt, shear counted twice).
+
+    w (e, 3): the relaxed half-edge deviations of the three quadratic specimens (`_measure_bending`, c_B
+    applied), Kc (3, 3) their window curvatures. A particle's own reading scatters from stencil to stencil
+    (1.34 x the median at the worst on a Lloyd mesh): one stencil sees the uniform curvature through its own
+    few neighbours. Particles within FIT_HOPS - 1 bonds of the outline (boundary ones: s_i,
+    `free_edge_moment_scale`) and free hinges keep 1.
+    Returns (len(mesh.neighbor_index),) in the mesh's CSR order."""
+    n = len(mesh.points)
+    area = np.asarray(mesh.particle_area, dtype=np.float64)
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    r = pts[op.neighbor] - pts[op.owner]
+    rr = np.stack([r[:, 0] ** 2, r[:, 0] * r[:, 1], r[:, 1] ** 2], axis=1)
+    shear_twice = np.sqrt([1.0, 2.0, 1.0])
+    # G[e]: half-edge e's contribution to its owner's 9 fitted numbers at weight 1.
+    G = (3.0 * np.asarray(k_s, np.float64)[op.owner] / material.thickness**2)[:, None, None] * rr[:, :, None] * w[:, None, :]
+    G = (G * shear_twice[None, :, None]).reshape(len(op.owner), -1)
+    target = area[:, None, None] * _plate_stress_voigt(Kc, material)[None]
+    target = (target * shear_twice[None, :, None]).reshape(n, -1)
+
+    fit = op.active & (_graph_hops(mesh, np.asarray(mesh.node_is_boundary, dtype=bool), FIT_HOPS) >= FIT_HOPS)
+    sel = fit[op.owner]
+    owner = op.owner[sel]
+    particles, first = np.unique(owner, return_index=True)
+    slot = np.arange(len(owner)) - np.repeat(first, np.diff(np.append(first, len(owner))))
+    A = np.zeros((len(particles), G.shape[1], int(slot.max()) + 1 if len(owner) else 1))
+    row = np.searchsorted(particles, owner)
+    A[row, :, slot] = G[sel]
+    x, converged = box_least_squares(A, target[particles], *bounds)
+    if not converged.all():  # not seen; scipy's solver settles the few that the batch did not
+        from scipy.optimize import lsq_linear
+        for q in np.flatnonzero(~converged):
+            cols = np.any(A[q] != 0.0, axis=0)
+            x[q, cols] = lsq_linear(A[q][:, cols], target[particles[q]], bounds=bounds).x
+    weights = np.ones(len(mesh.neighbor_index))
+    weights[op.edge[sel]] = x[row, slot]
+    return weights
+
+
 def _flexural_concentration(mesh, Kc, sigma_b, win, material: Material) -> tuple[float, float, float]:
     """Max / p99 of the bond bending stress over the plate's outer-fibre principal stress 6 |M|_max / h^2,
     M = D [(1 - nu) kappa + nu tr(kappa) I], for the two cylindrical cases (window bonds), and the median
@@ -515,8 +643,9 @@ def _flexural_concentration(mesh, Kc, sigma_b, win, material: Material) -> tuple
     return worst, p99, float(np.mean(medians))
 
 
-def _measure(mesh, material: Material, c_e: float, c_b: float, reuse=None):
-    """One full measurement with factors c_E, c_B; returns a dict of raw numbers.
+def _measure(mesh, material: Material, c_e: float, c_b: float, reuse=None, with_weights: bool = False):
+    """One full measurement with factors c_E, c_B; returns a dict of raw numbers (with_weights: also the
+    stencil weights and the flexural factors read with them).
 
     reuse: the dict of a measurement with c_E = c_B = 1 on the same mesh. Its bending operator
     and LU factors are reused (a matrix scaled by c has the factor scaled by c), which halves the
@@ -543,10 +672,20 @@ def _measure(mesh, material: Material, c_e: float, c_b: float, reuse=None):
     k_s = c_b * bending_stiffness(mesh, material)
     Kc, W, w, f_bend = _measure_bending(mesh, op, k_s, win, centre, f_bend)
     d, nu_b = _fit_rigidity(Kc, W, material.poisson_ratio)
-    sigma_b = bending_stress(mesh, op, k_s, w, h, free_edge_moment_scale(mesh, k_s, material))
+    edge_scale = free_edge_moment_scale(mesh, k_s, material)
+    sigma_b = bending_stress(mesh, op, k_s, w, h, edge_scale)
     c_f, c_f99, c_f50 = _flexural_concentration(mesh, Kc, sigma_b, win, material)
-    return dict(E=eh / h, nu=nu, D=d, nu_b=nu_b, c_T=c_t, c_T99=c_t99, c_F=c_f, c_F99=c_f99, c_F50=c_f50,
-                window=int(win.sum()), l_mean=l_mean, op=op, factor_inplane=f_in, factor_bending=f_bend)
+    out = dict(E=eh / h, nu=nu, D=d, nu_b=nu_b, c_T=c_t, c_T99=c_t99, c_F=c_f, c_F99=c_f99, c_F50=c_f50,
+               window=int(win.sum()), l_mean=l_mean, op=op, factor_inplane=f_in, factor_bending=f_bend)
+    if with_weights:  # the stencil weights and the reading with them
+        weights = stencil_weights(mesh, op, k_s, w, Kc, material)
+        sigma_w = bending_stress(mesh, op, k_s, w, h, edge_scale, weights[op.edge])
+        out["c_Fw"], out["c_Fw99"], out["c_Fw50"] = _flexural_concentration(mesh, Kc, sigma_w, win, material)
+        fitted = weights[op.edge] != 1.0
+        on_bound = np.isin(weights[op.edge[fitted]], STENCIL_WEIGHT_BOUNDS)
+        out["weights"] = weights
+        out["weight_bound_fraction"] = float(on_bound.mean()) if on_bound.size else 0.0
+    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -571,56 +710,60 @@ def calibration_key(mesh, material: Material) -> str:
     return h.hexdigest()
 
 
-def _read_cache(path: Path) -> Calibration | None:
+def _weights_path(path: Path) -> Path:
+    return path.with_suffix(".weights.npy")
+
+
+def _read_cache(path: Path, mesh) -> Calibration | None:
     try:
         data = json.loads(path.read_text())
         if data.get("version") != CALIBRATION_VERSION:
             return None
-        return Calibration.from_dict(data["calibration"])
+        weights = np.load(_weights_path(path), allow_pickle=False)
+        if weights.shape != (len(mesh.neighbor_index),):
+            return None
+        return replace(Calibration.from_dict(data["calibration"]), stencil_weights=weights)
     except (OSError, ValueError, KeyError, TypeError):
         return None  # missing or corrupt entry: recompute
 
 
 def _write_cache(path: Path, cal: Calibration) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = json.dumps({"version": CALIBRATION_VERSION, "calibration": cal.as_dict()}, indent=1)
-    # Temp file in the same directory + os.replace: readers never see a half-written file.
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from .io.atomic import write_bytes_atomic, write_text_atomic
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(cal.stencil_weights, dtype=np.float64), allow_pickle=False)
+    # Each file is replaced atomically; the weights go first, so a JSON entry always has its weights.
+    write_bytes_atomic(_weights_path(path), buf.getvalue())
+    write_text_atomic(path, json.dumps({"version": CALIBRATION_VERSION, "calibration": cal.as_dict()},
+                                       indent=1))
 
 
 def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) -> Calibration:
-    """Calibrate c_E, c_B, c_T, c_F for `mesh` (any outline) and `material`.
+    """Calibrate c_E, c_B, c_T, c_F and the stencil weights for `mesh` (any outline) and `material`.
 
     Measures E, nu (affine boundary strains, interior virial stress) and D (quadratic boundary
     deflections, interior LMN energy) with the factors at 1, sets c_E = E/E_raw, c_B = D/D_raw, and
-    re-measures with the factors applied. cache_dir: JSON cache folder (default $RMIB_CACHE_DIR or
-    ~/.cache/rmib/calibration); use_cache=False skips reading and writing it.
+    re-measures with the factors applied; the stencil weights are fitted to that re-measurement's bending
+    specimens. cache_dir: cache folder (default $RMIB_CACHE_DIR or ~/.cache/rmib/calibration; a JSON file
+    and the weights' .npy per mesh); use_cache=False skips reading and writing it.
     """
     path = None
     if use_cache:
         folder = Path(cache_dir) if cache_dir is not None else _default_cache_dir()
         path = folder / f"{calibration_key(mesh, material)}.json"
-        cached = _read_cache(path)
+        cached = _read_cache(path, mesh)
         if cached is not None:
             return cached
 
     raw = _measure(mesh, material, 1.0, 1.0)
     c_e = material.youngs_modulus / raw["E"]
     c_b = material.flexural_rigidity / raw["D"]
-    fixed = _measure(mesh, material, c_e, c_b, reuse=raw)
+    fixed = _measure(mesh, material, c_e, c_b, reuse=raw, with_weights=True)
     cal = Calibration(
         stiffness_factor=float(c_e),
         bending_factor=float(c_b),
         tensile_factor=raw["c_T"],
-        flexural_factor=fixed["c_F"],
+        flexural_factor=fixed["c_Fw"],
         youngs_modulus_raw=raw["E"],
         poisson_ratio_raw=raw["nu"],
         flexural_rigidity_raw=raw["D"],
@@ -628,11 +771,16 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
         poisson_ratio=fixed["nu"],
         flexural_rigidity=fixed["D"],
         tensile_factor_p99=raw["c_T99"],
-        flexural_factor_p99=fixed["c_F99"],
-        flexural_factor_median=fixed["c_F50"],
+        flexural_factor_p99=fixed["c_Fw99"],
+        flexural_factor_median=fixed["c_Fw50"],
         bending_poisson_ratio_raw=raw["nu_b"],
         window_node_count=raw["window"],
         mean_bond_length=raw["l_mean"],
+        flexural_factor_unweighted=fixed["c_F"],
+        flexural_factor_p99_unweighted=fixed["c_F99"],
+        flexural_factor_median_unweighted=fixed["c_F50"],
+        stencil_weight_bound_fraction=fixed["weight_bound_fraction"],
+        stencil_weights=fixed["weights"],
     )
     if path is not None:
         _write_cache(path, cal)

@@ -234,6 +234,8 @@ class Bond(_Section):
     "Bending dashpot damping ratio zeta_s [-]. Off by default: it acts on (v_j - v_i).a_i, which also damps rigid rotation."
     calibrate: bool = True
     "Compute the calibration factors on the actual mesh (cached). False: all factors 1."
+    stencil_weights: bool = True
+    "Weigh each particle's neighbours in its bending-stress reading so that every stencil reads the plate stress in uniform bending (fitted in the calibration; docs/model.md). False: the unweighted moment virial (the reading up to commit f85a459), whose stencils scatter (the worst reads 1.3-1.6 x the median in a uniform field)."
     stiffness_factor: Positive | None = None
     "Override c_E (in-plane stiffness factor) [-]."
     bending_factor: Positive | None = None

@@ -453,13 +453,13 @@ def free_edge_moment_scale(points, rest_vec, bond_is_boundary, node_is_boundary,
 
 
 def bending_stress(u, rest_vec, bond_i, bond_j, state, a, valid, nbr_offsets, nbr_index, nbr_bond, nbr_sign,
-                   moment_scale, area, rest_w=None, up=None) -> np.ndarray:
+                   moment_scale, area, rest_w=None, up=None, stress_weight=None) -> np.ndarray:
     """Outer-fibre bending stress tensor per particle [Pa], shape (n, 3, 3).
 
     a, valid: LMN normals (``lmn_normals``; any sign). moment_scale_i = 3 s_i k_s,i / h^2 [N/m^3].
-        V_i = moment_scale_i sum_j (w_ij - o_i w0_ij) p_ij p_ij^T,  w_ij = d_ij . a_i,  p_ij = d_ij - w_ij a_i
+        V_i = moment_scale_i sum_j alpha_ij (w_ij - o_i w0_ij) p_ij p_ij^T,  w_ij = d_ij . a_i,  p_ij = d_ij - w_ij a_i
               (intact neighbours j; V_i = 0 if i has no valid normal; w0, o_i = orientation_sign(a, up):
-              as in ``bending_forces``)
+              as in ``bending_forces``; alpha: stress_weight per CSR entry, default 1)
         S_i = (V_i + sum_j sgn(a_i . a_j) V_j) / (A_i + sum_j A_j)   (j: intact neighbours of i;
               V_i flips sign with a_i, so S_i is defined up to the sign of a_i; |e^T S e| is not)
     """
@@ -469,6 +469,7 @@ def bending_stress(u, rest_vec, bond_i, bond_j, state, a, valid, nbr_offsets, nb
     n = u.shape[0]
     moment_scale, area = _per(moment_scale, n), _per(area, n)
     w0 = np.zeros(len(nbr_bond)) if rest_w is None else _f64(rest_w)
+    alpha = np.ones(len(nbr_bond)) if stress_weight is None or len(stress_weight) == 0 else _f64(stress_weight)
     o = orientation_sign(a, up)
     V = np.zeros((n, 3, 3))
     for i in range(n):
@@ -480,7 +481,7 @@ def bending_stress(u, rest_vec, bond_i, bond_j, state, a, valid, nbr_offsets, nb
             d = _d_entry(u, rest_vec, bond_i, bond_j, nbr_bond, nbr_sign, e)
             w = np.dot(d, a[i])
             p = d - w * a[i]
-            V[i] += moment_scale[i] * (w - o[i] * w0[e]) * np.outer(p, p)
+            V[i] += moment_scale[i] * alpha[e] * (w - o[i] * w0[e]) * np.outer(p, p)
     S = np.zeros((n, 3, 3))
     for i in range(n):
         tot, A = V[i].copy(), area[i]

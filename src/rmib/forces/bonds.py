@@ -174,6 +174,7 @@ def lmn_normal_kernel(
     neighbor_offsets: wp.array(dtype=wp.int32),
     neighbor_index: wp.array(dtype=wp.int32),
     neighbor_bond: wp.array(dtype=wp.int32),
+    neighbor_stress_weight: wp.array(dtype=float),
     particle_moment_scale: wp.array(dtype=float),
     compute_moment: int,
     # State in:
@@ -190,8 +191,8 @@ def lmn_normal_kernel(
     opening: StepOpening,
 ):
     """Least-squares tangent-plane normal through x_i over intact bonded neighbours and (compute_moment)
-    the moment virial V_i = (3 k_s,i / h^2) sum_j (w_ij - o_i w0_ij) p_ij p_ij^T, p_ij = d_ij - w_ij a_i
-    [N m = Pa m^2]; w0 = 0 on a flat sheet.
+    the moment virial V_i = (3 k_s,i / h^2) sum_j alpha_ij (w_ij - o_i w0_ij) p_ij p_ij^T, p_ij = d_ij - w_ij a_i
+    [N m = Pa m^2]; w0 = 0 on a flat sheet, alpha the stencil weights (empty: 1).
 
     One pass over the neighbours: second moments for the normal, third moments for the virial. As the
     step's first launch it also opens the step (solvers.opening). A curved rest shape measures w against
@@ -204,6 +205,7 @@ def lmn_normal_kernel(
     open_step(i, opening)
     u_i = particle_u[i]
     curved = rest_normal.shape[0] > 0
+    weighted = neighbor_stress_weight.shape[0] > 0
     # Second moments sum d d^T (symmetric) and third moments sum d (x) d (x) d, as scalars: the
     # CPU compiler keeps them in registers.
     cxx = float(0.0)
@@ -230,9 +232,12 @@ def lmn_normal_kernel(
             cyz += yz
             czz += zz
             if compute_moment != 0:
-                t += vec10(
+                m = vec10(
                     xx * d[0], xx * d[1], xx * d[2], xy * d[1], xy * d[2], xz * d[2], yy * d[1], yy * d[2],
                     yz * d[2], zz * d[2])
+                if weighted:
+                    m = neighbor_stress_weight[e] * m
+                t += m
             count += 1
     previous = normal_out[i]
     # A free hinge gets a zero normal: its w and bending forces then vanish without a flag read per bond.
@@ -267,7 +272,10 @@ def lmn_normal_kernel(
                             R = neighbor_rest[e]
                             d = bond_vector(R, u_i, particle_u[neighbor_index[e]])
                             p = d - wp.dot(d, a) * a
-                            V -= (s * wp.dot(R, a0)) * sym6(p[0] * p[0], p[0] * p[1], p[0] * p[2], p[1] * p[1],
+                            weight = float(1.0)
+                            if weighted:
+                                weight = neighbor_stress_weight[e]
+                            V -= (weight * s * wp.dot(R, a0)) * sym6(p[0] * p[0], p[0] * p[1], p[0] * p[2], p[1] * p[1],
                                                             p[1] * p[2], p[2] * p[2])
                 moment_out[i] = particle_moment_scale[i] * V
                 return
@@ -539,7 +547,7 @@ def eval_lmn_normals(model: Model, state: State, opening: StepOpening | None = N
     wp.launch(
         lmn_normal_kernel, dim=model.particle_count, device=model.device,
         inputs=[model.neighbor_rest, model.neighbor_offsets, model.neighbor_index, model.neighbor_bond,
-                model.particle_moment_scale, int(model.breakable), state.particle_u, state.bond_state,
+                model.neighbor_stress_weight, model.particle_moment_scale, int(model.breakable), state.particle_u, state.bond_state,
                 state.particle_normal_sign, state.particle_rest_normal, state.particle_stencil_count],
         outputs=[state.particle_normal, state.particle_normal_ok, state.particle_moment,
                  opening if opening is not None else no_opening()],

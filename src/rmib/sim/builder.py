@@ -289,6 +289,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     if ice.thickness_variation is not None and ice.thickness_variation.cv > 0.0:
         info["thickness_variation"] = thickness_summary(ice.thickness_variation, h_p, area, case.mesh.seed)
     factors = {"stiffness_factor": 1.0, "bending_factor": 1.0, "tensile_factor": 1.0, "flexural_factor": 1.0}
+    stress_weight = np.zeros(0)  # empty: the kernel weighs every neighbour 1
     if not thesis and bond.calibrate:
         cal = calibrate(mesh, material)
         info["calibration"] = cal.as_dict()
@@ -298,6 +299,10 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         # that spans a few stencils, whose stress the typical stencil reads (docs/model.md). Tension keeps
         # the maximum: a uniform tensile field fails at its weakest bond (T4).
         factors["flexural_factor"] = cal.flexural_factor_median
+        if bond.stencil_weights:
+            stress_weight = cal.stencil_weights
+        else:  # the unweighted reading's own median stencil
+            factors["flexural_factor"] = cal.flexural_factor_median_unweighted
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)
@@ -379,6 +384,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         particle_bend_k=f32(bend_k), particle_bend_c=f32(bend_c), particle_moment_scale=f32(moment_scale),
         neighbor_offsets=i32(mesh.neighbor_offsets), neighbor_index=i32(mesh.neighbor_index),
         neighbor_bond=i32(mesh.neighbor_bond), neighbor_rest=v3(X[mesh.neighbor_index] - X[_csr_rows(mesh)]),
+        neighbor_stress_weight=f32(stress_weight),
         neighbor_face=v3(faces["crack"]), neighbor_outline=v3(faces["outline"]),
         particle_on_outline=i32(mesh.node_is_boundary), ring_offsets=i32(mesh.ring_offsets),
         ring_triangles=i32(mesh.ring_triangles), triangles=i32(mesh.triangles.reshape(-1)),

@@ -58,6 +58,8 @@ class Model:
     "Bond id per CSR entry, shape (2b,)."
     neighbor_rest: wp.array
     "Rest vector X_j - X_i of each CSR entry [m], shape (2b,) vec3 (contiguous for the normal kernel)."
+    neighbor_stress_weight: wp.array
+    "Weight alpha_ij of each CSR entry in particle i's moment virial (calibration.stencil_weights) [-], shape (2b,); empty: all 1 (bond.stencil_weights = false, uncalibrated or thesis runs)."
     neighbor_face: wp.array
     "Face its failure exposes, of each CSR entry: cell-face length x normal out of particle i, reference frame [m], shape (2b,) vec3."
     neighbor_outline: wp.array
