@@ -7,6 +7,7 @@ q30 CDT with 30 Lloyd iterations and the raw q30 CDT. E = 1 GPa, h = 0.3 m.
 from __future__ import annotations
 
 import json
+import types
 
 import numpy as np
 import pytest
@@ -410,6 +411,51 @@ def test_stencil_weights_hold_for_a_load_they_were_not_fitted_to(lloyd):
 
     raw, weighted = spread(None), spread(c.stencil_weights[op.edge])
     assert raw >= 1.22 and weighted <= 1.20 and weighted < raw - 0.07
+
+
+def test_stencil_weights_at_a_crack():
+    """A stencil split by a crack keeps the weights of its whole stencil. Held out: a 12 m zig-zag crack (the
+    bonds crossing x = 0.1 m, |y| < 6 m) through a 30 x 20 m Lloyd mesh at 0.5 m, the clamped outline driven
+    in the free-edge mode kappa = y y^T - nu x x^T (M_xx = 0: the crack faces are free, the plate field is
+    uniform). The most loaded bond beside the crack over the plate stress 6 D (1 - nu^2) / h^2: max 0.98, p90
+    0.89 unweighted, 1.04 and 0.94 weighted; away from it 1.21 and 0.98 unweighted, 1.03 and 0.97 weighted
+    (measured). The one-sided stencils at a crack keep their whole cell's area, so unweighted they read low,
+    not high as the outline's half cells did before s_i."""
+    mesh = generate_mesh(rectangle_outline(30.0, 20.0), 0.5, lloyd_iterations=30)
+    c = _cal(mesh)
+    nu, D, h = ICE.poisson_ratio, ICE.flexural_rigidity, ICE.thickness
+    pts = mesh.points - mesh.points.mean(axis=0)
+    x, y = pts.T
+    a, b = pts[mesh.bonds[:, 0]], pts[mesh.bonds[:, 1]]
+    mid = 0.5 * (a + b)
+    cut = ((a[:, 0] - 0.1) * (b[:, 0] - 0.1) < 0) & (np.abs(mid[:, 1]) < 6.0)
+    n = len(pts)
+    owner = np.repeat(np.arange(n), np.diff(mesh.neighbor_offsets))
+    keep = ~cut[mesh.neighbor_bond]
+    cracked = types.SimpleNamespace(
+        points=mesh.points, neighbor_index=mesh.neighbor_index[keep], neighbor_bond=mesh.neighbor_bond[keep],
+        neighbor_offsets=np.concatenate([[0], np.cumsum(np.bincount(owner[keep], minlength=n))]),
+        node_is_boundary=mesh.node_is_boundary, particle_area=mesh.particle_area, bonds=mesh.bonds)
+    op = cal_mod._bending_operator(cracked)
+    k_s = c.bending_factor * bending_stiffness(mesh, ICE)  # the springs keep their setup stiffness
+    fixed = cal_mod._graph_hops(mesh, mesh.node_is_boundary, 1) <= 1
+    z_far = 0.5 * (y**2 - nu * x**2)
+    z, _ = cal_mod._solve_dirichlet(bending_stiffness_matrix(cracked, k_s, _op=op), fixed, z_far[fixed][:, None])
+    scale = cal_mod.free_edge_moment_scale(mesh, k_s, ICE)
+    plate = 6.0 * D * (1.0 - nu**2) / h**2
+    faces = np.unique(mesh.bonds[cut].ravel())
+    near = ~cut & np.isin(mesh.bonds, faces).any(axis=1) & (np.abs(mid[:, 1]) < 5.0)
+    far = ~cut & (np.abs(mid[:, 0]) > 4.0) & (np.abs(mid[:, 0]) < 10.0) & (np.abs(mid[:, 1]) < 5.0)
+
+    def reading(weights):  # the most loaded bonds near and far from the crack / plate stress
+        sigma = cal_mod.bending_stress(cracked, op, k_s, op.B @ z[:, 0], h, scale, weights) / plate
+        return [(sigma[sel].max(), np.percentile(sigma[sel], 90)) for sel in (near, far)]
+
+    (raw_near, raw_far), (w_near, w_far) = reading(None), reading(c.stencil_weights[keep][op.edge])
+    assert near.sum() > 60 and far.sum() > 300
+    assert raw_far[0] >= 1.15 and w_far[0] <= 1.08  # the weights take out the far field's worst stencil
+    assert w_near[0] <= 1.10 and 0.88 <= w_near[1] <= 1.02  # and keep the crack's stencils near the plate stress
+    assert raw_near[1] <= 0.95  # unweighted they read low there
 
 
 def test_box_least_squares_matches_scipy():
