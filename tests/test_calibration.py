@@ -458,6 +458,30 @@ def test_stencil_weights_at_a_crack():
     assert raw_near[1] <= 0.95  # unweighted they read low there
 
 
+def test_held_particles_and_their_neighbours_read_unweighted():
+    """The model takes the calibration's weights, except where a hold fixes z: a held particle and its
+    neighbours read the clamp's kinematics, not the specimens' uniform field (T5's crack then starts at the
+    root again: docs/validation.md)."""
+    from rmib import Simulation, load_case
+
+    sim = Simulation(load_case(None, {"mesh.width": 12, "mesh.height": 8, "mesh.origin": [0, 0], "mesh.refine": [],
+                                      "mesh.spacing": 0.7, "load": [],
+                                      "hold": [{"shape": "box", "min": [-1, -1], "max": [1.0, 9]}]}), device="cpu")
+    mesh, m = sim.mesh, sim.model
+    alpha = m.neighbor_stress_weight.numpy().astype(np.float64)
+    fitted = calibrate(mesh, Material(youngs_modulus=sim.case.ice.youngs_modulus, poisson_ratio=sim.case.ice.poisson_ratio,
+                                      thickness=sim.case.ice.thickness, tensile_strength=sim.case.ice.tensile_strength,
+                                      flexural_strength=sim.case.ice.flexural_strength)).stencil_weights
+    rows = np.repeat(np.arange(len(mesh.points)), np.diff(mesh.neighbor_offsets))
+    held = (m.particle_fix.numpy() & 4) != 0
+    near = held.copy()
+    near[rows[held[mesh.neighbor_index]]] = True
+    assert held.sum() > 5 and (~near).sum() > 50
+    assert (alpha[near[rows]] == 1.0).all()
+    np.testing.assert_allclose(alpha[~near[rows]], fitted[~near[rows]], rtol=1e-7)
+    assert (fitted[near[rows]] != 1.0).any()  # the hold did take weights away
+
+
 def test_box_least_squares_matches_scipy():
     """The batched bounded least squares agrees with scipy.optimize.lsq_linear problem by problem (random
     problems with 9 equations and 3-10 unknowns, padded, some of them rank-deficient)."""

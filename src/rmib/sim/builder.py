@@ -344,6 +344,15 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         fix_v[sel] = hold.velocity
         fix_ramp[sel] = hold.ramp_time
 
+    if len(stress_weight) and (fix & 4).any():
+        # A held particle and its neighbours read the clamp's kinematics, not the specimens' uniform field the
+        # weights were fitted to: they read unweighted (as the outline's first two rings do).
+        held = (fix & 4) != 0
+        rows = _csr_rows(mesh)
+        near = held.copy()
+        near[rows[held[mesh.neighbor_index]]] = True
+        stress_weight = np.where(near[rows], 1.0, stress_weight)
+
     groups = max(len(case.load), 1)
     load_group = np.full(n, -1, np.int32)
     load_share = np.zeros(n)
