@@ -9,7 +9,7 @@
    Also checks the CUDA-graph path against kernel-by-kernel stepping on the device (same sheet, relative
    L2 < 1e-4) and that the device clock equals the host time bitwise after both.
 2. Times the full step at ~50k, ~600k and ~3M bonds (regular lattices, calibration off: the factors
-   do not change the cost), the sphere_bow preset at dt = 1e-5 s from 1.5 s (in contact, cracking:
+   do not change the cost; the stencil weights are read, all 1), the sphere_bow preset at dt = 1e-5 s from 1.5 s (in contact, cracking:
    steps/s), and a device-to-device copy (the bandwidth ceiling). The projected 7e6-step, 70 s run is the
    stepping of that window plus the contact candidates' host work of a whole run: the repairs, flips and
    rebuilds that a CPU run of the preset made (benchmarks/results/sphere_bow-host-work.json, from its
@@ -76,7 +76,11 @@ def lattice_sim(side: float, device: str, graph: bool = True):
                                  "mesh.spacing=1.0", "bond.calibrate=false", "contact.detection=none",
                                  f"load=[{{shape='disk', center=[{side / 2}, {side / 2}], radius=3.0, "
                                  "force=[0.0, 0.0, -3.0e4], ramp_time=0.05}]", f"run.graph={str(graph).lower()}"])
-    return Simulation(case, device=device, mesh=mesh)
+    sim = Simulation(case, device=device, mesh=mesh)
+    # Calibration off leaves the stencil weights empty (skipped); a calibrated run reads one per CSR entry, so
+    # the timed step reads weights of 1 (the same work as fitted ones, the same results as none).
+    sim.model.neighbor_stress_weight = wp.ones(len(mesh.neighbor_index), dtype=float, device=sim.device)
+    return sim
 
 
 def force_graph(sim):

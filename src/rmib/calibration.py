@@ -55,6 +55,7 @@ STENCIL_WEIGHT_BOUNDS = (0.5, 1.5)
 # there, a 2 m cantilever strip at 0.5 m read up to 1.39 x the beam stress in its span (unweighted 1.19,
 # and the crack left the root).
 FIT_HOPS = 2
+FIT_BATCH = 65536  # particles per batch of the weights' fit (its work arrays: a few hundred MB)
 
 
 @dataclass(frozen=True)
@@ -610,7 +611,12 @@ def stencil_weights(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, 
     A = np.zeros((len(particles), G.shape[1], int(slot.max()) + 1 if len(owner) else 1))
     row = np.searchsorted(particles, owner)
     A[row, :, slot] = G[sel]
-    x, converged = box_least_squares(A, target[particles], *bounds)
+    # In batches, so the normal matrices of a million-particle sheet need not be in memory at once.
+    x = np.ones((len(particles), A.shape[2]))
+    converged = np.ones(len(particles), bool)
+    for part in range(0, len(particles), FIT_BATCH):
+        sl = slice(part, part + FIT_BATCH)
+        x[sl], converged[sl] = box_least_squares(A[sl], target[particles[sl]], *bounds)
     if not converged.all():  # not seen; scipy's solver settles the few that the batch did not
         from scipy.optimize import lsq_linear
         for q in np.flatnonzero(~converged):
