@@ -482,6 +482,13 @@ def test_held_particles_and_their_neighbours_read_unweighted():
     assert (fitted[near[rows]] != 1.0).any()  # the hold did take weights away
 
 
+def test_stencil_weights_do_not_depend_on_the_batch(lloyd, monkeypatch):
+    """The fit runs in batches of particles (memory); the weights are the same whatever the batch size."""
+    whole = _cal(lloyd).stencil_weights
+    monkeypatch.setattr(cal_mod, "FIT_BATCH", 97)
+    np.testing.assert_array_equal(_cal(lloyd).stencil_weights, whole)
+
+
 def test_box_least_squares_matches_scipy():
     """The batched bounded least squares agrees with scipy.optimize.lsq_linear problem by problem (random
     problems with 9 equations and 3-10 unknowns, padded, some of them rank-deficient)."""

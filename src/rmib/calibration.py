@@ -605,25 +605,28 @@ def stencil_weights(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, 
 
     fit = op.active & (_graph_hops(mesh, np.asarray(mesh.node_is_boundary, dtype=bool), FIT_HOPS) >= FIT_HOPS)
     sel = fit[op.owner]
-    owner = op.owner[sel]
+    owner, G = op.owner[sel], G[sel]  # sorted by owner (CSR order)
     particles, first = np.unique(owner, return_index=True)
-    slot = np.arange(len(owner)) - np.repeat(first, np.diff(np.append(first, len(owner))))
-    A = np.zeros((len(particles), G.shape[1], int(slot.max()) + 1 if len(owner) else 1))
     row = np.searchsorted(particles, owner)
-    A[row, :, slot] = G[sel]
-    # In batches, so the normal matrices of a million-particle sheet need not be in memory at once.
-    x = np.ones((len(particles), A.shape[2]))
-    converged = np.ones(len(particles), bool)
-    for part in range(0, len(particles), FIT_BATCH):
-        sl = slice(part, part + FIT_BATCH)
-        x[sl], converged[sl] = box_least_squares(A[sl], target[particles[sl]], *bounds)
-    if not converged.all():  # not seen; scipy's solver settles the few that the batch did not
-        from scipy.optimize import lsq_linear
-        for q in np.flatnonzero(~converged):
+    slot = np.arange(len(owner)) - first[row]
+    width = int(slot.max()) + 1 if len(owner) else 1
+    alpha = np.ones(len(owner))
+    # In batches of particles, so a million-particle sheet's problems are never in memory at once.
+    for start in range(0, len(particles), FIT_BATCH):
+        stop = min(start + FIT_BATCH, len(particles))
+        e0, e1 = np.searchsorted(row, [start, stop])
+        A = np.zeros((stop - start, G.shape[1], width))
+        A[row[e0:e1] - start, :, slot[e0:e1]] = G[e0:e1]
+        b = target[particles[start:stop]]
+        x, converged = box_least_squares(A, b, *bounds)
+        for q in np.flatnonzero(~converged):  # not seen; scipy's solver settles what the batch did not
+            from scipy.optimize import lsq_linear
+
             cols = np.any(A[q] != 0.0, axis=0)
-            x[q, cols] = lsq_linear(A[q][:, cols], target[particles[q]], bounds=bounds).x
+            x[q, cols] = lsq_linear(A[q][:, cols], b[q], bounds=bounds).x
+        alpha[e0:e1] = x[row[e0:e1] - start, slot[e0:e1]]
     weights = np.ones(len(mesh.neighbor_index))
-    weights[op.edge[sel]] = x[row, slot]
+    weights[op.edge[sel]] = alpha
     return weights
 
 
