@@ -15,7 +15,7 @@ from rmib.validation.specimens import TESTS
 SET_A: list[str] = []
 SET_B = ["ice.thickness=0.5", "ice.youngs_modulus=2e9"]
 # Spacing per specimen for set B (T2's plate scales with l_c = 6.9 m, so its spacing does too).
-SPACING_B = {"T1": 0.8, "T2": 1.6, "T3": 0.3, "T3b": 1.5, "T4": 0.4, "T5": 0.3, "T5c": 1.6, "T5b": 0.2}
+SPACING_B = {"T1": 0.8, "T2": 1.6, "T3": 0.3, "T3b": 1.5, "T4": 0.4, "T5": 0.3, "T5c": 1.6, "T5b": 0.2, "T5d": 1.0}
 # Records expected to fail (docs/validation.md, "Known gaps"): (test, parameter set, record name).
 KNOWN_GAPS: set[tuple[str, str, str]] = set()  # none since T5c measures the crack pattern, not its first bond
 

@@ -155,7 +155,7 @@ def validate(
     device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda."),
     only: Optional[str] = typer.Option(None, "--only", help="Comma-separated test ids, e.g. T1,T3b."),
 ):
-    """Run the validation tests T1-T5b and print measured vs expected."""
+    """Run the validation tests T1-T5d and print measured vs expected."""
     from .io import write_json_atomic
     from .validation import run_validation
 

@@ -285,6 +285,52 @@ def t5c_floating_patch_failure(sp: Specimen) -> list[dict]:
             record("T5c.radial_crack_share", share, 1.0, "-", 0.0, low=0.5, high=1.0)]
 
 
+def t5d_floating_line_load(sp: Specimen) -> list[dict]:
+    """Floating strip, a band load q over |x| < c = 1 m across its whole width, growing until the first bond
+    fails. Hetenyi's infinite beam on the water's Winkler foundation k = rho_w g (cylindrical bending, rigidity
+    D): M(0) = q / (2 beta^2) e^(-beta c) sin(beta c), w(0) = q / k (1 - e^(-beta c) cos(beta c)), beta =
+    (k / 4D)^(1/4); first failure when 6 M(0) / h^2 = sigma_f. The moment peak runs along the whole band, so
+    the first bond is the weakest reading of a line of stencils, not of one. The flexural strength is lowered
+    (where needed) so that the band breaks at 0.6 of the freeboard: deeper, the loaded ice submerges, its
+    buoyancy saturates and the linear solution no longer holds (at sigma_f = 0.5 MPa, h = 0.3 m, E = 1 GPa the
+    linear deflection at failure is 0.056 m against a 0.031 m freeboard)."""
+    ice, water = sp.material()
+    h, E, nu = ice.thickness, ice.youngs_modulus, ice.poisson_ratio
+    D = E * h**3 / (12 * (1 - nu**2))
+    k = water.density * 9.81
+    beta = (k / (4 * D)) ** 0.25
+    c = 1.0
+    moment_per_q = math.exp(-beta * c) * math.sin(beta * c) / (2 * beta**2)
+    deflection_per_q = (1 - math.exp(-beta * c) * math.cos(beta * c)) / k
+    freeboard = h * (1 - ice.density / water.density)
+    sigma_f = ice.flexural_strength
+    q_f = sigma_f * h**2 / (6 * moment_per_q)
+    sigma_f *= min(1.0, 0.6 * freeboard / (q_f * deflection_per_q))
+    q_f = sigma_f * h**2 / (6 * moment_per_q)
+    half, width = 5.0 / beta, (10.0 if sp.quick else 16.0)
+    l = _spacing(sp, 1.0 if sp.quick else 0.7)
+    ramp_s = 2.5 if sp.quick else 5.0
+    P_f = q_f * 2 * c * width  # the band's total load at first failure [N]
+    sim = sp.simulation({
+        "name": "T5d", "ice": {"flexural_strength": sigma_f},
+        "mesh": {"width": 2 * half, "height": width, "origin": [-half, -width / 2], "spacing": l},
+        "bond": {"breakable": True}, "contact": {"detection": "none"},
+        "load": [{"shape": "box", "min": [-c, -1e9], "max": [c, 1e9], "rate": [0.0, 0.0, -P_f / ramp_s]}],
+        "run": {},
+    })
+    while sim.broken_bond_count == 0 and sim.state.time < 2 * ramp_s:
+        sim.advance(0.05, check_every=500)
+    bt = sim.state.bond_break_time.numpy()
+    if not (bt >= 0).any():
+        return [record("T5d.failure_load", math.inf, P_f, "N", 0.10)]
+    first = float(bt[bt >= 0].min())
+    broken = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
+    mid = sim.mesh.points[sim.mesh.bonds[broken]].mean(axis=1)
+    return [record("T5d.failure_load", P_f / ramp_s * first, P_f, "N", 0.10),
+            record("T5d.crack_distance_from_band", float(np.abs(mid[:, 0]).max()), c + 1.5 * l, "m", 0.0,
+                   low=-1e9, high=1.0)]
+
+
 def crack_reach(sim) -> float:
     """Largest distance of a broken bond's midpoint from the origin [m] (0 when none is broken)."""
     broken = sim.state.bond_state.numpy() != 0
@@ -399,4 +445,5 @@ TESTS = {
     "T5": t5_cantilever_failure,
     "T5b": t5b_three_point_bending,
     "T5c": t5c_floating_patch_failure,
+    "T5d": t5d_floating_line_load,
 }
