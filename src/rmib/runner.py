@@ -446,7 +446,10 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
         case, resume, restarted_from = sim.case, ckpt.run, str(ckpt.path)
         console.print(f"[bold]rmib[/] restart from {ckpt.path} at t = {sim.state.time:.6g} s (step {sim.state.step})")
     else:
-        sim = Simulation(case, device=device)
+        # Meshing and (on a mesh not yet in the cache) the calibration's solves come first: seconds here, minutes
+        # on a sheet of a few hundred thousand particles; a spinner on a terminal says what it waits for.
+        with console.status("meshing and calibrating (a new mesh once, then cached)"):
+            sim = Simulation(case, device=device)
     stats = sim.mesh.stats()
     console.print(f"[bold]rmib[/] case '{case.name}' on {sim.device}: {stats.node_count} particles, "
                   f"{stats.bond_count} bonds, {stats.triangle_count} triangles")
