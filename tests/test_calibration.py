@@ -363,7 +363,7 @@ def test_stencil_weights_even_out_uniform_bending(lloyd, raw_q30):
         lo, hi = cal_mod.STENCIL_WEIGHT_BOUNDS
         assert alpha.shape == mesh.neighbor_index.shape and alpha.min() >= lo and alpha.max() <= hi
         owner = np.repeat(np.arange(len(mesh.points)), np.diff(mesh.neighbor_offsets))
-        near = cal_mod._graph_hops(mesh, mesh.node_is_boundary, 1) <= 1
+        near = cal_mod.graph_hops(mesh, mesh.node_is_boundary, 1) <= 1
         assert (alpha[near[owner]] == 1.0).all() and (alpha[~near[owner]] != 1.0).mean() > 0.5
         assert alpha.std() > 0.1 and 0.0 < c.stencil_weight_bound_fraction < 0.6
 
@@ -386,7 +386,7 @@ def test_stencil_weights_hold_for_a_load_they_were_not_fitted_to(lloyd):
     k_s = c.bending_factor * bending_stiffness(lloyd, ICE)
     D, h = ICE.flexural_rigidity, ICE.thickness
     bnd = lloyd.node_is_boundary
-    fixed = cal_mod._graph_hops(lloyd, bnd, 1) <= 1
+    fixed = cal_mod.graph_hops(lloyd, bnd, 1) <= 1
     x = lloyd.points[:, 0] - lloyd.points[:, 0].mean()
     k = 2.0 * np.pi / 30.0
     w_exact = 1e-3 * np.cos(k * x)
@@ -438,7 +438,7 @@ def test_stencil_weights_at_a_crack():
         node_is_boundary=mesh.node_is_boundary, particle_area=mesh.particle_area, bonds=mesh.bonds)
     op = cal_mod._bending_operator(cracked)
     k_s = c.bending_factor * bending_stiffness(mesh, ICE)  # the springs keep their setup stiffness
-    fixed = cal_mod._graph_hops(mesh, mesh.node_is_boundary, 1) <= 1
+    fixed = cal_mod.graph_hops(mesh, mesh.node_is_boundary, 1) <= 1
     z_far = 0.5 * (y**2 - nu * x**2)
     z, _ = cal_mod._solve_dirichlet(bending_stiffness_matrix(cracked, k_s, _op=op), fixed, z_far[fixed][:, None])
     scale = cal_mod.free_edge_moment_scale(mesh, k_s, ICE)
@@ -475,7 +475,7 @@ def test_held_particles_and_their_neighbours_read_unweighted():
     rows = np.repeat(np.arange(len(mesh.points)), np.diff(mesh.neighbor_offsets))
     held = (m.particle_fix.numpy() & 4) != 0
     near = held.copy()
-    near[rows[held[mesh.neighbor_index]]] = True
+    near[rows[held[mesh.neighbor_index]]] = True  # a held particle's neighbours: the rows of entries naming it
     assert held.sum() > 5 and (~near).sum() > 50
     assert (alpha[near[rows]] == 1.0).all()
     np.testing.assert_allclose(alpha[~near[rows]], fitted[~near[rows]], rtol=1e-7)

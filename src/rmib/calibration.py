@@ -335,7 +335,7 @@ def _solve_dirichlet(K: sp.csr_matrix, fixed: np.ndarray, values: np.ndarray, fa
     return u, factor
 
 
-def _graph_hops(mesh, sources: np.ndarray, max_hops: int) -> np.ndarray:
+def graph_hops(mesh, sources: np.ndarray, max_hops: int) -> np.ndarray:
     """Bond-graph distance (capped at max_hops + 1) from the `sources` node mask."""
     n = len(mesh.points)
     bonds = np.asarray(mesh.bonds, dtype=np.int64)
@@ -444,7 +444,7 @@ def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre, factor=None):
     pts = np.asarray(mesh.points, dtype=np.float64) - centre
     bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
     # Fix two rings (value and slope), the discrete analogue of the clamped plate's two conditions.
-    fixed = _graph_hops(mesh, bnd, 1) <= 1
+    fixed = graph_hops(mesh, bnd, 1) <= 1
     x, y = pts[:, 0], pts[:, 1]
     Z = np.stack([0.5 * x * x, 0.5 * y * y, x * y], axis=1)
     K = bending_stiffness_matrix(mesh, k_s, _op=op)
@@ -538,7 +538,8 @@ def box_least_squares(A: np.ndarray, b: np.ndarray, lo: float, hi: float, iterat
     p, _, m = A.shape
     real = np.any(A != 0.0, axis=1)
     N = np.einsum("pka,pkb->pab", A, A)
-    ridge = 1e-8 * np.einsum("paa->p", N) / m
+    trace = np.einsum("paa->p", N)
+    ridge = 1e-8 * trace / m
     N = N + ridge[:, None, None] * np.eye(m)
     rhs = np.einsum("pka,pk->pa", A, b) + ridge[:, None]
     eye = np.broadcast_to(np.eye(m), N.shape)
@@ -567,7 +568,7 @@ def box_least_squares(A: np.ndarray, b: np.ndarray, lo: float, hi: float, iterat
         g = np.einsum("pab,pb->pa", N, xn) - rhs
         pull = np.where(at_lo, -g, 0.0) + np.where(at_hi, g, 0.0)
         k = np.argmax(pull, axis=1)
-        release = feasible & (pull[rows, k] > 1e-12 * np.einsum("paa->p", N))
+        release = feasible & (pull[rows, k] > 1e-12 * trace)
         live = ~done
         x[live] = xn[live]
         at_lo[live] |= (hit & low)[live]
@@ -603,7 +604,7 @@ def stencil_weights(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, 
     target = area[:, None, None] * _plate_stress_voigt(Kc, material)[None]
     target = (target * shear_twice[None, :, None]).reshape(n, -1)
 
-    fit = op.active & (_graph_hops(mesh, np.asarray(mesh.node_is_boundary, dtype=bool), FIT_HOPS) >= FIT_HOPS)
+    fit = op.active & (graph_hops(mesh, np.asarray(mesh.node_is_boundary, dtype=bool), FIT_HOPS) >= FIT_HOPS)
     sel = fit[op.owner]
     owner, G = op.owner[sel], G[sel]  # sorted by owner (CSR order)
     particles, first = np.unique(owner, return_index=True)
@@ -619,11 +620,12 @@ def stencil_weights(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, 
         A[row[e0:e1] - start, :, slot[e0:e1]] = G[e0:e1]
         b = target[particles[start:stop]]
         x, converged = box_least_squares(A, b, *bounds)
-        for q in np.flatnonzero(~converged):  # not seen; scipy's solver settles what the batch did not
+        if not converged.all():  # not seen; scipy's solver settles what the batch did not
             from scipy.optimize import lsq_linear
 
-            cols = np.any(A[q] != 0.0, axis=0)
-            x[q, cols] = lsq_linear(A[q][:, cols], b[q], bounds=bounds).x
+            for q in np.flatnonzero(~converged):
+                cols = np.any(A[q] != 0.0, axis=0)
+                x[q, cols] = lsq_linear(A[q][:, cols], b[q], bounds=bounds).x
         alpha[e0:e1] = x[row[e0:e1] - start, slot[e0:e1]]
     weights = np.ones(len(mesh.neighbor_index))
     weights[op.edge[sel]] = alpha
@@ -636,12 +638,11 @@ def _flexural_concentration(mesh, Kc, sigma_b, win, material: Material) -> tuple
     over window particles of the ratio of their most loaded bond (the typical stencil's reading)."""
     bonds = np.asarray(mesh.bonds, dtype=np.int64)
     b_win = win[bonds[:, 0]] & win[bonds[:, 1]]
-    D, nu, h = material.flexural_rigidity, material.poisson_ratio, material.thickness
+    plate = _plate_stress_voigt(Kc, material)  # (xx, xy, yy) per case
     worst, p99, medians = 0.0, 0.0, []
     for c in (0, 1):
-        k = np.array([[Kc[0, c], 0.5 * Kc[2, c]], [0.5 * Kc[2, c], Kc[1, c]]])
-        M = D * ((1.0 - nu) * k + nu * np.trace(k) * np.eye(2))
-        sigma = 6.0 * np.max(np.abs(np.linalg.eigvalsh(M))) / h**2
+        sxx, sxy, syy = plate[:, c]
+        sigma = np.max(np.abs(np.linalg.eigvalsh(np.array([[sxx, sxy], [sxy, syy]]))))
         ratio = sigma_b[:, c] / sigma
         worst = max(worst, float(ratio[b_win].max()))
         p99 = max(p99, float(np.percentile(ratio[b_win], 99)))

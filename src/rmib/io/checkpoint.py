@@ -195,10 +195,10 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
         if not key.startswith("run.") and key not in RESTART_KEYS:
             raise CaseError(f"--set {key}: a restart can only change run.* keys and {', '.join(RESTART_KEYS)} "
                             "(the mesh and state are stored)")
-    stored = ckpt.case
-    if "stencil_weights" not in stored.get("bond", {"stencil_weights": None}):
+    stored, bond = ckpt.case, ckpt.case.get("bond", {})
+    if "stencil_weights" not in bond:
         # Written before the stencil weights existed: its run read the unweighted bending stress; go on so.
-        stored = {**stored, "bond": {**stored["bond"], "stencil_weights": False}}
+        stored = {**stored, "bond": {**bond, "stencil_weights": False}}
     case = build_case(apply_overrides(stored, dict(items)), stored.get("name", "case"),
                       surfaces_stored=bool(ckpt.surfaces))
     mesh = mesh_from_arrays(ckpt.points, ckpt.triangles)

@@ -257,7 +257,8 @@ def _thesis_stiffness(case: Case, mesh: SheetMesh, L0: np.ndarray) -> tuple[floa
 def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None = None) -> Model:
     """All fixed arrays of a run. Calibration factors are computed on this mesh (cached). surfaces: the
     structures' stored surfaces (sim.structures.build_structures)."""
-    from ..calibration import Material, axial_stiffness, bending_stiffness, calibrate, free_edge_moment_scale
+    from ..calibration import (Material, axial_stiffness, bending_stiffness, calibrate, free_edge_moment_scale,
+                               graph_hops)
 
     ice, water, bond = case.ice, case.water, case.bond
     h, E = ice.thickness, ice.youngs_modulus  # h: the reference thickness; each floe may have its own h_p
@@ -347,11 +348,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     if len(stress_weight) and (fix & 4).any():
         # A held particle and its neighbours read the clamp's kinematics, not the specimens' uniform field the
         # weights were fitted to: they read unweighted (as the outline's first two rings do).
-        held = (fix & 4) != 0
-        rows = _csr_rows(mesh)
-        near = held.copy()
-        near[rows[held[mesh.neighbor_index]]] = True
-        stress_weight = np.where(near[rows], 1.0, stress_weight)
+        near = graph_hops(mesh, (fix & 4) != 0, 1) <= 1
+        stress_weight = np.where(near[_csr_rows(mesh)], 1.0, stress_weight)
 
     groups = max(len(case.load), 1)
     load_group = np.full(n, -1, np.int32)

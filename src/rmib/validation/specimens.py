@@ -192,6 +192,15 @@ def t5_cantilever_failure(sp: Specimen) -> list[dict]:
             record("T5.crack_distance_from_root", root, 0.0 + 1.5 * l, "m", 0.0, low=-1e9, high=1.0)]
 
 
+def _first_broken(sim: Simulation) -> tuple[float, np.ndarray]:
+    """Time of the first bond failure [s] and the bonds that failed then (inf and none when none has)."""
+    bt = sim.state.bond_break_time.numpy()
+    if not (bt >= 0).any():
+        return math.inf, np.zeros(0, dtype=np.int64)
+    first = float(bt[bt >= 0].min())
+    return first, np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
+
+
 def _first_failure(sim: Simulation, held: np.ndarray, limit_s: float) -> tuple[float, np.ndarray]:
     """Advance until the first bond fails; returns (support reaction at that instant [N], the bonds that broke
     first). The reaction (minus the z force on the held particles) is extrapolated linearly from the last
@@ -202,11 +211,9 @@ def _first_failure(sim: Simulation, held: np.ndarray, limit_s: float) -> tuple[f
         if sim.broken_bond_count == 0:
             times.append(sim.state.time)
             reactions.append(-sim.region_force(held)[2])
-    bt = sim.state.bond_break_time.numpy()
-    if not (bt >= 0).any():
-        return math.inf, np.zeros(0, dtype=np.int64)
-    first = bt[bt >= 0].min()
-    broken = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
+    first, broken = _first_broken(sim)
+    if not len(broken):
+        return math.inf, broken
     if len(times) < 2:
         return math.nan, broken  # failed within the first sample: no load history to read
     (t1, t2), (r1, r2) = times[-2:], reactions[-2:]
@@ -269,10 +276,9 @@ def t5c_floating_patch_failure(sp: Specimen) -> list[dict]:
     })
     while sim.broken_bond_count == 0 and sim.state.time < 3 * P_w / rate:
         sim.advance(0.05, check_every=500)
-    bt = sim.state.bond_break_time.numpy()
-    if not (bt >= 0).any():
+    first, _ = _first_broken(sim)
+    if not math.isfinite(first):
         return [record("T5c.first_failure_load", math.inf, P_w, "N", 0.0, low=21 / 26, high=35 / 26)]
-    first = float(bt[bt >= 0].min())
     load = rate * first
     # Under the patch the plate stress is nearly isotropic (sigma_r ~ sigma_theta), so which single bond
     # goes first is a near-tie; the cracks that run out of the loaded area are what must be radial (the
@@ -320,11 +326,9 @@ def t5d_floating_line_load(sp: Specimen) -> list[dict]:
     })
     while sim.broken_bond_count == 0 and sim.state.time < 2 * ramp_s:
         sim.advance(0.05, check_every=500)
-    bt = sim.state.bond_break_time.numpy()
-    if not (bt >= 0).any():
+    first, broken = _first_broken(sim)
+    if not len(broken):
         return [record("T5d.failure_load", math.inf, P_f, "N", 0.10)]
-    first = float(bt[bt >= 0].min())
-    broken = np.flatnonzero((bt >= 0) & (bt <= first + 1e-9))
     mid = sim.mesh.points[sim.mesh.bonds[broken]].mean(axis=1)
     return [record("T5d.failure_load", P_f / ramp_s * first, P_f, "N", 0.10),
             record("T5d.crack_distance_from_band", float(np.abs(mid[:, 0]).max()), c + 1.5 * l, "m", 0.0,
