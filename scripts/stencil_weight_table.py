@@ -1,0 +1,105 @@
+"""The calibration table of docs/validation.md with and without the stencil weights, and the edge reading
+of T5d.
+
+    python scripts/stencil_weight_table.py [--large]      # --large adds the 84k and 265k node meshes (~7 min)
+    python scripts/stencil_weight_table.py --edge         # T5d's strip at 1 kN/m: stress read along the band
+
+Table: per mesh (E = 1 GPa, nu = 0.33, h = 0.3 m, no cache), the flexural factors unweighted and weighted
+(max (p99), median), the worst bond over the median stencil, the share of weights on the box, the
+calibration's time and the weights' fit's share of it. Edge: the T5d strip (56 x 16 m, l = 0.7 m) under a
+1 kN/m band load, unbreakable strengths, static after 4 s: the most loaded bond over Hetenyi's plate stress
+6 M(0)/h^2, at the edges and inside, and the first-failure load that reading predicts with c_F.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+import rmib.calibration as cal_mod
+from rmib.calibration import Calibration, Material, calibrate
+from rmib.mesh import generate_mesh, rectangle_outline, regular_triangular_lattice
+
+ICE = Material(youngs_modulus=1e9, poisson_ratio=0.33, thickness=0.3, tensile_strength=0.5e6, flexural_strength=0.5e6)
+
+
+def table(large: bool) -> None:
+    meshes = [("regular lattice (30 x 30 m at 1 m)", lambda: regular_triangular_lattice(30, 30, 1.0)),
+              ("q30 + 30 Lloyd, 60 x 30 m at 0.82 m", lambda: generate_mesh(rectangle_outline(60, 30), 0.82, lloyd_iterations=30)),
+              ("raw q30", lambda: generate_mesh(rectangle_outline(60, 30), 0.82, lloyd_iterations=0)),
+              ("150 x 300 m at 1.8 m (thesis mesh)", lambda: generate_mesh(rectangle_outline(150, 300), 1.8, lloyd_iterations=30))]
+    if large:
+        meshes += [(f"150 x 300 m at {s} m", lambda s=s: generate_mesh(rectangle_outline(150, 300), s, lloyd_iterations=30))
+                   for s in (0.8, 0.45)]
+    fit_time = []
+    fit = cal_mod.stencil_weights
+
+    def timed(*args, **kwargs):
+        t = time.perf_counter()
+        out = fit(*args, **kwargs)
+        fit_time.append(time.perf_counter() - t)
+        return out
+
+    cal_mod.stencil_weights = timed
+    print("| mesh | nodes | c_F unweighted: max (p99), median | c_F weighted: max (p99), median | worst / median "
+          "| weights on a bound | calibration (fit) |")
+    for name, make in meshes:
+        mesh = make()
+        t = time.perf_counter()
+        c = calibrate(mesh, ICE, use_cache=False)
+        row(name, len(mesh.points), c, f"{time.perf_counter() - t:.1f} s ({fit_time[-1]:.1f} s)")
+    from rmib.simulation import Simulation
+
+    sim = Simulation("default", device="cpu")
+    row("default case (60 x 60 m, 0.5 m disk)", sim.model.particle_count,
+        Calibration.from_dict(sim.model.info["calibration"]), "(cache)")
+
+
+def row(name: str, nodes: int, c: Calibration, timing: str) -> None:
+    print(f"| {name} | {nodes} | {c.flexural_factor_unweighted:.2f} ({c.flexural_factor_p99_unweighted:.2f}), "
+          f"{c.flexural_factor_median_unweighted:.2f} | {c.flexural_factor:.2f} ({c.flexural_factor_p99:.2f}), "
+          f"{c.flexural_factor_median:.2f} | {c.flexural_factor_unweighted / c.flexural_factor_median_unweighted:.2f} "
+          f"-> {c.flexural_factor / c.flexural_factor_median:.2f} | {c.stencil_weight_bound_fraction:.2f} | {timing} |",
+          flush=True)
+
+
+def edge() -> None:
+    from rmib.sim.model import SYM6_INDEX
+    from rmib.validation import specimen
+
+    sp = specimen(quick=False, overrides=["ice.flexural_strength=1e12", "ice.tensile_strength=1e12"], device="cpu")
+    ice, water = sp.material()
+    h, nu = ice.thickness, ice.poisson_ratio
+    D = ice.youngs_modulus * h**3 / (12 * (1 - nu**2))
+    beta = (water.density * 9.81 / (4 * D)) ** 0.25
+    c, P, width, half = 1.0, 1000.0, 16.0, 5.0 / beta
+    plate = 6 * (P / (2 * c)) * math.exp(-beta * c) * math.sin(beta * c) / (2 * beta**2) / h**2
+    sim = sp.simulation({"name": "T5d-edge", "mesh": {"width": 2 * half, "height": width, "origin": [-half, -width / 2],
+                                                      "spacing": 0.7},
+                         "bond": {"breakable": True}, "contact": {"detection": "none"}, "water": {"heave_damping_ratio": 1.0},
+                         "load": [{"shape": "box", "min": [-c, -1e9], "max": [c, 1e9], "force": [0, 0, -P * width],
+                                   "ramp_time": 1.0}], "run": {}})
+    sim.advance(4.0)
+    S = sim.state.particle_stress.numpy()[:, SYM6_INDEX].astype(np.float64)
+    pts, bonds = sim.mesh.points, sim.mesh.bonds
+    d = pts[bonds[:, 1]] - pts[bonds[:, 0]]
+    e = np.c_[d / np.linalg.norm(d, axis=1)[:, None], np.zeros(len(d))]
+    sigma = np.maximum(*(np.abs(np.einsum("bi,bij,bj->b", e, S[bonds[:, k]], e)) for k in (0, 1))) / plate
+    band = np.abs(pts[bonds].mean(axis=1)[:, 0]) < c
+    outline = sim.mesh.bond_is_boundary
+    c_f = sim.model.flexural_factor
+    for what, sel in (("outline bonds", band & outline), ("inside", band & ~outline)):
+        worst = sigma[sel].max()
+        print(f"{what}: most loaded bond {worst:.3f} x the plate stress; first failure predicted at "
+              f"c_F / that = {c_f / worst:.3f} x Hetenyi's load (c_F = {c_f:.3f})")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--large", action="store_true")
+    parser.add_argument("--edge", action="store_true")
+    args = parser.parse_args()
+    edge() if args.edge else table(args.large)
