@@ -3,12 +3,15 @@ of T5d.
 
     python scripts/stencil_weight_table.py [--large]      # --large adds the 84k and 265k node meshes (~7 min)
     python scripts/stencil_weight_table.py --edge         # T5d's strip at 1 kN/m: stress read along the band
+    python scripts/stencil_weight_table.py --edge --set bond.edge_flexural_factors=false
 
 Table: per mesh (E = 1 GPa, nu = 0.33, h = 0.3 m, no cache), the flexural factors unweighted and weighted
 (max (p99), median), the worst bond over the median stencil, the share of weights on the box, the
 calibration's time and the weights' fit's share of it. Edge: the T5d strip (56 x 16 m, l = 0.7 m) under a
 1 kN/m band load, unbreakable strengths, static after 4 s: the most loaded bond over Hetenyi's plate stress
-6 M(0)/h^2, at the edges and inside, and the first-failure load that reading predicts with c_F.
+6 M(0)/h^2, at the edges and inside, and the first-failure load that reading predicts with each bond's
+flexural factor; the edge's own stress E h kappa_tt / 2 from the curvature of the edge line (M_nn = 0 there),
+the outline bonds' reading of it and the edge stress at which the edge first fails.
 """
 
 from __future__ import annotations
@@ -66,11 +69,12 @@ def row(name: str, nodes: int, c: Calibration, timing: str) -> None:
           flush=True)
 
 
-def edge() -> None:
+def edge(overrides: list[str]) -> None:
     from rmib.sim.model import SYM6_INDEX
     from rmib.validation import specimen
 
-    sp = specimen(quick=False, overrides=["ice.flexural_strength=1e12", "ice.tensile_strength=1e12"], device="cpu")
+    sp = specimen(quick=False, overrides=["ice.flexural_strength=1e12", "ice.tensile_strength=1e12", *overrides],
+                  device="cpu")
     ice, water = sp.material()
     h, nu = ice.thickness, ice.poisson_ratio
     D = ice.youngs_modulus * h**3 / (12 * (1 - nu**2))
@@ -87,19 +91,39 @@ def edge() -> None:
     pts, bonds = sim.mesh.points, sim.mesh.bonds
     d = pts[bonds[:, 1]] - pts[bonds[:, 0]]
     e = np.c_[d / np.linalg.norm(d, axis=1)[:, None], np.zeros(len(d))]
-    sigma = np.maximum(*(np.abs(np.einsum("bi,bij,bj->b", e, S[bonds[:, k]], e)) for k in (0, 1))) / plate
-    band = np.abs(pts[bonds].mean(axis=1)[:, 0]) < c
+    read = np.maximum(*(np.abs(np.einsum("bi,bij,bj->b", e, S[bonds[:, k]], e)) for k in (0, 1)))
+    mid = pts[bonds].mean(axis=1)
+    band = np.abs(mid[:, 0]) < c
     outline = sim.mesh.bond_is_boundary
     c_f = sim.model.flexural_factor
+    scale = sim.model.bond_flexural_scale.numpy().astype(np.float64)
+    factor = c_f * (scale if len(scale) else np.ones(len(bonds)))  # each bond's flexural factor
+    # The edge's own stress, from the edge line's curvature: sigma_tt = E h kappa_tt / 2 where M_nn = 0.
+    z = sim.state.particle_u.numpy()[:, 2].astype(np.float64)
+    edge_stress = np.full(len(bonds), np.nan)
+    for side in (-width / 2, width / 2):
+        line = sim.mesh.node_is_boundary & (np.abs(pts[:, 1] - side) < 1e-6) & (np.abs(pts[:, 0]) < 4.0)
+        x = pts[line, 0]  # the load is symmetric: an even fit about x = 0
+        p = np.linalg.lstsq(np.c_[np.ones_like(x), x**2, x**4, x**6], z[line], rcond=None)[0]
+        on = band & outline & (np.abs(mid[:, 1] - side) < 1e-6)
+        xm = mid[on, 0]
+        edge_stress[on] = ice.youngs_modulus * h / 2 * np.abs(2 * p[1] + 12 * p[2] * xm**2 + 30 * p[3] * xm**4)
     for what, sel in (("outline bonds", band & outline), ("inside", band & ~outline)):
-        worst = sigma[sel].max()
-        print(f"{what}: most loaded bond {worst:.3f} x the plate stress; first failure predicted at "
-              f"c_F / that = {c_f / worst:.3f} x Hetenyi's load (c_F = {c_f:.3f})")
+        first = np.argmin(np.where(sel, factor / read, np.inf))
+        print(f"{what}: most loaded bond {read[sel].max() / plate:.3f} x the plate stress; first failure predicted "
+              f"at {factor[first] * plate / read[first]:.3f} x Hetenyi's load (its factor {factor[first]:.3f}, "
+              f"c_F = {c_f:.3f})")
+    on = band & outline
+    print(f"edge stress from the edge line's curvature: {np.nanmax(edge_stress) / plate:.3f} x Hetenyi's; outline "
+          f"bonds read {np.min(read[on] / edge_stress[on]):.3f}-{np.max(read[on] / edge_stress[on]):.3f} x it; "
+          f"an edge first fails at {np.min(factor[on] * edge_stress[on] / read[on]):.3f} x sigma_f of its own stress")
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--large", action="store_true")
     parser.add_argument("--edge", action="store_true")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="case override for --edge (e.g. bond.edge_flexural_factors=false)")
     args = parser.parse_args()
-    edge() if args.edge else table(args.large)
+    edge(args.set) if args.edge else table(args.large)

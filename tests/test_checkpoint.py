@@ -116,20 +116,32 @@ def test_checkpoint_contents(tmp_path):
     assert set(ck.extra) == set(sim.extra_state()) and ck.rng is None  # contact candidates, when detected
 
 
+def _without_case_keys(path, *keys):
+    with h5py.File(path, "r+") as h:
+        case = json.loads(h["case"].attrs["json"])
+        for key in keys:
+            del case["bond"][key]
+        h["case"].attrs["json"] = json.dumps(case)
+
+
 def test_checkpoint_from_before_the_stencil_weights_restarts_unweighted(tmp_path):
     """A checkpoint whose case has no bond.stencil_weights was written before they existed: its run read the
-    unweighted bending stress, and its restart goes on so (c_F the unweighted median); a newer one keeps them."""
+    unweighted bending stress, and its restart goes on so (c_F the unweighted median); a newer one keeps them.
+    Likewise one without bond.edge_flexural_factors (session 25's) restarts with its outline bonds on c_F."""
     sim = Simulation(load_case(None, TINY), device="cpu")
     cal = sim.model.info["calibration"]
     assert sim.case.bond.stencil_weights and sim.model.neighbor_stress_weight.shape == sim.model.neighbor_index.shape
     assert sim.model.flexural_factor == cal["flexural_factor_median"]
+    assert sim.model.bond_flexural_scale.shape == (sim.model.bond_count,)
     path = write_checkpoint(tmp_path / "c.h5", sim)
     again = restore_simulation(path)
     np.testing.assert_array_equal(again.model.neighbor_stress_weight.numpy(), sim.model.neighbor_stress_weight.numpy())
-    with h5py.File(path, "r+") as h:
-        case = json.loads(h["case"].attrs["json"])
-        del case["bond"]["stencil_weights"]
-        h["case"].attrs["json"] = json.dumps(case)
+    np.testing.assert_array_equal(again.model.bond_flexural_scale.numpy(), sim.model.bond_flexural_scale.numpy())
+    _without_case_keys(path, "edge_flexural_factors")
+    weighted = restore_simulation(path)
+    assert not weighted.case.bond.edge_flexural_factors and weighted.model.bond_flexural_scale.shape == (0,)
+    assert weighted.model.neighbor_stress_weight.shape == sim.model.neighbor_index.shape
+    _without_case_keys(path, "stencil_weights")
     old = restore_simulation(path)
     assert not old.case.bond.stencil_weights and old.model.neighbor_stress_weight.shape == (0,)
     assert old.model.flexural_factor == cal["flexural_factor_median_unweighted"] != cal["flexural_factor_median"]

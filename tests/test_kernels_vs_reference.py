@@ -333,14 +333,23 @@ def test_bending_alone(device):
 VARIED = "ice.strength_variation={cv=0.3, correlation_length=2.0, seed=5}"
 
 
-@pytest.mark.parametrize("rotate, varied, weighted", [(False, False, False), (True, False, False),
-                                                     (False, True, False), (True, False, True)],
-                         ids=["plain", "rotated", "varied_strength", "stencil_weights"])
-def test_failure(device, rotate, varied, weighted):
+@pytest.mark.parametrize("rotate, varied, weighted, edge", [(False, False, False, False), (True, False, False, False),
+                                                           (False, True, False, False), (True, False, True, False),
+                                                           (False, True, False, True)],
+                         ids=["plain", "rotated", "varied_strength", "stencil_weights", "edge_factors"])
+def test_failure(device, rotate, varied, weighted, edge):
     sim = make_sim(device, *([VARIED] if varied else []))
     h = Host(sim)
     ice, m = sim.case.ice, sim.model
     alpha = random_stress_weights(h, 41) if weighted else None
+    flex_scale = 1.0
+    if edge:  # each bond's own flexural limit (outline bonds' factors over c_F): random, half the bonds 1
+        rng_e = np.random.default_rng(43)
+        flex_scale = np.where(rng_e.random(h.nb) < 0.5, 1.0, rng_e.uniform(0.8, 1.5, h.nb)).astype(np.float32)
+        m.bond_flexural_scale = wp.array(flex_scale, dtype=float, device=m.device)
+        flex_scale = flex_scale.astype(np.float64)
+    else:
+        assert m.bond_flexural_scale.shape == (0,)
     rng = np.random.default_rng(4)
     # uniform stretch at ~0.8 of the failure strain sigma_t / E = 5e-4, plus jitter and w; rotated:
     # a rigid tilt of 0.6 rad on top (the one-pass moment virial must not lose the bending stress)
@@ -382,6 +391,7 @@ def test_failure(device, rotate, varied, weighted):
         c_T, c_F = c_T * strength, c_F * strength
     else:
         assert m.bond_strength.shape == (0,)
+    c_F = c_F * flex_scale
     margin = 1e-3  # bonds whose failure index is within 0.1 % of 1 may go either way in float32
     sure = ref.failure_mask(*args, c_T * (1 + margin), c_F * (1 + margin))
     maybe = ref.failure_mask(*args, c_T * (1 - margin), c_F * (1 - margin))

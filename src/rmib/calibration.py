@@ -13,8 +13,9 @@ unstressed reference sheet:
 `calibrate` imposes affine in-plane fields and quadratic out-of-plane fields on the boundary, solves
 the interior equilibrium (scipy.sparse direct solves), measures the homogenised membrane stiffness and
 bending rigidity in an interior window and returns the correction factors c_E, c_B, the strain
-concentration factors c_T, c_F used by the failure criterion and the stencil weights of the bending-stress
-reading (`stencil_weights`). Results are cached on disk.
+concentration factors c_T, c_F used by the failure criterion, the stencil weights of the bending-stress
+reading (`stencil_weights`) and the outline bonds' own flexural factors (`edge_flexural_factors`). Results
+are cached on disk.
 
 SI units throughout: lengths [m], E [Pa], D [N m], k [N/m], membrane stress [N/m].
 """
@@ -34,7 +35,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 # Bump whenever the method or its numbers change, so old cache entries are ignored.
-CALIBRATION_VERSION = "5"  # 5: stencil weights of the bending-stress reading; c_F measured with them
+CALIBRATION_VERSION = "6"  # 6: the outline bonds' flexural factors (5: stencil weights, c_F with them)
 
 # Interior window: nodes at least WINDOW_MARGIN mean bond lengths from the nearest boundary node.
 WINDOW_MARGIN = 3.0
@@ -56,6 +57,11 @@ STENCIL_WEIGHT_BOUNDS = (0.5, 1.5)
 # and the crack left the root).
 FIT_HOPS = 2
 FIT_BATCH = 65536  # particles per batch of the weights' fit (its work arrays: a few hundred MB)
+# Cap of the outline bonds' flexural factors (the stencil weights' upper bound). Along straight edges of
+# Lloyd meshes they lie in 0.9-1.25; lower readings come from corners and kinks, where the one-edge bending
+# mode does not hold (a corner's plate stress is lower, not higher, than an edge's): the model floors them
+# at c_F, the interior's discount.
+MAX_EDGE_FLEXURAL_FACTOR = 1.5
 
 
 @dataclass(frozen=True)
@@ -72,6 +78,9 @@ class Material:
     def flexural_rigidity(self) -> float:
         """D = E h^3 / (12 (1 - nu^2)) [N m]."""
         return self.youngs_modulus * self.thickness**3 / (12.0 * (1.0 - self.poisson_ratio**2))
+
+
+CACHED_ARRAYS = ("stencil_weights", "edge_flexural_factors")  # Calibration fields kept in the .npz
 
 
 @dataclass(frozen=True)
@@ -91,7 +100,10 @@ class Calibration:
     (the reading of `bond.stencil_weights = false`).
     stencil_weight_bound_fraction: share of the fitted weights that sit on a bound of STENCIL_WEIGHT_BOUNDS.
     stencil_weights: per CSR neighbour entry of the mesh (mesh.neighbor_index order) [-]; 1 where not fitted
-    (particles within a bond of the outline, free hinges). Not part of as_dict (an array per mesh, cached beside the JSON).
+    (particles within a bond of the outline, free hinges).
+    edge_flexural_factors: per bond [-], the flexural factor of each outline bond (`edge_flexural_factors`),
+    NaN for the others; edge_flexural_factor_median: their median.
+    The two arrays are not part of as_dict (arrays per mesh, cached beside the JSON).
     bending_poisson_ratio_raw: "bending Poisson ratio" of the lattice from a two-parameter fit (1/3 ideal).
     D_measured is the mean of the three single-mode fits (z = x^2/2, y^2/2, xy) with nu fixed at the
     target nu.
@@ -117,10 +129,12 @@ class Calibration:
     flexural_factor_p99_unweighted: float = float("nan")
     flexural_factor_median_unweighted: float = float("nan")
     stencil_weight_bound_fraction: float = float("nan")
+    edge_flexural_factor_median: float = float("nan")
     stencil_weights: np.ndarray | None = field(default=None, repr=False, compare=False)
+    edge_flexural_factors: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "stencil_weights"}
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in CACHED_ARRAYS}
 
     @classmethod
     def from_dict(cls, data: dict) -> "Calibration":
@@ -483,14 +497,14 @@ def _fit_rigidity(Kc, W, nu_target) -> tuple[float, float]:
     return d_fixed, float(dnu / d2)
 
 
-def bending_stress(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, h: float,
-                   scale: np.ndarray | None = None, weights: np.ndarray | None = None) -> np.ndarray:
-    """Failure measure of the model (docs/model.md), linearised: per bond sigma_b = max over its ends of
-    |e^T S e| [Pa]. w: half-edge deviations (e,) or (e, c) [m]; returns (b,) or (b, c).
+def bending_stress_tensor(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, h: float,
+                          scale: np.ndarray | None = None, weights: np.ndarray | None = None) -> np.ndarray:
+    """Smoothed bending stress S_i of the model (docs/model.md), linearised [Pa], shape (n, 3, c) (Voigt xx,
+    xy, yy; c cases). w: half-edge deviations (e,) or (e, c) [m].
 
-    V_i = (3 s_i k_s,i / h^2) sum_j alpha_ij w_ij r_ij r_ij^T (moment virial, Voigt xx, xy, yy; s_i: `scale`,
-    alpha: `weights` per half-edge of op, both default 1) and S_i = (V_i + sum_j V_j) / (A_i + sum_j A_j)
-    over i and its bonded neighbours."""
+    V_i = (3 s_i k_s,i / h^2) sum_j alpha_ij w_ij r_ij r_ij^T (moment virial; s_i: `scale`, alpha: `weights`
+    per half-edge of op, both default 1) and S_i = (V_i + sum_j V_j) / (A_i + sum_j A_j) over i and its
+    bonded neighbours."""
     w2 = w.reshape(len(op.owner), -1)
     if weights is not None:
         w2 = w2 * np.asarray(weights, dtype=np.float64)[:, None]
@@ -508,10 +522,22 @@ def bending_stress(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, h
     Vs = V.copy()
     np.add.at(Vs, owner, V[nbr])
     den = area + np.bincount(owner, area[nbr], minlength=n)
-    S = Vs / den[:, None, None]  # (n, 3, c)
+    return Vs / den[:, None, None]
+
+
+def _bond_directions_voigt(mesh) -> np.ndarray:
+    """(b, 3) weights of e^T S e in Voigt (xx, xy, yy) for each bond's unit direction e."""
     d, length = _bond_vectors(mesh)
     e = d / length[:, None]
-    ee = np.stack([e[:, 0] ** 2, 2.0 * e[:, 0] * e[:, 1], e[:, 1] ** 2], axis=1)
+    return np.stack([e[:, 0] ** 2, 2.0 * e[:, 0] * e[:, 1], e[:, 1] ** 2], axis=1)
+
+
+def bending_stress(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, h: float,
+                   scale: np.ndarray | None = None, weights: np.ndarray | None = None) -> np.ndarray:
+    """Failure measure of the model (docs/model.md), linearised: per bond sigma_b = max over its ends of
+    |e^T S e| [Pa], S from `bending_stress_tensor`. Returns (b,) for w (e,), (b, c) for w (e, c)."""
+    S = bending_stress_tensor(mesh, op, k_s, w, h, scale, weights)
+    ee = _bond_directions_voigt(mesh)
     bonds = np.asarray(mesh.bonds, dtype=np.int64)
     s_i = np.abs(np.einsum("bk,bkc->bc", ee, S[bonds[:, 0]]))
     s_j = np.abs(np.einsum("bk,bkc->bc", ee, S[bonds[:, 1]]))
@@ -632,6 +658,43 @@ def stencil_weights(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, 
     return weights
 
 
+def edge_flexural_factors(mesh, op: _BendingOperator, k_s: np.ndarray, material: Material,
+                          edge_scale: np.ndarray) -> np.ndarray:
+    """Flexural factor of each outline bond [-], shape (b,), NaN for the others: the bond's reading sigma_b
+    of the free edge's bending stress along it, E h kappa_tt / 2 = 6 D (1 - nu^2) kappa_tt / h^2 (M_nn = 0).
+
+    An outline bond lies along the edge's only stress, while c_F discounts the interior stencils' sampling
+    of bond angles (their most loaded bond is 0-30 deg off the principal direction): with c_F, a free edge in
+    bending along it failed at 0.83-0.85 x sigma_f (T5d's strip, its edge stress measured from the edge
+    line's curvature). Specimen: every particle off the outline held on z = r^T kappa r / 2 for the three
+    unit curvature modes, the outline free to relax as a discrete free edge does; per outline bond, the
+    three combine into the free-edge mode along it, kappa = t t^T - nu n n^T (t: the bond). Capped at
+    MAX_EDGE_FLEXURAL_FACTOR; corners and kinks read low (the model floors the factor at c_F).
+    edge_scale: s_i (`free_edge_moment_scale`); k_s with c_B."""
+    bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
+    on_edge = np.asarray(mesh.bond_is_boundary, dtype=bool)
+    out = np.full(len(on_edge), np.nan)
+    if not on_edge.any():
+        return out
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    pts = pts - pts.mean(axis=0)
+    x, y = pts[:, 0], pts[:, 1]
+    Z = np.stack([0.5 * x * x, 0.5 * y * y, x * y], axis=1)  # kxx = 1, kyy = 1, kxy = 1
+    z, _ = _solve_dirichlet(bending_stiffness_matrix(mesh, k_s, _op=op), ~bnd, Z[~bnd])
+    S = bending_stress_tensor(mesh, op, k_s, op.B @ z, material.thickness, edge_scale)
+    d, length = _bond_vectors(mesh)
+    t = d[on_edge] / length[on_edge, None]
+    nu = material.poisson_ratio
+    mode = np.stack([t[:, 0] ** 2 - nu * t[:, 1] ** 2, t[:, 1] ** 2 - nu * t[:, 0] ** 2,
+                     (1.0 + nu) * t[:, 0] * t[:, 1]], axis=1)  # (kxx, kyy, kxy) of the free-edge mode
+    ee = _bond_directions_voigt(mesh)[on_edge]
+    bonds = np.asarray(mesh.bonds, dtype=np.int64)[on_edge]
+    reading = np.max([np.abs(np.einsum("bk,bkc,bc->b", ee, S[bonds[:, end]], mode)) for end in (0, 1)], axis=0)
+    edge_stress = 6.0 * material.flexural_rigidity * (1.0 - nu**2) / material.thickness**2
+    out[on_edge] = np.minimum(reading / edge_stress, MAX_EDGE_FLEXURAL_FACTOR)
+    return out
+
+
 def _flexural_concentration(mesh, Kc, sigma_b, win, material: Material) -> tuple[float, float, float]:
     """Max / p99 of the bond bending stress over the plate's outer-fibre principal stress 6 |M|_max / h^2,
     M = D [(1 - nu) kappa + nu tr(kappa) I], for the two cylindrical cases (window bonds), and the median
@@ -695,11 +758,16 @@ def _measure(mesh, material: Material, c_e: float, c_b: float, reuse=None, with_
         on_bound = np.isin(weights[op.edge[fitted]], STENCIL_WEIGHT_BOUNDS)
         out["weights"] = weights
         out["weight_bound_fraction"] = float(on_bound.mean()) if on_bound.size else 0.0
+        out["edge_factors"] = edge_flexural_factors(mesh, op, k_s, material, edge_scale)
     return out
 
 
 # ----------------------------------------------------------------------------------------------
 # Cache and public entry point
+
+
+def _nanmedian(a: np.ndarray) -> float:
+    return float(np.nanmedian(a)) if np.isfinite(a).any() else float("nan")
 
 
 def _default_cache_dir() -> Path:
@@ -720,8 +788,8 @@ def calibration_key(mesh, material: Material) -> str:
     return h.hexdigest()
 
 
-def _weights_path(path: Path) -> Path:
-    return path.with_suffix(".weights.npy")
+def _arrays_path(path: Path) -> Path:
+    return path.with_suffix(".arrays.npz")
 
 
 def _read_cache(path: Path, mesh) -> Calibration | None:
@@ -729,10 +797,12 @@ def _read_cache(path: Path, mesh) -> Calibration | None:
         data = json.loads(path.read_text())
         if data.get("version") != CALIBRATION_VERSION:
             return None
-        weights = np.load(_weights_path(path), allow_pickle=False)
-        if weights.shape != (len(mesh.neighbor_index),):
+        with np.load(_arrays_path(path), allow_pickle=False) as arrays:
+            stored = {name: arrays[name] for name in CACHED_ARRAYS}
+        if stored["stencil_weights"].shape != (len(mesh.neighbor_index),) or \
+                stored["edge_flexural_factors"].shape != (len(mesh.bonds),):
             return None
-        return replace(Calibration.from_dict(data["calibration"]), stencil_weights=weights)
+        return replace(Calibration.from_dict(data["calibration"]), **stored)
     except (OSError, ValueError, KeyError, TypeError):
         return None  # missing or corrupt entry: recompute
 
@@ -741,9 +811,9 @@ def _write_cache(path: Path, cal: Calibration) -> None:
     from .io.atomic import write_bytes_atomic, write_text_atomic
 
     buf = io.BytesIO()
-    np.save(buf, np.asarray(cal.stencil_weights, dtype=np.float64), allow_pickle=False)
-    # Each file is replaced atomically; the weights go first, so a JSON entry always has its weights.
-    write_bytes_atomic(_weights_path(path), buf.getvalue())
+    np.savez(buf, **{name: np.asarray(getattr(cal, name), dtype=np.float64) for name in CACHED_ARRAYS})
+    # Each file is replaced atomically; the arrays go first, so a JSON entry always has its arrays.
+    write_bytes_atomic(_arrays_path(path), buf.getvalue())
     write_text_atomic(path, json.dumps({"version": CALIBRATION_VERSION, "calibration": cal.as_dict()},
                                        indent=1))
 
@@ -754,8 +824,9 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
     Measures E, nu (affine boundary strains, interior virial stress) and D (quadratic boundary
     deflections, interior LMN energy) with the factors at 1, sets c_E = E/E_raw, c_B = D/D_raw, and
     re-measures with the factors applied; the stencil weights are fitted to that re-measurement's bending
-    specimens. cache_dir: cache folder (default $RMIB_CACHE_DIR or ~/.cache/rmib/calibration; a JSON file
-    and the weights' .npy per mesh); use_cache=False skips reading and writing it.
+    specimens, the outline bonds' factors to a free-edge specimen. cache_dir: cache folder (default
+    $RMIB_CACHE_DIR or ~/.cache/rmib/calibration; a JSON file and an .npz of the arrays per mesh);
+    use_cache=False skips reading and writing it.
     """
     path = None
     if use_cache:
@@ -790,7 +861,9 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
         flexural_factor_p99_unweighted=fixed["c_F99"],
         flexural_factor_median_unweighted=fixed["c_F50"],
         stencil_weight_bound_fraction=fixed["weight_bound_fraction"],
+        edge_flexural_factor_median=_nanmedian(fixed["edge_factors"]),
         stencil_weights=fixed["weights"],
+        edge_flexural_factors=fixed["edge_factors"],
     )
     if path is not None:
         _write_cache(path, cal)

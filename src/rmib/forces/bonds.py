@@ -359,6 +359,7 @@ def bond_force_kernel(
     bond_k: wp.array(dtype=float),
     bond_c: wp.array(dtype=float),
     bond_strength: wp.array(dtype=float),
+    bond_flexural_scale: wp.array(dtype=float),
     particle_bend_k: wp.array(dtype=float),
     particle_bend_c: wp.array(dtype=float),
     bending_damped: int,
@@ -419,8 +420,10 @@ def bond_force_kernel(
             w_ij -= normal_sign[i] * wp.dot(rest, rest_normal[i])
             w_ji += normal_sign[j] * wp.dot(rest, rest_normal[j])  # w0_ji = -R . a0_j
         if breakable != 0:
-            index = failure_index(stretch, L0, e, stress[i], stress[j], youngs_modulus, tensile_limit,
-                                  flexural_limit)
+            sf = flexural_limit
+            if bond_flexural_scale.shape[0] > 0:  # outline bonds: their own flexural factor
+                sf = flexural_limit * bond_flexural_scale[b]
+            index = failure_index(stretch, L0, e, stress[i], stress[j], youngs_modulus, tensile_limit, sf)
             # A bond between two fully held particles cannot deform: it is part of the clamp, not the
             # body (checked only for the rare bond at failure: two fewer gathers per bond).
             limit = 1.0
@@ -588,7 +591,7 @@ def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactC
     wp.launch(
         bond_force_kernel, dim=model.bond_count + pair_threads, device=model.device,
         inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k,
-                model.bond_c, model.bond_strength, model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
+                model.bond_c, model.bond_strength, model.bond_flexural_scale, model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
                 int(model.breakable), model.friction_ice_ice, dt, state.clock,

@@ -196,9 +196,11 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
             raise CaseError(f"--set {key}: a restart can only change run.* keys and {', '.join(RESTART_KEYS)} "
                             "(the mesh and state are stored)")
     stored, bond = ckpt.case, ckpt.case.get("bond", {})
-    if "stencil_weights" not in bond:
-        # Written before the stencil weights existed: its run read the unweighted bending stress; go on so.
-        stored = {**stored, "bond": {**bond, "stencil_weights": False}}
+    # Written before a reading existed, its run went without it: go on so (the unweighted bending stress,
+    # outline bonds on c_F).
+    missing = {key: False for key in ("stencil_weights", "edge_flexural_factors") if key not in bond}
+    if missing:
+        stored = {**stored, "bond": {**bond, **missing}}
     case = build_case(apply_overrides(stored, dict(items)), stored.get("name", "case"),
                       surfaces_stored=bool(ckpt.surfaces))
     mesh = mesh_from_arrays(ckpt.points, ckpt.triangles)

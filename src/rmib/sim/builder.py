@@ -240,6 +240,18 @@ def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndar
     }[region.side]
 
 
+def outline_flexural_scale(edge_factors: np.ndarray, flexural_factor: float) -> np.ndarray:
+    """Per-bond flexural limit over sigma_f c_F (Model.bond_flexural_scale): an outline bond's own factor
+    (calibration.edge_flexural_factors; NaN inside the sheet), floored at c_F, over c_F; 1 inside.
+
+    The floor: corners and kinks read the free-edge mode low, and their plate stress is lower than an
+    edge's; they keep the interior's discount rather than becoming weaker than it."""
+    scale = np.ones(len(edge_factors))
+    outline = np.isfinite(edge_factors)
+    scale[outline] = np.maximum(edge_factors[outline], flexural_factor) / flexural_factor
+    return scale
+
+
 def _thesis_stiffness(case: Case, mesh: SheetMesh, L0: np.ndarray) -> tuple[float, float]:
     """Thesis eqs. (1)-(3): alpha = sum l^2 / V with V = floe area x h."""
     E, nu, h = case.ice.youngs_modulus, case.ice.poisson_ratio, case.ice.thickness
@@ -291,6 +303,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         info["thickness_variation"] = thickness_summary(ice.thickness_variation, h_p, area, case.mesh.seed)
     factors = {"stiffness_factor": 1.0, "bending_factor": 1.0, "tensile_factor": 1.0, "flexural_factor": 1.0}
     stress_weight = np.zeros(0)  # empty: the kernel weighs every neighbour 1
+    flexural_scale = np.zeros(0)  # empty: every bond's flexural limit is sigma_f c_F
     if not thesis and bond.calibrate:
         cal = calibrate(mesh, material)
         info["calibration"] = cal.as_dict()
@@ -304,6 +317,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
             stress_weight = cal.stencil_weights
         else:  # the unweighted reading's own median stencil
             factors["flexural_factor"] = cal.flexural_factor_median_unweighted
+        if bond.edge_flexural_factors:
+            flexural_scale = outline_flexural_scale(cal.edge_flexural_factors, factors["flexural_factor"])
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)
@@ -345,11 +360,15 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         fix_v[sel] = hold.velocity
         fix_ramp[sel] = hold.ramp_time
 
-    if len(stress_weight) and (fix & 4).any():
-        # A held particle and its neighbours read the clamp's kinematics, not the specimens' uniform field the
-        # weights were fitted to: they read unweighted (as the outline's first two rings do).
+    if (len(stress_weight) or len(flexural_scale)) and (fix & 4).any():
+        # A held particle and its neighbours read the clamp's kinematics, not the specimens' fields the weights
+        # and the outline factors were fitted to: they read unweighted (as the outline's first two rings do)
+        # and their bonds take c_F.
         near = graph_hops(mesh, (fix & 4) != 0, 1) <= 1
-        stress_weight = np.where(near[_csr_rows(mesh)], 1.0, stress_weight)
+        if len(stress_weight):
+            stress_weight = np.where(near[_csr_rows(mesh)], 1.0, stress_weight)
+        if len(flexural_scale):
+            flexural_scale = np.where(near[bi] | near[bj], 1.0, flexural_scale)
 
     groups = max(len(case.load), 1)
     load_group = np.full(n, -1, np.int32)
@@ -397,6 +416,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         ring_triangles=i32(mesh.ring_triangles), triangles=i32(mesh.triangles.reshape(-1)),
         bond_i=i32(bi), bond_j=i32(bj), bond_rest=v3(rest), bond_rest_length=f32(L0), bond_k=f32(k_b),
         bond_c=f32(c_b), bond_strength=f32(strength if strength is not None else np.zeros(0)),
+        bond_flexural_scale=f32(flexural_scale),
         particle_crush_factor=f32(crush_factor if crush_factor is not None else np.zeros(0)),
         particle_fix=i32(fix), particle_fix_velocity=v3(fix_v), particle_fix_ramp=f32(fix_ramp),
         particle_load_share=f32(load_share), particle_load_group=i32(load_group), load_force=v3(load_force),

@@ -89,6 +89,8 @@ class Model:
     "Local crushing-strength factor of each particle [-] (ice.strength_variation.crushing: it scales the structures' crushing cap), shape (n,); shape (0,) otherwise."
     bond_strength: wp.array
     "Local strength factor of each bond [-] (ice.strength_variation: it scales the tensile and flexural limits, or the thesis' delta0), shape (b,); shape (0,) for uniform ice (the kernels then read nothing)."
+    bond_flexural_scale: wp.array
+    "Each bond's flexural limit over the sheet's sigma_f c_F [-]: an outline bond's own factor over c_F (bond.edge_flexural_factors; calibration.edge_flexural_factors), 1 inside, shape (b,); shape (0,): every bond sigma_f c_F."
 
     # Held particles and external loads.
     particle_fix: wp.array
