@@ -3,7 +3,7 @@ of T5d.
 
     python scripts/stencil_weight_table.py [--large]      # --large adds the 84k and 265k node meshes (~7 min)
     python scripts/stencil_weight_table.py --edge         # T5d's strip at 1 kN/m: stress read along the band
-    python scripts/stencil_weight_table.py --edge --set bond.edge_flexural_factors=false
+    python scripts/stencil_weight_table.py --edge --set bond.edge_flexural_factor=false
 
 Table: per mesh (E = 1 GPa, nu = 0.33, h = 0.3 m, no cache), the flexural factors unweighted and weighted
 (max (p99), median), the worst bond over the median stencil, the share of weights on the box, the
@@ -124,6 +124,6 @@ if __name__ == "__main__":
     parser.add_argument("--large", action="store_true")
     parser.add_argument("--edge", action="store_true")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="case override for --edge (e.g. bond.edge_flexural_factors=false)")
+                        help="case override for --edge (e.g. bond.edge_flexural_factor=false)")
     args = parser.parse_args()
     edge(args.set) if args.edge else table(args.large)

@@ -258,7 +258,6 @@ def test_cache_roundtrip_and_hit(lloyd, tmp_path, monkeypatch):
     c2 = calibrate(lloyd, ICE, cache_dir=tmp_path)
     assert c2 == c1
     np.testing.assert_array_equal(c2.stencil_weights, c1.stencil_weights)
-    np.testing.assert_array_equal(c2.edge_flexural_factors, c1.edge_flexural_factors)
     assert Calibration.from_dict(c1.as_dict()) == c1
     # arrays lost or torn: the entry is recomputed, not used without them
     files[0].with_suffix(".arrays.npz").write_bytes(b"torn")
@@ -482,39 +481,39 @@ def test_held_particles_and_their_neighbours_read_unweighted():
     assert (alpha[near[rows]] == 1.0).all()
     np.testing.assert_allclose(alpha[~near[rows]], fitted[~near[rows]], rtol=1e-7)
     assert (fitted[near[rows]] != 1.0).any()  # the hold did take weights away
-    # The outline bonds' flexural factors likewise: a bond touching the clamp's stencils takes c_F.
+    # The outline bonds' flexural factor likewise: a bond touching the clamp's stencils takes c_F.
     scale = m.bond_flexural_scale.numpy().astype(np.float64)
     c_F = m.flexural_factor
     clamp = near[mesh.bonds[:, 0]] | near[mesh.bonds[:, 1]]
     outline = mesh.bond_is_boundary
-    assert (scale[clamp | ~outline] == 1.0).all()
-    want = np.maximum(cal.edge_flexural_factors, c_F) / c_F
-    np.testing.assert_allclose(scale[outline & ~clamp], want[outline & ~clamp], rtol=1e-6)
-    assert (want[outline & clamp] != 1.0).any() and (scale[outline & ~clamp] > 1.05).mean() > 0.5
+    assert (scale[clamp | ~outline] == 1.0).all() and (outline & clamp).any()
+    np.testing.assert_allclose(scale[outline & ~clamp], cal.edge_flexural_factor / c_F, rtol=1e-6)
+    assert cal.edge_flexural_factor / c_F > 1.02
 
 
-def test_edge_flexural_factors_read_a_floating_strips_free_edge():
+def test_edge_flexural_factor_reads_a_floating_strips_free_edge():
     """Held out: a floating 40 x 12 m strip (Lloyd, 0.7 m) under a band load across its width (|x| < 1 m),
     the linear static solution (`floating_plate_deflection`, free edges). The edge's own stress is
     E h kappa_tt / 2 (M_nn = 0 there), kappa_tt from the edge line's deflection (an even fit about the load).
     The outline bonds at the moment peak read it 1.06-1.08 x (measured), so with c_F (0.966) an edge bent
-    along it broke at 0.90 x sigma_f; their calibrated factors (from a specimen the strip is not) predict the
-    reading within 1-5 %. The factors are finite only on the outline, capped, and the straight edges' median
-    lies above c_F."""
+    along it broke at 0.90 x sigma_f; the calibration's outline factor (the median outline bond's reading
+    of the free-edge mode, 1.06, from a specimen the strip is not) is their mean reading within 2 %. Bond by
+    bond the uniform mode's readings scatter (corners read low; capped)."""
     mesh = generate_mesh(rectangle_outline(40.0, 12.0, origin=(-20.0, -6.0)), 0.7, lloyd_iterations=30)
     c = _cal(mesh)
-    f = c.edge_flexural_factors
-    outline = mesh.bond_is_boundary
-    assert np.isfinite(f[outline]).all() and np.isnan(f[~outline]).all()
-    assert f[outline].max() <= cal_mod.MAX_EDGE_FLEXURAL_FACTOR
-    assert 1.02 <= c.edge_flexural_factor_median <= 1.12 and c.edge_flexural_factor_median > c.flexural_factor_median
-    z = floating_plate_deflection(mesh, ICE, 1025.0, 9.81, np.abs(mesh.points[:, 0]) < 1.0, 12e3, c)
+    assert 1.02 <= c.edge_flexural_factor <= 1.12
     op = cal_mod._bending_operator(mesh)
     k_s = c.bending_factor * bending_stiffness(mesh, ICE)
     scale = cal_mod.free_edge_moment_scale(mesh, k_s, ICE)
+    per_bond = cal_mod.edge_flexural_factors(mesh, op, k_s, ICE, scale)
+    outline = mesh.bond_is_boundary
+    assert np.isfinite(per_bond[outline]).all() and np.isnan(per_bond[~outline]).all()
+    assert per_bond[outline].max() <= cal_mod.MAX_EDGE_FLEXURAL_FACTOR and per_bond[outline].min() < 0.9
+    assert c.edge_flexural_factor == pytest.approx(np.median(per_bond[outline]))
+    z = floating_plate_deflection(mesh, ICE, 1025.0, 9.81, np.abs(mesh.points[:, 0]) < 1.0, 12e3, c)
     read = cal_mod.bending_stress(mesh, op, k_s, op.B @ z, H, scale, c.stencil_weights[op.edge])
     mid = mesh.points[mesh.bonds].mean(axis=1)
-    checked = 0
+    ratios = []
     for side in (-6.0, 6.0):
         line = mesh.node_is_boundary & (np.abs(mesh.points[:, 1] - side) < 1e-6) & (np.abs(mesh.points[:, 0]) < 4.0)
         x = mesh.points[line, 0]
@@ -522,12 +521,11 @@ def test_edge_flexural_factors_read_a_floating_strips_free_edge():
         peak = outline & (np.abs(mid[:, 1] - side) < 1e-6) & (np.abs(mid[:, 0]) < 0.5)
         xm = mid[peak, 0]
         edge_stress = E * H / 2 * np.abs(2 * p[1] + 12 * p[2] * xm**2 + 30 * p[3] * xm**4)
-        ratio = read[peak] / edge_stress
-        assert (ratio >= 1.03).all()  # the reading that made c_F too low at the edge
-        assert (c.flexural_factor_median / ratio <= 0.94).all()
-        np.testing.assert_allclose(f[peak] / ratio, 1.0, atol=0.06)
-        checked += int(peak.sum())
-    assert checked >= 2
+        ratios.extend(read[peak] / edge_stress)
+    ratios = np.array(ratios)
+    assert len(ratios) >= 2 and (ratios >= 1.03).all()  # the reading that made c_F too low at the edge
+    assert (c.flexural_factor_median / ratios <= 0.94).all()
+    assert c.edge_flexural_factor / ratios.mean() == pytest.approx(1.0, abs=0.02)
 
 
 def test_stencil_weights_do_not_depend_on_the_batch(lloyd, monkeypatch):

@@ -127,7 +127,7 @@ def _without_case_keys(path, *keys):
 def test_checkpoint_from_before_the_stencil_weights_restarts_unweighted(tmp_path):
     """A checkpoint whose case has no bond.stencil_weights was written before they existed: its run read the
     unweighted bending stress, and its restart goes on so (c_F the unweighted median); a newer one keeps them.
-    Likewise one without bond.edge_flexural_factors (session 25's) restarts with its outline bonds on c_F."""
+    Likewise one without bond.edge_flexural_factor (session 25's) restarts with its outline bonds on c_F."""
     sim = Simulation(load_case(None, TINY), device="cpu")
     cal = sim.model.info["calibration"]
     assert sim.case.bond.stencil_weights and sim.model.neighbor_stress_weight.shape == sim.model.neighbor_index.shape
@@ -137,9 +137,9 @@ def test_checkpoint_from_before_the_stencil_weights_restarts_unweighted(tmp_path
     again = restore_simulation(path)
     np.testing.assert_array_equal(again.model.neighbor_stress_weight.numpy(), sim.model.neighbor_stress_weight.numpy())
     np.testing.assert_array_equal(again.model.bond_flexural_scale.numpy(), sim.model.bond_flexural_scale.numpy())
-    _without_case_keys(path, "edge_flexural_factors")
+    _without_case_keys(path, "edge_flexural_factor")
     weighted = restore_simulation(path)
-    assert not weighted.case.bond.edge_flexural_factors and weighted.model.bond_flexural_scale.shape == (0,)
+    assert not weighted.case.bond.edge_flexural_factor and weighted.model.bond_flexural_scale.shape == (0,)
     assert weighted.model.neighbor_stress_weight.shape == sim.model.neighbor_index.shape
     _without_case_keys(path, "stencil_weights")
     old = restore_simulation(path)

@@ -41,7 +41,7 @@ SPHERE = ["structure.center=[0.0,-5.15]", "run.duration=0.2"]
 SPHERE_STEPS = 2500
 # The fingerprints' code had no form drag on exposed faces, read the bending stress unweighted and gave the
 # outline bonds c_F.
-CODE_BEFORE = {"water.form_drag": 0, "bond.stencil_weights": "false", "bond.edge_flexural_factors": "false"}
+CODE_BEFORE = {"water.form_drag": 0, "bond.stencil_weights": "false", "bond.edge_flexural_factor": "false"}
 
 
 def make(name: str, extra: dict | None = None) -> Simulation:

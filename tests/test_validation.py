@@ -35,3 +35,40 @@ def test_validation(name, param_set, device):
     assert not [r for r in failed if r not in gaps], failed
     if gaps:
         pytest.xfail(f"known gap: {gaps}")
+
+
+# ----------------------------------------------------------------------------------------------
+# The analytic references themselves
+
+
+def test_floating_strip_reference_limits():
+    """Levy's floating strip (T5d's reference) against its limits: wide, the centre line is Hetenyi's beam of
+    rigidity D in cylindrical bending (M_yy = nu M_xx, plane strain); narrow, the strip is a beam of rigidity
+    E h^3 / 12 = D (1 - nu^2) (M_yy = 0 across it); at every width M_yy = 0 at the free edge. At T5d's 16 m
+    the edge's M_xx is 1.036 x Hetenyi's, the centre's 0.980 x."""
+    import math
+
+    import numpy as np
+
+    from rmib.validation.plates import floating_strip_band_load
+
+    E, h, nu, k, c = 1e9, 0.3, 0.33, 1025.0 * 9.81, 1.0
+    D = E * h**3 / (12 * (1 - nu**2))
+
+    def hetenyi(rigidity):
+        beta = (k / (4 * rigidity)) ** 0.25
+        return (math.exp(-beta * c) * math.sin(beta * c) / (2 * beta**2),
+                (1 - math.exp(-beta * c) * math.cos(beta * c)) / k)
+
+    M, w = hetenyi(D)
+    wide = floating_strip_band_load(D, nu, k, c, 100.0, np.array([0.0, 100.0]))
+    assert wide.m_xx[0] / M == pytest.approx(1.0, abs=2e-4) and wide.w[0] / w == pytest.approx(1.0, abs=2e-4)
+    assert wide.m_yy[0] / wide.m_xx[0] == pytest.approx(nu, abs=1e-4)
+    Mb, wb = hetenyi(D * (1 - nu**2))
+    narrow = floating_strip_band_load(D, nu, k, c, 0.05, np.array([0.0, 0.05]))
+    np.testing.assert_allclose(narrow.m_xx / Mb, 1.0, atol=2e-4)
+    np.testing.assert_allclose(narrow.w / wb, 1.0, atol=2e-4)
+    assert np.abs(narrow.m_yy).max() < 1e-3 * Mb
+    t5d = floating_strip_band_load(D, nu, k, c, 8.0, np.array([0.0, 8.0]))
+    assert abs(t5d.m_yy[1]) < 1e-6 * M and abs(wide.m_yy[1]) < 1e-6 * M
+    assert t5d.m_xx[1] / M == pytest.approx(1.036, abs=2e-3) and t5d.m_xx[0] / M == pytest.approx(0.980, abs=2e-3)

@@ -14,7 +14,7 @@ unstressed reference sheet:
 the interior equilibrium (scipy.sparse direct solves), measures the homogenised membrane stiffness and
 bending rigidity in an interior window and returns the correction factors c_E, c_B, the strain
 concentration factors c_T, c_F used by the failure criterion, the stencil weights of the bending-stress
-reading (`stencil_weights`) and the outline bonds' own flexural factors (`edge_flexural_factors`). Results
+reading (`stencil_weights`) and the outline bonds' own flexural factor (`edge_flexural_factors`). Results
 are cached on disk.
 
 SI units throughout: lengths [m], E [Pa], D [N m], k [N/m], membrane stress [N/m].
@@ -35,7 +35,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 # Bump whenever the method or its numbers change, so old cache entries are ignored.
-CALIBRATION_VERSION = "6"  # 6: the outline bonds' flexural factors (5: stencil weights, c_F with them)
+CALIBRATION_VERSION = "7"  # 7: the outline bonds' flexural factor (6: per bond; 5: stencil weights, c_F with them)
 
 # Interior window: nodes at least WINDOW_MARGIN mean bond lengths from the nearest boundary node.
 WINDOW_MARGIN = 3.0
@@ -57,10 +57,9 @@ STENCIL_WEIGHT_BOUNDS = (0.5, 1.5)
 # and the crack left the root).
 FIT_HOPS = 2
 FIT_BATCH = 65536  # particles per batch of the weights' fit (its work arrays: a few hundred MB)
-# Cap of the outline bonds' flexural factors (the stencil weights' upper bound). Along straight edges of
-# Lloyd meshes they lie in 0.9-1.25; lower readings come from corners and kinks, where the one-edge bending
-# mode does not hold (a corner's plate stress is lower, not higher, than an edge's): the model floors them
-# at c_F, the interior's discount.
+# Cap of the outline bonds' readings of the free-edge mode (the stencil weights' upper bound). Along straight
+# edges of Lloyd meshes they lie in 0.9-1.25; lower readings come from corners and kinks, where the one-edge
+# bending mode does not hold (a corner's plate stress is lower, not higher, than an edge's).
 MAX_EDGE_FLEXURAL_FACTOR = 1.5
 
 
@@ -80,7 +79,7 @@ class Material:
         return self.youngs_modulus * self.thickness**3 / (12.0 * (1.0 - self.poisson_ratio**2))
 
 
-CACHED_ARRAYS = ("stencil_weights", "edge_flexural_factors")  # Calibration fields kept in the .npz
+CACHED_ARRAYS = ("stencil_weights",)  # Calibration fields kept in the .npz
 
 
 @dataclass(frozen=True)
@@ -101,9 +100,9 @@ class Calibration:
     stencil_weight_bound_fraction: share of the fitted weights that sit on a bound of STENCIL_WEIGHT_BOUNDS.
     stencil_weights: per CSR neighbour entry of the mesh (mesh.neighbor_index order) [-]; 1 where not fitted
     (particles within a bond of the outline, free hinges).
-    edge_flexural_factors: per bond [-], the flexural factor of each outline bond (`edge_flexural_factors`),
-    NaN for the others; edge_flexural_factor_median: their median.
-    The two arrays are not part of as_dict (arrays per mesh, cached beside the JSON).
+    edge_flexural_factor: the outline bonds' flexural factor, the median outline bond's reading of the free
+    edge's stress (`edge_flexural_factors`) [-].
+    stencil_weights is not part of as_dict (an array per mesh, cached beside the JSON).
     bending_poisson_ratio_raw: "bending Poisson ratio" of the lattice from a two-parameter fit (1/3 ideal).
     D_measured is the mean of the three single-mode fits (z = x^2/2, y^2/2, xy) with nu fixed at the
     target nu.
@@ -129,9 +128,8 @@ class Calibration:
     flexural_factor_p99_unweighted: float = float("nan")
     flexural_factor_median_unweighted: float = float("nan")
     stencil_weight_bound_fraction: float = float("nan")
-    edge_flexural_factor_median: float = float("nan")
+    edge_flexural_factor: float = float("nan")
     stencil_weights: np.ndarray | None = field(default=None, repr=False, compare=False)
-    edge_flexural_factors: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in CACHED_ARRAYS}
@@ -660,16 +658,19 @@ def stencil_weights(mesh, op: _BendingOperator, k_s: np.ndarray, w: np.ndarray, 
 
 def edge_flexural_factors(mesh, op: _BendingOperator, k_s: np.ndarray, material: Material,
                           edge_scale: np.ndarray) -> np.ndarray:
-    """Flexural factor of each outline bond [-], shape (b,), NaN for the others: the bond's reading sigma_b
-    of the free edge's bending stress along it, E h kappa_tt / 2 = 6 D (1 - nu^2) kappa_tt / h^2 (M_nn = 0).
+    """Each outline bond's reading sigma_b of the free edge's bending stress along it, over that stress
+    E h kappa_tt / 2 = 6 D (1 - nu^2) kappa_tt / h^2 (M_nn = 0) [-], shape (b,), NaN for the others.
 
     An outline bond lies along the edge's only stress, while c_F discounts the interior stencils' sampling
     of bond angles (their most loaded bond is 0-30 deg off the principal direction): with c_F, a free edge in
-    bending along it failed at 0.83-0.85 x sigma_f (T5d's strip, its edge stress measured from the edge
-    line's curvature). Specimen: every particle off the outline held on z = r^T kappa r / 2 for the three
-    unit curvature modes, the outline free to relax as a discrete free edge does; per outline bond, the
-    three combine into the free-edge mode along it, kappa = t t^T - nu n n^T (t: the bond). Capped at
-    MAX_EDGE_FLEXURAL_FACTOR; corners and kinks read low (the model floors the factor at c_F).
+    bending along it failed at 0.83 x sigma_f (T5d's strip, its edge stress measured from the edge line's
+    curvature). Specimen: every particle off the outline held on z = r^T kappa r / 2 for the three unit
+    curvature modes, the outline free to relax as a discrete free edge does; per outline bond, the three
+    combine into the free-edge mode along it, kappa = t t^T - nu n n^T (t: the bond). Capped at
+    MAX_EDGE_FLEXURAL_FACTOR; corners and kinks read low. The model gives every outline bond the median
+    (Calibration.edge_flexural_factor): bond by bond the reading depends on which end's stencil dominates,
+    which a load's gradient decides (in T5d's band one bond read 0.96 in this uniform mode and 1.1 under
+    the band, its neighbours 1.1 in both), so single bonds' values would mislead where the median does not.
     edge_scale: s_i (`free_edge_moment_scale`); k_s with c_B."""
     bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
     on_edge = np.asarray(mesh.bond_is_boundary, dtype=bool)
@@ -799,8 +800,7 @@ def _read_cache(path: Path, mesh) -> Calibration | None:
             return None
         with np.load(_arrays_path(path), allow_pickle=False) as arrays:
             stored = {name: arrays[name] for name in CACHED_ARRAYS}
-        if stored["stencil_weights"].shape != (len(mesh.neighbor_index),) or \
-                stored["edge_flexural_factors"].shape != (len(mesh.bonds),):
+        if stored["stencil_weights"].shape != (len(mesh.neighbor_index),):
             return None
         return replace(Calibration.from_dict(data["calibration"]), **stored)
     except (OSError, ValueError, KeyError, TypeError):
@@ -861,9 +861,8 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
         flexural_factor_p99_unweighted=fixed["c_F99"],
         flexural_factor_median_unweighted=fixed["c_F50"],
         stencil_weight_bound_fraction=fixed["weight_bound_fraction"],
-        edge_flexural_factor_median=_nanmedian(fixed["edge_factors"]),
+        edge_flexural_factor=_nanmedian(fixed["edge_factors"]),
         stencil_weights=fixed["weights"],
-        edge_flexural_factors=fixed["edge_factors"],
     )
     if path is not None:
         _write_cache(path, cal)

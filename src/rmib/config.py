@@ -236,8 +236,8 @@ class Bond(_Section):
     "Compute the calibration factors on the actual mesh (cached). False: all factors 1."
     stencil_weights: bool = True
     "Weigh each particle's neighbours in its bending-stress reading so that every stencil reads the plate stress in uniform bending (fitted in the calibration; docs/model.md). False: the unweighted moment virial (the reading up to commit f85a459), whose stencils scatter (the worst reads 1.3-1.6 x the median in a uniform field)."
-    edge_flexural_factors: bool = True
-    "Give each outline bond its own flexural factor, its reading of the free edge's bending stress along it (fitted in the calibration; docs/model.md), floored at c_F. False: outline bonds share c_F with the interior, which breaks free edges bent along them at about 0.85 x sigma_f."
+    edge_flexural_factor: bool = True
+    "Give the outline bonds their own flexural factor, the median outline bond's reading of a free edge's bending stress along it (measured in the calibration, about 1.07 on Lloyd meshes; docs/model.md), floored at c_F. False: outline bonds share c_F with the interior, which breaks free edges bent along them at about 0.85 x sigma_f of their own stress."
     stiffness_factor: Positive | None = None
     "Override c_E (in-plane stiffness factor) [-]."
     bending_factor: Positive | None = None
@@ -245,7 +245,7 @@ class Bond(_Section):
     tensile_factor: Positive | None = None
     "Override c_T (tensile strain-concentration factor) [-]."
     flexural_factor: Positive | None = None
-    "Override c_F (flexural strain-concentration factor) [-]; outline bonds keep their ratio to it (bond.edge_flexural_factors)."
+    "Override c_F (flexural strain-concentration factor) [-]; outline bonds keep their ratio to it (bond.edge_flexural_factor)."
     breakable: bool = True
     "Bonds can fail."
     thesis_delta0: Positive | None = None

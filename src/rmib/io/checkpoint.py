@@ -198,7 +198,7 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     stored, bond = ckpt.case, ckpt.case.get("bond", {})
     # Written before a reading existed, its run went without it: go on so (the unweighted bending stress,
     # outline bonds on c_F).
-    missing = {key: False for key in ("stencil_weights", "edge_flexural_factors") if key not in bond}
+    missing = {key: False for key in ("stencil_weights", "edge_flexural_factor") if key not in bond}
     if missing:
         stored = {**stored, "bond": {**bond, **missing}}
     case = build_case(apply_overrides(stored, dict(items)), stored.get("name", "case"),

@@ -240,15 +240,13 @@ def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndar
     }[region.side]
 
 
-def outline_flexural_scale(edge_factors: np.ndarray, flexural_factor: float) -> np.ndarray:
-    """Per-bond flexural limit over sigma_f c_F (Model.bond_flexural_scale): an outline bond's own factor
-    (calibration.edge_flexural_factors; NaN inside the sheet), floored at c_F, over c_F; 1 inside.
-
-    The floor: corners and kinks read the free-edge mode low, and their plate stress is lower than an
-    edge's; they keep the interior's discount rather than becoming weaker than it."""
-    scale = np.ones(len(edge_factors))
-    outline = np.isfinite(edge_factors)
-    scale[outline] = np.maximum(edge_factors[outline], flexural_factor) / flexural_factor
+def outline_flexural_scale(outline: np.ndarray, edge_factor: float, flexural_factor: float) -> np.ndarray:
+    """Per-bond flexural limit over sigma_f c_F (Model.bond_flexural_scale): the outline bonds' factor
+    (Calibration.edge_flexural_factor) over c_F on the outline, floored at 1 (an outline bond is never
+    weaker than an interior one), 1 inside."""
+    scale = np.ones(len(outline))
+    if np.isfinite(edge_factor):
+        scale[outline] = max(edge_factor, flexural_factor) / flexural_factor
     return scale
 
 
@@ -317,8 +315,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
             stress_weight = cal.stencil_weights
         else:  # the unweighted reading's own median stencil
             factors["flexural_factor"] = cal.flexural_factor_median_unweighted
-        if bond.edge_flexural_factors:
-            flexural_scale = outline_flexural_scale(cal.edge_flexural_factors, factors["flexural_factor"])
+        if bond.edge_flexural_factor:
+            flexural_scale = outline_flexural_scale(mesh.bond_is_boundary, cal.edge_flexural_factor,
+                                                    factors["flexural_factor"])
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)

@@ -90,7 +90,7 @@ class Model:
     bond_strength: wp.array
     "Local strength factor of each bond [-] (ice.strength_variation: it scales the tensile and flexural limits, or the thesis' delta0), shape (b,); shape (0,) for uniform ice (the kernels then read nothing)."
     bond_flexural_scale: wp.array
-    "Each bond's flexural limit over the sheet's sigma_f c_F [-]: an outline bond's own factor over c_F (bond.edge_flexural_factors; calibration.edge_flexural_factors), 1 inside, shape (b,); shape (0,): every bond sigma_f c_F."
+    "Each bond's flexural limit over the sheet's sigma_f c_F [-]: the outline bonds' factor over c_F (bond.edge_flexural_factor; Calibration.edge_flexural_factor), 1 inside, shape (b,); shape (0,): every bond sigma_f c_F."
 
     # Held particles and external loads.
     particle_fix: wp.array

@@ -293,28 +293,34 @@ def t5c_floating_patch_failure(sp: Specimen) -> list[dict]:
 
 def t5d_floating_line_load(sp: Specimen) -> list[dict]:
     """Floating strip, a band load q over |x| < c = 1 m across its whole width, growing until the first bond
-    fails. Hetenyi's infinite beam on the water's Winkler foundation k = rho_w g (cylindrical bending, rigidity
-    D): M(0) = q / (2 beta^2) e^(-beta c) sin(beta c), w(0) = q / k (1 - e^(-beta c) cos(beta c)), beta =
-    (k / 4D)^(1/4); first failure when 6 M(0) / h^2 = sigma_f. The moment peak runs along the whole band, so
-    the first bond is the weakest reading of a line of stencils, not of one. The flexural strength is lowered
-    (where needed) so that the band breaks at 0.6 of the freeboard: deeper, the loaded ice submerges, its
-    buoyancy saturates and the linear solution no longer holds (at sigma_f = 0.5 MPa, h = 0.3 m, E = 1 GPa the
-    linear deflection at failure is 0.056 m against a 0.031 m freeboard)."""
+    fails. Reference: the plate strip on the water's Winkler foundation k = rho_w g with free edges (Levy's
+    solution, `plates.floating_strip_band_load`); first failure when the largest outer-fibre stress at x = 0,
+    6 max(|M_xx|, |M_yy|) / h^2, reaches sigma_f. At the full width (16 m = 2.9 / beta) that is M_xx at the
+    free edges, 1.036 x Hetenyi's infinite beam M(0) = q / (2 beta^2) e^(-beta c) sin(beta c), beta =
+    (k / 4D)^(1/4), and 0.980 x at the centre line (the beam's cylindrical bending, which the strip reaches
+    only when wide: the solution's own limits, tests/test_validation.py). The moment peak runs along the
+    whole band, so the first bond is the weakest reading of a line of stencils, not of one. The flexural
+    strength is lowered (where needed) so that the band breaks at 0.6 of the freeboard: deeper, the loaded ice
+    submerges, its buoyancy saturates and the linear solution no longer holds (at sigma_f = 0.5 MPa, h = 0.3 m,
+    E = 1 GPa the linear deflection at failure is 0.056 m against a 0.031 m freeboard)."""
+    from .plates import floating_strip_band_load
+
     ice, water = sp.material()
     h, E, nu = ice.thickness, ice.youngs_modulus, ice.poisson_ratio
     D = E * h**3 / (12 * (1 - nu**2))
     k = water.density * 9.81
     beta = (k / (4 * D)) ** 0.25
     c = 1.0
-    moment_per_q = math.exp(-beta * c) * math.sin(beta * c) / (2 * beta**2)
-    deflection_per_q = (1 - math.exp(-beta * c) * math.cos(beta * c)) / k
+    half, width = 5.0 / beta, (10.0 if sp.quick else 16.0)
+    strip = floating_strip_band_load(D, nu, k, c, width / 2, np.linspace(0.0, width / 2, 33))
+    moment_per_q = float(np.max(np.maximum(np.abs(strip.m_xx), np.abs(strip.m_yy))))
+    deflection_per_q = float(strip.w.max())
     freeboard = h * (1 - ice.density / water.density)
     sigma_f = ice.flexural_strength
     q_f = sigma_f * h**2 / (6 * moment_per_q)
     sigma_f *= min(1.0, 0.6 * freeboard / (q_f * deflection_per_q))
     q_f = sigma_f * h**2 / (6 * moment_per_q)
-    half, width = 5.0 / beta, (10.0 if sp.quick else 16.0)
-    l = _spacing(sp, 1.0 if sp.quick else 0.7)
+    l = _spacing(sp, 0.7)  # 8 bonds per 1 / beta: at 1.0 m (5.6) the free edges are too coarse (docs/validation.md)
     ramp_s = 2.5 if sp.quick else 5.0
     P_f = q_f * 2 * c * width  # the band's total load at first failure [N]
     sim = sp.simulation({
