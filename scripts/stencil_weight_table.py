@@ -10,8 +10,9 @@ Table: per mesh (E = 1 GPa, nu = 0.33, h = 0.3 m, no cache), the flexural factor
 calibration's time and the weights' fit's share of it. Edge: the T5d strip (56 x 16 m, l = 0.7 m) under a
 1 kN/m band load, unbreakable strengths, static after 4 s: the most loaded bond over Hetenyi's plate stress
 6 M(0)/h^2, at the edges and inside, and the first-failure load that reading predicts with each bond's
-flexural factor; the edge's own stress E h kappa_tt / 2 from the curvature of the edge line (M_nn = 0 there),
-the outline bonds' reading of it and the edge stress at which the edge first fails.
+flexural factor; the plate strip's (Levy's) stresses; the edge's own stress E h kappa_tt / 2 from the
+curvature of the edge line (M_nn = 0 there), the outline bonds' reading of it and the edge stress at which
+the edge first fails.
 """
 
 from __future__ import annotations
@@ -114,7 +115,14 @@ def edge(overrides: list[str]) -> None:
               f"at {factor[first] * plate / read[first]:.3f} x Hetenyi's load (its factor {factor[first]:.3f}, "
               f"c_F = {c_f:.3f})")
     on = band & outline
-    print(f"edge stress from the edge line's curvature: {np.nanmax(edge_stress) / plate:.3f} x Hetenyi's; outline "
+    from rmib.validation.plates import floating_strip_band_load
+
+    levy = floating_strip_band_load(D, nu, water.density * 9.81, c, width / 2, np.array([0.0, width / 2]))
+    levy_edge = 6 * levy.m_xx[1] * P / (2 * c) / h**2
+    print(f"plate strip (Levy): edge stress {levy_edge / plate:.3f} x Hetenyi's, centre line "
+          f"{levy.m_xx[0] / levy.m_xx[1] * levy_edge / plate:.3f} x")
+    print(f"edge stress from the edge line's curvature: {np.nanmax(edge_stress) / plate:.3f} x Hetenyi's "
+          f"({np.nanmax(edge_stress) / levy_edge:.3f} x Levy's); outline "
           f"bonds read {np.min(read[on] / edge_stress[on]):.3f}-{np.max(read[on] / edge_stress[on]):.3f} x it; "
           f"an edge first fails at {np.min(factor[on] * edge_stress[on] / read[on]):.3f} x sigma_f of its own stress")
 
