@@ -77,9 +77,11 @@ def lattice_sim(side: float, device: str, graph: bool = True):
                                  f"load=[{{shape='disk', center=[{side / 2}, {side / 2}], radius=3.0, "
                                  "force=[0.0, 0.0, -3.0e4], ramp_time=0.05}]", f"run.graph={str(graph).lower()}"])
     sim = Simulation(case, device=device, mesh=mesh)
-    # Calibration off leaves the stencil weights empty (skipped); a calibrated run reads one per CSR entry, so
-    # the timed step reads weights of 1 (the same work as fitted ones, the same results as none).
+    # Calibration off leaves the stencil weights and the outline factor empty (skipped); a calibrated run
+    # reads a weight per CSR entry and a flexural scale per bond, so the timed step reads ones (the same
+    # work as fitted ones, the same results as none).
     sim.model.neighbor_stress_weight = wp.ones(len(mesh.neighbor_index), dtype=float, device=sim.device)
+    sim.model.bond_flexural_scale = wp.ones(sim.model.bond_count, dtype=float, device=sim.device)
     return sim
 
 
