@@ -489,6 +489,7 @@ def test_held_particles_and_their_neighbours_read_unweighted():
     assert (scale[clamp | ~outline] == 1.0).all() and (outline & clamp).any()
     np.testing.assert_allclose(scale[outline & ~clamp], cal.edge_flexural_factor / c_F, rtol=1e-6)
     assert cal.edge_flexural_factor / c_F > 1.02
+    assert m.info["factors"]["edge_flexural_factor"] == pytest.approx(cal.edge_flexural_factor, rel=1e-9)
 
 
 def test_edge_flexural_factor_reads_a_floating_strips_free_edge():

@@ -321,7 +321,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)
-    info["factors"] = factors
+    info["factors"] = dict(factors)
+    if len(flexural_scale):  # the outline bonds' factor as applied (an override of c_F scales it too)
+        info["factors"]["edge_flexural_factor"] = factors["flexural_factor"] * float(flexural_scale.max())
 
     m_pair = mass[bi] * mass[bj] / (mass[bi] + mass[bj])
     bend_k = np.zeros(n)
