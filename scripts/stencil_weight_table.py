@@ -6,8 +6,8 @@ of T5d.
     python scripts/stencil_weight_table.py --edge --set bond.edge_flexural_factor=false
 
 Table: per mesh (E = 1 GPa, nu = 0.33, h = 0.3 m, no cache), the flexural factors unweighted and weighted
-(max (p99), median), the worst bond over the median stencil, the share of weights on the box, the
-calibration's time and the weights' fit's share of it. Edge: the T5d strip (56 x 16 m, l = 0.7 m) under a
+(max (p99), median), the worst bond over the median stencil, the share of weights on the box, the outline
+bonds' factor c_F,e, the calibration's time and the weights' fit's share of it. Edge: the T5d strip (56 x 16 m, l = 0.7 m) under a
 1 kN/m band load, unbreakable strengths, static after 4 s: the most loaded bond over Hetenyi's plate stress
 6 M(0)/h^2, at the edges and inside, and the first-failure load that reading predicts with each bond's
 flexural factor; the plate strip's (Levy's) stresses; the edge's own stress E h kappa_tt / 2 from the
@@ -49,7 +49,7 @@ def table(large: bool) -> None:
 
     cal_mod.stencil_weights = timed
     print("| mesh | nodes | c_F unweighted: max (p99), median | c_F weighted: max (p99), median | worst / median "
-          "| weights on a bound | calibration (fit) |")
+          "| weights on a bound | c_F,e | calibration (fit) |")
     for name, make in meshes:
         mesh = make()
         t = time.perf_counter()
@@ -66,7 +66,8 @@ def row(name: str, nodes: int, c: Calibration, timing: str) -> None:
     print(f"| {name} | {nodes} | {c.flexural_factor_unweighted:.2f} ({c.flexural_factor_p99_unweighted:.2f}), "
           f"{c.flexural_factor_median_unweighted:.2f} | {c.flexural_factor:.2f} ({c.flexural_factor_p99:.2f}), "
           f"{c.flexural_factor_median:.2f} | {c.flexural_factor_unweighted / c.flexural_factor_median_unweighted:.2f} "
-          f"-> {c.flexural_factor / c.flexural_factor_median:.2f} | {c.stencil_weight_bound_fraction:.2f} | {timing} |",
+          f"-> {c.flexural_factor / c.flexural_factor_median:.2f} | {c.stencil_weight_bound_fraction:.2f} | "
+          f"{c.edge_flexural_factor:.3f} | {timing} |",
           flush=True)
 
 

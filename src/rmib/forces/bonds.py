@@ -421,7 +421,7 @@ def bond_force_kernel(
             w_ji += normal_sign[j] * wp.dot(rest, rest_normal[j])  # w0_ji = -R . a0_j
         if breakable != 0:
             sf = flexural_limit
-            if bond_flexural_scale.shape[0] > 0:  # outline bonds: their own flexural factor
+            if bond_flexural_scale.shape[0] > 0:  # outline bonds: c_F,e / c_F (bond.edge_flexural_factor)
                 sf = flexural_limit * bond_flexural_scale[b]
             index = failure_index(stretch, L0, e, stress[i], stress[j], youngs_modulus, tensile_limit, sf)
             # A bond between two fully held particles cannot deform: it is part of the clamp, not the
