@@ -492,6 +492,30 @@ def test_held_particles_and_their_neighbours_read_unweighted():
     assert m.info["factors"]["edge_flexural_factor"] == pytest.approx(cal.edge_flexural_factor, rel=1e-9)
 
 
+def test_floating_strip_with_free_edges_deflects_as_the_plate_strip():
+    """The linear static floating strip (56 x 16 m, Lloyd, 0.5 m; `floating_plate_deflection`, free edges) under
+    a band load across its width against the plate strip on a Winkler foundation (Levy's solution, T5d's
+    reference, `validation.plates`), at the band's effective half-width (the loaded cells' area / 2 W):
+    deflection under the band at the centre line 1.019 x, at the free edges 0.990 x (measured; 0.7 m: 1.000
+    and 0.982, 0.35 m: 0.997 and 0.995)."""
+    from rmib.validation.plates import floating_strip_band_load
+
+    L, B = 56.0, 16.0
+    mesh = generate_mesh(rectangle_outline(L, B, origin=(-L / 2, -B / 2)), 0.5, lloyd_iterations=30)
+    c = _cal(mesh)
+    band = np.abs(mesh.points[:, 0]) < 1.0
+    half_width = mesh.particle_area[band].sum() / (2 * B)
+    z = -floating_plate_deflection(mesh, ICE, 1025.0, 9.81, band, 1e3 * 2 * half_width * B, c)
+    plate = floating_strip_band_load(ICE.flexural_rigidity, ICE.poisson_ratio, 1025.0 * 9.81, half_width, B / 2,
+                                     np.array([0.0, B / 2]))
+    for y, tol, w_plate in ((0.0, 0.15, plate.w[0]), (B / 2, 1e-6, plate.w[1])):
+        line = (np.abs(np.abs(mesh.points[:, 1]) - y) <= tol) & (np.abs(mesh.points[:, 0]) < 4.0)
+        x = mesh.points[line, 0]
+        p = np.linalg.lstsq(np.c_[np.ones_like(x), x**2, x**4, x**6], z[line], rcond=None)[0]
+        assert p[0] / (1e3 * w_plate) == pytest.approx(1.0, abs=0.03), y
+    assert plate.w[1] / plate.w[0] == pytest.approx(1.097, abs=2e-3)  # the edges deflect most
+
+
 def test_edge_flexural_factor_reads_a_floating_strips_free_edge():
     """Held out: a floating 40 x 12 m strip (Lloyd, 0.7 m) under a band load across its width (|x| < 1 m),
     the linear static solution (`floating_plate_deflection`, free edges). The edge's own stress is
