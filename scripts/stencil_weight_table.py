@@ -18,7 +18,6 @@ the edge first fails.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import numpy as np
@@ -26,6 +25,7 @@ import numpy as np
 import rmib.calibration as cal_mod
 from rmib.calibration import Calibration, Material, calibrate
 from rmib.mesh import generate_mesh, rectangle_outline, regular_triangular_lattice
+from rmib.validation.plates import even_fit, floating_strip_band_load, hetenyi_band_load
 
 ICE = Material(youngs_modulus=1e9, poisson_ratio=0.33, thickness=0.3, tensile_strength=0.5e6, flexural_strength=0.5e6)
 
@@ -82,7 +82,7 @@ def edge(overrides: list[str]) -> None:
     D = ice.youngs_modulus * h**3 / (12 * (1 - nu**2))
     beta = (water.density * 9.81 / (4 * D)) ** 0.25
     c, P, width, half = 1.0, 1000.0, 16.0, 5.0 / beta
-    plate = 6 * (P / (2 * c)) * math.exp(-beta * c) * math.sin(beta * c) / (2 * beta**2) / h**2
+    plate = 6 * (P / (2 * c)) * hetenyi_band_load(D, water.density * 9.81, c)[0] / h**2
     sim = sp.simulation({"name": "T5d-edge", "mesh": {"width": 2 * half, "height": width, "origin": [-half, -width / 2],
                                                       "spacing": 0.7},
                          "bond": {"breakable": True}, "contact": {"detection": "none"}, "water": {"heave_damping_ratio": 1.0},
@@ -105,19 +105,15 @@ def edge(overrides: list[str]) -> None:
     edge_stress = np.full(len(bonds), np.nan)
     for side in (-width / 2, width / 2):
         line = sim.mesh.node_is_boundary & (np.abs(pts[:, 1] - side) < 1e-6) & (np.abs(pts[:, 0]) < 4.0)
-        x = pts[line, 0]  # the load is symmetric: an even fit about x = 0
-        p = np.linalg.lstsq(np.c_[np.ones_like(x), x**2, x**4, x**6], z[line], rcond=None)[0]
+        curvature = even_fit(pts[line, 0], z[line]).deriv(2)  # the load is symmetric about x = 0
         on = band & outline & (np.abs(mid[:, 1] - side) < 1e-6)
-        xm = mid[on, 0]
-        edge_stress[on] = ice.youngs_modulus * h / 2 * np.abs(2 * p[1] + 12 * p[2] * xm**2 + 30 * p[3] * xm**4)
+        edge_stress[on] = ice.youngs_modulus * h / 2 * np.abs(curvature(mid[on, 0]))
     for what, sel in (("outline bonds", band & outline), ("inside", band & ~outline)):
         first = np.argmin(np.where(sel, factor / read, np.inf))
         print(f"{what}: most loaded bond {read[sel].max() / plate:.3f} x the plate stress; first failure predicted "
               f"at {factor[first] * plate / read[first]:.3f} x Hetenyi's load (its factor {factor[first]:.3f}, "
               f"c_F = {c_f:.3f})")
     on = band & outline
-    from rmib.validation.plates import floating_strip_band_load
-
     levy = floating_strip_band_load(D, nu, water.density * 9.81, c, width / 2, np.array([0.0, width / 2]))
     levy_edge = 6 * levy.m_xx[1] * P / (2 * c) / h**2
     print(f"plate strip (Levy): edge stress {levy_edge / plate:.3f} x Hetenyi's, centre line "

@@ -27,6 +27,7 @@ from rmib.calibration import (
     inplane_stiffness_matrix,
 )
 from rmib.mesh import generate_mesh, rectangle_outline, regular_triangular_lattice
+from rmib.validation.plates import even_fit, floating_strip_band_load
 
 E, H = 1e9, 0.3
 ICE = Material(youngs_modulus=E, poisson_ratio=0.33, thickness=H, tensile_strength=0.5e6, flexural_strength=0.5e6)
@@ -259,8 +260,8 @@ def test_cache_roundtrip_and_hit(lloyd, tmp_path, monkeypatch):
     assert c2 == c1
     np.testing.assert_array_equal(c2.stencil_weights, c1.stencil_weights)
     assert Calibration.from_dict(c1.as_dict()) == c1
-    # arrays lost or torn: the entry is recomputed, not used without them
-    files[0].with_suffix(".arrays.npz").write_bytes(b"torn")
+    # weights lost or torn: the entry is recomputed, not used without them
+    files[0].with_suffix(".weights.npy").write_bytes(b"torn")
     with pytest.raises(AssertionError, match="cache miss"):
         calibrate(lloyd, ICE, cache_dir=tmp_path)
     # another material is another key -> miss
@@ -498,8 +499,6 @@ def test_floating_strip_with_free_edges_deflects_as_the_plate_strip():
     reference, `validation.plates`), at the band's effective half-width (the loaded cells' area / 2 W):
     deflection under the band at the centre line 1.019 x, at the free edges 0.990 x (measured; 0.7 m: 1.000
     and 0.982, 0.35 m: 0.997 and 0.995)."""
-    from rmib.validation.plates import floating_strip_band_load
-
     L, B = 56.0, 16.0
     mesh = generate_mesh(rectangle_outline(L, B, origin=(-L / 2, -B / 2)), 0.5, lloyd_iterations=30)
     c = _cal(mesh)
@@ -510,9 +509,7 @@ def test_floating_strip_with_free_edges_deflects_as_the_plate_strip():
                                      np.array([0.0, B / 2]))
     for y, tol, w_plate in ((0.0, 0.15, plate.w[0]), (B / 2, 1e-6, plate.w[1])):
         line = (np.abs(np.abs(mesh.points[:, 1]) - y) <= tol) & (np.abs(mesh.points[:, 0]) < 4.0)
-        x = mesh.points[line, 0]
-        p = np.linalg.lstsq(np.c_[np.ones_like(x), x**2, x**4, x**6], z[line], rcond=None)[0]
-        assert p[0] / (1e3 * w_plate) == pytest.approx(1.0, abs=0.03), y
+        assert even_fit(mesh.points[line, 0], z[line])(0.0) / (1e3 * w_plate) == pytest.approx(1.0, abs=0.03), y
     assert plate.w[1] / plate.w[0] == pytest.approx(1.097, abs=2e-3)  # the edges deflect most
 
 
@@ -541,11 +538,9 @@ def test_edge_flexural_factor_reads_a_floating_strips_free_edge():
     ratios = []
     for side in (-6.0, 6.0):
         line = mesh.node_is_boundary & (np.abs(mesh.points[:, 1] - side) < 1e-6) & (np.abs(mesh.points[:, 0]) < 4.0)
-        x = mesh.points[line, 0]
-        p = np.linalg.lstsq(np.c_[np.ones_like(x), x**2, x**4, x**6], z[line], rcond=None)[0]
+        curvature = even_fit(mesh.points[line, 0], z[line]).deriv(2)
         peak = outline & (np.abs(mid[:, 1] - side) < 1e-6) & (np.abs(mid[:, 0]) < 0.5)
-        xm = mid[peak, 0]
-        edge_stress = E * H / 2 * np.abs(2 * p[1] + 12 * p[2] * xm**2 + 30 * p[3] * xm**4)
+        edge_stress = E * H / 2 * np.abs(curvature(mid[peak, 0]))
         ratios.extend(read[peak] / edge_stress)
     ratios = np.array(ratios)
     assert len(ratios) >= 2 and (ratios >= 1.03).all()  # the reading that made c_F too low at the edge

@@ -46,25 +46,17 @@ def test_floating_strip_reference_limits():
     rigidity D in cylindrical bending (M_yy = nu M_xx, plane strain); narrow, the strip is a beam of rigidity
     E h^3 / 12 = D (1 - nu^2) (M_yy = 0 across it); at every width M_yy = 0 at the free edge. At T5d's 16 m
     the edge's M_xx is 1.036 x Hetenyi's, the centre's 0.980 x."""
-    import math
-
     import numpy as np
 
-    from rmib.validation.plates import floating_strip_band_load
+    from rmib.validation.plates import floating_strip_band_load, hetenyi_band_load
 
     E, h, nu, k, c = 1e9, 0.3, 0.33, 1025.0 * 9.81, 1.0
     D = E * h**3 / (12 * (1 - nu**2))
-
-    def hetenyi(rigidity):
-        beta = (k / (4 * rigidity)) ** 0.25
-        return (math.exp(-beta * c) * math.sin(beta * c) / (2 * beta**2),
-                (1 - math.exp(-beta * c) * math.cos(beta * c)) / k)
-
-    M, w = hetenyi(D)
+    M, w = hetenyi_band_load(D, k, c)
     wide = floating_strip_band_load(D, nu, k, c, 100.0, np.array([0.0, 100.0]))
     assert wide.m_xx[0] / M == pytest.approx(1.0, abs=2e-4) and wide.w[0] / w == pytest.approx(1.0, abs=2e-4)
     assert wide.m_yy[0] / wide.m_xx[0] == pytest.approx(nu, abs=1e-4)
-    Mb, wb = hetenyi(D * (1 - nu**2))
+    Mb, wb = hetenyi_band_load(D * (1 - nu**2), k, c)
     narrow = floating_strip_band_load(D, nu, k, c, 0.05, np.array([0.0, 0.05]))
     np.testing.assert_allclose(narrow.m_xx / Mb, 1.0, atol=2e-4)
     np.testing.assert_allclose(narrow.w / wb, 1.0, atol=2e-4)

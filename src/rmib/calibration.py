@@ -79,9 +79,6 @@ class Material:
         return self.youngs_modulus * self.thickness**3 / (12.0 * (1.0 - self.poisson_ratio**2))
 
 
-CACHED_ARRAYS = ("stencil_weights",)  # Calibration fields kept in the .npz
-
-
 @dataclass(frozen=True)
 class Calibration:
     """Calibration factors of a mesh and the measured sheet constants.
@@ -132,7 +129,7 @@ class Calibration:
     stencil_weights: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in CACHED_ARRAYS}
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "stencil_weights"}
 
     @classmethod
     def from_dict(cls, data: dict) -> "Calibration":
@@ -457,8 +454,7 @@ def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre, factor=None):
     bnd = np.asarray(mesh.node_is_boundary, dtype=bool)
     # Fix two rings (value and slope), the discrete analogue of the clamped plate's two conditions.
     fixed = graph_hops(mesh, bnd, 1) <= 1
-    x, y = pts[:, 0], pts[:, 1]
-    Z = np.stack([0.5 * x * x, 0.5 * y * y, x * y], axis=1)
+    Z = _curvature_modes(pts)
     K = bending_stiffness_matrix(mesh, k_s, _op=op)
     z, factor = _solve_dirichlet(K, fixed, Z[fixed], factor)
 
@@ -473,6 +469,12 @@ def _measure_bending(mesh, op: _BendingOperator, k_s, win, centre, factor=None):
     coef, *_ = np.linalg.lstsq(A, z[win], rcond=None)
     Kc = np.stack([coef[3], coef[5], 2.0 * coef[4]])  # (kxx, kyy, 2 kxy) per case
     return Kc, W, w, factor
+
+
+def _curvature_modes(pts: np.ndarray) -> np.ndarray:
+    """z of the three unit curvature modes x^2/2, y^2/2, x y at the points (n, 2) [m], shape (n, 3)."""
+    x, y = pts[:, 0], pts[:, 1]
+    return np.stack([0.5 * x * x, 0.5 * y * y, x * y], axis=1)
 
 
 def _plate_matrix(nu: float) -> np.ndarray:
@@ -678,9 +680,7 @@ def edge_flexural_factors(mesh, op: _BendingOperator, k_s: np.ndarray, material:
     if not on_edge.any():
         return out
     pts = np.asarray(mesh.points, dtype=np.float64)
-    pts = pts - pts.mean(axis=0)
-    x, y = pts[:, 0], pts[:, 1]
-    Z = np.stack([0.5 * x * x, 0.5 * y * y, x * y], axis=1)  # kxx = 1, kyy = 1, kxy = 1
+    Z = _curvature_modes(pts - pts.mean(axis=0))  # kxx = 1, kyy = 1, kxy = 1
     z, _ = _solve_dirichlet(bending_stiffness_matrix(mesh, k_s, _op=op), ~bnd, Z[~bnd])
     S = bending_stress_tensor(mesh, op, k_s, op.B @ z, material.thickness, edge_scale)
     d, length = _bond_vectors(mesh)
@@ -789,8 +789,8 @@ def calibration_key(mesh, material: Material) -> str:
     return h.hexdigest()
 
 
-def _arrays_path(path: Path) -> Path:
-    return path.with_suffix(".arrays.npz")
+def _weights_path(path: Path) -> Path:
+    return path.with_suffix(".weights.npy")
 
 
 def _read_cache(path: Path, mesh) -> Calibration | None:
@@ -798,11 +798,10 @@ def _read_cache(path: Path, mesh) -> Calibration | None:
         data = json.loads(path.read_text())
         if data.get("version") != CALIBRATION_VERSION:
             return None
-        with np.load(_arrays_path(path), allow_pickle=False) as arrays:
-            stored = {name: arrays[name] for name in CACHED_ARRAYS}
-        if stored["stencil_weights"].shape != (len(mesh.neighbor_index),):
+        weights = np.load(_weights_path(path), allow_pickle=False)
+        if weights.shape != (len(mesh.neighbor_index),):
             return None
-        return replace(Calibration.from_dict(data["calibration"]), **stored)
+        return replace(Calibration.from_dict(data["calibration"]), stencil_weights=weights)
     except (OSError, ValueError, KeyError, TypeError):
         return None  # missing or corrupt entry: recompute
 
@@ -811,9 +810,9 @@ def _write_cache(path: Path, cal: Calibration) -> None:
     from .io.atomic import write_bytes_atomic, write_text_atomic
 
     buf = io.BytesIO()
-    np.savez(buf, **{name: np.asarray(getattr(cal, name), dtype=np.float64) for name in CACHED_ARRAYS})
-    # Each file is replaced atomically; the arrays go first, so a JSON entry always has its arrays.
-    write_bytes_atomic(_arrays_path(path), buf.getvalue())
+    np.save(buf, np.asarray(cal.stencil_weights, dtype=np.float64), allow_pickle=False)
+    # Each file is replaced atomically; the weights go first, so a JSON entry always has its weights.
+    write_bytes_atomic(_weights_path(path), buf.getvalue())
     write_text_atomic(path, json.dumps({"version": CALIBRATION_VERSION, "calibration": cal.as_dict()},
                                        indent=1))
 
@@ -824,8 +823,8 @@ def calibrate(mesh, material: Material, cache_dir=None, use_cache: bool = True) 
     Measures E, nu (affine boundary strains, interior virial stress) and D (quadratic boundary
     deflections, interior LMN energy) with the factors at 1, sets c_E = E/E_raw, c_B = D/D_raw, and
     re-measures with the factors applied; the stencil weights are fitted to that re-measurement's bending
-    specimens, the outline bonds' factors to a free-edge specimen. cache_dir: cache folder (default
-    $RMIB_CACHE_DIR or ~/.cache/rmib/calibration; a JSON file and an .npz of the arrays per mesh);
+    specimens, the outline bonds' factor to a free-edge specimen. cache_dir: cache folder (default
+    $RMIB_CACHE_DIR or ~/.cache/rmib/calibration; a JSON file and the weights' .npy per mesh);
     use_cache=False skips reading and writing it.
     """
     path = None

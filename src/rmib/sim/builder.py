@@ -240,16 +240,6 @@ def select_region(region: Region, points: np.ndarray, spacing: float) -> np.ndar
     }[region.side]
 
 
-def outline_flexural_scale(outline: np.ndarray, edge_factor: float, flexural_factor: float) -> np.ndarray:
-    """Per-bond flexural limit over sigma_f c_F (Model.bond_flexural_scale): the outline bonds' factor
-    (Calibration.edge_flexural_factor) over c_F on the outline, floored at 1 (an outline bond is never
-    weaker than an interior one), 1 inside."""
-    scale = np.ones(len(outline))
-    if np.isfinite(edge_factor):
-        scale[outline] = max(edge_factor, flexural_factor) / flexural_factor
-    return scale
-
-
 def _thesis_stiffness(case: Case, mesh: SheetMesh, L0: np.ndarray) -> tuple[float, float]:
     """Thesis eqs. (1)-(3): alpha = sum l^2 / V with V = floe area x h."""
     E, nu, h = case.ice.youngs_modulus, case.ice.poisson_ratio, case.ice.thickness
@@ -315,15 +305,17 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
             stress_weight = cal.stencil_weights
         else:  # the unweighted reading's own median stencil
             factors["flexural_factor"] = cal.flexural_factor_median_unweighted
-        if bond.edge_flexural_factor:
-            flexural_scale = outline_flexural_scale(mesh.bond_is_boundary, cal.edge_flexural_factor,
-                                                    factors["flexural_factor"])
+        if bond.edge_flexural_factor and np.isfinite(cal.edge_flexural_factor):
+            # The outline bonds' limit over sigma_f c_F, floored at 1: an outline bond is never weaker than an
+            # interior one (a median under c_F comes from sides whose bonds run off the edge: a lattice's).
+            edge_scale = max(cal.edge_flexural_factor, factors["flexural_factor"]) / factors["flexural_factor"]
+            flexural_scale = np.where(mesh.bond_is_boundary, edge_scale, 1.0)
     for k in factors:
         if getattr(bond, k) is not None:
             factors[k] = getattr(bond, k)
     info["factors"] = dict(factors)
     if len(flexural_scale):  # the outline bonds' factor as applied (an override of c_F scales it too)
-        info["factors"]["edge_flexural_factor"] = factors["flexural_factor"] * float(flexural_scale.max())
+        info["factors"]["edge_flexural_factor"] = factors["flexural_factor"] * edge_scale
 
     m_pair = mass[bi] * mass[bj] / (mass[bi] + mass[bj])
     bend_k = np.zeros(n)

@@ -9,9 +9,27 @@ the plate bends anticlastically, so the edge's stress and deflection differ from
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def hetenyi_band_load(rigidity: float, k: float, c: float) -> tuple[float, float]:
+    """Hetenyi's infinite beam (rigidity per unit width [N m]) on a Winkler foundation k [N/m^3] under a band
+    load over |x| < c [m]: moment M(0) [N m/m] and deflection w(0) [m] per unit load q [N/m^2],
+    M(0) = e^(-beta c) sin(beta c) / (2 beta^2), w(0) = (1 - e^(-beta c) cos(beta c)) / k, beta = (k / 4 EI)^(1/4)."""
+    beta = (k / (4.0 * rigidity)) ** 0.25
+    decay = math.exp(-beta * c)
+    return decay * math.sin(beta * c) / (2.0 * beta**2), (1.0 - decay * math.cos(beta * c)) / k
+
+
+def even_fit(x: np.ndarray, values: np.ndarray) -> np.polynomial.Polynomial:
+    """Least-squares even polynomial a0 + a2 x^2 + a4 x^4 + a6 x^6 through a profile symmetric about x = 0
+    (a line of particles under a symmetric load): its value at 0 and its derivatives (`.deriv(2)`: the
+    curvature) read the profile without the mesh's scatter."""
+    a = np.linalg.lstsq(np.c_[np.ones_like(x), x**2, x**4, x**6], values, rcond=None)[0]
+    return np.polynomial.Polynomial([a[0], 0.0, a[1], 0.0, a[2], 0.0, a[3]])
 
 
 @dataclass(frozen=True)
