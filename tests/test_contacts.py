@@ -216,7 +216,10 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
 
 @pytest.mark.parametrize("thickness", ["uniform", "per_particle"])
 def test_ice_contact_matches_reference(device, thickness):
-    sim = free_particles(device, ["contact.detection=brute"], spacing=0.8)
+    """The pairs' forces, and their touches (the horizontal part of the normal towards the other, summed per
+    particle, which shelters the faces from the form drag: a wind's here, so that they are recorded)."""
+    sim = free_particles(device, ["contact.detection=brute", "wind={velocity=[10.0,0.0],form_drag=0.2}"],
+                         spacing=0.8)
     n = sim.model.particle_count
     rng = np.random.default_rng(5)
     h = set_thickness(sim, thickness, np.random.default_rng(17))
@@ -241,8 +244,8 @@ def test_ice_contact_matches_reference(device, thickness):
     Xd = sim.model.particle_X_device.numpy().astype(np.float64)
     r = sim.model.particle_contact_radius.numpy().astype(np.float64)
     mass = sim.model.particle_mass.numpy().astype(np.float64)
-    want = np.zeros((n, 3))
-    touching = 0
+    want, want_touch = np.zeros((n, 3)), np.zeros((n, 3))
+    touching = partial = 0
     for p, (i, j) in enumerate(cand.pairs()):
         dx = (Xd[j] - Xd[i]) + (uu[j] - uu[i])
         fi, _ = ref.ice_contact(dx, vv[j] - vv[i], np.zeros(3), np.zeros(3), r[i], r[j], mass[i], mass[j],
@@ -253,8 +256,22 @@ def test_ice_contact_matches_reference(device, thickness):
             touching += 1
             want[i] += fi
             want[j] -= fi
-    assert touching > 10
+        # The cover: 1 in contact, 1 - g/s nearly, s = min(h, the rest gap).
+        a, mean_h = ref.disk_normal(np.zeros(3)), 0.5 * (h[i] + h[j])
+        cores = max(r[i] - h[i] / 2, 0.0), max(r[j] - h[j] / 2, 0.0)
+        g, normal = ref.disk_pair_gap(dx, a, a, *cores, mean_h)
+        g_rest = ref.disk_pair_gap(Xd[j] - Xd[i], a, a, *cores, mean_h)[0]
+        g -= min(g_rest, 0.0)
+        reach = min(mean_h, max(g_rest, 0.0))
+        if g < reach or g < 0.0:
+            cover = 1.0 if g <= 0.0 else 1.0 - g / reach
+            partial += 0.0 < cover < 1.0
+            want_touch[i, :2] += cover * normal[:2]
+            want_touch[j, :2] -= cover * normal[:2]
+    assert touching > 10 and partial > 5
     np.testing.assert_allclose(f, want, atol=1e-4 * np.abs(want).max())
+    np.testing.assert_allclose(sim.state.particle_touch.numpy(), want_touch, atol=1e-5)
+    assert np.abs(want_touch[:, :2]).max() > 0.5 and not want_touch[:, 2].any()
 
 
 def test_ice_contact_crushing_matches_reference(device):

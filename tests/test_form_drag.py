@@ -103,6 +103,39 @@ def test_a_crack_exposes_its_faces_as_it_opens(sheet):
     assert weight.max() * crack[0] * 1.0001 < half[0] - intact[0] < weight.min() * crack[0] * 0.9999
 
 
+def test_a_jam_drags_on_its_exposed_faces_only():
+    """Two 6 x 6 m floes in a line, carried by a 1 m/s current onto a fixed wall, come to rest pressed
+    together: the wall then carries the skin drag of both, rho_w C_w (2 W^2) U^2, and the form drag of the
+    faces the current meets, 1/2 rho_w C_f d L U^2 with L the upstream floe's face and whatever of the
+    downstream floe's sticks out of its lee (the discrete edges nest, staggered by half a spacing: ~0.5 m
+    here, measured from the corners). Without the shelter the downstream floe's face, pressed against the
+    upstream floe, takes it too (+67 %). Measured: 0.992 of it (the rims' bumps leave centimetre gaps between
+    some pairs, which cover their faces in part); asserted within 3 %, the load's mean over 30-35 s."""
+    W, U, gap = 6.0, 1.0, 1.6
+    sim = rmib.Simulation("default", device="cpu", overrides=[
+        f"mesh.floes=[[[0,0],[{W},0],[{W},{W}],[0,{W}]],[[{-W - gap},0],[{-gap},0],[{-gap},{W}],[{-W - gap},{W}]]]",
+        "mesh.spacing=1.0", "mesh.refine=[]", "load=[]", "hold=[]", "mesh.lloyd_iterations=5",
+        "bond.breakable=false", f"water.current=[{U},0]", "contact.detection=brute", "contact.ice_structure_friction=0",
+        f"structure={{kind='plane', slope_deg=90.0, width=10.0, center=[{W + gap},3.0], heading_deg=180.0, "
+        "velocity=0.0, length_below=1.0, length_above=1.0}"])
+    ice, water = sim.case.ice, sim.case.water
+    loads = []
+    while sim.state.time < 35.0:
+        sim.step(200)
+        if sim.state.time > 30.0:
+            loads.append(float(sim.state.structure_f.numpy()[0][0]))
+    assert np.abs(sim.velocities).max() < 0.01  # at rest
+    X = sim.positions
+    upstream = X[:, 0] < X[:, 0].min() + W + 0.5 * gap
+    ya, yb = X[upstream, 1], X[~upstream, 1]
+    exposed = max(ya.min() - yb.min(), 0.0) + max(yb.max() - ya.max(), 0.0)
+    assert exposed < 1.0
+    skin = water.density * sim.model.drag_skin * 2 * W * W * U**2
+    form = 0.5 * water.density * water.form_drag * (ice.density / water.density * ice.thickness) * U**2
+    want, unsheltered = skin + form * (W + exposed), skin + form * 2 * W
+    assert abs(np.mean(loads) / want - 1.0) < 0.03, (np.mean(loads), want, unsheltered)
+
+
 def test_drag_off_and_without_water():
     """water.form_drag = 0 or a dry sheet: no form drag."""
     for extra in (["water.form_drag=0"], ["water.enabled=false"]):

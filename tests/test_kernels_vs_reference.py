@@ -696,7 +696,7 @@ def test_form_drag(device, rotate, extra):
     a crushed-away particle, depths from dry to submerged, a current; optionally a 0.7 rad turn of the
     sheet about z, which turns every face with it; a wind's on the faces' freeboard (from the whole
     thickness out of the water down to under z0, with snow on it while the top is dry), on a floating and
-    on a dry sheet."""
+    on a dry sheet; faces sheltered by the contacts' touches (none, short, and longer than 1: capped)."""
     sim = make_sim(device, "water.enabled=true", "water.form_drag=1.3", "water.current=[0.2,-0.1]", *extra)
     h = Host(sim)
     m = h.model
@@ -717,6 +717,12 @@ def test_form_drag(device, rotate, extra):
     active[rng.choice(h.n, 3, replace=False)] = 0
     h.set(u=u, v=v, bond_state=state)
     h.state.particle_active.assign(active)
+    touch = np.zeros((h.n, 3), np.float32)
+    touched = rng.choice(h.n, size=h.n // 2, replace=False)
+    angle = rng.uniform(0.0, 2.0 * np.pi, len(touched))
+    length = rng.choice([0.4, 1.0, 1.7], len(touched))
+    touch[touched, 0], touch[touched, 1] = length * np.cos(angle), length * np.sin(angle)
+    h.state.particle_touch.assign(touch)
     h.state.particle_f.zero_()
     eval_form_drag(m, h.state)
     F = h.state.particle_f.numpy().astype(np.float64)
@@ -727,7 +733,7 @@ def test_form_drag(device, rotate, extra):
     F_ref = ref.form_drag_forces(u, v, h.rest, h.bi, h.bj, state, crack, outline, z, hh, m.water_level,
                                  m.water_density, 1.3, current=m.current, active=active, wind=m.wind,
                                  rho_a=wind.air_density, c_fa=wind.form_drag, z0=wind.roughness,
-                                 water=m.water_enabled, snow=sim.case.ice.snow_thickness)
+                                 water=m.water_enabled, snow=sim.case.ice.snow_thickness, touch=touch)
     assert (np.abs(F_ref[:, :2]).sum(axis=1) > 0).sum() >= 20
     assert_forces_close(F, F_ref, "form drag")
     # off: C_f = 0 adds nothing

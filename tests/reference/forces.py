@@ -743,13 +743,15 @@ def cell_face_chords(points, triangles, bond_i, bond_j):
 
 def form_drag_forces(u, v, rest_vec, bond_i, bond_j, state, crack, outline, z, h, z_w, rho_w, C_f,
                      current=(0.0, 0.0), active=None, wind=(0.0, 0.0), rho_a=1.3, c_fa=0.0, z0=3.27e-4,
-                     water=True, snow=0.0) -> np.ndarray:
+                     water=True, snow=0.0, touch=None) -> np.ndarray:
     """Form drag of the exposed vertical faces, water's and wind's, shape (n, 3) (horizontal only).
 
     Particle p's faces: the outline halves of its boundary bonds, and the crack faces of its broken
     (state 1) and released (state 2) bonds, signed out of p and weighted by their opening
     clamp((L - L0) / h, 0, 1) (released ones too: pieces that close up again shut their faces). Each face vector A is turned about z by the least-squares
     angle of p's intact neighbourhood, theta = atan2(sum R x d, sum R . d) over intact bonds (0 with none).
+    A touch c_p ((n, 2): the contacts' horizontal normals towards what p touches, summed), capped at length 1,
+    shelters each turned face A to (1 - max(A.c / |A|, 0)) A.
     With w = v_h - U_w and depth d = clamp(z_w - (z - h/2), 0, h): the frontal length of the faces,
         F_p = -1/2 rho_w C_f d |w| w sum_faces max(w . A / |w|, 0);
     and with a = v_h - U_a and the height above water f = h - d (h on a dry sheet, water=False, where
@@ -763,6 +765,7 @@ def form_drag_forces(u, v, rest_vec, bond_i, bond_j, state, crack, outline, z, h
     h = _per(h, n)
     z = _f64(z).reshape(-1)
     active = np.ones(n, bool) if active is None else np.asarray(active, bool)
+    touch = np.zeros((n, 2)) if touch is None else _f64(touch)[:, :2]
     F = np.zeros((n, 3))
     for p in range(n):
         if not active[p]:
@@ -791,13 +794,17 @@ def form_drag_forces(u, v, rest_vec, bond_i, bond_j, state, crack, outline, z, h
                 stretch = np.linalg.norm(rest[b] + u[bond_j[b]] - u[bond_i[b]]) - np.linalg.norm(rest[b])
                 opening = min(max(stretch / h[p], 0.0), 1.0)
                 faces.append(opening * sign * crack[b])
+        c = touch[p] / max(np.linalg.norm(touch[p]), 1.0)
+        faces = [turn @ A for A in faces]
+        faces = [A * (1.0 - max(np.dot(A, c), 0.0) / np.linalg.norm(A)) if np.dot(A, c) > 0.0 else A
+                 for A in faces]
         speed = np.linalg.norm(w)
         if speed > 0.0 and water:
-            frontal = sum(max(np.dot(w / speed, turn @ A), 0.0) for A in faces)
+            frontal = sum(max(np.dot(w / speed, A), 0.0) for A in faces)
             F[p, :2] = -0.5 * rho_w * C_f * depth * frontal * speed * w
         speed = np.linalg.norm(a)
         if speed > 0.0 and c_fa > 0.0 and f > z0:
             P = np.log(f / z0) / np.log(10.0 / z0)
-            frontal = sum(max(np.dot(a / speed, turn @ A), 0.0) for A in faces)
+            frontal = sum(max(np.dot(a / speed, A), 0.0) for A in faces)
             F[p, :2] += -0.5 * rho_a * c_fa * f * P**2 * frontal * speed * a
     return F

@@ -574,7 +574,7 @@ def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactC
     A contact thread may read the state of a bond that a static thread of the same launch releases; the
     result is the same either way: a bond is released only when pulled apart by more than h, where the
     pair's gap is positive, and a skipped pair and an open one both just zero the pair's slip."""
-    pairs, pair_threads = ice_contact_params(model, candidates)
+    pairs, pair_threads = ice_contact_params(model, candidates, state.particle_touch)
     if model.bond_count + pair_threads == 0:
         return
     if model.bond_model == MODEL_THESIS:

@@ -7,7 +7,14 @@ g = sqrt(q^2 + s^2) - h and the normal runs along the closest-point vector (q d_
 contact is in-plane; a vertical offset tilts the normal so one piece rides over the other (rafting);
 stacked pieces (q = 0) push along a.
 Law: linear k_n = pi/4 E* h with E* = E / (2 (1 - nu^2)), dashpot from the restitution, incremental
-tangential spring k_t = 0.8 k_n capped at mu_ii k_n delta. A pair whose disks already overlap at the
+tangential spring k_t = 0.8 k_n capped at mu_ii k_n delta.
+
+A pair in contact or nearly (gap g under s = min(h, its rest gap)) adds its cover, 1 - clamp(g/s, 0, 1), times
+the horizontal part of its normal to each particle's touch (towards the other): the faces it covers take no
+form drag (forces.form_drag). A crack's faces open by their gap over h too; the rest gap keeps a pair of one
+floe's neighbours (which no bond joins) from covering anything at rest, and the cover counts from the gap,
+not the force, because two discrete edges pressed together touch at a few particles, with gaps of
+millimetres between the others that no water flows into. A pair whose disks already overlap at the
 reference positions (h > L) counts its overlap from there.
 """
 
@@ -45,6 +52,20 @@ def disk_pair_gap(dx: wp.vec3, a_i: wp.vec3, a_j: wp.vec3, core_i: float, core_j
     return dist - thickness, n
 
 
+@wp.func
+def record_touch(i: int, j: int, n: wp.vec3, g: float, reach: float, particle_touch: wp.array(dtype=wp.vec3)):
+    """Add the pair's cover of each other's faces, 1 - clamp(g/reach, 0, 1) (1 in contact), along the
+    horizontal part of its normal n (from i to j) to the touches of i (towards j) and j (towards i)."""
+    cover = float(1.0)
+    if g >= reach:
+        return
+    if g > 0.0:
+        cover = 1.0 - g / reach
+    touch = wp.vec3(cover * n[0], cover * n[1], 0.0)
+    wp.atomic_add(particle_touch, i, touch)
+    wp.atomic_sub(particle_touch, j, touch)
+
+
 @wp.struct
 class IceContact:
     """The contact candidates (the dynamic bonds) with the law's constants and the particle data it reads:
@@ -63,6 +84,7 @@ class IceContact:
     particle_area: wp.array(dtype=float)
     neighbor_offsets: wp.array(dtype=wp.int32)
     neighbor_bond: wp.array(dtype=wp.int32)
+    particle_touch: wp.array(dtype=wp.vec3)  # State.particle_touch: out (empty without form drag)
     crush_pressure: float  # contact.ice_ice_crushing_pressure [Pa]; 0 = elastic
     thickness: float  # the reference thickness, at which contact_k holds (it scales with the pair's mean h)
     contact_k: float
@@ -109,6 +131,8 @@ def ice_contact_pair(
     # closer than it was there, as a broken bond does below L0: an intact sheet carries no contact force.
     g_rest, n_rest = disk_pair_gap(ic.particle_X[j] - ic.particle_X[i], a_i, a_j, core_i, core_j, h)
     g = g - wp.min(g_rest, 0.0)
+    if ic.particle_touch.shape[0] > 0:
+        record_touch(i, j, n, g, wp.min(h, wp.max(g_rest, 0.0)), ic.particle_touch)
     if g >= 0.0:
         ic.pair_slip[p] = wp.vec3(0.0)
         return
@@ -179,8 +203,10 @@ def ice_contact_kernel(
                      bond_break_time, clock, particle_f)
 
 
-def ice_contact_params(model: Model, cand: ContactCandidates | None) -> tuple[IceContact, int]:
-    """(the IceContact launch argument, the number of pair threads: the candidate capacity, 0 without)."""
+def ice_contact_params(model: Model, cand: ContactCandidates | None, particle_touch: wp.array
+                       ) -> tuple[IceContact, int]:
+    """(the IceContact launch argument, the number of pair threads: the candidate capacity, 0 without);
+    particle_touch: State.particle_touch, where the pairs in contact record their normals."""
     ic = IceContact()
     if cand is not None:
         ic.pair_i, ic.pair_j, ic.pair_bond, ic.pair_count = cand.pair_i, cand.pair_j, cand.pair_bond, cand.count
@@ -189,6 +215,7 @@ def ice_contact_params(model: Model, cand: ContactCandidates | None) -> tuple[Ic
     ic.particle_contact_radius, ic.particle_thickness = model.particle_contact_radius, model.particle_thickness
     ic.particle_area, ic.neighbor_offsets, ic.neighbor_bond = (model.particle_area, model.neighbor_offsets,
                                                                model.neighbor_bond)
+    ic.particle_touch = particle_touch
     ic.crush_pressure = model.ice_crush_pressure
     ic.thickness, ic.contact_k = model.thickness, model.ice_contact_k
     ic.damping_ratio, ic.friction = model.contact_damping_ratio, model.friction_ice_ice
@@ -199,7 +226,7 @@ def eval_ice_contact_forces(model: Model, state: State, cand: ContactCandidates 
     """Add the ice-ice contact forces of the candidates to state.particle_f, on their own."""
     if cand is None or model.particle_count == 0:
         return
-    ic, capacity = ice_contact_params(model, cand)
+    ic, capacity = ice_contact_params(model, cand, state.particle_touch)
     wp.launch(ice_contact_kernel, dim=capacity, device=model.device,
               inputs=[ic, dt, state.particle_u, state.particle_v, state.particle_normal, state.particle_active,
                       state.bond_state, state.bond_break_time, state.clock],

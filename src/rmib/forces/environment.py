@@ -86,9 +86,11 @@ class Environment:
 
 @wp.func
 def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, particle_u: wp.array(dtype=wp.vec3),
-                       bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32)):
+                       bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
+                       particle_touch: wp.array(dtype=wp.vec3)):
     """Form drag of water and wind on particle i's exposed faces at height z and velocity v [N]
-    (forces.form_drag); zero with both off (pressures 0) and for a crushed-away particle."""
+    (forces.form_drag; particle_touch: the step's contacts, which shelter the faces against them); zero with
+    both off (pressures 0) and for a crushed-away particle."""
     if (env.faces.pressure <= 0.0 and env.faces.air_pressure <= 0.0) or particle_active[i] == 0:
         return wp.vec3(0.0)
     h = env.thickness[i]
@@ -100,13 +102,14 @@ def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, particle_
     height = h - depth  # above the water: the ice's freeboard and its snow (none once the top is under)
     if height > 0.0:
         height += env.faces.snow_thickness
-    return form_drag_force(i, env.faces, w, depth, a, height, h, particle_u, bond_state)
+    return form_drag_force(i, env.faces, w, depth, a, height, h, particle_u, bond_state, particle_touch)
 
 
 @wp.func
 def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64),
                       particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
-                      bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32)):
+                      bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
+                      particle_touch: wp.array(dtype=wp.vec3)):
     """Gravity, water (buoyancy, drag, heave dashpot), Coriolis, wind, the exposed faces' form drag of both and
     the external load share of particle i [N]."""
     m = env.mass[i]
@@ -118,7 +121,7 @@ def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64
                          env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w, env.current, env.turning)
     if env.coriolis != 0.0:  # -m f z x v
         f += (m * env.coriolis) * wp.vec3(particle_v[i][1], -particle_v[i][0], 0.0)
-    f += exposed_faces_drag(i, env, z, particle_v[i], particle_u, bond_state, particle_active)
+    f += exposed_faces_drag(i, env, z, particle_v[i], particle_u, bond_state, particle_active, particle_touch)
     if env.c_air > 0.0:
         f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, env.water_level,
                         env.wind, env.c_air)
@@ -141,12 +144,13 @@ def environment_kernel(
     particle_v: wp.array(dtype=wp.vec3),
     bond_state: wp.array(dtype=wp.int32),
     particle_active: wp.array(dtype=wp.int32),
+    particle_touch: wp.array(dtype=wp.vec3),
     # Out:
     particle_f: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
     particle_f[i] = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state,
-                                                      particle_active)
+                                                      particle_active, particle_touch)
 
 
 def environment_params(model: Model) -> Environment:
@@ -209,25 +213,25 @@ def eval_environment_forces(model: Model, state: State) -> None:
         return
     wp.launch(environment_kernel, dim=model.particle_count, device=model.device,
               inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
-                      state.particle_active],
+                      state.particle_active, state.particle_touch],
               outputs=[state.particle_f])
 
 
 @wp.kernel
 def form_drag_kernel(env: Environment, particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
                      bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
-                     particle_f: wp.array(dtype=wp.vec3)):
+                     particle_touch: wp.array(dtype=wp.vec3), particle_f: wp.array(dtype=wp.vec3)):
     i = wp.tid()
     particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i], particle_u,
-                                                       bond_state, particle_active)
+                                                       bond_state, particle_active, particle_touch)
 
 
 def eval_form_drag(model: Model, state: State) -> None:
     """Add the exposed faces' form drag alone to state.particle_f (tests, diagnostics; the step has it in
-    the environment force)."""
+    the environment force), sheltered by the touches in state.particle_touch (the last step's contacts)."""
     if model.particle_count == 0:
         return
     wp.launch(form_drag_kernel, dim=model.particle_count, device=model.device,
               inputs=[environment_params(model), state.particle_u, state.particle_v, state.bond_state,
-                      state.particle_active],
+                      state.particle_active, state.particle_touch],
               outputs=[state.particle_f])

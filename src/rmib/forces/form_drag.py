@@ -13,6 +13,15 @@ that spins keeps its faces' directions. A failed bond's faces open with the gap:
 (pressed shut) to 1 at release (pulled apart by h); a released bond's by the same gap, so pieces that close
 up again shut their faces.
 
+A face against another floe is sheltered: no water or wind reaches it. The contact candidates of the step
+(forces.contacts) leave each particle the sum c of the horizontal normals towards the ice it touches or
+nearly touches, each weighted by its cover 1 - clamp(gap/s, 0, 1) (State.particle_touch, capped at length 1;
+s = min(h, the pair's rest gap)), and a face of unit normal n shows the flow (1 - max(n.c, 0)) of its
+frontal length: a face squarely against the other floe none, one at right angles to the contact all.
+So a jam of floes in a current, or broken pieces pushed ahead as a pile, drags on its exposed faces only,
+not on every floe's leading face. A face against a structure is not sheltered: pushed off it, or held on it
+by a current or wind, it is the face's trailing side, which takes no form drag anyway.
+
 The wind drags the same faces above the water (Luepkes et al. 2012, Tsamados et al. 2014):
 F = -1/2 rho_a c_fa f P(f)^2 |a| a sum_faces L max(a^.n, 0), with a = v - U_a the velocity relative to the
 wind, f the face's height above the water and P(f) = ln(f/z0) / ln(10 m/z0) the log profile's speed at f
@@ -61,6 +70,15 @@ def crack_opening(stretch: float, thickness: float):
     """How far a failed bond's faces are open to the water [-]: 0 pressed shut, 1 pulled apart by h. A released
     bond's faces too: its pieces may close up again (pushed together, or a crack that shuts)."""
     return wp.clamp(stretch / thickness, 0.0, 1.0)
+
+
+@wp.func
+def sheltered(face: wp.vec3, touch: wp.vec2):
+    """The part of a horizontal face vector L n that a touch c (|c| <= 1) leaves open: (1 - max(n.c, 0)) L n."""
+    cover = face[0] * touch[0] + face[1] * touch[1]
+    if cover <= 0.0:
+        return face
+    return (1.0 - cover / wp.sqrt(face[0] * face[0] + face[1] * face[1])) * face
 
 
 @wp.struct
@@ -114,26 +132,39 @@ def neighbourhood_turn(i: int, faces: Faces, particle_u: wp.array(dtype=wp.vec3)
 
 
 @wp.func
+def touch_of(i: int, particle_touch: wp.array(dtype=wp.vec3)):
+    """Particle i's touch direction, capped at length 1 (zero without contacts, or with the array empty)."""
+    if particle_touch.shape[0] == 0:
+        return wp.vec2(0.0)
+    c = wp.vec2(particle_touch[i][0], particle_touch[i][1])
+    return c / wp.max(wp.length(c), 1.0)
+
+
+@wp.func
 def frontal_length_of_faces(i: int, faces: Faces, direction: wp.vec3, turned: wp.vec2, thickness: float,
-                            particle_u: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32)):
-    """The length particle i's faces (outline, failed bonds' by their opening) show a flow from `direction` [m]."""
+                            particle_u: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
+                            particle_touch: wp.array(dtype=wp.vec3)):
+    """The length particle i's faces (outline, failed bonds' by their opening; those against a floe it touches
+    sheltered) show a flow from `direction` [m]."""
     c, s = turned[0], turned[1]
     u_i = particle_u[i]
+    touch = touch_of(i, particle_touch)
     frontal = float(0.0)
     for e in range(faces.neighbor_offsets[i], faces.neighbor_offsets[i + 1]):
-        frontal += frontal_length(turn(faces.neighbor_outline[e], c, s), direction)
+        frontal += frontal_length(sheltered(turn(faces.neighbor_outline[e], c, s), touch), direction)
         b = faces.neighbor_bond[e]
         if bond_state[b] != INTACT:
             stretch = wp.length(faces.neighbor_rest[e] + particle_u[faces.neighbor_index[e]] - u_i) \
                 - faces.bond_rest_length[b]
-            face = turn(faces.neighbor_face[e], c, s)
+            face = sheltered(turn(faces.neighbor_face[e], c, s), touch)
             frontal += crack_opening(stretch, thickness) * frontal_length(face, direction)
     return frontal
 
 
 @wp.func
 def form_drag_force(i: int, faces: Faces, w: wp.vec3, depth: float, a: wp.vec3, height: float, thickness: float,
-                    particle_u: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32)):
+                    particle_u: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
+                    particle_touch: wp.array(dtype=wp.vec3)):
     """Form drag on particle i's exposed faces [N]: the water's on their submerged depth at horizontal velocity
     w relative to the current, the wind's on their height above the water at a relative to the wind."""
     water = faces.pressure > 0.0 and depth > 0.0 and wp.dot(w, w) > 0.0
@@ -146,14 +177,20 @@ def form_drag_force(i: int, faces: Faces, w: wp.vec3, depth: float, a: wp.vec3, 
     turned = neighbourhood_turn(i, faces, particle_u, bond_state)
     if water:
         speed = wp.length(w)
-        frontal = frontal_length_of_faces(i, faces, w / speed, turned, thickness, particle_u, bond_state)
+        frontal = frontal_length_of_faces(i, faces, w / speed, turned, thickness, particle_u, bond_state, particle_touch)
         f -= (faces.pressure * depth * frontal * speed) * w
     if air:
         profile = wp.log(height / faces.air_roughness) * faces.air_profile_scale
         speed = wp.length(a)
-        frontal = frontal_length_of_faces(i, faces, a / speed, turned, thickness, particle_u, bond_state)
+        frontal = frontal_length_of_faces(i, faces, a / speed, turned, thickness, particle_u, bond_state, particle_touch)
         f -= (faces.air_pressure * height * profile * profile * frontal * speed) * a
     return f
+
+
+def form_drag_active(model: Model) -> bool:
+    """Whether the model's faces take form drag (of water or wind): then the contacts record their touches."""
+    faces = faces_params(model)
+    return faces.pressure > 0.0 or faces.air_pressure > 0.0
 
 
 def faces_params(model: Model) -> Faces:

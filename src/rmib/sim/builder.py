@@ -12,7 +12,7 @@ from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_ou
 from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeField, FloeFieldSpec, floe_field,
                           floes_mesh)
 from ..forces.environment import free_drift_velocity
-from ..forces.form_drag import wind_profile
+from ..forces.form_drag import form_drag_active, wind_profile
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
 from .strength_field import mesh_strength_factors
@@ -522,6 +522,7 @@ def initial_state(model: Model) -> State:
         bond_state=wp.zeros(nb, dtype=wp.int32, device=dev), bond_slip=zeros3(nb),
         bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
         particle_active=wp.full(n, 1, dtype=wp.int32, device=dev),
+        particle_touch=zeros3(n if form_drag_active(model) else 0),
         # Stencil count 0: the first normal pass fits every stencil's rest plane (forces.bonds).
         particle_normal_sign=wp.full(curved, 1.0, dtype=float, device=dev),
         particle_rest_normal=zeros3(curved), particle_stencil_count=wp.zeros(curved, dtype=wp.int32, device=dev),

@@ -203,6 +203,8 @@ class State:
     "Simulated time [s], shape (1,) float64: the time every kernel reads (see `time`; set both with `set_time`)."
     particle_active: wp.array | None = None
     "1 for ice, 0 for a particle crushed away against a structure (frozen, no bonds, no contact), shape (n,)."
+    particle_touch: wp.array | None = None
+    "Sum of the horizontal unit normals towards the ice particle i touches this step, shape (n,) vec3: written by the contacts, read by the form drag (a face pressed against another floe is sheltered); rewritten every step, empty without form drag."
     particle_normal_sign: wp.array | None = None
     "+1 where the body's rest upper side is on the +a_i side of the +z-oriented normal, -1 once the particle has turned past vertical, shape (n,) float (tracked step to step: what w0 is measured against); empty for a flat sheet."
     particle_rest_normal: wp.array | None = None

@@ -66,13 +66,15 @@ def environment_integrate_kernel(
     dt: float,
     velocity_decay: float,
     particle_active: wp.array(dtype=wp.int32),
+    particle_touch: wp.array(dtype=wp.vec3),
     # In/out: the interaction forces in, the total force out (as the separate kernels leave it).
     particle_f: wp.array(dtype=wp.vec3),
 ):
     """The environment force and the leapfrog in one pass over the particles (one launch, one read of
     u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
     i = wp.tid()
-    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active)
+    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active,
+                                            particle_touch)
     particle_f[i] = f
     leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
              velocity_decay, particle_active, particle_u, particle_v)
@@ -86,7 +88,7 @@ def integrate_with_environment(model: Model, state: State, dt: float) -> None:
         environment_integrate_kernel, dim=model.particle_count, device=model.device,
         inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
                 model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
-                math.exp(-model.viscous_damping * dt), state.particle_active],
+                math.exp(-model.viscous_damping * dt), state.particle_active, state.particle_touch],
         outputs=[state.particle_f],
     )
 

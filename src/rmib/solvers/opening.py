@@ -1,5 +1,5 @@
 """The step's opening, done by the threads of its first launch (the normals pass) instead of launches of
-their own: particle_f = 0, and every structure moved to the clock's time with its per-step load zeroed.
+their own: particle_f = 0 (and the contacts' touches, read by the form drag), and every structure moved to the clock's time with its per-step load zeroed.
 
 The normals pass reads neither the forces nor the structures, and every later launch of the step that
 adds to them comes after it, so this is the order that the memset and the motion kernel gave. It saves
@@ -22,6 +22,7 @@ wp.set_module_options({"enable_backward": False})
 class StepOpening:
     enabled: int  # 0: the normals pass does its own work only
     particle_f: wp.array(dtype=wp.vec3)
+    particle_touch: wp.array(dtype=wp.vec3)  # empty without form drag
     structure_count: int
     clock: wp.array(dtype=wp.float64)
     path_offsets: wp.array(dtype=wp.int32)
@@ -47,6 +48,8 @@ def open_step(i: int, s: StepOpening):
     if s.enabled == 0:
         return
     s.particle_f[i] = wp.vec3(0.0)
+    if s.particle_touch.shape[0] > 0:
+        s.particle_touch[i] = wp.vec3(0.0)
     if i == 0:
         for k in range(s.structure_count):
             place_structure(k, s.clock, s.path_offsets, s.path_time, s.path_position, s.path_turn,
@@ -58,7 +61,7 @@ def step_opening(model: Model, state: State) -> StepOpening:
     """The opening of a step of `model` on `state` (forces zeroed, structures placed)."""
     s = StepOpening()
     s.enabled = 1
-    s.particle_f = state.particle_f
+    s.particle_f, s.particle_touch = state.particle_f, state.particle_touch
     s.clock = state.clock
     st = model.structures
     s.structure_count = st.count if st is not None else 0
