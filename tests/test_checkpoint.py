@@ -55,8 +55,13 @@ TINY_VARIED = pytest.param({**TINY_STRUCTURE, "ice.thickness_variation": {"cv": 
                            marks=pytest.mark.filterwarnings("ignore:structure 'sphere' overlaps"))
 
 
-@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES, TINY_VARIED],
-                         ids=["patch-load", "sphere", "floes", "varied-thickness"])
+# The floes in waves at full height from the start (the clock drives the surface).
+TINY_WAVES = {**TINY_FLOES, "water.waves": [{"amplitude": 0.2, "wavelength": 10.0, "direction_deg": 20.0}],
+              "water.wave_ramp_time": 0.0}
+
+
+@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES, TINY_VARIED, TINY_WAVES],
+                         ids=["patch-load", "sphere", "floes", "varied-thickness", "waves"])
 def test_restart_is_bit_identical_cpu(bit_identical_restart, overrides):
     straight = bit_identical_restart(load_case(None, overrides))
     assert straight.broken_bond_count > 0  # the restart must carry damage

@@ -596,9 +596,14 @@ def test_thesis_failure_and_broken(device, varied):
 # ----------------------------------------------------------------------------------------------
 # environment
 # ----------------------------------------------------------------------------------------------
+WAVES = ["water.waves=[{amplitude=0.3, wavelength=30.0, direction_deg=30.0, phase_deg=40.0}, "
+         "{amplitude=0.15, wavelength=12.0, direction_deg=-60.0}]", "water.depth=4.0", "water.wave_ramp_time=1.0"]
+
+
 @pytest.mark.parametrize("drift", [[], ["water.current=[0.3,-0.2]", "wind={velocity=[12.0,5.0],drag=2e-3}"],
-                                   ["water.current=[0.3,-0.2]", "water.turning_angle_deg=-30", "water.latitude_deg=-70"]],
-                         ids=["still", "current+wind", "coriolis+turning"])
+                                   ["water.current=[0.3,-0.2]", "water.turning_angle_deg=-30", "water.latitude_deg=-70"],
+                                   ["water.current=[0.3,-0.2]", "wind={velocity=[12.0,5.0],drag=2e-3}", *WAVES]],
+                         ids=["still", "current+wind", "coriolis+turning", "waves"])
 def test_environment(device, drift):
     sim = make_sim(device, "water.enabled=true", "run.gravity=9.81", "water.level=0.05",
                    "water.skin_drag=0.02", "water.vertical_drag=1.2", "water.heave_damping_ratio=0.3", *drift)
@@ -620,16 +625,26 @@ def test_environment(device, drift):
     F = h.state.particle_f.numpy().astype(np.float64)
     u, v = h.u, h.v
     z = z0.astype(np.float32).astype(np.float64) + u[:, 2]
-    depth = np.clip(case.water.level - (z - 0.5 * hh), 0.0, hh)
+    # The water around each particle: the still level and the current, with the waves' surface and motion
+    # (at t = 0.7 s, 0.79 of the way up their ramp).
+    level, water_v, slope = np.full(h.n, case.water.level), np.zeros((h.n, 3)), np.zeros((h.n, 2))
+    water_v[:, :2] = m.current
+    if case.water.waves:
+        waves = [w.model_dump() for w in case.water.waves]
+        eta, orbital, slope = ref.wave_surface(h.X[:, :2] + u[:, :2], 0.7, waves, case.run.gravity, case.water.depth,
+                                        case.water.wave_ramp_time)
+        assert np.abs(eta).max() > 0.1 and np.abs(orbital).max() > 0.3
+        level, water_v = level + eta, water_v + orbital
+    depth = np.clip(level - (z - 0.5 * hh), 0.0, hh)
     assert (depth == 0).sum() >= 5 and (depth == hh).sum() >= 5 and ((depth > 0) & (depth < hh)).sum() >= 5
     F_ref = ref.environment_forces(z, v, h.mass, h.area, hh, case.water.density, case.run.gravity,
-                                   case.water.level, case.water.vertical_drag, case.water.skin_drag,
-                                   case.water.heave_damping_ratio, current=m.current, wind=m.wind,
+                                   level, case.water.vertical_drag, case.water.skin_drag,
+                                   case.water.heave_damping_ratio, wind=m.wind, water_v=water_v, slope=slope,
                                    air_drag=m.air_drag, turning=m.turning_angle, coriolis=m.coriolis)
     crack, outline = ref.cell_face_chords(h.X, h.tri, h.bi, h.bj)  # the outline faces' form drag, C_f = 1
     wind = case.wind or rmib.config.Wind(velocity=(0.0, 0.0), form_drag=0.0)
-    F_ref += ref.form_drag_forces(u, v, h.rest, h.bi, h.bj, h.bond_state, crack, outline, z, hh, case.water.level,
-                                  case.water.density, case.water.form_drag, current=m.current, wind=m.wind,
+    F_ref += ref.form_drag_forces(u, v, h.rest, h.bi, h.bj, h.bond_state, crack, outline, z, hh, level,
+                                  case.water.density, case.water.form_drag, water_v=water_v, wind=m.wind,
                                   rho_a=wind.air_density, c_fa=wind.form_drag, z0=wind.roughness)
     assert_forces_close(F, F_ref, "environment")
     # the heave dashpot coefficient on the device is the reference one

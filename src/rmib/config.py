@@ -181,6 +181,29 @@ class Ice(_Section):
         return self.model_copy(update={"flexural_strength": sigma})
 
 
+class Wave(_Section):
+    """A regular incident wave (one component of water.waves): linear (Airy) theory, its elevation
+    eta = A cos(k.x - omega t + phase) and its orbital velocity at the surface imposed on the water under
+    the ice (forces.waves)."""
+
+    amplitude: Positive
+    "Amplitude A [m] (half the wave height)."
+    period: Positive | None = None
+    "Period T [s]; or give wavelength."
+    wavelength: Positive | None = None
+    "Wavelength lambda [m]; or give period (the dispersion relation gives the other)."
+    direction_deg: float = 0.0
+    "Direction the wave travels in [deg], counter-clockwise from +x."
+    phase_deg: float = 0.0
+    "Phase [deg] at x = 0, t = 0 (0: a crest there)."
+
+    @model_validator(mode="after")
+    def _one_length(self) -> "Wave":
+        if (self.period is None) == (self.wavelength is None):
+            raise ValueError("water.waves: give period or wavelength (one of them)")
+        return self
+
+
 class Water(_Section):
     enabled: bool = True
     "Hydrostatic buoyancy and drag on (False: a dry sheet)."
@@ -202,6 +225,12 @@ class Water(_Section):
     "Turning angle theta of the skin drag [deg] (the Ekman layer's, McPhee: ~23 in the northern hemisphere, negative in the southern, with water.current the geostrophic flow below the boundary layer; 0: the drag opposes the relative velocity)."
     latitude_deg: Annotated[float, Field(ge=-90, le=90)] | None = None
     "Latitude phi [deg] of the Coriolis force -m f z x v on the ice, f = 2 Omega sin(phi); none by default: no Coriolis."
+    waves: list[Wave] = []
+    "Regular incident waves (linear, superposed): the water's surface and its orbital motion under the ice; none by default."
+    depth: Positive | None = None
+    "Water depth H [m] for the waves' dispersion, omega^2 = g k tanh(k H); none: deep water, omega^2 = g k."
+    wave_ramp_time: NonNegative | None = None
+    "Time [s] over which the waves grow from calm, (1 - cos(pi t / t_r))/2; default: two periods of the longest wave."
 
 
 class Wind(_Section):

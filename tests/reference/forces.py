@@ -671,11 +671,37 @@ def thesis_failure_mask(u, bond_i, bond_j, delta0, state) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 # environment
 # ----------------------------------------------------------------------------------------------
+def wave_surface(xy, t, waves, g, depth=None, ramp_time=0.0):
+    """Linear waves' elevation eta (n,), the water's orbital velocity at the surface (n, 3) and the surface's
+    slope grad(eta) (n, 2) at positions xy (n, 2) and time t. waves: dicts with amplitude, wavelength [m], direction_deg, phase_deg; omega from
+    omega^2 = g k tanh(k H) (deep water: g k); eta = A cos(theta), theta = k.x - omega t + phi; u = A omega
+    coth(k H) cos(theta) along k, w = A omega sin(theta); all times (1 - cos(pi t / t_r))/2 before t_r."""
+    xy = _f64(xy)[:, :2]
+    eta, u, slope = np.zeros(len(xy)), np.zeros((len(xy), 3)), np.zeros((len(xy), 2))
+    for w in waves:
+        k = 2 * np.pi / w["wavelength"]
+        omega = np.sqrt(g * k * (np.tanh(k * depth) if depth else 1.0))
+        a = np.radians(w["direction_deg"])
+        d = np.array([np.cos(a), np.sin(a)])
+        theta = k * (xy @ d) - omega * t + np.radians(w["phase_deg"])
+        eta += w["amplitude"] * np.cos(theta)
+        coth = 1.0 / np.tanh(k * depth) if depth else 1.0
+        u[:, :2] += (w["amplitude"] * omega * coth * np.cos(theta))[:, None] * d
+        u[:, 2] += w["amplitude"] * omega * np.sin(theta)
+        slope -= (w["amplitude"] * k * np.sin(theta))[:, None] * d
+    scale = 0.5 * (1 - np.cos(np.pi * t / ramp_time)) if t < ramp_time else 1.0
+    return scale * eta, scale * u, scale * slope
+
+
 def environment_forces(z, v, mass, area, h, rho_w, g, z_w, C_dz, C_w, zeta_h, current=(0.0, 0.0),
-                       wind=(0.0, 0.0), air_drag=0.0, turning=0.0, coriolis=0.0) -> np.ndarray:
+                       wind=(0.0, 0.0), air_drag=0.0, turning=0.0, coriolis=0.0, water_v=None, slope=None) -> np.ndarray:
     """Per-particle environment forces, shape (n, 3).
 
-    z: current height of the particle centre (X_z + u_z) [m], shape (n,); z_w: water level [m].
+    z: current height of the particle centre (X_z + u_z) [m], shape (n,); z_w: water level [m], or each
+    particle's (n,) (waves: z_w + eta); water_v: the water's velocity at each particle (n, 3) (waves: the
+    current plus the orbital velocity); None: the current (x, y) and 0 vertically. Drags and the dashpot act
+    on the velocity relative to the water's; slope (n, 2): the surface's grad(eta), which pushes the
+    submerged volume by F_xy += -rho_w g V_sub grad(eta).
         gravity   F_z  = -m g                         (true mass)
         buoyancy  z_bot = z - h/2, V_sub = A clamp(z_w - z_bot, 0, h), F_z += rho_w g V_sub
         while V_sub > 0:
@@ -692,20 +718,26 @@ def environment_forces(z, v, mass, area, h, rho_w, g, z_w, C_dz, C_w, zeta_h, cu
     v = _f64(v)
     n = z.shape[0]
     mass, area, h = _per(mass, n), _per(area, n), _per(h, n)
+    level = _per(z_w, n)
+    if water_v is None:
+        water_v = np.zeros((n, 3))
+        water_v[:, :2] = np.asarray(current, float)
     F = np.zeros((n, 3))
     for p in range(n):
         fz = -mass[p] * g
         z_bot = z[p] - 0.5 * h[p]
-        V_sub = area[p] * min(max(z_w - z_bot, 0.0), h[p])
+        V_sub = area[p] * min(max(level[p] - z_bot, 0.0), h[p])
         fz += rho_w * g * V_sub
         if V_sub > 0.0:
-            vz = v[p, 2]
+            vz = v[p, 2] - water_v[p, 2]
             fz += -0.5 * rho_w * C_dz * area[p] * abs(vz) * vz
             c_h = 2.0 * zeta_h * np.sqrt(mass[p] * rho_w * g * area[p])
             fz += -c_h * vz
-            vh = v[p, :2] - np.asarray(current, float)
+            vh = v[p, :2] - water_v[p, :2]
             turn = np.array([[np.cos(turning), -np.sin(turning)], [np.sin(turning), np.cos(turning)]])
             F[p, :2] = -rho_w * C_w * area[p] * np.linalg.norm(vh) * (turn @ vh)
+            if slope is not None:
+                F[p, :2] -= rho_w * g * V_sub * slope[p]
         if air_drag > 0.0 and V_sub < area[p] * h[p]:
             rel = np.asarray(wind, float) - v[p, :2]
             F[p, :2] += air_drag * area[p] * np.linalg.norm(rel) * rel
@@ -743,7 +775,7 @@ def cell_face_chords(points, triangles, bond_i, bond_j):
 
 def form_drag_forces(u, v, rest_vec, bond_i, bond_j, state, crack, outline, z, h, z_w, rho_w, C_f,
                      current=(0.0, 0.0), active=None, wind=(0.0, 0.0), rho_a=1.3, c_fa=0.0, z0=3.27e-4,
-                     water=True, snow=0.0, touch=None) -> np.ndarray:
+                     water=True, snow=0.0, touch=None, water_v=None) -> np.ndarray:
     """Form drag of the exposed vertical faces, water's and wind's, shape (n, 3) (horizontal only).
 
     Particle p's faces: the outline halves of its boundary bonds, and the crack faces of its broken
@@ -758,7 +790,8 @@ def form_drag_forces(u, v, rest_vec, bond_i, bond_j, state, crack, outline, z, h
     d = 0 and C_f does nothing), plus the snow's h_s while f > 0, P = ln(f/z0)/ln(10/z0) (the wind's part
     only where f > z0):
         F_p += -1/2 rho_a c_fa f P^2 |a| a sum_faces max(a . A / |a|, 0).
-    Nothing acts on an inactive particle. h: scalar or (n,)."""
+    Nothing acts on an inactive particle. h, z_w: scalar or (n,); water_v: the water's velocity at each
+    particle (n, 2 or 3) (waves), in place of the current."""
     u, v = _f64(u), _f64(v)
     rest = _f64(rest_vec)
     n = u.shape[0]
@@ -766,12 +799,14 @@ def form_drag_forces(u, v, rest_vec, bond_i, bond_j, state, crack, outline, z, h
     z = _f64(z).reshape(-1)
     active = np.ones(n, bool) if active is None else np.asarray(active, bool)
     touch = np.zeros((n, 2)) if touch is None else _f64(touch)[:, :2]
+    level = _per(z_w, n)
+    flow = np.tile(np.asarray(current, float), (n, 1)) if water_v is None else _f64(water_v)[:, :2]
     F = np.zeros((n, 3))
     for p in range(n):
         if not active[p]:
             continue
-        depth = min(max(z_w - (z[p] - 0.5 * h[p]), 0.0), h[p]) if water else 0.0
-        w = v[p, :2] - np.asarray(current, float)
+        depth = min(max(level[p] - (z[p] - 0.5 * h[p]), 0.0), h[p]) if water else 0.0
+        w = v[p, :2] - flow[p]
         a = v[p, :2] - np.asarray(wind, float)
         f = h[p] - depth
         f += snow if f > 0.0 else 0.0

@@ -1,4 +1,5 @@
-"""Per-particle environment: gravity, hydrostatic buoyancy, water drag, heave damping, external loads."""
+"""Per-particle environment: gravity, hydrostatic buoyancy, water drag, heave damping, external loads; the water
+moves with its current and, given water.waves, with the waves' surface and orbital motion (forces.waves)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import warp as wp
 from ..sim.model import Model, State
 from ..solvers.clock import clock_time
 from .form_drag import Faces, faces_params, form_drag_force
+from .waves import Waves, wave_surface
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -24,18 +26,22 @@ def submerged_depth(z: float, thickness: float, water_level: float):
 @wp.func
 def water_force(
     z: float, v: wp.vec3, mass: float, area: float, heave_c: float, thickness: float,
-    rho_w: float, g: float, water_level: float, c_dz: float, c_w: float, current: wp.vec3, turning: wp.vec2,
+    rho_w: float, g: float, water_level: float, c_dz: float, c_w: float, water_v: wp.vec3, turning: wp.vec2,
+    slope: wp.vec3,
 ):
-    """Buoyancy + vertical form drag + horizontal skin drag (on the velocity relative to the current, turned
-    by the angle of (cos, sin) `turning`) + heave dashpot (docs/model.md)."""
+    """Buoyancy below the (local) water level, and the push of the surface's slope on the submerged volume,
+    -rho_w g V_sub grad(eta) (waves) + vertical form drag + horizontal skin drag (on the velocity relative to
+    the water's, water_v: the current and the waves' orbital motion; turned by the angle of (cos, sin)
+    `turning`) + heave dashpot (docs/model.md)."""
     depth = submerged_depth(z, thickness, water_level)
     if depth <= 0.0:
         return wp.vec3(0.0)
-    vh = wp.vec3(v[0] - current[0], v[1] - current[1], 0.0)
-    fz = rho_w * g * area * depth - 0.5 * rho_w * c_dz * area * wp.abs(v[2]) * v[2] - heave_c * v[2]
+    vh = wp.vec3(v[0] - water_v[0], v[1] - water_v[1], 0.0)
+    vz = v[2] - water_v[2]
+    fz = rho_w * g * area * depth - 0.5 * rho_w * c_dz * area * wp.abs(vz) * vz - heave_c * vz
     if turning[1] != 0.0:  # the Ekman layer turns the stress off the relative velocity
         vh = wp.vec3(turning[0] * vh[0] - turning[1] * vh[1], turning[1] * vh[0] + turning[0] * vh[1], 0.0)
-    return wp.vec3(0.0, 0.0, fz) - rho_w * c_w * area * wp.length(vh) * vh
+    return wp.vec3(0.0, 0.0, fz) - rho_w * c_w * area * wp.length(vh) * vh - (rho_w * g * area * depth) * slope
 
 
 @wp.func
@@ -82,22 +88,39 @@ class Environment:
     wind: wp.vec3
     c_air: float  # rho_a C_a [kg/m^3]; 0 without wind
     faces: Faces  # the exposed faces' form drag (forces.form_drag)
+    waves: Waves  # the incident waves (forces.waves); count 0: calm water
 
 
 @wp.func
-def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, particle_u: wp.array(dtype=wp.vec3),
-                       bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
-                       particle_touch: wp.array(dtype=wp.vec3)):
-    """Form drag of water and wind on particle i's exposed faces at height z and velocity v [N]
-    (forces.form_drag; particle_touch: the step's contacts, which shelter the faces against them); zero with
-    both off (pressures 0) and for a crushed-away particle."""
+def local_water(i: int, env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3)):
+    """(water level [m], the water's velocity [m/s], the surface's slope grad(eta) [-]) at particle i: the
+    still level, the current and no slope, with the waves' elevation, orbital velocity and slope where there
+    are waves."""
+    level = env.water_level
+    water_v = env.current
+    slope = wp.vec3(0.0)
+    if env.waves.count > 0:
+        eta, orbital, slope = wave_surface(env.waves.position[i] + particle_u[i], clock_time(clock), env.waves)
+        level += eta
+        water_v += orbital
+    return level, water_v, slope
+
+
+@wp.func
+def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, clock: wp.array(dtype=wp.float64),
+                       particle_u: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
+                       particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3)):
+    """Form drag of water and wind on particle i's exposed faces at height z and velocity v [N], in the water
+    around it (local_water; forces.form_drag; particle_touch: the step's contacts, which shelter the faces
+    against them); zero with both off (pressures 0) and for a crushed-away particle."""
     if (env.faces.pressure <= 0.0 and env.faces.air_pressure <= 0.0) or particle_active[i] == 0:
         return wp.vec3(0.0)
+    level, water_v, slope = local_water(i, env, clock, particle_u)
     h = env.thickness[i]
     depth = float(0.0)
     if env.water_enabled != 0:
-        depth = submerged_depth(z, h, env.water_level)
-    w = wp.vec3(v[0] - env.current[0], v[1] - env.current[1], 0.0)
+        depth = submerged_depth(z, h, level)
+    w = wp.vec3(v[0] - water_v[0], v[1] - water_v[1], 0.0)
     a = wp.vec3(v[0] - env.wind[0], v[1] - env.wind[1], 0.0)
     height = h - depth  # above the water: the ice's freeboard and its snow (none once the top is under)
     if height > 0.0:
@@ -115,15 +138,19 @@ def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64
     m = env.mass[i]
     f = wp.vec3(0.0, 0.0, -m * env.gravity)
     z = env.z0[i] + particle_u[i][2]
+    # The water around the particle is asked where it is used (cheap in calm water: the still level and
+    # the current), so that no level or velocity is held through the faces' loop (registers on the GPU).
     if env.water_enabled != 0:
+        level, water_v, slope = local_water(i, env, clock, particle_u)
         v = particle_v[i]
         f += water_force(z, v, m, env.area[i], env.heave_c[i], env.thickness[i],
-                         env.rho_w, env.gravity, env.water_level, env.c_dz, env.c_w, env.current, env.turning)
+                         env.rho_w, env.gravity, level, env.c_dz, env.c_w, water_v, env.turning, slope)
     if env.coriolis != 0.0:  # -m f z x v
         f += (m * env.coriolis) * wp.vec3(particle_v[i][1], -particle_v[i][0], 0.0)
-    f += exposed_faces_drag(i, env, z, particle_v[i], particle_u, bond_state, particle_active, particle_touch)
+    f += exposed_faces_drag(i, env, z, particle_v[i], clock, particle_u, bond_state, particle_active, particle_touch)
     if env.c_air > 0.0:
-        f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, env.water_level,
+        level, water_v, slope = local_water(i, env, clock, particle_u)
+        f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, level,
                         env.wind, env.c_air)
     g = env.load_group[i]
     if g >= 0:
@@ -167,7 +194,17 @@ def environment_params(model: Model) -> Environment:
     env.coriolis = model.coriolis
     env.current, env.wind, env.c_air = wp.vec3(*model.current, 0.0), wp.vec3(*model.wind, 0.0), model.air_drag
     env.faces = faces_params(model)
+    env.waves = waves_params(model)
     return env
+
+
+def waves_params(model: Model) -> Waves:
+    """The Waves launch argument: the model's incident waves (count 0 in calm water)."""
+    waves = Waves()
+    waves.count = model.wave_phase.shape[0] if model.wave_phase is not None and model.water_enabled else 0
+    waves.position = model.particle_X_device
+    waves.phase, waves.motion, waves.ramp_time = model.wave_phase, model.wave_motion, model.wave_ramp_time
+    return waves
 
 
 def free_drift_velocity(current, wind, rho_w: float, c_w: float, air_drag: float, outline=None,
@@ -218,12 +255,13 @@ def eval_environment_forces(model: Model, state: State) -> None:
 
 
 @wp.kernel
-def form_drag_kernel(env: Environment, particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
-                     bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
-                     particle_touch: wp.array(dtype=wp.vec3), particle_f: wp.array(dtype=wp.vec3)):
+def form_drag_kernel(env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3),
+                     particle_v: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
+                     particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3),
+                     particle_f: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i], particle_u,
-                                                       bond_state, particle_active, particle_touch)
+    particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i], clock,
+                                                       particle_u, bond_state, particle_active, particle_touch)
 
 
 def eval_form_drag(model: Model, state: State) -> None:
@@ -232,6 +270,6 @@ def eval_form_drag(model: Model, state: State) -> None:
     if model.particle_count == 0:
         return
     wp.launch(form_drag_kernel, dim=model.particle_count, device=model.device,
-              inputs=[environment_params(model), state.particle_u, state.particle_v, state.bond_state,
+              inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
                       state.particle_active, state.particle_touch],
               outputs=[state.particle_f])

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..forces.waves import describe_wave
 from ..io.atomic import write_text_atomic
 from ..io.results import RunDir
 
@@ -170,6 +171,8 @@ def _case_section(run: RunDir) -> str:
         body += _table(list(s["strength_variation"].items()), ["strength variation", ""])
     if s.get("brine"):
         body += _table(list(s["brine"].items()), ["flexural strength from the brine", ""])
+    if s.get("waves"):
+        body += _table([(f"wave {c + 1}", describe_wave(w)) for c, w in enumerate(s["waves"])], ["incident waves", ""])
     body += "</div>"
     if not mesh:
         body += _note("summary.json has no mesh statistics")

@@ -13,6 +13,7 @@ from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeFie
                           floes_mesh)
 from ..forces.environment import free_drift_velocity
 from ..forces.form_drag import form_drag_active, wind_profile
+from ..forces.waves import STEEPEST, wave_arrays, wave_table
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
 from .strength_field import mesh_strength_factors
@@ -217,6 +218,24 @@ def hydrostatic_draft(case: Case, thickness) -> np.ndarray:
     return draft
 
 
+def check_waves(case: Case) -> list[dict]:
+    """The case's waves with their dispersion (forces.waves.wave_table), refused without water or gravity
+    or steeper than a wave can stand."""
+    if not case.water.waves:
+        return []
+    if not case.water.enabled:
+        raise CaseError("water.waves: the waves need water (water.enabled = true)")
+    if case.run.gravity <= 0.0:
+        raise CaseError("water.waves: the waves need gravity (run.gravity > 0) for their dispersion")
+    table = wave_table(case)
+    for c, w in enumerate(table):
+        if w["steepness"] > STEEPEST:
+            raise CaseError(f"water.waves[{c}].amplitude = {w['amplitude']:g}: steepness A k = {w['steepness']:.3g} "
+                            f"(wavelength {w['wavelength']:.4g} m); allowed: A k <= pi/7 = {STEEPEST:.3f} (the "
+                            f"breaking limit), amplitude <= {STEEPEST * w['wavelength'] / (2 * math.pi):.4g} m")
+    return table
+
+
 EARTH_ROTATION = 7.2921e-5  # Omega [rad/s], the sidereal day's
 
 
@@ -323,6 +342,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     material = Material(youngs_modulus=E, poisson_ratio=ice.poisson_ratio, thickness=h,
                         tensile_strength=ice.tensile_strength, flexural_strength=ice.flexural_strength)
     info: dict = {"mesh": mesh.stats().as_dict()}
+    waves = check_waves(case)
+    if waves:
+        info["waves"] = waves
     if ice.brine is not None:  # what the brine made of the strength (config.Brine)
         info["brine"] = {"volume": ice.brine.brine_volume, "flexural_strength": ice.flexural_strength}
     if np.any(h_p != h):  # floes of their own thickness (area-weighted mean: the field's ice volume / area)
@@ -436,7 +458,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
     v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
+    v4 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 4), dtype=wp.vec4, device=device)  # noqa: E731
 
+    wave_phase, wave_motion, wave_ramp = wave_arrays(case)
     model = Model(
         device=device, particle_count=n, bond_count=nb, particle_X=X,
         particle_z0=f32(X[:, 2]), particle_mass=f32(mass),
@@ -465,6 +489,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, form_drag=water.form_drag, heave_damping=heave_c,
         current=tuple(water.current), wind=tuple(wind), air_drag=air_drag, air_form_drag=wind_form_pressure(case),
         snow_thickness=ice.snow_thickness, turning_angle=math.radians(water.turning_angle_deg),
+        wave_phase=v4(wave_phase), wave_motion=v4(wave_motion),
+        wave_ramp_time=wave_ramp,
         coriolis=coriolis_parameter(water.latitude_deg),
         air_roughness=case.wind.roughness if case.wind else Model.air_roughness, initial_velocity=v_start,
         particle_heave_c=f32(heave_c), info=info,

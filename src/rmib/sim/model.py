@@ -150,6 +150,12 @@ class Model:
     "Roughness length z0 of the log wind profile that scales the 10 m wind to the freeboard [m]."
     snow_thickness: float = 0.0
     "Snow cover h_s [m]: in the particles' mass, and above the freeboard in the wind's form drag."
+    wave_phase: wp.array | None = None
+    "(k_x, k_y [1/m], omega [1/s], phase [rad]) of each incident wave, shape (c,) vec4 (forces.waves; empty in calm water)."
+    wave_motion: wp.array | None = None
+    "(A [m], A omega coth(k H) / k [m^2/s], A omega [m/s], 0) of each wave: its elevation and orbital velocity, shape (c,) vec4."
+    wave_ramp_time: float = 0.0
+    "Time over which the waves grow from calm [s]."
     initial_velocity: np.ndarray | tuple = (0.0, 0.0)
     "Horizontal velocity of the particles that are not held at the start [m/s], (2,) or per particle (n, 2) (ice.initial_velocity; 'free_drift' floe by floe)."
     heave_damping: np.ndarray | None = None

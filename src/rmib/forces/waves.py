@@ -1,0 +1,127 @@
+"""Regular incident waves under the ice (water.waves): the water's surface and its orbital motion.
+
+Linear (Airy) waves, superposed: component c has elevation eta_c = A_c cos(theta_c), theta_c = k_c.x - omega_c t
++ phi_c, with omega_c^2 = g k_c tanh(k_c H) (deep water, H absent: omega^2 = g k). At the surface the water
+moves with the orbital velocity u_c = A_c omega_c coth(k_c H) cos(theta_c) k^_c horizontally (deep water:
+coth = 1) and w_c = A_c omega_c sin(theta_c) vertically. The ice feels them through the environment force
+(forces.environment): the wave's pressure at the ice's draft is hydrostatic in eta (e^{k z} ~ 1 for
+k d << 1), so its buoyancy counts the submerged depth below the local surface z_w + eta, and the pressure's
+horizontal gradient pushes the submerged volume, F_h = -rho_w g V_sub grad(eta) (Froude-Krylov: a small floe
+then surges with the water, which accelerates at g k A sin(theta) = -g grad(eta)); its drags and heave
+dashpot act on its velocity relative to the water's (current + orbital). The whole field grows
+from calm over the ramp time t_r, by (1 - cos(pi t / t_r))/2 (the orbital velocity too), so that the sheet
+is not struck at once.
+
+The field is prescribed: the ice neither damps nor scatters it, and the water under it moves as in open
+water. Valid for thin ice, where the waves are long against the ice's flexural length and the sheet follows
+them; a user's study of wave attenuation into the ice would need the field to respond, which it does not.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+wp.set_module_options({"enable_backward": False, "fast_math": True})
+
+STEEPEST = math.pi / 7.0  # A k of the steepest (breaking) Stokes wave, H / lambda = 1/7
+
+
+@wp.struct
+class Waves:
+    """The wave field, one launch argument (the Environment's `waves`): count 0 is calm water."""
+
+    count: int
+    position: wp.array(dtype=wp.vec3)  # the particles' reference positions (their current x, y: + u)
+    phase: wp.array(dtype=wp.vec4)  # (k_x, k_y [1/m], omega [1/s], phi [rad]) of each wave
+    motion: wp.array(dtype=wp.vec4)  # (A [m], A omega coth(k H) / k [m^2/s], A omega [m/s], 0) of each wave
+    ramp_time: float  # t_r [s]; 0: at full height from the start
+
+
+@wp.func
+def wave_ramp(time: float, ramp_time: float):
+    """(1 - cos(pi t / t_r))/2 up to t_r, then 1."""
+    if time >= ramp_time:
+        return 1.0
+    return 0.5 * (1.0 - wp.cos(3.14159265358979 * time / ramp_time))
+
+
+@wp.func
+def wave_surface(x: wp.vec3, time: float, waves: Waves):
+    """(eta [m], the water's orbital velocity at the surface [m/s], grad(eta) (x, y, 0) [-]) at horizontal
+    position x and time."""
+    eta = float(0.0)
+    u = wp.vec3(0.0)
+    slope = wp.vec3(0.0)
+    for c in range(waves.count):
+        p = waves.phase[c]
+        m = waves.motion[c]
+        theta = p[0] * x[0] + p[1] * x[1] - p[2] * time + p[3]
+        cos_t = wp.cos(theta)
+        sin_t = wp.sin(theta)
+        eta += m[0] * cos_t
+        u += wp.vec3(m[1] * cos_t * p[0], m[1] * cos_t * p[1], m[2] * sin_t)
+        slope -= (m[0] * sin_t) * wp.vec3(p[0], p[1], 0.0)
+    scale = wave_ramp(time, waves.ramp_time)
+    return scale * eta, scale * u, scale * slope
+
+
+def dispersion(waves, gravity: float, depth: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """(k [1/m], omega [1/s]) of each wave from its period or wavelength: omega^2 = g k tanh(k H), deep water
+    omega^2 = g k without a depth."""
+    k, omega = np.zeros(len(waves)), np.zeros(len(waves))
+    for c, w in enumerate(waves):
+        if w.wavelength is not None:
+            k[c] = 2.0 * math.pi / w.wavelength
+            omega[c] = math.sqrt(gravity * k[c] * (math.tanh(k[c] * depth) if depth else 1.0))
+            continue
+        omega[c] = 2.0 * math.pi / w.period
+        k[c] = omega[c] ** 2 / gravity  # deep water; Newton on g k tanh(k H) = omega^2 from it
+        if depth:
+            for _ in range(60):
+                t = math.tanh(k[c] * depth)
+                step = (gravity * k[c] * t - omega[c] ** 2) / (gravity * (t + k[c] * depth * (1.0 - t * t)))
+                k[c] -= step
+                if abs(step) < 1e-14 * k[c]:
+                    break
+    return k, omega
+
+
+def wave_table(case) -> list[dict]:
+    """The waves of the case with their dispersion: amplitude, period, wavelength, direction, steepness A k,
+    phase speed (for the summary and the checks); [] in calm water."""
+    water = case.water
+    if not water.waves:
+        return []
+    k, omega = dispersion(water.waves, case.run.gravity, water.depth)
+    return [{"amplitude": w.amplitude, "period": float(2.0 * math.pi / omega[c]),
+             "wavelength": float(2.0 * math.pi / k[c]), "direction_deg": w.direction_deg, "phase_deg": w.phase_deg,
+             "steepness": float(w.amplitude * k[c]), "phase_speed": float(omega[c] / k[c])}
+            for c, w in enumerate(water.waves)]
+
+
+def describe_wave(w: dict) -> str:
+    """One line of a wave_table row: amplitude, period, wavelength, direction, steepness."""
+    return (f"A = {w['amplitude']:.3g} m, T = {w['period']:.3g} s, lambda = {w['wavelength']:.4g} m, travelling "
+            f"{w['direction_deg']:g} deg, steepness A k = {w['steepness']:.3g}")
+
+
+def wave_arrays(case) -> tuple[np.ndarray, np.ndarray, float]:
+    """(phases (k_x, k_y, omega, phi) (c, 4), motions (A, A omega coth(k H) / k, A omega, 0) (c, 4), ramp time
+    [s]) of the case's waves: Waves.phase and Waves.motion."""
+    water = case.water
+    k, omega = dispersion(water.waves, case.run.gravity, water.depth)
+    phase, motion = np.zeros((len(k), 4)), np.zeros((len(k), 4))
+    for c, w in enumerate(water.waves):
+        a = math.radians(w.direction_deg)
+        phase[c] = k[c] * math.cos(a), k[c] * math.sin(a), omega[c], math.radians(w.phase_deg)
+        coth = 1.0 / math.tanh(k[c] * water.depth) if water.depth else 1.0
+        motion[c] = w.amplitude, w.amplitude * omega[c] * coth / k[c], w.amplitude * omega[c], 0.0
+    ramp = water.wave_ramp_time if water.wave_ramp_time is not None else (
+        2.0 * float((2.0 * math.pi / omega).max()) if len(omega) else 0.0)
+    return phase, motion, ramp
+
+
+__all__ = ["Waves", "wave_surface", "wave_ramp", "dispersion", "wave_table", "wave_arrays", "describe_wave", "STEEPEST"]

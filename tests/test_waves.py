@@ -1,0 +1,135 @@
+"""Regular incident waves (water.waves, forces.waves) against linear wave theory and the beam on the water.
+
+The kernel's force against the numpy reference is in tests/test_kernels_vs_reference.py (test_environment,
+"waves"); a restart with waves in tests/test_checkpoint.py. Here:
+- the dispersion relation, deep and finite depth;
+- a small floe in a long wave heaves and surges with the water (Froude-Krylov: the slope's push on the
+  submerged volume accelerates it as the water accelerates);
+- a long narrow strip follows a wave as the beam on an elastic foundation does, and breaks past its
+  flexural strength: below the amplitude at which the beam's stress reaches sigma_f it stays whole, above it
+  it breaks across.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+import rmib
+from rmib.forces.waves import dispersion
+
+RHO_W, RHO_I, G, E, H = 1025.0, 920.0, 9.81, 1.0e9, 0.3  # the default case's water and ice
+
+
+def test_dispersion_deep_and_finite_depth():
+    """Deep water: lambda = g T^2 / (2 pi) (1.5613 T^2); at depth H, omega^2 = g k tanh(k H) for a period
+    and a wavelength alike, and a wave slows in shallow water (c -> sqrt(g H))."""
+    waves = rmib.load_case("default", ["water.waves=[{amplitude=0.1, period=8.0}, {amplitude=0.1, wavelength=80.0}]"]
+                           ).water.waves
+    k, omega = dispersion(waves, G, None)
+    assert 2 * math.pi / k[0] == pytest.approx(G * 8.0**2 / (2 * math.pi), rel=1e-12)
+    assert omega[1] ** 2 == pytest.approx(G * 2 * math.pi / 80.0, rel=1e-12)
+    k, omega = dispersion(waves, G, 5.0)
+    np.testing.assert_allclose(omega**2, G * k * np.tanh(k * 5.0), rtol=1e-12)
+    assert omega[0] == pytest.approx(2 * math.pi / 8.0, rel=1e-12) and k[1] == pytest.approx(2 * math.pi / 80.0)
+    assert omega[1] / k[1] < math.sqrt(G * 5.0) < math.sqrt(G * 80.0 / (2 * math.pi))  # slower than in deep water
+
+
+def test_a_small_floe_heaves_and_surges_with_the_wave():
+    """A free 10 x 10 m floe in a wave 200 m long (A = 0.3 m, T = 11.3 s), over its third and fourth periods:
+    heave amplitude A sinc(k L/2) / (1 - rho_i h k / rho_w) (the floe's mean of eta over its length, and its
+    inertia on the hydrostatic spring; 1.0044 A), measured 0.99988 x it; surge velocity amplitude A omega
+    sinc(k L/2) (the water's), measured 1.011 x. Tolerances 1 % and 3 %."""
+    A, lam, L = 0.3, 200.0, 10.0
+    sim = rmib.Simulation("default", device="cpu", overrides=[
+        f"mesh.width={L}", f"mesh.height={L}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]", "load=[]",
+        "hold=[]", "bond.breakable=false", f"water.waves=[{{amplitude={A}, wavelength={lam}}}]",
+        "water.wave_ramp_time=11.318", "contact.detection=none"])
+    T = sim.model.info["waves"][0]["period"]
+    m = sim.model.host["mass"]
+    heave, surge = [], []
+    while sim.state.time < 4 * T:
+        sim.step(100)
+        if sim.state.time > 2 * T:
+            heave.append(float(m @ sim.displacements[:, 2] / m.sum()))
+            surge.append(float(m @ sim.velocities[:, 0] / m.sum()))
+    k, omega = 2 * math.pi / lam, 2 * math.pi / T
+    sinc = math.sin(k * L / 2) / (k * L / 2)
+    amplitude = lambda series: 0.5 * (max(series) - min(series))  # noqa: E731
+    assert amplitude(heave) / (A * sinc / (1 - RHO_I * H * k / RHO_W)) == pytest.approx(1.0, abs=0.01)
+    assert amplitude(surge) / (A * omega * sinc) == pytest.approx(1.0, abs=0.03)
+
+
+def _strip(amplitude: float):
+    """A free 100 x 4 m strip (l = 1 m) in a wave 50 m long along it, over its third period (the ramp takes
+    two): (deflection amplitudes of the particles within lambda/2 of the middle [m], the beam's W [m], the
+    number of pieces, broken bonds)."""
+    lam, length, width = 50.0, 100.0, 4.0
+    sim = rmib.Simulation("default", device="cpu", overrides=[
+        f"mesh.width={length}", f"mesh.height={width}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]",
+        "load=[]", "hold=[]", f"water.waves=[{{amplitude={amplitude}, wavelength={lam}}}]", "contact.detection=none"])
+    T = sim.model.info["waves"][0]["period"]
+    X = sim.model.particle_X
+    low, high = np.full(len(X), np.inf), np.full(len(X), -np.inf)
+    while sim.state.time < 3 * T:
+        sim.step(50)
+        if sim.state.time > 2 * T:
+            low, high = np.minimum(low, sim.displacements[:, 2]), np.maximum(high, sim.displacements[:, 2])
+    k = 2 * math.pi / lam
+    # The beam on the water's foundation under eta travelling: (E h^3/12) k^4 W + rho_w g W - rho_i h omega^2 W
+    # = rho_w g A, omega^2 = g k (a strip narrower than sqrt(R h) ~ 14 m bends as a beam, not a plate).
+    W = amplitude / (1 + E * H**3 / 12 * k**4 / (RHO_W * G) - RHO_I * H * k / RHO_W)
+    middle = np.abs(X[:, 0] - length / 2) < lam / 2
+    state = sim.state.bond_state.numpy()
+    bi, bj = sim.model.bond_i.numpy(), sim.model.bond_j.numpy()
+    intact = state == 0
+    graph = coo_matrix((np.ones(intact.sum()), (bi[intact], bj[intact])), shape=(len(X), len(X)))
+    pieces = connected_components(graph, directed=False)[0]
+    return 0.5 * (high - low)[middle], W, pieces, int((state != 0).sum())
+
+
+def critical_amplitude(lam: float = 50.0, strength: float = 0.5e6) -> float:
+    """The wave amplitude at which the beam's bending stress E h k^2 W / 2 reaches sigma_f [m] (0.216 m here)."""
+    k = 2 * math.pi / lam
+    response = 1 / (1 + E * H**3 / 12 * k**4 / (RHO_W * G) - RHO_I * H * k / RHO_W)
+    return 2 * strength / (E * H * k**2 * response)
+
+
+@pytest.mark.parametrize("factor", [0.8, 1.25])
+def test_a_strip_follows_the_wave_and_breaks_past_its_strength(factor):
+    """At 0.8 A_c (A_c = 0.216 m: the beam's stress E h k^2 W / 2 at sigma_f = 0.5 MPa) the strip stays whole
+    and its middle deflects as the beam on the water does, W = 0.979 A (measured 1.005 x W, median over the
+    middle; asserted within 2 %); at 1.25 A_c its bonds break (measured: 141 of 1,394 by the end of the third
+    period). The model's bending stress there reads 0.86-0.89 x the beam's at this spacing (0.95 x at
+    l = 0.7 m: a coarse strip, 4 particles across). Not asserted, because it is a known gap: the strip does
+    not part there. Its bonds along the wave break, but a bond reads the stress normal to itself, and the
+    bonds at +-60 deg that also cross a crack normal to the wave read cos^2(60 deg) = 1/4 of it, so the strip
+    parts only at about 4 A_c (measured: one piece at 2 A_c after four periods, 7 at 4 A_c; docs/model.md)."""
+    deflection, W, pieces, broken = _strip(factor * critical_amplitude())
+    if factor < 1.0:
+        assert broken == 0 and pieces == 1
+        assert np.median(deflection) / W == pytest.approx(1.0, abs=0.02)
+    else:
+        assert broken > 20
+
+
+def test_wave_keys_are_checked():
+    for overrides, message in (
+            (["water.waves=[{amplitude=0.1}]"], r"water.waves: give period or wavelength"),
+            (["water.waves=[{amplitude=0.1, period=5.0, wavelength=40.0}]"], r"water.waves: give period or wavelength"),
+            (["water.waves=[{amplitude=-0.1, period=5.0}]"], r"amplitude"),
+            (["water.depth=0"], r"water.depth"),
+    ):
+        with pytest.raises(rmib.CaseError, match=message):
+            rmib.load_case("default", overrides)
+    small = ["mesh.width=6", "mesh.height=4", "mesh.refine=[]", "load=[]", "hold=[]"]
+    for overrides, message in (
+            (["water.waves=[{amplitude=2.0, wavelength=20.0}]"],
+             r"water.waves\[0\].amplitude = 2: steepness A k = 0.628 .*allowed: A k <= pi/7"),
+            (["water.waves=[{amplitude=0.1, wavelength=20.0}]", "water.enabled=false"], r"need water"),
+            (["water.waves=[{amplitude=0.1, wavelength=20.0}]", "run.gravity=0"], r"need gravity"),
+    ):
+        with pytest.raises(rmib.CaseError, match=message):
+            rmib.Simulation("default", device="cpu", overrides=[*small, *overrides])
