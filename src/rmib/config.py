@@ -200,7 +200,8 @@ class Wave(_Section):
     @model_validator(mode="after")
     def _one_length(self) -> "Wave":
         if (self.period is None) == (self.wavelength is None):
-            raise ValueError("water.waves: give period or wavelength (one of them)")
+            raise ValueError(f"water.waves: give period or wavelength, one of them (got period = {self.period}, "
+                             f"wavelength = {self.wavelength})")
         return self
 
 

@@ -107,15 +107,15 @@ def local_water(i: int, env: Environment, clock: wp.array(dtype=wp.float64), par
 
 
 @wp.func
-def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, clock: wp.array(dtype=wp.float64),
+def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, level: float, water_v: wp.vec3,
                        particle_u: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
                        particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3)):
     """Form drag of water and wind on particle i's exposed faces at height z and velocity v [N], in the water
-    around it (local_water; forces.form_drag; particle_touch: the step's contacts, which shelter the faces
-    against them); zero with both off (pressures 0) and for a crushed-away particle."""
+    around it at `level`, moving at water_v (local_water; forces.form_drag; particle_touch: the step's
+    contacts, which shelter the faces against them); zero with both off (pressures 0) and for a crushed-away
+    particle."""
     if (env.faces.pressure <= 0.0 and env.faces.air_pressure <= 0.0) or particle_active[i] == 0:
         return wp.vec3(0.0)
-    level, water_v, slope = local_water(i, env, clock, particle_u)
     h = env.thickness[i]
     depth = float(0.0)
     if env.water_enabled != 0:
@@ -138,18 +138,17 @@ def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64
     m = env.mass[i]
     f = wp.vec3(0.0, 0.0, -m * env.gravity)
     z = env.z0[i] + particle_u[i][2]
-    # The water around the particle is asked where it is used (cheap in calm water: the still level and
-    # the current), so that no level or velocity is held through the faces' loop (registers on the GPU).
+    # The water around the particle, once: the waves' trigonometry is most of their cost.
+    level, water_v, slope = local_water(i, env, clock, particle_u)
     if env.water_enabled != 0:
-        level, water_v, slope = local_water(i, env, clock, particle_u)
         v = particle_v[i]
         f += water_force(z, v, m, env.area[i], env.heave_c[i], env.thickness[i],
                          env.rho_w, env.gravity, level, env.c_dz, env.c_w, water_v, env.turning, slope)
     if env.coriolis != 0.0:  # -m f z x v
         f += (m * env.coriolis) * wp.vec3(particle_v[i][1], -particle_v[i][0], 0.0)
-    f += exposed_faces_drag(i, env, z, particle_v[i], clock, particle_u, bond_state, particle_active, particle_touch)
+    f += exposed_faces_drag(i, env, z, particle_v[i], level, water_v, particle_u, bond_state, particle_active,
+                            particle_touch)
     if env.c_air > 0.0:
-        level, water_v, slope = local_water(i, env, clock, particle_u)
         f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, level,
                         env.wind, env.c_air)
     g = env.load_group[i]
@@ -260,8 +259,9 @@ def form_drag_kernel(env: Environment, clock: wp.array(dtype=wp.float64), partic
                      particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3),
                      particle_f: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i], clock,
-                                                       particle_u, bond_state, particle_active, particle_touch)
+    level, water_v, slope = local_water(i, env, clock, particle_u)
+    particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i], level,
+                                                       water_v, particle_u, bond_state, particle_active, particle_touch)
 
 
 def eval_form_drag(model: Model, state: State) -> None:
