@@ -4,6 +4,7 @@ moves with its current and, given water.waves, with the waves' surface and orbit
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import warp as wp
@@ -92,21 +93,6 @@ class Environment:
 
 
 @wp.func
-def local_water(i: int, env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3)):
-    """(water level [m], the water's velocity [m/s], the surface's slope grad(eta) [-]) at particle i: the
-    still level, the current and no slope, with the waves' elevation, orbital velocity and slope where there
-    are waves."""
-    level = env.water_level
-    water_v = env.current
-    slope = wp.vec3(0.0)
-    if env.waves.count > 0:
-        eta, orbital, slope = wave_surface(env.waves.position[i] + particle_u[i], clock_time(clock), env.waves)
-        level += eta
-        water_v += orbital
-    return level, water_v, slope
-
-
-@wp.func
 def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, level: float, water_v: wp.vec3,
                        particle_u: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
                        particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3)):
@@ -128,55 +114,99 @@ def exposed_faces_drag(i: int, env: Environment, z: float, v: wp.vec3, level: fl
     return form_drag_force(i, env.faces, w, depth, a, height, h, particle_u, bond_state, particle_touch)
 
 
-@wp.func
-def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64),
-                      particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
-                      bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
-                      particle_touch: wp.array(dtype=wp.vec3)):
-    """Gravity, water (buoyancy, drag, heave dashpot), Coriolis, wind, the exposed faces' form drag of both and
-    the external load share of particle i [N]."""
-    m = env.mass[i]
-    f = wp.vec3(0.0, 0.0, -m * env.gravity)
-    z = env.z0[i] + particle_u[i][2]
-    # The water around the particle, once: the waves' trigonometry is most of their cost.
-    level, water_v, slope = local_water(i, env, clock, particle_u)
-    if env.water_enabled != 0:
-        v = particle_v[i]
-        f += water_force(z, v, m, env.area[i], env.heave_c[i], env.thickness[i],
-                         env.rho_w, env.gravity, level, env.c_dz, env.c_w, water_v, env.turning, slope)
-    if env.coriolis != 0.0:  # -m f z x v
-        f += (m * env.coriolis) * wp.vec3(particle_v[i][1], -particle_v[i][0], 0.0)
-    f += exposed_faces_drag(i, env, z, particle_v[i], level, water_v, particle_u, bond_state, particle_active,
-                            particle_touch)
-    if env.c_air > 0.0:
-        f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, level,
-                        env.wind, env.c_air)
-    g = env.load_group[i]
-    if g >= 0:
-        time = clock_time(clock)
-        if env.load_ramp[g] < 0.0:
-            f += env.load_share[i] * time * env.load_rate[g]
-        else:
-            f += env.load_share[i] * ramp(time, env.load_ramp[g]) * env.load_force[g]
-    return f
+def environment_variant(waves: bool) -> SimpleNamespace:
+    """The environment's functions and kernels without waves (waves=False: the water's level and velocity are
+    launch constants) or with them. Two variants, because the waves make the level and velocity values the
+    pass computes, which costs it 8 registers on sm_90 (48 -> 56, 62.5 -> 50 % occupancy) whether a run
+    has waves or not (benchmarks/RESULTS.md); as for the structures' surfaces (forces.structures).
+    Namespace: local_water, force (environment_force), kernel (environment_kernel), form_drag_kernel."""
+    suffix = "_waves" if waves else ""
+
+    @wp.func(name="local_water" + suffix)
+    def local_water(i: int, env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3)):
+        """(water level [m], the water's velocity [m/s], the surface's slope grad(eta) [-]) at particle i: the
+        still level, the current and no slope, with the waves' elevation, orbital velocity and slope in the
+        waves' variant."""
+        level = env.water_level
+        water_v = env.current
+        slope = wp.vec3(0.0)
+        if wp.static(waves):  # compiled into the waves' variant only
+            eta, orbital, slope = wave_surface(env.waves.position[i] + particle_u[i], clock_time(clock), env.waves)
+            level += eta
+            water_v += orbital
+        return level, water_v, slope
+
+    @wp.func(name="environment_force" + suffix)
+    def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64),
+                          particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
+                          bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
+                          particle_touch: wp.array(dtype=wp.vec3)):
+        """Gravity, water (buoyancy, drag, heave dashpot), Coriolis, wind, the exposed faces' form drag of both and
+        the external load share of particle i [N]."""
+        m = env.mass[i]
+        f = wp.vec3(0.0, 0.0, -m * env.gravity)
+        z = env.z0[i] + particle_u[i][2]
+        # The water around the particle, once: the waves' trigonometry is most of their cost.
+        level, water_v, slope = local_water(i, env, clock, particle_u)
+        if env.water_enabled != 0:
+            v = particle_v[i]
+            f += water_force(z, v, m, env.area[i], env.heave_c[i], env.thickness[i],
+                             env.rho_w, env.gravity, level, env.c_dz, env.c_w, water_v, env.turning, slope)
+        if env.coriolis != 0.0:  # -m f z x v
+            f += (m * env.coriolis) * wp.vec3(particle_v[i][1], -particle_v[i][0], 0.0)
+        f += exposed_faces_drag(i, env, z, particle_v[i], level, water_v, particle_u, bond_state, particle_active,
+                                particle_touch)
+        if env.c_air > 0.0:
+            f += wind_force(z, particle_v[i], env.area[i], env.thickness[i], env.water_enabled, level,
+                            env.wind, env.c_air)
+        g = env.load_group[i]
+        if g >= 0:
+            time = clock_time(clock)
+            if env.load_ramp[g] < 0.0:
+                f += env.load_share[i] * time * env.load_rate[g]
+            else:
+                f += env.load_share[i] * ramp(time, env.load_ramp[g]) * env.load_force[g]
+        return f
+
+    @wp.kernel(name="environment_kernel" + suffix)
+    def environment_kernel(
+        env: Environment,
+        clock: wp.array(dtype=wp.float64),
+        # State in:
+        particle_u: wp.array(dtype=wp.vec3),
+        particle_v: wp.array(dtype=wp.vec3),
+        bond_state: wp.array(dtype=wp.int32),
+        particle_active: wp.array(dtype=wp.int32),
+        particle_touch: wp.array(dtype=wp.vec3),
+        # Out:
+        particle_f: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        particle_f[i] = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state,
+                                                          particle_active, particle_touch)
+
+    @wp.kernel(name="form_drag_kernel" + suffix)
+    def form_drag_kernel(env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3),
+                         particle_v: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
+                         particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3),
+                         particle_f: wp.array(dtype=wp.vec3)):
+        i = wp.tid()
+        level, water_v, slope = local_water(i, env, clock, particle_u)
+        particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i],
+                                                           level, water_v, particle_u, bond_state, particle_active,
+                                                           particle_touch)
+
+    return SimpleNamespace(local_water=local_water, force=environment_force, kernel=environment_kernel,
+                           form_drag_kernel=form_drag_kernel)
 
 
-@wp.kernel
-def environment_kernel(
-    env: Environment,
-    clock: wp.array(dtype=wp.float64),
-    # State in:
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    bond_state: wp.array(dtype=wp.int32),
-    particle_active: wp.array(dtype=wp.int32),
-    particle_touch: wp.array(dtype=wp.vec3),
-    # Out:
-    particle_f: wp.array(dtype=wp.vec3),
-):
-    i = wp.tid()
-    particle_f[i] = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state,
-                                                      particle_active, particle_touch)
+CALM, WAVES = environment_variant(False), environment_variant(True)
+environment_force, environment_kernel, form_drag_kernel = CALM.force, CALM.kernel, CALM.form_drag_kernel
+
+
+def has_waves(model: Model) -> bool:
+    """Whether the model's water carries waves (the environment's waves variant)."""
+    return model.water_enabled and model.wave_phase is not None and model.wave_phase.shape[0] > 0
 
 
 def environment_params(model: Model) -> Environment:
@@ -200,7 +230,7 @@ def environment_params(model: Model) -> Environment:
 def waves_params(model: Model) -> Waves:
     """The Waves launch argument: the model's incident waves (count 0 in calm water)."""
     waves = Waves()
-    waves.count = model.wave_phase.shape[0] if model.wave_phase is not None and model.water_enabled else 0
+    waves.count = model.wave_phase.shape[0] if has_waves(model) else 0
     waves.position = model.particle_X_device
     waves.phase, waves.motion, waves.ramp_time = model.wave_phase, model.wave_motion, model.wave_ramp_time
     return waves
@@ -247,21 +277,10 @@ def free_drift_velocity(current, wind, rho_w: float, c_w: float, air_drag: float
 def eval_environment_forces(model: Model, state: State) -> None:
     if model.particle_count == 0:
         return
-    wp.launch(environment_kernel, dim=model.particle_count, device=model.device,
+    wp.launch((WAVES if has_waves(model) else CALM).kernel, dim=model.particle_count, device=model.device,
               inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
                       state.particle_active, state.particle_touch],
               outputs=[state.particle_f])
-
-
-@wp.kernel
-def form_drag_kernel(env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3),
-                     particle_v: wp.array(dtype=wp.vec3), bond_state: wp.array(dtype=wp.int32),
-                     particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3),
-                     particle_f: wp.array(dtype=wp.vec3)):
-    i = wp.tid()
-    level, water_v, slope = local_water(i, env, clock, particle_u)
-    particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i], level,
-                                                       water_v, particle_u, bond_state, particle_active, particle_touch)
 
 
 def eval_form_drag(model: Model, state: State) -> None:
@@ -269,7 +288,7 @@ def eval_form_drag(model: Model, state: State) -> None:
     the environment force), sheltered by the touches in state.particle_touch (the last step's contacts)."""
     if model.particle_count == 0:
         return
-    wp.launch(form_drag_kernel, dim=model.particle_count, device=model.device,
+    wp.launch((WAVES if has_waves(model) else CALM).form_drag_kernel, dim=model.particle_count, device=model.device,
               inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
                       state.particle_active, state.particle_touch],
               outputs=[state.particle_f])

@@ -8,7 +8,7 @@ import math
 
 import warp as wp
 
-from ..forces.environment import Environment, environment_force, environment_params, ramp
+from ..forces.environment import CALM, WAVES, Environment, environment_params, has_waves, ramp
 from ..forces.structures import accumulate_load, move_structure
 from ..sim.model import Model, State
 from .clock import advance, clock_time
@@ -51,33 +51,45 @@ def leapfrog(
     particle_u[i] = particle_u[i] + dt * v
 
 
-@wp.kernel
-def environment_integrate_kernel(
-    env: Environment,
-    clock: wp.array(dtype=wp.float64),
-    particle_u: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    bond_state: wp.array(dtype=wp.int32),
-    # Integrator:
-    particle_inv_inertia: wp.array(dtype=float),
-    particle_fix: wp.array(dtype=wp.int32),
-    particle_fix_velocity: wp.array(dtype=wp.vec3),
-    particle_fix_ramp: wp.array(dtype=float),
-    dt: float,
-    velocity_decay: float,
-    particle_active: wp.array(dtype=wp.int32),
-    particle_touch: wp.array(dtype=wp.vec3),
-    # In/out: the interaction forces in, the total force out (as the separate kernels leave it).
-    particle_f: wp.array(dtype=wp.vec3),
-):
-    """The environment force and the leapfrog in one pass over the particles (one launch, one read of
-    u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
-    i = wp.tid()
-    f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active,
-                                            particle_touch)
-    particle_f[i] = f
-    leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
-             velocity_decay, particle_active, particle_u, particle_v)
+def environment_integrate_variant(waves: bool):
+    """The fused environment-and-leapfrog kernel of the environment's variant without waves or with them
+    (forces.environment.environment_variant: the calm one keeps the water's level and velocity constants)."""
+    suffix = "_waves" if waves else ""
+    environment_force = (WAVES if waves else CALM).force
+
+    @wp.kernel(name="environment_integrate_kernel" + suffix)
+    def environment_integrate_kernel(
+        env: Environment,
+        clock: wp.array(dtype=wp.float64),
+        particle_u: wp.array(dtype=wp.vec3),
+        particle_v: wp.array(dtype=wp.vec3),
+        bond_state: wp.array(dtype=wp.int32),
+        # Integrator:
+        particle_inv_inertia: wp.array(dtype=float),
+        particle_fix: wp.array(dtype=wp.int32),
+        particle_fix_velocity: wp.array(dtype=wp.vec3),
+        particle_fix_ramp: wp.array(dtype=float),
+        dt: float,
+        velocity_decay: float,
+        particle_active: wp.array(dtype=wp.int32),
+        particle_touch: wp.array(dtype=wp.vec3),
+        # In/out: the interaction forces in, the total force out (as the separate kernels leave it).
+        particle_f: wp.array(dtype=wp.vec3),
+    ):
+        """The environment force and the leapfrog in one pass over the particles (one launch, one read of
+        u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
+        i = wp.tid()
+        f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active,
+                                              particle_touch)
+        particle_f[i] = f
+        leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
+                 velocity_decay, particle_active, particle_u, particle_v)
+
+    return environment_integrate_kernel
+
+
+INTEGRATE_CALM, INTEGRATE_WAVES = environment_integrate_variant(False), environment_integrate_variant(True)
+environment_integrate_kernel = INTEGRATE_CALM
 
 
 def integrate_with_environment(model: Model, state: State, dt: float) -> None:
@@ -85,7 +97,7 @@ def integrate_with_environment(model: Model, state: State, dt: float) -> None:
     if model.particle_count == 0:
         return
     wp.launch(
-        environment_integrate_kernel, dim=model.particle_count, device=model.device,
+        INTEGRATE_WAVES if has_waves(model) else INTEGRATE_CALM, dim=model.particle_count, device=model.device,
         inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
                 model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
                 math.exp(-model.viscous_damping * dt), state.particle_active, state.particle_touch],
