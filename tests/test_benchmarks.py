@@ -33,7 +33,7 @@ def test_gpu_script_small_on_cpu(tmp_path):
     assert 0 < result["bandwidth_fraction"] and result["sphere_bow_70s_projected_s"] > 0
     floor = result["launch_floor"]
     # The step's launches as docs/gpu.md lists them: a new launch is a cost on a GPU and belongs in that table.
-    assert floor["launches_per_step"] == 6, floor
+    assert floor["launches_per_step"] == 7, floor
     assert floor["s_per_node_dim1"] > 0 and floor["floor_steps_per_s"] > result["sphere_bow_steps_per_s"]
     ov = result["sphere_bow_overlap"]  # same start, serial and overlapped candidate updates
     assert ov["serial"]["missed_contacts"] == ov["overlap"]["missed_contacts"] == 0

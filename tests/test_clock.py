@@ -39,9 +39,10 @@ SHEET_STEPS = 700
 # sphere_bow quick moved up to the ice edge: in contact (loads, crushing) within 2500 steps, Delaunay rebuilds.
 SPHERE = ["structure.center=[0.0,-5.15]", "run.duration=0.2"]
 SPHERE_STEPS = 2500
-# The fingerprints' code had no form drag on exposed faces, read the bending stress unweighted and gave the
-# outline bonds c_F.
-CODE_BEFORE = {"water.form_drag": 0, "bond.stencil_weights": "false", "bond.edge_flexural_factor": "false"}
+# The fingerprints' code had no form drag on exposed faces, read the bending stress unweighted, gave the
+# outline bonds c_F and broke each bond on its own reading (no crack planes).
+CODE_BEFORE = {"water.form_drag": 0, "bond.stencil_weights": "false", "bond.edge_flexural_factor": "false",
+               "bond.crack_plane": "false"}
 
 
 def make(name: str, extra: dict | None = None) -> Simulation:

@@ -339,7 +339,8 @@ VARIED = "ice.strength_variation={cv=0.3, correlation_length=2.0, seed=5}"
                                                            (False, True, False, True)],
                          ids=["plain", "rotated", "varied_strength", "stencil_weights", "edge_factors"])
 def test_failure(device, rotate, varied, weighted, edge):
-    sim = make_sim(device, *([VARIED] if varied else []))
+    # the criterion alone: the crack planes' companions (test_crack_plane) off
+    sim = make_sim(device, "bond.crack_plane=false", *([VARIED] if varied else []))
     h = Host(sim)
     ice, m = sim.case.ice, sim.model
     alpha = random_stress_weights(h, 41) if weighted else None
@@ -422,6 +423,53 @@ def test_failure(device, rotate, varied, weighted, edge):
               + ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, m.friction_ice_ice, slip0, DT, st)[0]
               + h.ref_bending(u, v, st))
     assert_forces_close(F2, F2_ref, "forces after the failures")
+
+
+@pytest.mark.parametrize("rotate", [False, True], ids=["flat", "rotated"])
+def test_crack_plane(device, rotate):
+    """A bond that breaks in bending cuts its particle's other bonds across the crack plane it opens
+    (ref.crack_plane_cuts), in the same call, after that call's forces: the same state with
+    bond.crack_plane = false gives the criterion's own breaks and the same forces."""
+    hosts = {on: Host(make_sim(device, f"bond.crack_plane={'true' if on else 'false'}")) for on in (False, True)}
+    h = hosts[True]
+    ice, m = h.sim.case.ice, h.model
+    assert m.crack_plane_cos == pytest.approx(np.cos(np.radians(70.0)))
+    assert h.state.particle_crack.shape == (h.n,) and hosts[False].state.particle_crack.shape == (0,)
+    # bending-dominated: a cylindrical fold along x plus a rough w, little in-plane strain
+    eps_f = ice.tensile_strength / ice.youngs_modulus
+    u, v = random_fields(h, seed=8, strain=0.1 * eps_f, w=1e-4)
+    xc = h.X[:, 0] - h.X[:, 0].mean()
+    u[:, 2] += 1.5e-3 * xc ** 2  # curvature 3e-3 / m: up to ~1.2 sigma_f here (E = 1 GPa)
+    if rotate:
+        R = Rotation.from_rotvec(0.6 * np.array([0.6, -0.8, 0.0])).as_matrix()
+        c = h.X.mean(axis=0)
+        u = (h.X + u - c) @ R.T + c - h.X
+    state0 = np.zeros(h.nb, np.int64)
+    state0[np.random.default_rng(8).choice(h.nb, 4, replace=False)] = ref.BROKEN
+    t = 0.25
+    F, broke = {}, {}
+    for on, hh in hosts.items():
+        hh.set(u=u, v=v, bond_state=state0, time=t)
+        hh.state.bond_break_time.assign(np.full(h.nb, -1.0, np.float32))
+        F[on] = hh.bond_forces()
+        broke[on] = (state0 == ref.INTACT) & (hh.bond_state == ref.BROKEN)
+    assert_forces_close(F[True], F[False], "forces of the call (the cuts act from the next call on)")
+    u = h.u
+    a, ok = h.ref_lmn(u, state0)
+    S = ref.bending_stress(u, h.rest, h.bi, h.bj, state0, a, ok, *h.csr,
+                           m.particle_moment_scale.numpy().astype(np.float64), h.area)
+    criterion = broke[False]
+    assert (criterion & ~broke[True]).sum() == 0, "the crack planes lost a bond the criterion broke"
+    sure, maybe = ref.crack_plane_cuts(u, h.rest, h.bi, h.bj, state0, criterion, S, a, m.particle_fix.numpy(),
+                                       ice.youngs_modulus, m.tensile_factor * ice.tensile_strength,
+                                       m.flexural_factor * ice.flexural_strength, m.crack_plane_cos, margin=1e-3)
+    cut = broke[True] & ~criterion
+    assert sure.sum() >= 3, f"only {sure.sum()} sure cuts of {criterion.sum()} failures: adjust the fold"
+    assert not (sure & ~cut).any(), f"kernel missed crack-plane cuts: {np.flatnonzero(sure & ~cut)}"
+    assert not (cut & ~maybe).any(), f"kernel cut bonds off every crack plane: {np.flatnonzero(cut & ~maybe)}"
+    bt = h.state.bond_break_time.numpy()
+    np.testing.assert_array_equal(bt[broke[True]], np.float32(t))
+    np.testing.assert_array_equal(bt[~broke[True]], -1.0)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -65,7 +65,7 @@ def test_a_small_floe_heaves_and_surges_with_the_wave():
 def _strip(amplitude: float):
     """A free 100 x 4 m strip (l = 1 m) in a wave 50 m long along it, over its third period (the ramp takes
     two): (deflection amplitudes of the particles within lambda/2 of the middle [m], the beam's W [m], the
-    number of pieces, broken bonds)."""
+    particle counts of its pieces of more than 3 particles (the floes), broken bonds)."""
     lam, length, width = 50.0, 100.0, 4.0
     sim = rmib.Simulation("default", device="cpu", overrides=[
         f"mesh.width={length}", f"mesh.height={width}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]",
@@ -86,8 +86,9 @@ def _strip(amplitude: float):
     bi, bj = sim.model.bond_i.numpy(), sim.model.bond_j.numpy()
     intact = state == 0
     graph = coo_matrix((np.ones(intact.sum()), (bi[intact], bj[intact])), shape=(len(X), len(X)))
-    pieces = connected_components(graph, directed=False)[0]
-    return 0.5 * (high - low)[middle], W, pieces, int((state != 0).sum())
+    labels = connected_components(graph, directed=False)[1]
+    sizes = np.bincount(labels)
+    return 0.5 * (high - low)[middle], W, sizes[sizes > 3], int((state != 0).sum())
 
 
 def critical_amplitude(lam: float = 50.0, strength: float = 0.5e6) -> float:
@@ -101,18 +102,17 @@ def critical_amplitude(lam: float = 50.0, strength: float = 0.5e6) -> float:
 def test_a_strip_follows_the_wave_and_breaks_past_its_strength(factor):
     """At 0.8 A_c (A_c = 0.216 m: the beam's stress E h k^2 W / 2 at sigma_f = 0.5 MPa) the strip stays whole
     and its middle deflects as the beam on the water does, W = 0.979 A (measured 1.005 x W, median over the
-    middle; asserted within 2 %); at 1.25 A_c its bonds break (measured: 141 of 1,394 by the end of the third
-    period). The model's bending stress there reads 0.86-0.89 x the beam's at this spacing (0.95 x at
-    l = 0.7 m: a coarse strip, 4 particles across). Not asserted, because it is a known gap: the strip does
-    not part there. Its bonds along the wave break, but a bond reads the stress normal to itself, and the
-    bonds at +-60 deg that also cross a crack normal to the wave read cos^2(60 deg) = 1/4 of it, so the strip
-    parts only at about 4 A_c (measured: one piece at 2 A_c after four periods, 7 at 4 A_c; docs/model.md)."""
-    deflection, W, pieces, broken = _strip(factor * critical_amplitude())
+    middle; asserted within 2 %); at 1.25 A_c it breaks and parts into floes (measured: 174 of 1,394 bonds
+    broken by the end of the third period, floes over x = 0-34.5, 34.7-47.4 and 47.8-100 m, 3 loose
+    particles). It parts through the crack planes (bond.crack_plane): without them its bonds along the
+    wave break (141) but the bonds at +-60 deg, which read cos^2(60 deg) = 1/4 of the stress normal to the
+    crack, hold it together as a hinge (one piece; scripts/wave_break_up.py, docs/model.md)."""
+    deflection, W, floes, broken = _strip(factor * critical_amplitude())
     if factor < 1.0:
-        assert broken == 0 and pieces == 1
+        assert broken == 0 and len(floes) == 1
         assert np.median(deflection) / W == pytest.approx(1.0, abs=0.02)
     else:
-        assert broken > 20
+        assert broken > 20 and len(floes) >= 2, (broken, floes)
 
 
 def test_wave_keys_are_checked():

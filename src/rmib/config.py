@@ -341,6 +341,10 @@ class Bond(_Section):
     "Override c_F (flexural strain-concentration factor) [-]; outline bonds keep their ratio to it (bond.edge_flexural_factor)."
     breakable: bool = True
     "Bonds can fail."
+    crack_plane: bool = True
+    "A bond that breaks in bending opens a crack plane at its more stressed end, normal to that particle's principal bending stress: the particle's other bonds across the plane on the broken bond's side break with it (docs/model.md). False: each bond breaks on its own reading alone (up to session 28), which under the waves' given curvature leaves the bonds at +-60 deg holding the sheet together as a hinge."
+    crack_plane_angle_deg: Annotated[float, Field(ge=45.0, le=85.0)] = 70.0
+    "Bonds of the particle at most this far off the crack plane's normal are cut by it [deg] (60 deg reaches a regular lattice's diagonals; the margin covers the irregular mesh)."
     thesis_delta0: Positive | None = None
     "Thesis model critical deformation delta0 [m]; default sigma_t * mean bond length / E."
 

@@ -531,6 +531,78 @@ def failure_mask(u, rest_vec, bond_i, bond_j, state, S, fix, E, sigma_t, sigma_f
     return brk
 
 
+def crack_plane_cuts(u, rest_vec, bond_i, bond_j, state, broke, S, a, fix, E, st, sf, cos_limit,
+                     margin=0.0):
+    """Bonds that the crack planes of this step's bending failures cut, as (sure, maybe) masks (b,).
+
+    broke: bonds the criterion broke this step (failure_mask); state: the states before this step;
+    S: bending stress (n, 3, 3); a: particle normals (n, 3) (either sign); st, sf: the tensile and
+    flexural limits of each bond (c_T sigma_t and c_F sigma_f with the bond's own factors).
+        A bond b = (i, j) of ``broke`` broke in bending when sigma_b / sf >= E eps_a / st. Then a crack
+        plane opens at its end t of larger |e^T S_t e|; its normal n is the principal direction of larger
+        |lambda| of S_t within the tangent plane of a_t. Every other bond t -> m, intact after the
+        criterion and not between two fully held particles, on b's side of the plane
+        (sign(e_tm . n) = sign(e_tb . n)) and at most acos(cos_limit) off n (|e_tm . n| >= cos_limit),
+        breaks with it.
+    margin > 0: readings within that relative margin of a tie (bending vs tension, end i vs end j,
+    |lambda_1| vs |lambda_2|, cos_limit) may go either way in float32: they count in ``maybe`` only.
+    With margin = 0 the two masks are equal.
+    """
+    u, rest_vec, S, a = _f64(u), _f64(rest_vec), _f64(S), _f64(a)
+    nb = rest_vec.shape[0]
+    E, st, sf = _per(E, nb), _per(st, nb), _per(sf, nb)
+    after = np.where(broke, BROKEN, state)
+    d = rest_vec + u[bond_j] - u[bond_i]
+    e = d / np.linalg.norm(d, axis=1)[:, None]
+    eps = np.linalg.norm(d, axis=1) / np.linalg.norm(rest_vec, axis=1) - 1.0
+    sure, maybe = np.zeros(nb, bool), np.zeros(nb, bool)
+    bonds_of = [[] for _ in range(len(u))]
+    for b in range(nb):
+        bonds_of[bond_i[b]].append((b, 1.0))
+        bonds_of[bond_j[b]].append((b, -1.0))
+
+    def cut_from(t, e_t, certain):
+        # principal bending direction at t: 2D eigenproblem in an orthonormal tangent basis of a_t
+        n_a = a[t] / np.linalg.norm(a[t])
+        ref = np.array([0.0, 1.0, 0.0]) if abs(n_a[0]) > 0.9 else np.array([1.0, 0.0, 0.0])
+        t1 = np.cross(n_a, ref)
+        t1 /= np.linalg.norm(t1)
+        T = np.stack([t1, np.cross(n_a, t1)], axis=1)  # (3, 2)
+        lam, vec = np.linalg.eigh(T.T @ S[t] @ T)
+        order = np.argsort(-np.abs(lam))
+        n = T @ vec[:, order[0]]
+        degenerate = abs(abs(lam[order[0]]) - abs(lam[order[1]])) <= 1e-2 * abs(lam[order[0]]) if margin else False
+        side = float(np.dot(e_t, n))
+        for m_b, sgn in bonds_of[t]:
+            if after[m_b] != INTACT or (fix[bond_i[m_b]] == 7 and fix[bond_j[m_b]] == 7):
+                continue
+            c = sgn * float(np.dot(e[m_b], n))
+            if degenerate or abs(side) <= margin:
+                maybe[m_b] |= abs(c) >= cos_limit - margin
+                continue
+            c *= np.sign(side)
+            if c >= cos_limit + margin and certain:
+                sure[m_b] = True
+            if c >= cos_limit - margin:
+                maybe[m_b] = True
+
+    for b in np.flatnonzero(broke):
+        i, j = int(bond_i[b]), int(bond_j[b])
+        s_i, s_j = abs(e[b] @ S[i] @ e[b]), abs(e[b] @ S[j] @ e[b])
+        flex, tens = max(s_i, s_j) / sf[b], E[b] * eps[b] / st[b]
+        if flex < tens - margin * abs(tens):
+            continue
+        certain = flex >= tens + margin * abs(tens)
+        if not margin:  # the end of larger stress, i on a tie
+            cut_from(i, e[b], certain) if s_i >= s_j else cut_from(j, -e[b], certain)
+            continue
+        if s_i >= s_j * (1 - margin):
+            cut_from(i, e[b], certain and s_i > s_j * (1 + margin))
+        if s_j >= s_i * (1 - margin):
+            cut_from(j, -e[b], certain and s_j > s_i * (1 + margin))
+    return sure, maybe
+
+
 # ----------------------------------------------------------------------------------------------
 # broken bonds: compression + friction, release
 # ----------------------------------------------------------------------------------------------

@@ -93,18 +93,34 @@ def normal_component(S: sym6, e: wp.vec3):
 
 
 @wp.func
-def failure_index(
-    stretch: float, rest_length: float, e: wp.vec3, stress_i: sym6, stress_j: sym6, E: float, st: float,
-    sf: float,
-):
-    """Failure index E eps_a / st + sigma_b / sf (>= 1 breaks); st, sf include the mesh factors.
+def bending_readings(e: wp.vec3, stress_i: sym6, stress_j: sym6):
+    """|e^T S e| at the two ends: the bending (outer-fibre) stress normal to the bond's crack plane, from the
+    smoothed moment-virial stress S of each end particle (docs/model.md)."""
+    return wp.abs(normal_component(stress_i, e)), wp.abs(normal_component(stress_j, e))
 
-    sigma_b = max over the two ends of |e^T S e|: the bending (outer-fibre) stress normal to the bond's
-    crack plane, from the smoothed moment-virial stress S of each end particle (docs/model.md)."""
-    eps_a = stretch / rest_length
-    s_i = wp.abs(normal_component(stress_i, e))
-    s_j = wp.abs(normal_component(stress_j, e))
-    return E * eps_a / st + wp.max(s_i, s_j) / sf
+
+@wp.func
+def crack_normal(S: sym6, a: wp.vec3):
+    """Unit in-plane direction of the principal bending stress of larger magnitude of S (the normal of the
+    crack plane a failure opens), in the tangent plane of a; zero where a is (a free hinge). Its sign is
+    fixed by the basis (t1 = a x ref), so the same S and a give the same n in every kernel."""
+    ref = wp.vec3(1.0, 0.0, 0.0)
+    if wp.abs(a[0]) > 0.9:
+        ref = wp.vec3(0.0, 1.0, 0.0)
+    t1 = wp.cross(a, ref)
+    if wp.length_sq(t1) <= 0.0:
+        return wp.vec3(0.0)
+    t1 = wp.normalize(t1)
+    t2 = wp.cross(a, t1)
+    s11 = normal_component(S, t1)
+    s22 = normal_component(S, t2)
+    s12 = (S[0] * t1[0] * t2[0] + S[3] * t1[1] * t2[1] + S[5] * t1[2] * t2[2]
+           + S[1] * (t1[0] * t2[1] + t1[1] * t2[0]) + S[2] * (t1[0] * t2[2] + t1[2] * t2[0])
+           + S[4] * (t1[1] * t2[2] + t1[2] * t2[1]))
+    theta = 0.5 * wp.atan2(2.0 * s12, s11 - s22)  # the direction of the algebraically larger eigenvalue
+    if s11 + s22 < 0.0:  # then the smaller one is larger in magnitude: the bottom fibre governs
+        theta += 0.5 * wp.pi
+    return wp.cos(theta) * t1 + wp.sin(theta) * t2
 
 
 @wp.func
@@ -368,6 +384,7 @@ def bond_force_kernel(
     tensile_limit: float,
     flexural_limit: float,
     breakable: int,
+    bond_crack_slots: wp.array(dtype=wp.int32),
     friction: float,
     dt: float,
     clock: wp.array(dtype=wp.float64),
@@ -388,8 +405,10 @@ def bond_force_kernel(
     bond_break_time: wp.array(dtype=float),
     # Out:
     particle_f: wp.array(dtype=wp.vec3),
+    particle_crack: wp.array(dtype=wp.int32),
 ):
-    """Default model: axial + two tangent-plane springs per intact bond; friction for broken ones."""
+    """Default model: axial + two tangent-plane springs per intact bond; friction for broken ones. A bond
+    that breaks in bending marks the end where its crack plane opens (particle_crack; empty: none)."""
     b = wp.tid()
     if b >= bond_i.shape[0]:  # a dynamic bond: contact candidate b - (static count)
         ice_contact_pair(b - bond_i.shape[0], pairs, dt, particle_u, particle_v, normal, particle_active, bond_state,
@@ -423,7 +442,12 @@ def bond_force_kernel(
             sf = flexural_limit
             if bond_flexural_scale.shape[0] > 0:  # outline bonds: c_F,e / c_F (bond.edge_flexural_factor)
                 sf = flexural_limit * bond_flexural_scale[b]
-            index = failure_index(stretch, L0, e, stress[i], stress[j], youngs_modulus, tensile_limit, sf)
+            # Failure index E eps_a / st + sigma_b / sf (>= 1 breaks; st, sf include the mesh factors), sigma_b
+            # the larger end's reading.
+            s_i, s_j = bending_readings(e, stress[i], stress[j])
+            tensile = youngs_modulus * stretch / (L0 * tensile_limit)
+            flexural = wp.max(s_i, s_j) / sf
+            index = tensile + flexural
             # A bond between two fully held particles cannot deform: it is part of the clamp, not the
             # body (checked only for the rare bond at failure: two fewer gathers per bond).
             limit = 1.0
@@ -433,6 +457,14 @@ def bond_force_kernel(
                 state = BROKEN
                 bond_state[b] = BROKEN
                 bond_break_time[b] = clock_time(clock)
+                if flexural >= tensile and particle_crack.shape[0] > 0:
+                    # Broken in bending: a crack plane opens at the end that read the larger stress; the bond
+                    # is marked by its slot in that end's row (crack_plane_kernel finds the plane).
+                    slots = bond_crack_slots[b]
+                    if s_i >= s_j:
+                        wp.atomic_or(particle_crack, i, 1 << (slots & 255))
+                    else:
+                        wp.atomic_or(particle_crack, j, 1 << (slots >> 8))
         if state == INTACT:
             f_i = axial_force(e, dv, stretch, k, bond_c[b], 0)
             # Stencil of j: deviation of i is w_ji, relative velocity of i w.r.t. j is -dv.
@@ -522,8 +554,61 @@ def thesis_bond_force_kernel(
     wp.atomic_sub(particle_f, j, f_i)
 
 
+@wp.kernel
+def crack_plane_kernel(
+    neighbor_offsets: wp.array(dtype=wp.int32),
+    neighbor_index: wp.array(dtype=wp.int32),
+    neighbor_bond: wp.array(dtype=wp.int32),
+    neighbor_rest: wp.array(dtype=wp.vec3),
+    cos_limit: float,
+    clock: wp.array(dtype=wp.float64),
+    particle_u: wp.array(dtype=wp.vec3),
+    normal: wp.array(dtype=wp.vec3),
+    stress: wp.array(dtype=sym6),
+    particle_fix: wp.array(dtype=wp.int32),
+    particle_crack: wp.array(dtype=wp.int32),
+    bond_state: wp.array(dtype=wp.int32),
+    bond_break_time: wp.array(dtype=float),
+):
+    """After the bond pass, one thread per particle. Where bonds broke in bending at p this step (the bits of
+    particle_crack[p]: their slots in p's row), a crack plane opens through p, normal to its principal
+    bending direction n (crack_normal), and every other intact bond of p on a broken bond's side of it, at
+    most acos(cos_limit) off n, breaks with it: the crack runs through the particle's stencil, not along one
+    bond. Two threads may cut the same bond: both write the same state and time, so the breaks are the same
+    on any device and in any thread order."""
+    p = wp.tid()
+    slots = particle_crack[p]
+    if slots == 0:
+        return
+    n = crack_normal(stress[p], normal[p])
+    start = neighbor_offsets[p]
+    end = neighbor_offsets[p + 1]
+    sides = int(0)  # 1: a broken bond on the +n side, 2: on the -n side
+    for e in range(start, end):
+        if (slots >> (e - start)) & 1 != 0:
+            d = bond_vector(neighbor_rest[e], particle_u[p], particle_u[neighbor_index[e]])
+            if wp.dot(d, n) >= 0.0:
+                sides = sides | 1
+            else:
+                sides = sides | 2
+    for e in range(start, end):
+        b = neighbor_bond[e]
+        m = neighbor_index[e]
+        if bond_state[b] != INTACT or (particle_fix[p] == 7 and particle_fix[m] == 7):  # broken, or the clamp
+            continue
+        c = wp.dot(wp.normalize(bond_vector(neighbor_rest[e], particle_u[p], particle_u[m])), n)
+        if ((sides & 1) != 0 and c >= cos_limit) or ((sides & 2) != 0 and c <= -cos_limit):
+            bond_state[b] = BROKEN
+            bond_break_time[b] = clock_time(clock)
+
+
 # ----------------------------------------------------------------------------------------------
 # Launchers
+
+
+def crack_planes_active(model: Model) -> bool:
+    """Whether bonds breaking in bending open crack planes (bond.crack_plane on a breakable calibrated sheet)."""
+    return bool(model.breakable and model.bond_crack_slots is not None and model.bond_crack_slots.shape[0] > 0)
 
 
 def eval_normals(model: Model, state: State, opening: StepOpening | None = None) -> None:
@@ -594,9 +679,22 @@ def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactC
                 model.bond_c, model.bond_strength, model.bond_flexural_scale, model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
-                int(model.breakable), model.friction_ice_ice, dt, state.clock,
+                int(model.breakable), model.bond_crack_slots, model.friction_ice_ice, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.particle_normal_sign,
                 state.particle_rest_normal, state.particle_stress, model.particle_fix,
                 state.particle_active, pairs, state.bond_state, state.bond_slip, state.bond_break_time],
-        outputs=[state.particle_f],
+        outputs=[state.particle_f, state.particle_crack],
+    )
+    if state.particle_crack.shape[0] > 0:
+        eval_crack_planes(model, state)
+
+
+def eval_crack_planes(model: Model, state: State) -> None:
+    """Break the bonds across the crack planes the bond pass opened (after eval_bond_forces)."""
+    wp.launch(
+        crack_plane_kernel, dim=model.particle_count, device=model.device,
+        inputs=[model.neighbor_offsets, model.neighbor_index, model.neighbor_bond, model.neighbor_rest,
+                model.crack_plane_cos, state.clock, state.particle_u, state.particle_normal, state.particle_stress,
+                model.particle_fix, state.particle_crack],
+        outputs=[state.bond_state, state.bond_break_time],
     )

@@ -197,8 +197,8 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
                             "(the mesh and state are stored)")
     stored, bond = ckpt.case, ckpt.case.get("bond", {})
     # Written before a reading or a force existed, its run went without it: go on so (the unweighted bending
-    # stress, outline bonds on c_F, no form drag of the wind).
-    missing = {key: False for key in ("stencil_weights", "edge_flexural_factor") if key not in bond}
+    # stress, outline bonds on c_F, bonds breaking one by one, no form drag of the wind).
+    missing = {key: False for key in ("stencil_weights", "edge_flexural_factor", "crack_plane") if key not in bond}
     if missing:
         stored = {**stored, "bond": {**bond, **missing}}
     wind = stored.get("wind")
@@ -217,11 +217,11 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     # and a structure's displacement and yaw, 0 for every structure before structures could move or turn; and
     # the contacts' indentation speeds, used only by the rate-dependent crushing that came after them; and the
     # normals' orientation sign and rest planes, used only by sheets of varying thickness, which came after it.
-    # And the contacts' touches, which every step rewrites before the form drag reads them.
+    # And the contacts' touches and the crack planes opened, which every step clears before it writes them.
     missing = [k for k in names if k not in ckpt.state and k not in ckpt.scalars
                and k not in ("clock", "structure_turn", "structure_q", "structure_qdot", "structure_yaw",
                              "structure_contact_rate", "particle_normal_sign", "particle_rest_normal",
-                             "particle_stencil_count", "particle_touch")]
+                             "particle_stencil_count", "particle_touch", "particle_crack")]
     if missing:
         raise CheckpointError(f"checkpoint '{ckpt.path}' lacks State field(s) {', '.join(sorted(missing))} "
                               f"(written by an older rmib)")

@@ -11,6 +11,7 @@ from ..config import Case, CaseError, Region
 from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_outline
 from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeField, FloeFieldSpec, floe_field,
                           floes_mesh)
+from ..forces.bonds import crack_planes_active
 from ..forces.environment import free_drift_velocity
 from ..forces.form_drag import form_drag_active, wind_profile
 from ..forces.waves import STEEPEST, wave_arrays, wave_table
@@ -455,6 +456,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         info["free_drift_velocity"] = [float(c) for c in mean]
 
     faces = neighbor_faces(mesh)
+    crack_planes = bond.crack_plane and bond.breakable and not thesis
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
     v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
@@ -482,7 +484,10 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         bond_model=MODEL_THESIS if thesis else MODEL_CALIBRATED, thickness=h, youngs_modulus=E,
         tensile_strength=ice.tensile_strength, flexural_strength=ice.flexural_strength,
         tensile_factor=factors["tensile_factor"], flexural_factor=factors["flexural_factor"],
-        thesis_shear_k=shear_k, thesis_delta0=delta0, breakable=bond.breakable, bending_damped=bool(np.any(bend_c > 0)),
+        thesis_shear_k=shear_k, thesis_delta0=delta0, breakable=bond.breakable,
+        crack_plane_cos=math.cos(math.radians(bond.crack_plane_angle_deg)) if crack_planes else 0.0,
+        bond_crack_slots=i32(crack_slots(mesh, bi) if crack_planes else np.zeros(0)),
+        bending_damped=bool(np.any(bend_c > 0)),
         friction_ice_ice=case.contact.ice_ice_friction, gravity=case.run.gravity,
         viscous_damping=case.run.viscous_damping,
         water_enabled=water.enabled, water_density=water.density, water_level=water.level,
@@ -528,6 +533,24 @@ def _csr_rows(mesh: SheetMesh) -> np.ndarray:
     return np.repeat(np.arange(mesh.node_count), np.diff(mesh.neighbor_offsets))
 
 
+def crack_slots(mesh: SheetMesh, bond_i: np.ndarray) -> np.ndarray:
+    """Each bond's slots in its two ends' CSR rows, slot_i | slot_j << 8: a bond breaking in bending marks its
+    slot in a 32-bit mask of the end where its crack plane opens (forces.bonds.crack_plane_kernel)."""
+    degree = np.diff(mesh.neighbor_offsets)
+    if degree.max(initial=0) > 32:
+        raise CaseError(f"bond.crack_plane = true: a particle has {int(degree.max())} bonds, more than the 32 a "
+                        f"crack plane can mark (a badly shaped mesh: raise mesh.min_angle, or set "
+                        f"bond.crack_plane = false)")
+    rows = _csr_rows(mesh)
+    slot = np.arange(len(rows)) - mesh.neighbor_offsets[rows]
+    bond = np.asarray(mesh.neighbor_bond)
+    at_i = np.asarray(bond_i)[bond] == rows
+    slots = np.zeros(len(bond_i), np.int64)
+    slots[bond[at_i]] |= slot[at_i]
+    slots[bond[~at_i]] |= slot[~at_i] << 8
+    return slots
+
+
 def initial_state(model: Model) -> State:
     n, nb, dev = model.particle_count, model.bond_count, model.device
     curved = n if model.curved_rest else 0  # the rest planes' arrays: empty for a flat sheet
@@ -549,6 +572,7 @@ def initial_state(model: Model) -> State:
         bond_break_time=wp.array(np.full(nb, -1.0, np.float32), dtype=float, device=dev),
         particle_active=wp.full(n, 1, dtype=wp.int32, device=dev),
         particle_touch=zeros3(n if form_drag_active(model) else 0),
+        particle_crack=wp.zeros(n if crack_planes_active(model) else 0, dtype=wp.int32, device=dev),
         # Stencil count 0: the first normal pass fits every stencil's rest plane (forces.bonds).
         particle_normal_sign=wp.full(curved, 1.0, dtype=float, device=dev),
         particle_rest_normal=zeros3(curved), particle_stencil_count=wp.zeros(curved, dtype=wp.int32, device=dev),

@@ -122,6 +122,10 @@ class Model:
     thesis_shear_k: float = 0.0
     thesis_delta0: float = 1.0
     breakable: bool = True
+    crack_plane_cos: float = 0.0
+    "cos of bond.crack_plane_angle_deg: bonds closer than this to a crack plane's normal are cut with it; 0: no crack planes (bond.crack_plane = false)."
+    bond_crack_slots: wp.array | None = None
+    "Each bond's slot in its ends' CSR rows, slot_i | slot_j << 8, shape (b,) int32 (the bit a bending failure sets in State.particle_crack); shape (0,) without crack planes."
     bending_damped: bool = False
     "Any bending dashpot present (else the kernel skips reading it)."
     friction_ice_ice: float = 0.05
@@ -211,6 +215,8 @@ class State:
     "1 for ice, 0 for a particle crushed away against a structure (frozen, no bonds, no contact), shape (n,)."
     particle_touch: wp.array | None = None
     "Sum of the horizontal unit normals towards the ice particle i touches this step, shape (n,) vec3: written by the contacts, read by the form drag (a face pressed against another floe is sheltered); rewritten every step, empty without form drag."
+    particle_crack: wp.array | None = None
+    "Bonds of particle i that broke in bending this step with the crack plane at i, shape (n,) int32: bit k for the bond in slot k of i's CSR row (Model.bond_crack_slots); set by the bond pass, read by the crack-plane pass, cleared by the next step's opening; empty without crack planes."
     particle_normal_sign: wp.array | None = None
     "+1 where the body's rest upper side is on the +a_i side of the +z-oriented normal, -1 once the particle has turned past vertical, shape (n,) float (tracked step to step: what w0 is measured against); empty for a flat sheet."
     particle_rest_normal: wp.array | None = None

@@ -1,5 +1,5 @@
 """The step's opening, done by the threads of its first launch (the normals pass) instead of launches of
-their own: particle_f = 0 (and the contacts' touches, read by the form drag), and every structure moved to the clock's time with its per-step load zeroed.
+their own: particle_f = 0 (and the contacts' touches, read by the form drag, and the crack planes opened), and every structure moved to the clock's time with its per-step load zeroed.
 
 The normals pass reads neither the forces nor the structures, and every later launch of the step that
 adds to them comes after it, so this is the order that the memset and the motion kernel gave. It saves
@@ -23,6 +23,7 @@ class StepOpening:
     enabled: int  # 0: the normals pass does its own work only
     particle_f: wp.array(dtype=wp.vec3)
     particle_touch: wp.array(dtype=wp.vec3)  # empty without form drag
+    particle_crack: wp.array(dtype=wp.int32)  # empty without crack planes
     structure_count: int
     clock: wp.array(dtype=wp.float64)
     path_offsets: wp.array(dtype=wp.int32)
@@ -50,6 +51,8 @@ def open_step(i: int, s: StepOpening):
     s.particle_f[i] = wp.vec3(0.0)
     if s.particle_touch.shape[0] > 0:
         s.particle_touch[i] = wp.vec3(0.0)
+    if s.particle_crack.shape[0] > 0:
+        s.particle_crack[i] = 0
     if i == 0:
         for k in range(s.structure_count):
             place_structure(k, s.clock, s.path_offsets, s.path_time, s.path_position, s.path_turn,
@@ -61,7 +64,7 @@ def step_opening(model: Model, state: State) -> StepOpening:
     """The opening of a step of `model` on `state` (forces zeroed, structures placed)."""
     s = StepOpening()
     s.enabled = 1
-    s.particle_f, s.particle_touch = state.particle_f, state.particle_touch
+    s.particle_f, s.particle_touch, s.particle_crack = state.particle_f, state.particle_touch, state.particle_crack
     s.clock = state.clock
     st = model.structures
     s.structure_count = st.count if st is not None else 0
