@@ -164,6 +164,24 @@ def test_checkpoint_from_before_the_stencil_weights_restarts_unweighted(tmp_path
     assert old.model.flexural_factor == cal["flexural_factor_median_unweighted"] != cal["flexural_factor_median"]
 
 
+def test_checkpoint_from_before_the_crack_planes_restarts_without_them(tmp_path):
+    """A checkpoint whose case has no bond.crack_plane was written before the crack planes (session 30): its
+    run broke each bond on its own reading, and its restart goes on so; a newer one keeps them. A state
+    without particle_crack (cleared every step, so nothing is lost) restores too."""
+    sim = Simulation(load_case(None, TINY), device="cpu")
+    assert sim.case.bond.crack_plane and sim.model.bond_crack_slots.shape == (sim.model.bond_count,)
+    path = write_checkpoint(tmp_path / "c.h5", sim)
+    again = restore_simulation(path)
+    np.testing.assert_array_equal(again.model.bond_crack_slots.numpy(), sim.model.bond_crack_slots.numpy())
+    with h5py.File(path, "r+") as h:
+        del h["state"]["particle_crack"]
+    assert restore_simulation(path).state.particle_crack.shape == (sim.model.particle_count,)
+    _without_case_keys(path, "crack_plane")
+    old = restore_simulation(path)
+    assert not old.case.bond.crack_plane and old.model.bond_crack_slots.shape == (0,)
+    assert old.state.particle_crack.shape == (0,)
+
+
 def test_checkpoint_errors(tmp_path):
     with pytest.raises(CheckpointError, match="not found"):
         read_checkpoint(tmp_path / "nope.h5")
