@@ -15,36 +15,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 import rmib
+from rmib.io.results import piece_sizes
+from wave_first_failure import critical_amplitude  # A_c of the beam on the water (scripts/ is on the path)
 
-RHO_W, RHO_I, G, E, H, SIGMA_F = 1025.0, 920.0, 9.81, 1.0e9, 0.3, 0.5e6
 LENGTH, WIDTH, WAVELENGTH = 100.0, 4.0, 50.0
 OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "wave_break_up.json"
-
-
-def critical_amplitude(lam: float = WAVELENGTH) -> float:
-    k = 2 * math.pi / lam
-    response = 1 / (1 + E * H**3 / 12 * k**4 / (RHO_W * G) - RHO_I * H * k / RHO_W)
-    return 2 * SIGMA_F / (E * H * k**2 * response)
 
 
 def pieces(sim) -> tuple[list[list[float]], int]:
     """The floes' extents along the strip [[x_min, x_max], ...] (more than 3 particles) and the loose rest."""
     X = sim.model.particle_X
-    state = sim.state.bond_state.numpy()
-    bi, bj = sim.model.bond_i.numpy(), sim.model.bond_j.numpy()
-    intact = state == 0
-    graph = coo_matrix((np.ones(intact.sum()), (bi[intact], bj[intact])), shape=(len(X), len(X)))
-    labels = connected_components(graph, directed=False)[1]
+    labels = piece_sizes(len(X), sim.mesh.bonds, sim.state.bond_state.numpy() == 0)["labels"]
     sizes = np.bincount(labels)
     floes = sorted([float(X[labels == k, 0].min()), float(X[labels == k, 0].max())]
                    for k in np.flatnonzero(sizes > 3))
@@ -52,7 +40,7 @@ def pieces(sim) -> tuple[list[list[float]], int]:
 
 
 def run(factor: float, crack_plane: bool, periods: float, spacing: float) -> dict:
-    amplitude = factor * critical_amplitude()
+    amplitude = factor * critical_amplitude(WAVELENGTH)
     sim = rmib.Simulation("default", device="cpu", overrides=[
         f"mesh.width={LENGTH}", f"mesh.height={WIDTH}", "mesh.origin=[0,0]", f"mesh.spacing={spacing}",
         "mesh.refine=[]", "load=[]", "hold=[]", f"water.waves=[{{amplitude={amplitude}, wavelength={WAVELENGTH}}}]",
@@ -83,7 +71,7 @@ def main() -> None:
                   f"bonds broken, {len(row['floes'])} floes {row['floes']}, {row['loose_particles']} loose "
                   f"({row['wall_s']:.0f} s)", flush=True)
     OUT.write_text(json.dumps({"strip_m": [LENGTH, WIDTH], "wavelength_m": WAVELENGTH, "spacing_m": args.spacing,
-                               "critical_amplitude_m": critical_amplitude(), "machine": platform.node(),
+                               "critical_amplitude_m": critical_amplitude(WAVELENGTH), "machine": platform.node(),
                                "rows": rows}, indent=1) + "\n")
     print(f"wrote {OUT}")
 

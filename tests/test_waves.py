@@ -14,11 +14,10 @@ import math
 
 import numpy as np
 import pytest
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 import rmib
 from rmib.forces.waves import dispersion
+from rmib.io.results import piece_sizes
 
 RHO_W, RHO_I, G, E, H = 1025.0, 920.0, 9.81, 1.0e9, 0.3  # the default case's water and ice
 
@@ -83,11 +82,7 @@ def _strip(amplitude: float):
     W = amplitude / (1 + E * H**3 / 12 * k**4 / (RHO_W * G) - RHO_I * H * k / RHO_W)
     middle = np.abs(X[:, 0] - length / 2) < lam / 2
     state = sim.state.bond_state.numpy()
-    bi, bj = sim.model.bond_i.numpy(), sim.model.bond_j.numpy()
-    intact = state == 0
-    graph = coo_matrix((np.ones(intact.sum()), (bi[intact], bj[intact])), shape=(len(X), len(X)))
-    labels = connected_components(graph, directed=False)[1]
-    sizes = np.bincount(labels)
+    sizes = piece_sizes(len(X), sim.mesh.bonds, state == 0)["particles"]
     return 0.5 * (high - low)[middle], W, sizes[sizes > 3], int((state != 0).sum())
 
 
