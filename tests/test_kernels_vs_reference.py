@@ -644,8 +644,11 @@ def test_thesis_failure_and_broken(device, varied):
 # ----------------------------------------------------------------------------------------------
 # environment
 # ----------------------------------------------------------------------------------------------
-WAVES = ["water.waves=[{amplitude=0.3, wavelength=30.0, direction_deg=30.0, phase_deg=40.0}, "
-         "{amplitude=0.15, wavelength=12.0, direction_deg=-60.0}]", "water.depth=4.0", "water.wave_ramp_time=1.0"]
+# The first wave decays from the sheet's most upwind point (the default edge), the second from d.x = 1 m, inside
+# the sheet (d.x from -5.2 to 4 m): particles before and past its edge.
+WAVES = ["water.waves=[{amplitude=0.3, wavelength=30.0, direction_deg=30.0, phase_deg=40.0, attenuation=0.1}, "
+         "{amplitude=0.15, wavelength=12.0, direction_deg=-60.0, attenuation=0.15, ice_edge=1.0}]", "water.depth=4.0",
+         "water.wave_ramp_time=1.0"]
 
 
 @pytest.mark.parametrize("drift", [[], ["water.current=[0.3,-0.2]", "wind={velocity=[12.0,5.0],drag=2e-3}"],
@@ -680,7 +683,7 @@ def test_environment(device, drift):
     if case.water.waves:
         waves = [w.model_dump() for w in case.water.waves]
         eta, orbital, slope = ref.wave_surface(h.X[:, :2] + u[:, :2], 0.7, waves, case.run.gravity, case.water.depth,
-                                        case.water.wave_ramp_time)
+                                               case.water.wave_ramp_time, ice_xy=h.X)
         assert np.abs(eta).max() > 0.1 and np.abs(orbital).max() > 0.3
         level, water_v = level + eta, water_v + orbital
     depth = np.clip(level - (z - 0.5 * hh), 0.0, hh)

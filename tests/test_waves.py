@@ -7,7 +7,9 @@ The kernel's force against the numpy reference is in tests/test_kernels_vs_refer
   submerged volume accelerates it as the water accelerates);
 - a long narrow strip follows a wave as the beam on an elastic foundation does, and breaks past its
   flexural strength: below the amplitude at which the beam's stress reaches sigma_f it stays whole, above it
-  it breaks across.
+  it breaks across;
+- a wave that decays into the ice (attenuation) bends it as its local amplitude, and breaks it only near
+  the edge.
 """
 
 import math
@@ -110,12 +112,43 @@ def test_a_strip_follows_the_wave_and_breaks_past_its_strength(factor):
         assert broken > 20 and len(floes) >= 2, (broken, floes)
 
 
+def test_a_wave_decays_into_the_ice_and_breaks_it_only_near_the_edge():
+    """A wave of 1.6 A_c decaying at alpha = 0.02 1/m from the strip's upwind end (x = 0): the sheet follows
+    the local amplitude, so its deflection over x = 45-90 m (clear of the cracks and the far end by > 3 l)
+    decays at alpha (log-linear fit, measured 0.01996; asserted within 3 %), and it breaks only where the
+    beam's stress passes sigma_f, x < ln(1.6)/alpha = 23.5 m (measured: 26 bonds at x = 10-14 m by the end
+    of the third period; asserted: some, all at x < 23.5 m + 3 l, the allowance for a broken end's
+    redistribution). The undamped wave at 1.25 A_c breaks the strip along its whole length (above)."""
+    lam, length, width, alpha, factor = 50.0, 100.0, 4.0, 0.02, 1.6
+    sim = rmib.Simulation("default", device="cpu", overrides=[
+        f"mesh.width={length}", f"mesh.height={width}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]",
+        "load=[]", "hold=[]", "contact.detection=none",
+        f"water.waves=[{{amplitude={factor * critical_amplitude(lam)}, wavelength={lam}, attenuation={alpha}}}]"])
+    assert sim.model.info["waves"][0]["ice_edge"] == 0.0  # the default edge: the strip's upwind end
+    T = sim.model.info["waves"][0]["period"]
+    X = sim.model.particle_X
+    low, high = np.full(len(X), np.inf), np.full(len(X), -np.inf)
+    while sim.state.time < 3 * T:
+        sim.step(50)
+        if sim.state.time > 2 * T:
+            low, high = np.minimum(low, sim.displacements[:, 2]), np.maximum(high, sim.displacements[:, 2])
+    far = (X[:, 0] > 45.0) & (X[:, 0] < 90.0)
+    rate = -np.polyfit(X[far, 0], np.log(0.5 * (high - low)[far]), 1)[0]
+    assert rate / alpha == pytest.approx(1.0, abs=0.03)
+    broken = sim.state.bond_state.numpy() != 0
+    bonds = sim.mesh.bonds[broken]
+    x_broken = 0.5 * (X[bonds[:, 0], 0] + X[bonds[:, 1], 0])
+    flexural_length = (E * H**3 / (12 * (1 - 0.33**2) * RHO_W * G)) ** 0.25
+    assert len(x_broken) > 0 and x_broken.max() < math.log(factor) / alpha + 3 * flexural_length, x_broken.max()
+
+
 def test_wave_keys_are_checked():
     for overrides, message in (
             (["water.waves=[{amplitude=0.1}]"], r"water.waves: give period or wavelength"),
             (["water.waves=[{amplitude=0.1, period=5.0, wavelength=40.0}]"], r"water.waves: give period or wavelength"),
             (["water.waves=[{amplitude=-0.1, period=5.0}]"], r"amplitude"),
             (["water.depth=0"], r"water.depth"),
+            (["water.waves=[{amplitude=0.1, period=5.0, attenuation=-0.01}]"], r"attenuation"),
     ):
         with pytest.raises(rmib.CaseError, match=message):
             rmib.load_case("default", overrides)

@@ -196,6 +196,10 @@ class Wave(_Section):
     "Direction the wave travels in [deg], counter-clockwise from +x."
     phase_deg: float = 0.0
     "Phase [deg] at x = 0, t = 0 (0: a crest there)."
+    attenuation: NonNegative = 0.0
+    "Amplitude attenuation rate alpha [1/m] into the ice: A e^(-alpha s), s the distance travelled past ice_edge along the wave's direction (the energy decays at 2 alpha); 0: no decay (the field as in open water)."
+    ice_edge: float | None = None
+    "Where the wave enters the ice, as the distance along its direction from x = 0 [m] (d.x at the edge, d the unit direction): the amplitude is A up to there and decays past it; default: the ice's most upwind point at the start."
 
     @model_validator(mode="after")
     def _one_length(self) -> "Wave":

@@ -743,11 +743,13 @@ def thesis_failure_mask(u, bond_i, bond_j, delta0, state) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 # environment
 # ----------------------------------------------------------------------------------------------
-def wave_surface(xy, t, waves, g, depth=None, ramp_time=0.0):
+def wave_surface(xy, t, waves, g, depth=None, ramp_time=0.0, ice_xy=None):
     """Linear waves' elevation eta (n,), the water's orbital velocity at the surface (n, 3) and the surface's
-    slope grad(eta) (n, 2) at positions xy (n, 2) and time t. waves: dicts with amplitude, wavelength [m], direction_deg, phase_deg; omega from
-    omega^2 = g k tanh(k H) (deep water: g k); eta = A cos(theta), theta = k.x - omega t + phi; u = A omega
-    coth(k H) cos(theta) along k, w = A omega sin(theta); all times (1 - cos(pi t / t_r))/2 before t_r."""
+    slope grad(eta) (n, 2) at positions xy (n, 2) and time t. waves: dicts with amplitude, wavelength [m], direction_deg, phase_deg,
+    attenuation alpha [1/m], ice_edge s_0 [m] or None (then the most upwind of ice_xy (m, 2) along d); omega
+    from omega^2 = g k tanh(k H) (deep water: g k); eta = A f cos(theta), theta = k.x - omega t + phi,
+    f = exp(-alpha s), s = max(d.x - s_0, 0); u = A f omega coth(k H) cos(theta) along d, w = A f omega sin(theta);
+    grad(eta) = -A f (k sin(theta) + alpha [s > 0] cos(theta)) d; all times (1 - cos(pi t / t_r))/2 before t_r."""
     xy = _f64(xy)[:, :2]
     eta, u, slope = np.zeros(len(xy)), np.zeros((len(xy), 3)), np.zeros((len(xy), 2))
     for w in waves:
@@ -755,12 +757,18 @@ def wave_surface(xy, t, waves, g, depth=None, ramp_time=0.0):
         omega = np.sqrt(g * k * (np.tanh(k * depth) if depth else 1.0))
         a = np.radians(w["direction_deg"])
         d = np.array([np.cos(a), np.sin(a)])
+        alpha = w.get("attenuation", 0.0)
+        edge = w.get("ice_edge")
+        if edge is None:
+            edge = float((_f64(ice_xy)[:, :2] @ d).min()) if alpha else 0.0
+        s = xy @ d - edge
+        amp = w["amplitude"] * np.exp(-alpha * np.maximum(s, 0.0))
         theta = k * (xy @ d) - omega * t + np.radians(w["phase_deg"])
-        eta += w["amplitude"] * np.cos(theta)
+        eta += amp * np.cos(theta)
         coth = 1.0 / np.tanh(k * depth) if depth else 1.0
-        u[:, :2] += (w["amplitude"] * omega * coth * np.cos(theta))[:, None] * d
-        u[:, 2] += w["amplitude"] * omega * np.sin(theta)
-        slope -= (w["amplitude"] * k * np.sin(theta))[:, None] * d
+        u[:, :2] += (amp * omega * coth * np.cos(theta))[:, None] * d
+        u[:, 2] += amp * omega * np.sin(theta)
+        slope -= (amp * (k * np.sin(theta) + np.where(s > 0, alpha, 0.0) * np.cos(theta)))[:, None] * d
     scale = 0.5 * (1 - np.cos(np.pi * t / ramp_time)) if t < ramp_time else 1.0
     return scale * eta, scale * u, scale * slope
 

@@ -233,6 +233,7 @@ def waves_params(model: Model) -> Waves:
     waves.count = model.wave_phase.shape[0] if has_waves(model) else 0
     waves.position = model.particle_X_device
     waves.phase, waves.motion, waves.ramp_time = model.wave_phase, model.wave_motion, model.wave_ramp_time
+    waves.decay = model.wave_decay
     return waves
 
 

@@ -12,9 +12,16 @@ dashpot act on its velocity relative to the water's (current + orbital). The who
 from calm over the ramp time t_r, by (1 - cos(pi t / t_r))/2 (the orbital velocity too), so that the sheet
 is not struck at once.
 
-The field is prescribed: the ice neither damps nor scatters it, and the water under it moves as in open
-water. Valid for thin ice, where the waves are long against the ice's flexural length and the sheet follows
-them; a user's study of wave attenuation into the ice would need the field to respond, which it does not.
+Attenuation into the ice (water.waves[].attenuation alpha, ice_edge s_0): each component's amplitude decays
+past the ice edge as A e^(-alpha s), s = d.x - s_0 > 0 along its unit direction d (up to the edge, s <= 0, it
+is A), and so do its orbital velocity and its slope, which gains the decay's own gradient:
+grad(eta_c) = -A e^(-alpha s) (k sin(theta) + alpha cos(theta)) d. This is the observed exponential decay
+of waves in ice, prescribed with the user's rate (from measurements or a model: the field does not solve for
+it), valid where alpha << k, the decay slow over a wavelength.
+
+The field is prescribed: the ice neither damps nor scatters it beyond the given alpha, and the water under it
+moves as in open water with the local amplitude. Valid for thin ice, where the waves are long against the
+ice's flexural length and the sheet follows them.
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ class Waves:
     position: wp.array(dtype=wp.vec3)  # the particles' reference positions (their current x, y: + u)
     phase: wp.array(dtype=wp.vec4)  # (k_x, k_y [1/m], omega [1/s], phi [rad]) of each wave
     motion: wp.array(dtype=wp.vec4)  # (A [m], A omega coth(k H) / k [m^2/s], A omega [m/s], 0) of each wave
+    decay: wp.array(dtype=wp.vec2)  # (alpha [1/m], s_0 [m]) of each wave: its attenuation past the ice edge
     ramp_time: float  # t_r [s]; 0: at full height from the start
 
 
@@ -58,12 +66,20 @@ def wave_surface(x: wp.vec3, time: float, waves: Waves):
     for c in range(waves.count):
         p = waves.phase[c]
         m = waves.motion[c]
+        d = waves.decay[c]
         theta = p[0] * x[0] + p[1] * x[1] - p[2] * time + p[3]
         cos_t = wp.cos(theta)
         sin_t = wp.sin(theta)
-        eta += m[0] * cos_t
-        u += wp.vec3(m[1] * cos_t * p[0], m[1] * cos_t * p[1], m[2] * sin_t)
-        slope -= (m[0] * sin_t) * wp.vec3(p[0], p[1], 0.0)
+        k = wp.sqrt(p[0] * p[0] + p[1] * p[1])
+        s = (p[0] * x[0] + p[1] * x[1]) / k - d[1]  # distance into the ice along the wave
+        f = float(1.0)  # the amplitude's share left at x
+        rate = float(0.0)  # alpha past the edge, 0 before it (where A is constant)
+        if d[0] > 0.0 and s > 0.0:
+            f = wp.exp(-d[0] * s)
+            rate = d[0]
+        eta += f * m[0] * cos_t
+        u += f * wp.vec3(m[1] * cos_t * p[0], m[1] * cos_t * p[1], m[2] * sin_t)
+        slope -= (f * m[0] * (sin_t + rate * cos_t / k)) * wp.vec3(p[0], p[1], 0.0)
     scale = wave_ramp(time, waves.ramp_time)
     return scale * eta, scale * u, scale * slope
 
@@ -98,19 +114,35 @@ def wave_table(case) -> list[dict]:
     k, omega = dispersion(water.waves, case.run.gravity, water.depth)
     return [{"amplitude": w.amplitude, "period": float(2.0 * math.pi / omega[c]),
              "wavelength": float(2.0 * math.pi / k[c]), "direction_deg": w.direction_deg, "phase_deg": w.phase_deg,
-             "steepness": float(w.amplitude * k[c]), "phase_speed": float(omega[c] / k[c])}
+             "steepness": float(w.amplitude * k[c]), "phase_speed": float(omega[c] / k[c]),
+             "attenuation": w.attenuation}
             for c, w in enumerate(water.waves)]
 
 
 def describe_wave(w: dict) -> str:
     """One line of a wave_table row: amplitude, period, wavelength, direction, steepness."""
-    return (f"A = {w['amplitude']:.3g} m, T = {w['period']:.3g} s, lambda = {w['wavelength']:.4g} m, travelling "
+    text = (f"A = {w['amplitude']:.3g} m, T = {w['period']:.3g} s, lambda = {w['wavelength']:.4g} m, travelling "
             f"{w['direction_deg']:g} deg, steepness A k = {w['steepness']:.3g}")
+    if w.get("attenuation"):
+        text += (f", decaying at alpha = {w['attenuation']:.3g} 1/m (A/e in {1.0 / w['attenuation']:.4g} m) past "
+                 f"the ice edge at {w['ice_edge']:.4g} m")
+    return text
 
 
-def wave_arrays(case) -> tuple[np.ndarray, np.ndarray, float]:
-    """(phases (k_x, k_y, omega, phi) (c, 4), motions (A, A omega coth(k H) / k, A omega, 0) (c, 4), ramp time
-    [s]) of the case's waves: Waves.phase and Waves.motion."""
+def ice_edges(case, points: np.ndarray) -> np.ndarray:
+    """s_0 of each wave [m]: its ice_edge, or else the ice's most upwind point, min over points (n, 2) of d.x."""
+    edges = np.zeros(len(case.water.waves))
+    for c, w in enumerate(case.water.waves):
+        a = math.radians(w.direction_deg)
+        edges[c] = w.ice_edge if w.ice_edge is not None else float(
+            (points[:, :2] @ np.array([math.cos(a), math.sin(a)])).min())
+    return edges
+
+
+def wave_arrays(case, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(phases (k_x, k_y, omega, phi) (c, 4), motions (A, A omega coth(k H) / k, A omega, 0) (c, 4), decays
+    (alpha, s_0) (c, 2), ramp time [s]) of the case's waves: Waves.phase, .motion and .decay; points (n, 2):
+    the ice's reference positions, whose most upwind one is the default ice edge."""
     water = case.water
     k, omega = dispersion(water.waves, case.run.gravity, water.depth)
     phase, motion = np.zeros((len(k), 4)), np.zeros((len(k), 4))
@@ -119,9 +151,10 @@ def wave_arrays(case) -> tuple[np.ndarray, np.ndarray, float]:
         phase[c] = k[c] * math.cos(a), k[c] * math.sin(a), omega[c], math.radians(w.phase_deg)
         coth = 1.0 / math.tanh(k[c] * water.depth) if water.depth else 1.0
         motion[c] = w.amplitude, w.amplitude * omega[c] * coth / k[c], w.amplitude * omega[c], 0.0
+    decay = np.stack([[w.attenuation for w in water.waves], ice_edges(case, points)], axis=1).reshape(-1, 2)
     ramp = water.wave_ramp_time if water.wave_ramp_time is not None else (
         2.0 * float((2.0 * math.pi / omega).max()) if len(omega) else 0.0)
-    return phase, motion, ramp
+    return phase, motion, decay, ramp
 
 
-__all__ = ["Waves", "wave_surface", "wave_ramp", "dispersion", "wave_table", "wave_arrays", "describe_wave", "STEEPEST"]
+__all__ = ["Waves", "wave_surface", "wave_ramp", "dispersion", "wave_table", "wave_arrays", "ice_edges", "describe_wave", "STEEPEST"]

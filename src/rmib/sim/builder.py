@@ -462,7 +462,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     v3 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)  # noqa: E731
     v4 = lambda a: wp.array(np.asarray(a, np.float32).reshape(-1, 4), dtype=wp.vec4, device=device)  # noqa: E731
 
-    wave_phase, wave_motion, wave_ramp = wave_arrays(case)
+    wave_phase, wave_motion, wave_decay, wave_ramp = wave_arrays(case, X)
+    for w, (_, edge) in zip(info.get("waves", []), wave_decay):
+        w["ice_edge"] = float(edge)
     model = Model(
         device=device, particle_count=n, bond_count=nb, particle_X=X,
         particle_z0=f32(X[:, 2]), particle_mass=f32(mass),
@@ -495,6 +497,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         current=tuple(water.current), wind=tuple(wind), air_drag=air_drag, air_form_drag=wind_form_pressure(case),
         snow_thickness=ice.snow_thickness, turning_angle=math.radians(water.turning_angle_deg),
         wave_phase=v4(wave_phase), wave_motion=v4(wave_motion),
+        wave_decay=wp.array(np.asarray(wave_decay, np.float32).reshape(-1, 2), dtype=wp.vec2, device=device),
         wave_ramp_time=wave_ramp,
         coriolis=coriolis_parameter(water.latitude_deg),
         air_roughness=case.wind.roughness if case.wind else Model.air_roughness, initial_velocity=v_start,

@@ -158,6 +158,8 @@ class Model:
     "(k_x, k_y [1/m], omega [1/s], phase [rad]) of each incident wave, shape (c,) vec4 (forces.waves; empty in calm water)."
     wave_motion: wp.array | None = None
     "(A [m], A omega coth(k H) / k [m^2/s], A omega [m/s], 0) of each wave: its elevation and orbital velocity, shape (c,) vec4."
+    wave_decay: wp.array | None = None
+    "(alpha [1/m], s_0 [m]) of each wave: its amplitude's attenuation past the ice edge s_0, shape (c,) vec2."
     wave_ramp_time: float = 0.0
     "Time over which the waves grow from calm [s]."
     initial_velocity: np.ndarray | tuple = (0.0, 0.0)
