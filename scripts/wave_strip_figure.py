@@ -4,8 +4,9 @@
 
 A free 100 x 4 m strip (l = 1 m, the default case's 0.3 m ice) in a regular wave of lambda = 50 m travelling
 along it (tests/test_waves.py), after its two-period ramp and one more period: the centre line's heave
-against the infinite beam's W cos(k x - omega t), W = A / (1 + D k^4 / (rho_w g) - rho_i h k / rho_w), and the
-water's surface eta. Writes docs/results/wave_strip_deflection.png.
+against the infinite beam's W cos(k x - omega t), W = A / (1 + D k^4 / (rho_w g) - rho_i h k / rho_w), the
+free-free beam's envelope +-|W(x)| (rmib.validation.plates.free_beam_in_wave, with the heave dashpot: its
+ends overshoot W) and the water's surface eta. Writes docs/results/wave_strip_deflection.png.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rmib  # noqa: E402
+from rmib.validation.plates import free_beam_in_wave  # noqa: E402
 
 RHO_W, RHO_I, G, E, H = 1025.0, 920.0, 9.81, 1.0e9, 0.3
 OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "wave_strip_deflection.png"
@@ -45,6 +47,10 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(8, 3.2))
     ax.plot(x, A * np.cos(k * x - omega * t), color="0.6", lw=1, label="water surface eta")
     ax.plot(x, W * np.cos(k * x - omega * t), "k--", lw=1, label="beam on the water (infinite)")
+    damping = 2 * 0.2 * math.sqrt(RHO_I * H * RHO_W * G)  # the default heave dashpot, per unit area
+    envelope = A * free_beam_in_wave(x, E * H**3 / 12, RHO_I * H, RHO_W * G, damping, k, omega, length)
+    ax.plot(x, envelope, "k:", lw=1, label="free-free beam's envelope")
+    ax.plot(x, -envelope, "k:", lw=1)
     order = np.argsort(X[centre, 0])
     ax.plot(X[centre, 0][order], u[centre, 2][order], "o-", ms=3, lw=1, color="C0", label="rmib, centre line")
     ax.set_xlabel("x [m]")

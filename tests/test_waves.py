@@ -5,7 +5,8 @@ The kernel's force against the numpy reference is in tests/test_kernels_vs_refer
 - the dispersion relation, deep and finite depth;
 - a small floe in a long wave heaves and surges with the water (Froude-Krylov: the slope's push on the
   submerged volume accelerates it as the water accelerates);
-- a long narrow strip follows a wave as the beam on an elastic foundation does, and breaks past its
+- a long narrow strip follows a wave as the free-free beam on an elastic foundation does (its free ends
+  overshooting the infinite beam's heave as the finite beam's do), and breaks past its
   flexural strength: below the amplitude at which the beam's stress reaches sigma_f it stays whole, above it
   it breaks across;
 - a wave that decays into the ice (attenuation) bends it as its local amplitude, and breaks it only near
@@ -20,6 +21,7 @@ import pytest
 import rmib
 from rmib.forces.waves import dispersion
 from rmib.io.results import piece_sizes
+from rmib.validation.plates import free_beam_in_wave
 
 RHO_W, RHO_I, G, E, H = 1025.0, 920.0, 9.81, 1.0e9, 0.3  # the default case's water and ice
 
@@ -65,8 +67,8 @@ def test_a_small_floe_heaves_and_surges_with_the_wave():
 
 def _strip(amplitude: float):
     """A free 100 x 4 m strip (l = 1 m) in a wave 50 m long along it, over its third period (the ramp takes
-    two): (deflection amplitudes of the particles within lambda/2 of the middle [m], the beam's W [m], the
-    particle counts of its pieces of more than 3 particles (the floes), broken bonds)."""
+    two): (each particle's x [m] and deflection amplitude [m], the infinite beam's W [m], the particle counts
+    of its pieces of more than 3 particles (the floes), broken bonds)."""
     lam, length, width = 50.0, 100.0, 4.0
     sim = rmib.Simulation("default", device="cpu", overrides=[
         f"mesh.width={length}", f"mesh.height={width}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]",
@@ -82,10 +84,9 @@ def _strip(amplitude: float):
     # The beam on the water's foundation under eta travelling: (E h^3/12) k^4 W + rho_w g W - rho_i h omega^2 W
     # = rho_w g A, omega^2 = g k (a strip narrower than sqrt(R h) ~ 14 m bends as a beam, not a plate).
     W = amplitude / (1 + E * H**3 / 12 * k**4 / (RHO_W * G) - RHO_I * H * k / RHO_W)
-    middle = np.abs(X[:, 0] - length / 2) < lam / 2
     state = sim.state.bond_state.numpy()
     sizes = piece_sizes(len(X), sim.mesh.bonds, state == 0)["particles"]
-    return 0.5 * (high - low)[middle], W, sizes[sizes > 3], int((state != 0).sum())
+    return X[:, 0], 0.5 * (high - low), W, sizes[sizes > 3], int((state != 0).sum())
 
 
 def critical_amplitude(lam: float = 50.0, strength: float = 0.5e6) -> float:
@@ -99,15 +100,26 @@ def critical_amplitude(lam: float = 50.0, strength: float = 0.5e6) -> float:
 def test_a_strip_follows_the_wave_and_breaks_past_its_strength(factor):
     """At 0.8 A_c (A_c = 0.216 m: the beam's stress E h k^2 W / 2 at sigma_f = 0.5 MPa) the strip stays whole
     and its middle deflects as the beam on the water does, W = 0.979 A (measured 1.005 x W, median over the
-    middle; asserted within 2 %); at 1.25 A_c it breaks and parts into floes (measured: 174 of 1,394 bonds
+    middle; asserted within 2 %); its free ends overshoot that as the free-free beam on the water does
+    (rmib.validation.plates.free_beam_in_wave, with the heave dashpot: 1.15 and 1.16 x A at the end metres):
+    every particle within 2.4 % of the finite beam, the end metres' median 1.0006 x it (asserted 3 % and
+    1 %); at 1.25 A_c it breaks and parts into floes (measured: 174 of 1,394 bonds
     broken by the end of the third period, floes over x = 0-34.5, 34.7-47.4 and 47.8-100 m, 3 loose
     particles). It parts through the crack planes (bond.crack_plane): without them its bonds along the
     wave break (141) but the bonds at +-60 deg, which read cos^2(60 deg) = 1/4 of the stress normal to the
     crack, hold it together as a hinge (one piece; scripts/wave_break_up.py, docs/model.md)."""
-    deflection, W, floes, broken = _strip(factor * critical_amplitude())
+    A = factor * critical_amplitude()
+    x, deflection, W, floes, broken = _strip(A)
     if factor < 1.0:
         assert broken == 0 and len(floes) == 1
-        assert np.median(deflection) / W == pytest.approx(1.0, abs=0.02)
+        assert np.median(deflection[np.abs(x - 50.0) < 25.0]) / W == pytest.approx(1.0, abs=0.02)
+        k = 2 * math.pi / 50.0
+        damping = 2 * 0.2 * math.sqrt(RHO_I * H * RHO_W * G)  # the default heave dashpot, per unit area
+        finite = A * free_beam_in_wave(x, E * H**3 / 12, RHO_I * H, RHO_W * G, damping, k, math.sqrt(G * k), 100.0)
+        ends = (x < 2.0) | (x > 98.0)
+        assert np.median(finite[ends]) > 1.1 * W  # the ends overshoot the infinite beam
+        assert np.abs(deflection / finite - 1.0).max() < 0.03
+        assert np.median(deflection[ends] / finite[ends]) == pytest.approx(1.0, abs=0.01)
     else:
         assert broken > 20 and len(floes) >= 2, (broken, floes)
 

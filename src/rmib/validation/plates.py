@@ -5,6 +5,8 @@ Winkler foundation k (the water, rho_w g), free along both edges, under a band l
 its whole width: a cosine transform in x and, per wavenumber, the plate equation's even solution in y
 (Levy's method). It is what Hetenyi's beam is not at T5d's width (2.9 / beta): at the edges M_yy = 0 and
 the plate bends anticlastically, so the edge's stress and deflection differ from the beam's by a few per cent.
+`free_beam_in_wave`: a free-free beam on the water in a regular wave along it (the waves' strip test), whose
+free ends heave more than the infinite beam does.
 """
 
 from __future__ import annotations
@@ -22,6 +24,30 @@ def hetenyi_band_load(rigidity: float, k: float, c: float) -> tuple[float, float
     beta = (k / (4.0 * rigidity)) ** 0.25
     decay = math.exp(-beta * c)
     return decay * math.sin(beta * c) / (2.0 * beta**2), (1.0 - decay * math.cos(beta * c)) / k
+
+
+def free_beam_in_wave(x: np.ndarray, rigidity: float, mass: float, k_water: float, damping: float, k: float,
+                      omega: float, length: float) -> np.ndarray:
+    """Heave amplitude |W(x)| per unit wave amplitude of a free-free beam 0 <= x <= length on the water in a
+    regular wave eta = e^(i(k x - omega t)) along it: rigidity EI per unit width [N m], mass rho_i h [kg/m^2],
+    k_water = rho_w g [N/m^3], damping c [N s/m^3] (a dashpot on the heave relative to the water's),
+        EI W'''' + (k_water - mass omega^2 - i omega c) W = (k_water - i omega c) e^(i k x),
+    W'' = W''' = 0 at both ends (free: no moment, no shear). W is the infinite beam's W_p e^(i k x) plus the
+    four homogeneous waves e^(b x), EI b^4 = -(k_water - mass omega^2 - i omega c), that decay from the ends
+    over ~ the flexural length, fitted to the end conditions (each scaled from the end it decays from)."""
+    x = np.asarray(x, float)
+    stiffness = k_water - mass * omega**2 - 1j * omega * damping
+    particular = (k_water - 1j * omega * damping) / (rigidity * k**4 + stiffness)
+    roots = np.roots([rigidity, 0.0, 0.0, 0.0, stiffness])
+    origin = np.where(roots.real < 0.0, 0.0, length)  # a root decays from the end it is scaled at
+    M = np.zeros((4, 4), complex)
+    rhs = np.zeros(4, complex)
+    for row, (end, order) in enumerate(((0.0, 2), (0.0, 3), (length, 2), (length, 3))):
+        M[row] = roots**order * np.exp(roots * (end - origin))
+        rhs[row] = -particular * (1j * k) ** order * np.exp(1j * k * end)
+    C = np.linalg.solve(M, rhs)
+    W = particular * np.exp(1j * k * x) + (C * np.exp(roots * (x[:, None] - origin))).sum(axis=1)
+    return np.abs(W)
 
 
 def even_fit(x: np.ndarray, values: np.ndarray) -> np.polynomial.Polynomial:
