@@ -10,7 +10,9 @@ The kernel's force against the numpy reference is in tests/test_kernels_vs_refer
   flexural strength: below the amplitude at which the beam's stress reaches sigma_f it stays whole, above it
   it breaks across;
 - a wave that decays into the ice (attenuation) bends it as its local amplitude, and breaks it only near
-  the edge.
+  the edge;
+- an irregular sea (water.wave_spectrum): the JONSWAP spectrum and its components, and a floe heaving with
+  them.
 """
 
 import math
@@ -154,6 +156,64 @@ def test_a_wave_decays_into_the_ice_and_breaks_it_only_near_the_edge():
     assert len(x_broken) > 0 and x_broken.max() < math.log(factor) / alpha + 3 * flexural_length, x_broken.max()
 
 
+@pytest.mark.parametrize("gamma", [1.0, 3.3, 7.0])
+def test_jonswap_spectrum_and_its_components(gamma):
+    """The JONSWAP formula (DNV-RP-C205 3.5.5) integrates to m0 = H_s^2/16 (measured 1.0000, 1.0024 and 0.982 x
+    it for gamma = 1, 3.3, 7: A_gamma's approximation; asserted within 2.5 %) and peaks at omega_p; its components carry H_s exactly, at
+    equal frequency steps over the range, with phases from the seed; the surface they make, analysed as a
+    record (Welch), peaks at T_p."""
+    from scipy.integrate import quad
+    from scipy.signal import welch
+    from rmib.forces.waves import jonswap, spectrum_waves
+
+    hs, tp = 2.0, 9.0
+    m0, _ = quad(lambda w: float(jonswap(w, hs, tp, gamma)), 0.05, 20.0, limit=400)
+    assert m0 / (hs**2 / 16) == pytest.approx(1.0, abs=0.025)
+    omega = np.linspace(0.3, 2.0, 20001)
+    assert omega[np.argmax(jonswap(omega, hs, tp, gamma))] == pytest.approx(2 * math.pi / tp, rel=1e-3)
+    sea = rmib.config.WaveSpectrum(significant_height=hs, peak_period=tp, gamma=gamma, components=64, seed=4)
+    waves, summary = spectrum_waves(sea)
+    a = np.array([w.amplitude for w in waves])
+    w = 2 * math.pi / np.array([w.period for w in waves])
+    assert (a**2 / 2).sum() == pytest.approx(hs**2 / 16, rel=1e-12) and 0.97 < summary["share_of_m0_in_range"] <= 1.0
+    np.testing.assert_allclose(np.diff(w), (3.0 - 0.5) * 2 * math.pi / tp / 64, rtol=1e-9)
+    again, other = spectrum_waves(sea)[0], spectrum_waves(sea.model_copy(update={"seed": 5}))[0]
+    assert [x.phase_deg for x in again] == [x.phase_deg for x in waves] != [x.phase_deg for x in other]
+    t = np.arange(0.0, summary["repeat_period"], 0.1)
+    eta = (a[:, None] * np.cos(-w[:, None] * t + np.radians([x.phase_deg for x in waves])[:, None])).sum(axis=0)
+    assert 4 * eta.std() == pytest.approx(hs, rel=1e-3)
+    f, S = welch(eta, fs=10.0, nperseg=len(t) // 2)
+    assert 1 / f[np.argmax(S)] == pytest.approx(tp, rel=0.08)
+
+
+def test_a_small_floe_heaves_with_an_irregular_sea():
+    """A free 10 x 10 m floe in a JONSWAP sea (H_s = 0.4 m, T_p = 10 s, 16 components, 5-30 s periods) heaves,
+    from 10 to 35 s, as the sum of its components' heaves, each A sinc(k L/2) / (1 - rho_i h k / rho_w) as the
+    regular wave's above: correlation 0.9986, standard deviation 0.998 x (asserted > 0.99 and within 3 %)."""
+    L = 10.0
+    sim = rmib.Simulation("default", device="cpu", overrides=[
+        f"mesh.width={L}", f"mesh.height={L}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]", "load=[]",
+        "hold=[]", "bond.breakable=false", "contact.detection=none", "water.wave_ramp_time=10.0",
+        "water.wave_spectrum={significant_height=0.4, peak_period=10.0, components=16}"])
+    waves = sim.model.info["waves"]
+    assert len(waves) == 16 and all(w["from_spectrum"] for w in waves)
+    m = sim.model.host["mass"]
+    times, heave = [], []
+    while sim.state.time < 35.0:
+        sim.step(100)
+        if sim.state.time > 10.0:
+            times.append(sim.state.time)
+            heave.append(float(m @ sim.displacements[:, 2] / m.sum()))
+    times = np.array(times)
+    expected = np.zeros_like(times)
+    for w in waves:
+        k, omega = 2 * math.pi / w["wavelength"], 2 * math.pi / w["period"]
+        response = math.sin(k * L / 2) / (k * L / 2) / (1 - RHO_I * H * k / RHO_W)
+        expected += w["amplitude"] * response * np.cos(k * L / 2 - omega * times + math.radians(w["phase_deg"]))
+    assert np.corrcoef(heave, expected)[0, 1] > 0.99
+    assert np.std(heave) / np.std(expected) == pytest.approx(1.0, abs=0.03)
+
+
 def test_wave_keys_are_checked():
     for overrides, message in (
             (["water.waves=[{amplitude=0.1}]"], r"water.waves: give period or wavelength"),
@@ -161,6 +221,10 @@ def test_wave_keys_are_checked():
             (["water.waves=[{amplitude=-0.1, period=5.0}]"], r"amplitude"),
             (["water.depth=0"], r"water.depth"),
             (["water.waves=[{amplitude=0.1, period=5.0, attenuation=-0.01}]"], r"attenuation"),
+            (["water.wave_spectrum={significant_height=1.0, peak_period=8.0, frequency_range=[2.0, 1.0]}"],
+             r"water.wave_spectrum.frequency_range = \[2, 1\]: the lowest must be below the highest"),
+            (["water.wave_spectrum={significant_height=1.0, peak_period=8.0, gamma=9.0}"], r"gamma"),
+            (["water.wave_spectrum={peak_period=8.0}"], r"significant_height"),
     ):
         with pytest.raises(rmib.CaseError, match=message):
             rmib.load_case("default", overrides)
@@ -168,6 +232,9 @@ def test_wave_keys_are_checked():
     for overrides, message in (
             (["water.waves=[{amplitude=2.0, wavelength=20.0}]"],
              r"water.waves\[0\].amplitude = 2: steepness A k = 0.628 .*allowed: A k <= pi/7"),
+            (["water.wave_spectrum={significant_height=20.0, peak_period=4.0}"],
+             r"water.wave_spectrum.significant_height = 20: its component of period .* allowed: A k <= pi/7"),
+            (["water.wave_spectrum={significant_height=0.5, peak_period=6.0}", "water.enabled=false"], r"need water"),
             (["water.waves=[{amplitude=0.1, wavelength=20.0}]", "water.enabled=false"], r"need water"),
             (["water.waves=[{amplitude=0.1, wavelength=20.0}]", "run.gravity=0"], r"need gravity"),
     ):

@@ -209,6 +209,41 @@ class Wave(_Section):
         return self
 
 
+class WaveSpectrum(_Section):
+    """An irregular sea ([water.wave_spectrum]): a JONSWAP (or Pierson-Moskowitz) spectrum of significant
+    height H_s and peak period T_p, laid out as regular components of random phase along one direction
+    (forces.waves.spectrum_waves), superposed with water.waves."""
+
+    kind: Literal["jonswap", "pierson_moskowitz"] = "jonswap"
+    "Spectrum: JONSWAP, S = A_gamma S_PM gamma^r (DNV-RP-C205 3.5.5), or Pierson-Moskowitz (gamma = 1)."
+    significant_height: Positive
+    "Significant wave height H_s = 4 sqrt(m0) [m]."
+    peak_period: Positive
+    "Peak period T_p [s]."
+    gamma: Annotated[float, Field(ge=1, le=7)] = 3.3
+    "JONSWAP peak enhancement factor gamma [-] (1-7, DNV's range; 3.3 the North Sea mean; ignored by pierson_moskowitz)."
+    direction_deg: float = 0.0
+    "Direction the sea travels in [deg], counter-clockwise from +x (long-crested)."
+    components: Annotated[int, Field(ge=1, le=200)] = 32
+    "Number of regular components, at equal frequency steps over frequency_range [-]; the sea repeats after 2 pi / d_omega."
+    frequency_range: tuple[Positive, Positive] = (0.5, 3.0)
+    "Lowest and highest frequency of the components, as multiples of the peak frequency 2 pi / T_p [-]."
+    seed: int = 0
+    "Seed of the components' random phases."
+    attenuation: NonNegative = 0.0
+    "Amplitude attenuation rate alpha [1/m] of every component into the ice (as water.waves[].attenuation)."
+    ice_edge: float | None = None
+    "Where the sea enters the ice, along its direction [m] (as water.waves[].ice_edge); default: the ice's most upwind point."
+
+    @model_validator(mode="after")
+    def _range(self) -> "WaveSpectrum":
+        low, high = self.frequency_range
+        if low >= high:
+            raise ValueError(f"water.wave_spectrum.frequency_range = [{low:g}, {high:g}]: the lowest must be below "
+                             f"the highest; allowed: 0 < low < high (multiples of the peak frequency)")
+        return self
+
+
 class Water(_Section):
     enabled: bool = True
     "Hydrostatic buoyancy and drag on (False: a dry sheet)."
@@ -232,10 +267,12 @@ class Water(_Section):
     "Latitude phi [deg] of the Coriolis force -m f z x v on the ice, f = 2 Omega sin(phi); none by default: no Coriolis."
     waves: list[Wave] = []
     "Regular incident waves (linear, superposed): the water's surface and its orbital motion under the ice; none by default."
+    wave_spectrum: WaveSpectrum | None = None
+    "An irregular sea (JONSWAP or Pierson-Moskowitz), laid out as regular components beside water.waves; none by default."
     depth: Positive | None = None
     "Water depth H [m] for the waves' dispersion, omega^2 = g k tanh(k H); none: deep water, omega^2 = g k."
     wave_ramp_time: NonNegative | None = None
-    "Time [s] over which the waves grow from calm, (1 - cos(pi t / t_r))/2; default: two periods of the longest wave."
+    "Time [s] over which the waves grow from calm, (1 - cos(pi t / t_r))/2; default: two periods of the longest regular wave or two peak periods of the spectrum, whichever is longer."
 
 
 class Wind(_Section):

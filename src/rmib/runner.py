@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .analysis.loads import axis_motion, breaking_summary, motion_summary
-from .forces.waves import describe_wave
+from .forces.waves import describe_waves
 from .config import AXES, Case, case_to_dict
 from .io import PvdWriter, write_json_atomic, write_text_atomic
 from .io.vtk import SurfacePvdWriter, VtkHdfSeriesWriter, run_pvd_text
@@ -467,8 +467,8 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
         b = sim.model.info["brine"]
         console.print(f"flexural strength from the brine: nu_b = {b['volume']:.4f} -> sigma_f = "
                       f"{b['flexural_strength'] / 1e6:.3f} MPa (Timco & O'Brien 1994)")
-    for c, w in enumerate(sim.model.info.get("waves", [])):
-        console.print(f"wave {c + 1}: {describe_wave(w)}")
+    for line in describe_waves(sim.model.info):
+        console.print(line)
     if "factors" in sim.model.info:
         console.print("calibration factors: " + ", ".join(f"{k} = {v:.4f}" for k, v in sim.model.info["factors"].items()))
     rec = Recorder(out_dir, sim, resume=resume, provenance=collect(sim, started, restarted_from))

@@ -19,6 +19,11 @@ grad(eta_c) = -A e^(-alpha s) (k sin(theta) + alpha cos(theta)) d. This is the o
 of waves in ice, prescribed with the user's rate (from measurements or a model: the field does not solve for
 it), valid where alpha << k, the decay slow over a wavelength.
 
+An irregular sea (water.wave_spectrum): a JONSWAP or Pierson-Moskowitz spectrum S(omega) of significant height
+H_s and peak period T_p laid out as regular components along one direction (long-crested), at equal steps
+d_omega over a range of omega_p, with amplitudes sqrt(2 S d_omega) scaled to carry m0 = H_s^2/16 and random
+phases from a seed (spectrum_waves); they join water.waves, so everything above holds per component.
+
 The field is prescribed: the ice neither damps nor scatters it beyond the given alpha, and the water under it
 moves as in open water with the local amplitude. Valid for thin ice, where the waves are long against the
 ice's flexural length and the sheet follows them.
@@ -70,18 +75,66 @@ def wave_surface(x: wp.vec3, time: float, waves: Waves):
         theta = p[0] * x[0] + p[1] * x[1] - p[2] * time + p[3]
         cos_t = wp.cos(theta)
         sin_t = wp.sin(theta)
-        k = wp.sqrt(p[0] * p[0] + p[1] * p[1])
-        s = (p[0] * x[0] + p[1] * x[1]) / k - d[1]  # distance into the ice along the wave
         f = float(1.0)  # the amplitude's share left at x
-        rate = float(0.0)  # alpha past the edge, 0 before it (where A is constant)
-        if d[0] > 0.0 and s > 0.0:
-            f = wp.exp(-d[0] * s)
-            rate = d[0]
+        decay_slope = float(0.0)  # the decay's own slope, alpha cos(theta) / k past the edge
+        if d[0] > 0.0:
+            k = wp.sqrt(p[0] * p[0] + p[1] * p[1])
+            s = (p[0] * x[0] + p[1] * x[1]) / k - d[1]  # distance into the ice along the wave
+            if s > 0.0:
+                f = wp.exp(-d[0] * s)
+                decay_slope = d[0] * cos_t / k
         eta += f * m[0] * cos_t
         u += f * wp.vec3(m[1] * cos_t * p[0], m[1] * cos_t * p[1], m[2] * sin_t)
-        slope -= (f * m[0] * (sin_t + rate * cos_t / k)) * wp.vec3(p[0], p[1], 0.0)
+        slope -= (f * m[0] * (sin_t + decay_slope)) * wp.vec3(p[0], p[1], 0.0)
     scale = wave_ramp(time, waves.ramp_time)
     return scale * eta, scale * u, scale * slope
+
+
+def jonswap(omega: np.ndarray, significant_height: float, peak_period: float, gamma: float = 3.3) -> np.ndarray:
+    """JONSWAP spectral density S(omega) [m^2 s] (DNV-RP-C205 3.5.5): A_gamma S_PM(omega) gamma^r, with
+    S_PM = 5/16 H_s^2 omega_p^4 omega^-5 exp(-5/4 (omega/omega_p)^-4), r = exp(-(omega - omega_p)^2 /
+    (2 sigma^2 omega_p^2)), sigma = 0.07 up to omega_p and 0.09 above, A_gamma = 1 - 0.287 ln(gamma) (which
+    keeps m0 = H_s^2/16 within 2 % for gamma 1-7: 0.982 at 7); gamma = 1 is Pierson-Moskowitz."""
+    omega = np.asarray(omega, float)
+    wp_ = 2.0 * math.pi / peak_period
+    pm = 5.0 / 16.0 * significant_height**2 * wp_**4 * omega**-5.0 * np.exp(-1.25 * (omega / wp_) ** -4.0)
+    sigma = np.where(omega <= wp_, 0.07, 0.09)
+    r = np.exp(-((omega - wp_) ** 2) / (2.0 * sigma**2 * wp_**2))
+    return (1.0 - 0.287 * math.log(gamma)) * pm * gamma**r
+
+
+def spectrum_waves(spectrum) -> tuple[list, dict]:
+    """The regular components of water.wave_spectrum (config.Wave, periods at equal steps d_omega over its
+    frequency_range, amplitudes sqrt(2 S(omega) d_omega) scaled so that sum a^2/2 = H_s^2/16, phases uniform
+    at random from its seed) and a summary (the share of m0 in the range before the scaling, the repeat
+    period 2 pi / d_omega)."""
+    from ..config import Wave  # here: config does not import the forces
+
+    gamma = spectrum.gamma if spectrum.kind == "jonswap" else 1.0
+    w_peak = 2.0 * math.pi / spectrum.peak_period
+    low, high = spectrum.frequency_range
+    step = (high - low) * w_peak / spectrum.components
+    omega = low * w_peak + step * (np.arange(spectrum.components) + 0.5)
+    variance = jonswap(omega, spectrum.significant_height, spectrum.peak_period, gamma) * step  # a^2 / 2 each
+    m0 = spectrum.significant_height**2 / 16.0
+    amplitude = np.sqrt(2.0 * variance * m0 / variance.sum())
+    phase = np.random.default_rng(spectrum.seed).uniform(0.0, 360.0, spectrum.components)
+    waves = [Wave(amplitude=float(a), period=float(2.0 * math.pi / w), direction_deg=spectrum.direction_deg,
+                  phase_deg=float(p), attenuation=spectrum.attenuation, ice_edge=spectrum.ice_edge)
+             for a, w, p in zip(amplitude, omega, phase)]
+    summary = {"kind": spectrum.kind, "significant_height": spectrum.significant_height,
+               "peak_period": spectrum.peak_period, "gamma": gamma, "direction_deg": spectrum.direction_deg,
+               "components": spectrum.components, "share_of_m0_in_range": float(variance.sum() / m0),
+               "repeat_period": float(2.0 * math.pi / step), "attenuation": spectrum.attenuation}
+    return waves, summary
+
+
+def incident_waves(water) -> list:
+    """Every regular component the water carries: water.waves, then the spectrum's (spectrum_waves)."""
+    waves = list(water.waves)
+    if water.wave_spectrum is not None:
+        waves += spectrum_waves(water.wave_spectrum)[0]
+    return waves
 
 
 def dispersion(waves, gravity: float, depth: float | None) -> tuple[np.ndarray, np.ndarray]:
@@ -109,14 +162,16 @@ def wave_table(case) -> list[dict]:
     """The waves of the case with their dispersion: amplitude, period, wavelength, direction, steepness A k,
     phase speed (for the summary and the checks); [] in calm water."""
     water = case.water
-    if not water.waves:
+    waves = incident_waves(water)
+    if not waves:
         return []
-    k, omega = dispersion(water.waves, case.run.gravity, water.depth)
+    k, omega = dispersion(waves, case.run.gravity, water.depth)
+    spectral = len(water.waves)  # the components from here on come from the spectrum
     return [{"amplitude": w.amplitude, "period": float(2.0 * math.pi / omega[c]),
              "wavelength": float(2.0 * math.pi / k[c]), "direction_deg": w.direction_deg, "phase_deg": w.phase_deg,
              "steepness": float(w.amplitude * k[c]), "phase_speed": float(omega[c] / k[c]),
-             "attenuation": w.attenuation}
-            for c, w in enumerate(water.waves)]
+             "attenuation": w.attenuation, "from_spectrum": c >= spectral}
+            for c, w in enumerate(waves)]
 
 
 def describe_wave(w: dict) -> str:
@@ -129,10 +184,27 @@ def describe_wave(w: dict) -> str:
     return text
 
 
+def describe_waves(info: dict) -> list[str]:
+    """Lines for a run's waves (Model.info): each regular wave, then the spectrum as one line."""
+    lines = [f"wave {c + 1}: {describe_wave(w)}" for c, w in enumerate(info.get("waves", [])) if not w.get("from_spectrum")]
+    sea = info.get("wave_spectrum")
+    if sea:
+        gamma = f", gamma = {sea['gamma']:g}" if sea["kind"] == "jonswap" else ""
+        line = (f"sea: {sea['kind']} H_s = {sea['significant_height']:.3g} m, T_p = {sea['peak_period']:.3g} s{gamma}"
+                f", travelling {sea['direction_deg']:g} deg; {sea['components']} components "
+                f"({100 * sea['share_of_m0_in_range']:.1f} % of m0 in their range, scaled to H_s), repeating after "
+                f"{sea['repeat_period']:.0f} s")
+        if sea["attenuation"]:
+            line += f", decaying at alpha = {sea['attenuation']:.3g} 1/m"
+        lines.append(line)
+    return lines
+
+
 def ice_edges(case, points: np.ndarray) -> np.ndarray:
     """s_0 of each wave [m]: its ice_edge, or else the ice's most upwind point, min over points (n, 2) of d.x."""
-    edges = np.zeros(len(case.water.waves))
-    for c, w in enumerate(case.water.waves):
+    waves = incident_waves(case.water)
+    edges = np.zeros(len(waves))
+    for c, w in enumerate(waves):
         a = math.radians(w.direction_deg)
         edges[c] = w.ice_edge if w.ice_edge is not None else float(
             (points[:, :2] @ np.array([math.cos(a), math.sin(a)])).min())
@@ -144,17 +216,22 @@ def wave_arrays(case, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     (alpha, s_0) (c, 2), ramp time [s]) of the case's waves: Waves.phase, .motion and .decay; points (n, 2):
     the ice's reference positions, whose most upwind one is the default ice edge."""
     water = case.water
-    k, omega = dispersion(water.waves, case.run.gravity, water.depth)
+    waves = incident_waves(water)
+    k, omega = dispersion(waves, case.run.gravity, water.depth)
     phase, motion = np.zeros((len(k), 4)), np.zeros((len(k), 4))
-    for c, w in enumerate(water.waves):
+    for c, w in enumerate(waves):
         a = math.radians(w.direction_deg)
         phase[c] = k[c] * math.cos(a), k[c] * math.sin(a), omega[c], math.radians(w.phase_deg)
         coth = 1.0 / math.tanh(k[c] * water.depth) if water.depth else 1.0
         motion[c] = w.amplitude, w.amplitude * omega[c] * coth / k[c], w.amplitude * omega[c], 0.0
-    decay = np.stack([[w.attenuation for w in water.waves], ice_edges(case, points)], axis=1).reshape(-1, 2)
-    ramp = water.wave_ramp_time if water.wave_ramp_time is not None else (
-        2.0 * float((2.0 * math.pi / omega).max()) if len(omega) else 0.0)
+    decay = np.stack([[w.attenuation for w in waves], ice_edges(case, points)], axis=1).reshape(-1, 2)
+    # Two periods of the longest regular wave or two peak periods of the sea (not of its longest component).
+    periods = [2.0 * math.pi / omega[c] for c in range(len(water.waves))]
+    if water.wave_spectrum is not None:
+        periods.append(water.wave_spectrum.peak_period)
+    ramp = water.wave_ramp_time if water.wave_ramp_time is not None else 2.0 * max(periods, default=0.0)
     return phase, motion, decay, ramp
 
 
-__all__ = ["Waves", "wave_surface", "wave_ramp", "dispersion", "wave_table", "wave_arrays", "ice_edges", "describe_wave", "STEEPEST"]
+__all__ = ["Waves", "wave_surface", "wave_ramp", "dispersion", "wave_table", "wave_arrays", "ice_edges", "jonswap", "spectrum_waves",
+           "incident_waves", "describe_wave", "describe_waves", "STEEPEST"]

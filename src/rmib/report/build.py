@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..forces.waves import describe_wave
+from ..forces.waves import describe_waves
 from ..io.atomic import write_text_atomic
 from ..io.results import RunDir
 
@@ -172,7 +172,7 @@ def _case_section(run: RunDir) -> str:
     if s.get("brine"):
         body += _table(list(s["brine"].items()), ["flexural strength from the brine", ""])
     if s.get("waves"):
-        body += _table([(f"wave {c + 1}", describe_wave(w)) for c, w in enumerate(s["waves"])], ["incident waves", ""])
+        body += _table([tuple(line.split(": ", 1)) for line in describe_waves(s)], ["incident waves", ""])
     body += "</div>"
     if not mesh:
         body += _note("summary.json has no mesh statistics")

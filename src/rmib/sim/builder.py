@@ -14,7 +14,7 @@ from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeFie
 from ..forces.bonds import crack_planes_active
 from ..forces.environment import free_drift_velocity
 from ..forces.form_drag import form_drag_active, wind_profile
-from ..forces.waves import STEEPEST, wave_arrays, wave_table
+from ..forces.waves import STEEPEST, incident_waves, spectrum_waves, wave_arrays, wave_table
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
 from .strength_field import mesh_strength_factors
@@ -222,7 +222,7 @@ def hydrostatic_draft(case: Case, thickness) -> np.ndarray:
 def check_waves(case: Case) -> list[dict]:
     """The case's waves with their dispersion (forces.waves.wave_table), refused without water or gravity
     or steeper than a wave can stand."""
-    if not case.water.waves:
+    if not incident_waves(case.water):
         return []
     if not case.water.enabled:
         raise CaseError("water.waves: the waves need water (water.enabled = true)")
@@ -230,6 +230,12 @@ def check_waves(case: Case) -> list[dict]:
         raise CaseError("water.waves: the waves need gravity (run.gravity > 0) for their dispersion")
     table = wave_table(case)
     for c, w in enumerate(table):
+        if w["steepness"] > STEEPEST and w["from_spectrum"]:
+            hs = case.water.wave_spectrum.significant_height
+            raise CaseError(f"water.wave_spectrum.significant_height = {hs:g}: its component of period "
+                            f"{w['period']:.3g} s has steepness A k = {w['steepness']:.3g}; allowed: A k <= pi/7 = "
+                            f"{STEEPEST:.3f} (the breaking limit) for every component: a lower H_s, a longer "
+                            f"peak_period or a lower frequency_range")
         if w["steepness"] > STEEPEST:
             raise CaseError(f"water.waves[{c}].amplitude = {w['amplitude']:g}: steepness A k = {w['steepness']:.3g} "
                             f"(wavelength {w['wavelength']:.4g} m); allowed: A k <= pi/7 = {STEEPEST:.3f} (the "
@@ -346,6 +352,8 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     waves = check_waves(case)
     if waves:
         info["waves"] = waves
+    if case.water.wave_spectrum is not None:
+        info["wave_spectrum"] = spectrum_waves(case.water.wave_spectrum)[1]
     if ice.brine is not None:  # what the brine made of the strength (config.Brine)
         info["brine"] = {"volume": ice.brine.brine_volume, "flexural_strength": ice.flexural_strength}
     if np.any(h_p != h):  # floes of their own thickness (area-weighted mean: the field's ice volume / area)
