@@ -55,8 +55,11 @@ TINY_VARIED = pytest.param({**TINY_STRUCTURE, "ice.thickness_variation": {"cv": 
                            marks=pytest.mark.filterwarnings("ignore:structure 'sphere' overlaps"))
 
 
-# The floes in waves at full height from the start (the clock drives the surface).
-TINY_WAVES = {**TINY_FLOES, "water.waves": [{"amplitude": 0.2, "wavelength": 10.0, "direction_deg": 20.0}],
+# The floes in waves at full height from the start (the clock drives the surface): a regular one decaying
+# into the ice and a seeded sea (its components are rebuilt from the case on restart).
+TINY_WAVES = {**TINY_FLOES, "water.waves": [{"amplitude": 0.2, "wavelength": 10.0, "direction_deg": 20.0,
+                                             "attenuation": 0.05}],
+              "water.wave_spectrum": {"significant_height": 0.2, "peak_period": 4.0, "components": 8, "seed": 3},
               "water.wave_ramp_time": 0.0}
 
 

@@ -175,7 +175,7 @@ def test_jonswap_spectrum_and_its_components(gamma):
     waves, summary = spectrum_waves(sea)
     a = np.array([w.amplitude for w in waves])
     w = 2 * math.pi / np.array([w.period for w in waves])
-    assert (a**2 / 2).sum() == pytest.approx(hs**2 / 16, rel=1e-12) and 0.97 < summary["share_of_m0_in_range"] <= 1.0
+    assert (a**2 / 2).sum() == pytest.approx(hs**2 / 16, rel=1e-12) and 0.97 < summary["m0_before_scaling"] <= 1.0
     np.testing.assert_allclose(np.diff(w), (3.0 - 0.5) * 2 * math.pi / tp / 64, rtol=1e-9)
     again, other = spectrum_waves(sea)[0], spectrum_waves(sea.model_copy(update={"seed": 5}))[0]
     assert [x.phase_deg for x in again] == [x.phase_deg for x in waves] != [x.phase_deg for x in other]

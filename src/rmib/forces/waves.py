@@ -106,8 +106,8 @@ def jonswap(omega: np.ndarray, significant_height: float, peak_period: float, ga
 def spectrum_waves(spectrum) -> tuple[list, dict]:
     """The regular components of water.wave_spectrum (config.Wave, periods at equal steps d_omega over its
     frequency_range, amplitudes sqrt(2 S(omega) d_omega) scaled so that sum a^2/2 = H_s^2/16, phases uniform
-    at random from its seed) and a summary (the share of m0 in the range before the scaling, the repeat
-    period 2 pi / d_omega)."""
+    at random from its seed) and a summary (the components' m0 before the scaling over H_s^2/16, below 1 by the range's
+    truncation, off 1 by the frequency step's sampling of the peak; the repeat period 2 pi / d_omega)."""
     from ..config import Wave  # here: config does not import the forces
 
     gamma = spectrum.gamma if spectrum.kind == "jonswap" else 1.0
@@ -124,7 +124,7 @@ def spectrum_waves(spectrum) -> tuple[list, dict]:
              for a, w, p in zip(amplitude, omega, phase)]
     summary = {"kind": spectrum.kind, "significant_height": spectrum.significant_height,
                "peak_period": spectrum.peak_period, "gamma": gamma, "direction_deg": spectrum.direction_deg,
-               "components": spectrum.components, "share_of_m0_in_range": float(variance.sum() / m0),
+               "components": spectrum.components, "m0_before_scaling": float(variance.sum() / m0),
                "repeat_period": float(2.0 * math.pi / step), "attenuation": spectrum.attenuation}
     return waves, summary
 
@@ -192,7 +192,7 @@ def describe_waves(info: dict) -> list[str]:
         gamma = f", gamma = {sea['gamma']:g}" if sea["kind"] == "jonswap" else ""
         line = (f"sea: {sea['kind']} H_s = {sea['significant_height']:.3g} m, T_p = {sea['peak_period']:.3g} s{gamma}"
                 f", travelling {sea['direction_deg']:g} deg; {sea['components']} components "
-                f"({100 * sea['share_of_m0_in_range']:.1f} % of m0 in their range, scaled to H_s), repeating after "
+                f"(m0 {sea['m0_before_scaling']:.3f} x H_s^2/16 before scaling to H_s), repeating after "
                 f"{sea['repeat_period']:.0f} s")
         if sea["attenuation"]:
             line += f", decaying at alpha = {sea['attenuation']:.3g} 1/m"
