@@ -186,6 +186,31 @@ def test_jonswap_spectrum_and_its_components(gamma):
     assert 1 / f[np.argmax(S)] == pytest.approx(tp, rel=0.08)
 
 
+def test_a_sea_decays_faster_at_short_periods():
+    """With attenuation_exponent n each component decays at alpha_p (omega / omega_p)^n, so the sea reddens as
+    it goes into the ice: with alpha_p = 0.01 /m and n = 2 its mean period 2 pi m0/m1 grows from 0.854 T_p at
+    the edge (JONSWAP's 0.83 for the whole spectrum) to 1.027 T_p 100 m in and its H_s falls to 0.33 x (from
+    the components' amplitudes e^(-alpha x)); the
+    kernel's decay of each component is tested in test_kernels_vs_reference (environment, waves)."""
+    from rmib.forces.waves import spectrum_waves
+
+    sea = rmib.config.WaveSpectrum(significant_height=1.0, peak_period=8.0, attenuation=0.01, attenuation_exponent=2.0)
+    waves, summary = spectrum_waves(sea)
+    omega = 2 * math.pi / np.array([w.period for w in waves])
+    alpha = np.array([w.attenuation for w in waves])
+    np.testing.assert_allclose(alpha, 0.01 * (omega * 8.0 / (2 * math.pi)) ** 2, rtol=1e-12)
+    a = np.array([w.amplitude for w in waves])
+
+    def mean_period(x):
+        energy = (a * np.exp(-alpha * x)) ** 2
+        return 2 * math.pi * energy.sum() / (energy * omega).sum(), 4 * np.sqrt((energy / 2).sum())
+
+    (t_edge, hs_edge), (t_in, hs_in) = mean_period(0.0), mean_period(100.0)
+    assert hs_edge == pytest.approx(1.0, rel=1e-12) and t_edge / 8.0 == pytest.approx(0.854, abs=0.005)
+    assert t_in > t_edge * 1.15 and hs_in < 0.4
+    assert "(omega / omega_p)^2" in rmib.forces.waves.describe_waves({"wave_spectrum": summary})[0]
+
+
 def test_a_small_floe_heaves_with_an_irregular_sea():
     """A free 10 x 10 m floe in a JONSWAP sea (H_s = 0.4 m, T_p = 10 s, 16 components, 5-30 s periods) heaves,
     from 10 to 35 s, as the sum of its components' heaves, each A sinc(k L/2) / (1 - rho_i h k / rho_w) as the

@@ -231,7 +231,9 @@ class WaveSpectrum(_Section):
     seed: int = 0
     "Seed of the components' random phases."
     attenuation: NonNegative = 0.0
-    "Amplitude attenuation rate alpha [1/m] of every component into the ice (as water.waves[].attenuation)."
+    "Amplitude attenuation rate alpha_p [1/m] into the ice at the peak frequency (as water.waves[].attenuation)."
+    attenuation_exponent: Annotated[float, Field(ge=0, le=8)] = 0.0
+    "n in alpha(omega) = alpha_p (omega / omega_p)^n [-]: short waves decay faster in ice (n ~ 2-4 in observations and models); 0: every component decays at alpha_p."
     ice_edge: float | None = None
     "Where the sea enters the ice, along its direction [m] (as water.waves[].ice_edge); default: the ice's most upwind point."
 

@@ -21,8 +21,8 @@ it), valid where alpha << k, the decay slow over a wavelength.
 
 An irregular sea (water.wave_spectrum): a JONSWAP or Pierson-Moskowitz spectrum S(omega) of significant height
 H_s and peak period T_p laid out as regular components along one direction (long-crested), at equal steps
-d_omega over a range of omega_p, with amplitudes sqrt(2 S d_omega) scaled to carry m0 = H_s^2/16 and random
-phases from a seed (spectrum_waves); they join water.waves, so everything above holds per component.
+d_omega over a range of omega_p, with amplitudes sqrt(2 S d_omega) scaled to carry m0 = H_s^2/16, random
+phases from a seed and attenuation alpha_p (omega / omega_p)^n (spectrum_waves); they join water.waves, so everything above holds per component.
 
 The field is prescribed: the ice neither damps nor scatters it beyond the given alpha, and the water under it
 moves as in open water with the local amplitude. Valid for thin ice, where the waves are long against the
@@ -119,13 +119,15 @@ def spectrum_waves(spectrum) -> tuple[list, dict]:
     m0 = spectrum.significant_height**2 / 16.0
     amplitude = np.sqrt(2.0 * variance * m0 / variance.sum())
     phase = np.random.default_rng(spectrum.seed).uniform(0.0, 360.0, spectrum.components)
+    alpha = spectrum.attenuation * (omega / w_peak) ** spectrum.attenuation_exponent
     waves = [Wave(amplitude=float(a), period=float(2.0 * math.pi / w), direction_deg=spectrum.direction_deg,
-                  phase_deg=float(p), attenuation=spectrum.attenuation, ice_edge=spectrum.ice_edge)
-             for a, w, p in zip(amplitude, omega, phase)]
+                  phase_deg=float(p), attenuation=float(r), ice_edge=spectrum.ice_edge)
+             for a, w, p, r in zip(amplitude, omega, phase, alpha)]
     summary = {"kind": spectrum.kind, "significant_height": spectrum.significant_height,
                "peak_period": spectrum.peak_period, "gamma": gamma, "direction_deg": spectrum.direction_deg,
                "components": spectrum.components, "m0_before_scaling": float(variance.sum() / m0),
-               "repeat_period": float(2.0 * math.pi / step), "attenuation": spectrum.attenuation}
+               "repeat_period": float(2.0 * math.pi / step), "attenuation": spectrum.attenuation,
+               "attenuation_exponent": spectrum.attenuation_exponent}
     return waves, summary
 
 
@@ -195,7 +197,9 @@ def describe_waves(info: dict) -> list[str]:
                 f"(m0 {sea['m0_before_scaling']:.3f} x H_s^2/16 before scaling to H_s), repeating after "
                 f"{sea['repeat_period']:.0f} s")
         if sea["attenuation"]:
-            line += f", decaying at alpha = {sea['attenuation']:.3g} 1/m"
+            line += f", decaying at alpha = {sea['attenuation']:.3g} 1/m at T_p"
+            if sea["attenuation_exponent"]:
+                line += f" x (omega / omega_p)^{sea['attenuation_exponent']:g}"
         lines.append(line)
     return lines
 
