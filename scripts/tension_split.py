@@ -5,8 +5,9 @@ still link the halves (docs/model.md, crack plane: breaks led by tension open no
 
 A 20 x 6 m sheet (l = 0.7 m; the default case's 0.3 m ice, sigma_t = 0.5 MPa) floats with its left edge held
 and its right edge (0.5 m deep) pulled along x at 0.01 m/s; prints, every 0.13 s, the pull (the held edge's
-reaction), the broken bonds and the pieces of more than 3 particles the intact bonds hold together, then the
-intact bonds that link the halves and their strains.
+reaction), the broken bonds, the pieces of more than 3 particles the intact bonds hold together and the rigid
+pieces (analysis.cracks.rigid_pieces: intact triangles joined through intact bonds), then the intact bonds that
+link the halves and their strains.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import argparse
 import numpy as np
 
 import rmib
+from rmib.analysis.cracks import rigid_pieces
 from rmib.io.results import piece_sizes
 
 
@@ -35,7 +37,8 @@ def main() -> None:
         state = sim.state.bond_state.numpy()
         sizes = piece_sizes(len(X), bonds, state == 0)["particles"]
         print(f"t = {sim.state.time:5.2f} s  pull {-sim.region_force(right)[0] / 1e3:7.1f} kN  broken "
-              f"{int((state != 0).sum()):3d}  pieces {int((sizes > 3).sum())}")
+              f"{int((state != 0).sum()):3d}  pieces {int((sizes > 3).sum())}  rigid pieces "
+              f"{rigid_pieces(sim.mesh, state)['rigid_piece_count'] + 1}")
     u = sim.displacements
     length = np.linalg.norm(X[bonds[:, 1]] - X[bonds[:, 0]], axis=1)
     strain = np.linalg.norm(X[bonds[:, 1]] + u[bonds[:, 1]] - X[bonds[:, 0]] - u[bonds[:, 0]], axis=1) / length - 1

@@ -47,6 +47,33 @@ def test_radial_and_circumferential_cracks(mesh):
     assert pieces["parent_area"] + pieces["piece_area_total"] == pytest.approx(900.0, rel=1e-9)
 
 
+def test_rigid_pieces_part_what_a_bar_still_links(mesh):
+    """The ring's disk is a piece by both counts; with one crossing bond left intact the bond graph joins it
+    to the sheet again, but that bond lies in no intact triangle (each triangle across the ring has two
+    crossing edges): a pin-jointed bar, so the rigid count still parts the disk. Areas: the disk's triangles."""
+    from rmib.analysis.cracks import rigid_pieces
+
+    p = mesh.points
+    inside = np.hypot(p[:, 0], p[:, 1]) < 5.0
+    ring = _crossing(mesh, inside)
+    state = np.where(ring, BOND_BROKEN, BOND_INTACT).astype(np.int32)
+    cut = analyse_pieces(mesh, state, mesh.particle_area)
+    assert cut["piece_count"] == 1 and cut["rigid_piece_count"] == 1
+    tri_in = inside[mesh.triangles].all(axis=1)
+    q = p[mesh.triangles[tri_in]]
+    e1, e2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
+    disk = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
+    assert cut["rigid_piece_area_max"] == pytest.approx(disk, rel=1e-12)
+    state[np.flatnonzero(ring)[0]] = BOND_INTACT  # one bar across the crack
+    bar = analyse_pieces(mesh, state, mesh.particle_area)
+    assert bar["piece_count"] == 0 and bar["rigid_piece_count"] == 1
+    assert rigid_pieces(mesh, np.full(mesh.bond_count, BOND_INTACT, np.int32))["rigid_piece_count"] == 0
+    # a particle out of the ice takes its triangles with it: the disk's centre one leaves a hole, not a piece
+    active = np.ones(mesh.node_count, np.int32)
+    active[np.argmin(np.hypot(p[:, 0], p[:, 1]))] = 0
+    assert rigid_pieces(mesh, state, active)["rigid_piece_area_max"] < disk
+
+
 def test_front_parallel_cracks_for_a_plane(mesh):
     # For a plane facing +y, a crack along x (parallel to the front) is 'circumferential'.
     p = mesh.points

@@ -272,7 +272,7 @@ class Recorder:
             def centre(t):
                 return np.tile(centres[0], (len(np.atleast_1d(t)), 1))
         cracks = analyse_cracks(sim.mesh, state, bt, centre, front, self.crack_geometry)
-        pieces = analyse_pieces(sim.mesh, state, sim.model.host["area"], sim.active)
+        pieces = analyse_pieces(sim.mesh, state, sim.model.host["area"], sim.active, self.crack_geometry)
         return {"cracks": cracks, "pieces": pieces}
 
     def frame(self, wall_s: float) -> None:

@@ -154,9 +154,48 @@ def analyse_cracks(
     return out
 
 
-def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, active: np.ndarray | None = None) -> dict:
+def rigid_pieces(mesh: SheetMesh, bond_state: np.ndarray, active: np.ndarray | None = None,
+                 geometry: CrackGeometry | None = None) -> dict:
+    """Pieces as rigid clusters: intact triangles (all three bonds intact, all three particles in the ice)
+    joined through a shared intact bond. In the plane a bond is a pin-jointed bar, so two clusters linked only
+    by bars or at one particle (a hinge) move apart freely though their particles are connected: after an
+    in-plane split (docs/model.md, crack plane) the bond graph still says one piece, this count says two. The
+    largest cluster of each floe is its parent; areas are the triangles'."""
+    geom = geometry or crack_geometry(mesh)
+    tb, tri = geom.triangle_bonds, mesh.triangles
+    rigid = (bond_state[tb] == BOND_INTACT).all(axis=1)
+    if active is not None:
+        rigid &= (np.asarray(active)[tri] != 0).all(axis=1)
+    ids = np.flatnonzero(rigid)
+    out = {"rigid_piece_count": 0, "rigid_piece_area_max": None, "rigid_piece_diameter_median": None}
+    if len(ids) == 0:
+        return out
+    # Bipartite graph rigid triangle -- its bonds: two triangles sharing an intact bond join.
+    nt, nb = len(tb), len(bond_state)
+    t = np.repeat(ids, 3)
+    g = sp.coo_matrix((np.ones(len(t)), (t, nt + tb[ids].reshape(-1))), shape=(nt + nb, nt + nb))
+    _, labels = connected_components(g, directed=False)
+    _, cluster = np.unique(labels[ids], return_inverse=True)
+    p = mesh.points[:, :2][tri[ids]]
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    tri_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    count = int(cluster.max()) + 1
+    areas = np.bincount(cluster, tri_area, count)
+    floe = np.zeros(count, np.int64)
+    floe[cluster] = mesh.floe_labels()[1][tri[ids, 0]]
+    order = np.lexsort((-areas, floe))
+    pieces = order[~np.r_[True, floe[order][1:] != floe[order][:-1]]]  # all but each floe's largest
+    if len(pieces):
+        out.update(rigid_piece_count=int(len(pieces)), rigid_piece_area_max=float(areas[pieces].max()),
+                   rigid_piece_diameter_median=float(np.median(np.sqrt(4.0 * areas[pieces] / np.pi))))
+    return out
+
+
+def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, active: np.ndarray | None = None,
+                   geometry: CrackGeometry | None = None) -> dict:
     """Broken pieces: connected components of intact bonds. The largest component of each floe (a connected
-    component of all bonds: one for a single sheet, many in broken ice) is its parent, the rest are pieces."""
+    component of all bonds: one for a single sheet, many in broken ice) is its parent, the rest are pieces.
+    With them the rigid clusters' count (rigid_pieces), which also parts pieces held only by pin-jointed bars."""
     n = mesh.node_count
     floe_count, floe = mesh.floe_labels()
     intact = bond_state == BOND_INTACT
@@ -191,7 +230,8 @@ def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, ac
         "piece_diameter_median": float(np.median(diam)) if len(pieces) else None,
         "piece_diameter_max": float(diam.max()) if len(pieces) else None,
         "piece_areas": sorted((float(a) for a in piece_areas), reverse=True)[:500],
+        **rigid_pieces(mesh, bond_state, active, geometry),
     }
 
 
-__all__ = ["analyse_cracks", "analyse_pieces", "crack_geometry", "crack_segments", "CrackGeometry"]
+__all__ = ["analyse_cracks", "analyse_pieces", "rigid_pieces", "crack_geometry", "crack_segments", "CrackGeometry"]
