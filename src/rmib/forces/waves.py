@@ -36,6 +36,8 @@ import math
 import numpy as np
 import warp as wp
 
+from ..config import Wave
+
 wp.set_module_options({"enable_backward": False, "fast_math": True})
 
 STEEPEST = math.pi / 7.0  # A k of the steepest (breaking) Stokes wave, H / lambda = 1/7
@@ -108,8 +110,6 @@ def spectrum_waves(spectrum) -> tuple[list, dict]:
     frequency_range, amplitudes sqrt(2 S(omega) d_omega) scaled so that sum a^2/2 = H_s^2/16, phases uniform
     at random from its seed) and a summary (the components' m0 before the scaling over H_s^2/16, below 1 by the range's
     truncation, off 1 by the frequency step's sampling of the peak; the repeat period 2 pi / d_omega)."""
-    from ..config import Wave  # here: config does not import the forces
-
     gamma = spectrum.gamma if spectrum.kind == "jonswap" else 1.0
     w_peak = 2.0 * math.pi / spectrum.peak_period
     low, high = spectrum.frequency_range
