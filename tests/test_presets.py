@@ -127,3 +127,22 @@ def test_quick_preset_runs(tmp_path, preset):
     bad = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "case_table.py"),
                           str(out), "--structure", "nope"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--structure = 'nope': allowed" in bad.stderr
+
+
+def test_sea_ice_edge_quick_preset_breaks_the_ice_near_its_edge(tmp_path):
+    """The irregular sea entering the ice (sea_ice_edge, quick: a 100 x 6 m strip, H_s = 1 m, T_p = 5.66 s,
+    alpha = 0.03 1/m at the peak, 20 s) breaks it, and only where its waves are still high: every crack lies
+    within the reach of H_s at A_c, ln(H_s / A_c) / alpha = 51 m (A_c = 0.216 m at the peak's 50 m, the
+    beam's flexural strength, tests/test_waves.py), plus 3 flexural lengths. Measured: 52 broken bonds,
+    cracks at x = 8.7-19.3 m, 4 rigid pieces (floes of ~9 m) while the bond graph still holds one piece."""
+    out = tmp_path / "sea"
+    result = CliRunner().invoke(app, ["run", "sea_ice_edge", "--quick", "--out", str(out), "--no-progress",
+                                      "--device", "cpu"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["wave_spectrum"]["components"] == 16
+    assert "sea: jonswap H_s = 1 m" in result.output
+    reach = np.log(1.0 / 0.216) / 0.03 + 3 * 3.98
+    x = [c["centroid"][0] for c in summary["cracks"]["cracks"]]
+    assert summary["broken_bond_count"] > 10 and len(x) > 0 and max(x) < reach, (summary["broken_bond_count"], x)
+    assert summary["pieces"]["rigid_piece_count"] >= 1
