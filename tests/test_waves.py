@@ -211,6 +211,22 @@ def test_a_sea_decays_faster_at_short_periods():
     assert "(omega / omega_p)^2" in rmib.forces.waves.describe_waves({"wave_spectrum": summary})[0]
 
 
+def test_a_short_crested_sea_spreads_its_components_as_cos_n():
+    """With spreading n each component travels in one direction drawn from D ~ cos^n(theta - theta_0) over
+    +-90 deg: for n = 4, E[cos^2] = (n + 1)/(n + 2) = 5/6 (measured over 200 components: 0.842; asserted within 0.03), none
+    beyond 90 deg, the mean direction theta_0; the phases are those of the long-crested sea of the same seed."""
+    from rmib.forces.waves import spectrum_waves
+
+    sea = rmib.config.WaveSpectrum(significant_height=1.0, peak_period=8.0, components=200, direction_deg=30.0, seed=2)
+    crested = spectrum_waves(sea)[0]
+    spread = spectrum_waves(sea.model_copy(update={"spreading": 4.0}))[0]
+    assert {w.direction_deg for w in crested} == {30.0}
+    d = np.radians([w.direction_deg - 30.0 for w in spread])
+    assert np.abs(d).max() < math.pi / 2 and np.mean(np.cos(d) ** 2) == pytest.approx(5 / 6, abs=0.03)
+    assert abs(np.degrees(np.arctan2(np.sin(d).mean(), np.cos(d).mean()))) < 3.0
+    assert [w.phase_deg for w in spread] == [w.phase_deg for w in crested]
+
+
 def test_a_small_floe_heaves_with_an_irregular_sea():
     """A free 10 x 10 m floe in a JONSWAP sea (H_s = 0.4 m, T_p = 10 s, 16 components, 5-30 s periods) heaves,
     from 10 to 35 s, as the sum of its components' heaves, each A sinc(k L/2) / (1 - rho_i h k / rho_w) as the
@@ -250,6 +266,7 @@ def test_wave_keys_are_checked():
              r"water.wave_spectrum.frequency_range = \[2, 1\]: the lowest must be below the highest"),
             (["water.wave_spectrum={significant_height=1.0, peak_period=8.0, gamma=9.0}"], r"gamma"),
             (["water.wave_spectrum={peak_period=8.0}"], r"significant_height"),
+            (["water.wave_spectrum={significant_height=1.0, peak_period=8.0, spreading=0.5}"], r"spreading"),
     ):
         with pytest.raises(rmib.CaseError, match=message):
             rmib.load_case("default", overrides)

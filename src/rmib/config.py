@@ -223,7 +223,9 @@ class WaveSpectrum(_Section):
     gamma: Annotated[float, Field(ge=1, le=7)] = 3.3
     "JONSWAP peak enhancement factor gamma [-] (1-7, DNV's range; 3.3 the North Sea mean; ignored by pierson_moskowitz)."
     direction_deg: float = 0.0
-    "Direction the sea travels in [deg], counter-clockwise from +x (long-crested)."
+    "Mean direction the sea travels in [deg], counter-clockwise from +x."
+    spreading: Annotated[float, Field(ge=1, le=40)] | None = None
+    "Directional spreading: n of D(theta) ~ cos^n(theta - direction) over +-90 deg (DNV-RP-C205 3.5.8; 2-4 for wind seas, larger for swell), each component travelling in one direction drawn from D; none: long-crested, all along direction_deg."
     components: Annotated[int, Field(ge=1, le=200)] = 32
     "Number of regular components, at equal frequency steps over frequency_range [-]; the sea repeats after 2 pi / d_omega."
     frequency_range: tuple[Positive, Positive] = (0.5, 3.0)

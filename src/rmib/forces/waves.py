@@ -118,16 +118,23 @@ def spectrum_waves(spectrum) -> tuple[list, dict]:
     variance = jonswap(omega, spectrum.significant_height, spectrum.peak_period, gamma) * step  # a^2 / 2 each
     m0 = spectrum.significant_height**2 / 16.0
     amplitude = np.sqrt(2.0 * variance * m0 / variance.sum())
-    phase = np.random.default_rng(spectrum.seed).uniform(0.0, 360.0, spectrum.components)
+    rng = np.random.default_rng(spectrum.seed)
+    phase = rng.uniform(0.0, 360.0, spectrum.components)
+    direction = np.full(spectrum.components, spectrum.direction_deg)
+    if spectrum.spreading is not None:  # one direction per component, drawn from D by its inverse CDF
+        theta = np.linspace(-0.5 * math.pi, 0.5 * math.pi, 2001)
+        cdf = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(theta[1:]) ** spectrum.spreading
+                                                       + np.cos(theta[:-1]) ** spectrum.spreading))])
+        direction += np.degrees(np.interp(rng.uniform(0.0, 1.0, spectrum.components), cdf / cdf[-1], theta))
     alpha = spectrum.attenuation * (omega / w_peak) ** spectrum.attenuation_exponent
-    waves = [Wave(amplitude=float(a), period=float(2.0 * math.pi / w), direction_deg=spectrum.direction_deg,
+    waves = [Wave(amplitude=float(a), period=float(2.0 * math.pi / w), direction_deg=float(d),
                   phase_deg=float(p), attenuation=float(r), ice_edge=spectrum.ice_edge)
-             for a, w, p, r in zip(amplitude, omega, phase, alpha)]
+             for a, w, p, r, d in zip(amplitude, omega, phase, alpha, direction)]
     summary = {"kind": spectrum.kind, "significant_height": spectrum.significant_height,
                "peak_period": spectrum.peak_period, "gamma": gamma, "direction_deg": spectrum.direction_deg,
                "components": spectrum.components, "m0_before_scaling": float(variance.sum() / m0),
                "repeat_period": float(2.0 * math.pi / step), "attenuation": spectrum.attenuation,
-               "attenuation_exponent": spectrum.attenuation_exponent}
+               "attenuation_exponent": spectrum.attenuation_exponent, "spreading": spectrum.spreading}
     return waves, summary
 
 
@@ -192,8 +199,9 @@ def describe_waves(info: dict) -> list[str]:
     sea = info.get("wave_spectrum")
     if sea:
         gamma = f", gamma = {sea['gamma']:g}" if sea["kind"] == "jonswap" else ""
+        spread = f" spread as cos^{sea['spreading']:g}" if sea.get("spreading") else " (long-crested)"
         line = (f"sea: {sea['kind']} H_s = {sea['significant_height']:.3g} m, T_p = {sea['peak_period']:.3g} s{gamma}"
-                f", travelling {sea['direction_deg']:g} deg; {sea['components']} components "
+                f", travelling {sea['direction_deg']:g} deg{spread}; {sea['components']} components "
                 f"(m0 {sea['m0_before_scaling']:.3f} x H_s^2/16 before scaling to H_s), repeating after "
                 f"{sea['repeat_period']:.0f} s")
         if sea["attenuation"]:
