@@ -213,8 +213,9 @@ def test_a_sea_decays_faster_at_short_periods():
 
 def test_a_short_crested_sea_spreads_its_components_as_cos_n():
     """With spreading n each component travels in one direction drawn from D ~ cos^n(theta - theta_0) over
-    +-90 deg: for n = 4, E[cos^2] = (n + 1)/(n + 2) = 5/6 (measured over 200 components: 0.842; asserted within 0.03), none
-    beyond 90 deg, the mean direction theta_0; the phases are those of the long-crested sea of the same seed."""
+    +-90 deg: for n = 4, E[cos^2] = (n + 1)/(n + 2) = 5/6 (measured over 200 components: 0.842; asserted
+    within 0.03), none beyond 90 deg, the mean direction theta_0; the phases are those of the long-crested sea
+    of the same seed."""
     from rmib.forces.waves import spectrum_waves
 
     sea = rmib.config.WaveSpectrum(significant_height=1.0, peak_period=8.0, components=200, direction_deg=30.0, seed=2)
