@@ -154,22 +154,19 @@ def analyse_cracks(
     return out
 
 
-def rigid_pieces(mesh: SheetMesh, bond_state: np.ndarray, active: np.ndarray | None = None,
-                 geometry: CrackGeometry | None = None) -> dict:
-    """Pieces as rigid clusters: intact triangles (all three bonds intact, all three particles in the ice)
-    joined through a shared intact bond. In the plane a bond is a pin-jointed bar, so two clusters linked only
-    by bars or at one particle (a hinge) move apart freely though their particles are connected: after an
-    in-plane split (docs/model.md, crack plane) the bond graph still says one piece, this count says two. The
-    largest cluster of each floe is its parent; areas are the triangles'."""
+def rigid_clusters(mesh: SheetMesh, bond_state: np.ndarray, active: np.ndarray | None = None,
+                   geometry: CrackGeometry | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rigid clusters: intact triangles (all three bonds intact, all three particles in the ice) joined
+    through a shared intact bond. Returns (the intact triangles' ids, their cluster labels 0..k-1, their
+    areas [m^2]); empty arrays where no triangle is intact."""
     geom = geometry or crack_geometry(mesh)
     tb, tri = geom.triangle_bonds, mesh.triangles
     rigid = (bond_state[tb] == BOND_INTACT).all(axis=1)
     if active is not None:
         rigid &= (np.asarray(active)[tri] != 0).all(axis=1)
     ids = np.flatnonzero(rigid)
-    out = {"rigid_piece_count": 0, "rigid_piece_area_max": None, "rigid_piece_diameter_median": None}
     if len(ids) == 0:
-        return out
+        return ids, np.zeros(0, np.int64), np.zeros(0)
     # Bipartite graph rigid triangle -- its bonds: two triangles sharing an intact bond join.
     nt, nb = len(tb), len(bond_state)
     t = np.repeat(ids, 3)
@@ -178,11 +175,23 @@ def rigid_pieces(mesh: SheetMesh, bond_state: np.ndarray, active: np.ndarray | N
     _, cluster = np.unique(labels[ids], return_inverse=True)
     p = mesh.points[:, :2][tri[ids]]
     e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    tri_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    return ids, cluster, 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
+def rigid_pieces(mesh: SheetMesh, bond_state: np.ndarray, active: np.ndarray | None = None,
+                 geometry: CrackGeometry | None = None) -> dict:
+    """Pieces as rigid clusters (rigid_clusters). In the plane a bond is a pin-jointed bar, so two clusters
+    linked only by bars or at one particle (a hinge) move apart freely though their particles are connected:
+    after an in-plane split (docs/model.md, crack plane) the bond graph still says one piece, this count says
+    two. The largest cluster of each floe is its parent; areas are the triangles'."""
+    ids, cluster, tri_area = rigid_clusters(mesh, bond_state, active, geometry)
+    out = {"rigid_piece_count": 0, "rigid_piece_area_max": None, "rigid_piece_diameter_median": None}
+    if len(ids) == 0:
+        return out
     count = int(cluster.max()) + 1
     areas = np.bincount(cluster, tri_area, count)
     floe = np.zeros(count, np.int64)
-    floe[cluster] = mesh.floe_labels()[1][tri[ids, 0]]
+    floe[cluster] = mesh.floe_labels()[1][mesh.triangles[ids, 0]]
     order = np.lexsort((-areas, floe))
     pieces = order[~np.r_[True, floe[order][1:] != floe[order][:-1]]]  # all but each floe's largest
     if len(pieces):
@@ -234,4 +243,4 @@ def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, ac
     }
 
 
-__all__ = ["analyse_cracks", "analyse_pieces", "rigid_pieces", "crack_geometry", "crack_segments", "CrackGeometry"]
+__all__ = ["analyse_cracks", "analyse_pieces", "rigid_clusters", "rigid_pieces", "crack_geometry", "crack_segments", "CrackGeometry"]
