@@ -67,28 +67,36 @@ def test_a_small_floe_heaves_and_surges_with_the_wave():
     assert amplitude(surge) / (A * omega * sinc) == pytest.approx(1.0, abs=0.03)
 
 
-def _strip(amplitude: float):
-    """A free 100 x 4 m strip (l = 1 m) in a wave 50 m long along it, over its third period (the ramp takes
-    two): (each particle's x [m] and deflection amplitude [m], the infinite beam's W [m], the particle counts
-    of its pieces of more than 3 particles (the floes), broken bonds)."""
-    lam, length, width = 50.0, 100.0, 4.0
+def _strip_in_wave(wave: str):
+    """A free 100 x 4 m strip (l = 1 m) in one wave (the water.waves entry, e.g. "amplitude=0.1,
+    wavelength=50.0"), over its third period (the ramp takes two): (the simulation, each particle's deflection
+    amplitude [m] over that period)."""
     sim = rmib.Simulation("default", device="cpu", overrides=[
-        f"mesh.width={length}", f"mesh.height={width}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]",
-        "load=[]", "hold=[]", f"water.waves=[{{amplitude={amplitude}, wavelength={lam}}}]", "contact.detection=none"])
+        "mesh.width=100.0", "mesh.height=4.0", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]",
+        "load=[]", "hold=[]", f"water.waves=[{{{wave}}}]", "contact.detection=none"])
     T = sim.model.info["waves"][0]["period"]
-    X = sim.model.particle_X
-    low, high = np.full(len(X), np.inf), np.full(len(X), -np.inf)
+    low, high = np.full(sim.model.particle_count, np.inf), np.full(sim.model.particle_count, -np.inf)
     while sim.state.time < 3 * T:
         sim.step(50)
         if sim.state.time > 2 * T:
             low, high = np.minimum(low, sim.displacements[:, 2]), np.maximum(high, sim.displacements[:, 2])
+    return sim, 0.5 * (high - low)
+
+
+def _strip(amplitude: float):
+    """The strip (_strip_in_wave) in a wave 50 m long along it: (each particle's x [m] and deflection amplitude
+    [m], the infinite beam's W [m], the particle counts of its pieces of more than 3 particles (the floes),
+    broken bonds)."""
+    lam = 50.0
+    sim, deflection = _strip_in_wave(f"amplitude={amplitude}, wavelength={lam}")
+    X = sim.model.particle_X
     k = 2 * math.pi / lam
     # The beam on the water's foundation under eta travelling: (E h^3/12) k^4 W + rho_w g W - rho_i h omega^2 W
     # = rho_w g A, omega^2 = g k (a strip narrower than sqrt(R h) ~ 14 m bends as a beam, not a plate).
     W = amplitude / (1 + E * H**3 / 12 * k**4 / (RHO_W * G) - RHO_I * H * k / RHO_W)
     state = sim.state.bond_state.numpy()
     sizes = piece_sizes(len(X), sim.mesh.bonds, state == 0)["particles"]
-    return X[:, 0], 0.5 * (high - low), W, sizes[sizes > 3], int((state != 0).sum())
+    return X[:, 0], deflection, W, sizes[sizes > 3], int((state != 0).sum())
 
 
 def critical_amplitude(lam: float = 50.0, strength: float = 0.5e6) -> float:
@@ -133,21 +141,13 @@ def test_a_wave_decays_into_the_ice_and_breaks_it_only_near_the_edge():
     beam's stress passes sigma_f, x < ln(1.6)/alpha = 23.5 m (measured: 26 bonds at x = 10-14 m by the end
     of the third period; asserted: some, all at x < 23.5 m + 3 l, the allowance for a broken end's
     redistribution). The undamped wave at 1.25 A_c breaks the strip along its whole length (above)."""
-    lam, length, width, alpha, factor = 50.0, 100.0, 4.0, 0.02, 1.6
-    sim = rmib.Simulation("default", device="cpu", overrides=[
-        f"mesh.width={length}", f"mesh.height={width}", "mesh.origin=[0,0]", "mesh.spacing=1.0", "mesh.refine=[]",
-        "load=[]", "hold=[]", "contact.detection=none",
-        f"water.waves=[{{amplitude={factor * critical_amplitude(lam)}, wavelength={lam}, attenuation={alpha}}}]"])
+    lam, alpha, factor = 50.0, 0.02, 1.6
+    sim, deflection = _strip_in_wave(
+        f"amplitude={factor * critical_amplitude(lam)}, wavelength={lam}, attenuation={alpha}")
     assert sim.model.info["waves"][0]["ice_edge"] == 0.0  # the default edge: the strip's upwind end
-    T = sim.model.info["waves"][0]["period"]
     X = sim.model.particle_X
-    low, high = np.full(len(X), np.inf), np.full(len(X), -np.inf)
-    while sim.state.time < 3 * T:
-        sim.step(50)
-        if sim.state.time > 2 * T:
-            low, high = np.minimum(low, sim.displacements[:, 2]), np.maximum(high, sim.displacements[:, 2])
     far = (X[:, 0] > 45.0) & (X[:, 0] < 90.0)
-    rate = -np.polyfit(X[far, 0], np.log(0.5 * (high - low)[far]), 1)[0]
+    rate = -np.polyfit(X[far, 0], np.log(deflection[far]), 1)[0]
     assert rate / alpha == pytest.approx(1.0, abs=0.03)
     broken = sim.state.bond_state.numpy() != 0
     bonds = sim.mesh.bonds[broken]

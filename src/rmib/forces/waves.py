@@ -212,9 +212,9 @@ def describe_waves(info: dict) -> list[str]:
     return lines
 
 
-def ice_edges(case, points: np.ndarray) -> np.ndarray:
-    """s_0 of each wave [m]: its ice_edge, or else the ice's most upwind point, min over points (n, 2) of d.x."""
-    waves = incident_waves(case.water)
+def ice_edges(waves: list, points: np.ndarray) -> np.ndarray:
+    """s_0 of each wave (config.Wave) [m]: its ice_edge, or else the ice's most upwind point, min over points
+    (n, 2) of d.x."""
     edges = np.zeros(len(waves))
     for c, w in enumerate(waves):
         a = math.radians(w.direction_deg)
@@ -236,7 +236,7 @@ def wave_arrays(case, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
         phase[c] = k[c] * math.cos(a), k[c] * math.sin(a), omega[c], math.radians(w.phase_deg)
         coth = 1.0 / math.tanh(k[c] * water.depth) if water.depth else 1.0
         motion[c] = w.amplitude, w.amplitude * omega[c] * coth / k[c], w.amplitude * omega[c], 0.0
-    decay = np.stack([[w.attenuation for w in waves], ice_edges(case, points)], axis=1).reshape(-1, 2)
+    decay = np.stack([[w.attenuation for w in waves], ice_edges(waves, points)], axis=1).reshape(-1, 2)
     # Two periods of the longest regular wave or two peak periods of the sea (not of its longest component).
     periods = [2.0 * math.pi / omega[c] for c in range(len(water.waves))]
     if water.wave_spectrum is not None:
