@@ -39,8 +39,10 @@ def rmib(*args, check_code=None, **kw):
 
 
 # The same floe hit at its edge by a moving sphere (contact, crushing and ice-ice candidates in play).
+# A panel on the sphere's lower right quarter carries the panels' sums across the restart.
 TINY_STRUCTURE = {**TINY, "load": [], "structure": {"kind": "sphere", "radius": 2.0, "center": [4.0, -1.25],
-                                                    "center_z": 1.5, "heading_deg": 90.0, "velocity": 2.0}}
+                                                    "center_z": 1.5, "heading_deg": 90.0, "velocity": 2.0,
+                                                    "panels": [{"lo": [-3, -3, -3], "hi": [3, 0, 0]}]}}
 
 
 # Broken ice: the same floe and sphere with a second floe beside it (floe-floe candidates in play).

@@ -79,6 +79,8 @@ def struct_dict(sim, k=0):
 
 def structure_forces(sim, law=LAW_LINEAR):
     sim.state.particle_f.zero_()
+    sim.state.panel_f.zero_()  # (the step's tail clears them: not called here)
+    sim.state.panel_fn.zero_()
     update_structures(sim.structures, sim.state)
     eval_structure_forces(sim.model, sim.structures, sim.state, sim.dt, law, sim.model.contact_damping_ratio)
     return sim.state.particle_f.numpy().astype(np.float64)
@@ -111,6 +113,10 @@ WEDGE = ["structure.kind='wedge_bow'", "structure.center=[3.5,2.0]", "structure.
 # Turning about the reference point (a path with headings): at t = 0 the structure is 0.6 rad round from
 # its first heading and turning at 0.5 rad/s (the face's velocity at a contact then has an omega x r part).
 TURNING = ["structure.heading_deg=0", "structure.path=[[-1.2, 3.0, 2.0, 0.0, -34.38], [4.0, 3.0, 2.0, 0.0, 114.6]]"]
+# Panels in the structure's frame: its left and right halves, the whole, and a low strip (contacts above and
+# below its top and across its sides in every geometry).
+PANELS = ("structure.panels=[{name='left',lo=[-50,0,-50],hi=[50,50,50]},{name='right',lo=[-50,-50,-50],hi=[50,0,50]},"
+          "{name='whole',lo=[-50,-50,-50],hi=[50,50,50]},{name='low',lo=[-50,-1,-50],hi=[50,1.5,-0.02]}]")
 # Crushing strength that varies per particle (independent draws: every particle its own cap).
 VARIED_CRUSHING = "ice.strength_variation={cv=0.3, correlation_length=0.0, seed=4, crushing=true}"
 
@@ -134,7 +140,9 @@ VARIED_CRUSHING = "ice.strength_variation={cv=0.3, correlation_length=0.0, seed=
     (CYLINDER + RATE + [VARIED_CRUSHING], LAW_LINEAR, "uniform"),
     (WEDGE + [VARIED_CRUSHING, "contact.crushing_pressure='iso'"], LAW_HERTZ, "per_particle")])
 def test_structure_contact_matches_reference(device, geometry, law, thickness):
-    sim = free_particles(device, ["contact.crushing_pressure=4e5", *geometry])
+    """Forces, moments, removals and filtered speeds, and the loads of panels that split the contacts across the
+    structure's frame (its heading's, turned)."""
+    sim = free_particles(device, ["contact.crushing_pressure=4e5", *geometry, PANELS])
     n = sim.model.particle_count
     rng = np.random.default_rng(5)
     h = set_thickness(sim, thickness, np.random.default_rng(17))
@@ -180,7 +188,7 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
     c0 = crush0.astype(np.float32).astype(np.float64)
     want = np.zeros((n, 3))
     total_f, total_m = np.zeros(3), np.zeros(3)
-    contacts = 0
+    contacts, touches = 0, []
     removed = np.zeros(n, bool)
     filtered = np.full(n, -1.0)
     crush = sim.model.particle_crush_factor.numpy().astype(np.float64)
@@ -188,7 +196,7 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
     for i in range(n):
         rate = None if table is None else {"speed": table.speed, "factor": table.factor, "filtered": float(filtered0[i]),
                                            "blend": min(sim.dt / table.filter_time, 1.0)}
-        fi, _, _, c = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], area[i], r[i], h[i], st,
+        fi, _, _, c, f_n = ref.structure_contact(X[i] + uu[i], vv[i], aa[i], mass[i], area[i], r[i], h[i], st,
                                             s0[i], c0[i], sim.dt, sim.model.contact_damping_ratio,
                                             hertz=law == LAW_HERTZ, h_ref=sim.model.thickness, rate=rate,
                                             crush_factor=crush[i] if len(crush) else 1.0)
@@ -197,6 +205,7 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
             removed[i] = True
         elif fi is not None:
             contacts += 1
+            touches.append((fi, f_n, c))
             want[i] = fi
             total_f -= fi
             total_m += np.cross(c - (st["centre"] + st["moment_offset"]), -fi)
@@ -212,6 +221,14 @@ def test_structure_contact_matches_reference(device, geometry, law, thickness):
         got = sim.state.structure_contact_rate.numpy()
         np.testing.assert_allclose(got[~removed], filtered[~removed], atol=1e-5)
         assert np.count_nonzero((got >= 0) & (got != filtered0)) >= 5  # speeds filtered this step
+    heading = sim.structures.host["headings"][0]
+    boxes = [(np.array(p.lo), np.array(p.hi)) for p in sim.case.structure[0].panels]
+    panel_f, panel_fn = ref.panel_loads(touches, st["centre"], np.arctan2(heading[1], heading[0]) + st["turn"][0], boxes)
+    got_f, got_fn = sim.state.panel_f.numpy().astype(np.float64), sim.state.panel_fn.numpy().astype(np.float64)
+    assert np.count_nonzero(panel_fn[:3] > 0) >= 2 and np.all(panel_fn[:2] < panel_fn[2])  # the halves split it
+    np.testing.assert_allclose(got_f, panel_f, atol=1e-4 * np.abs(total_f).max())
+    np.testing.assert_allclose(got_fn, panel_fn, atol=1e-4 * panel_fn.max())
+    np.testing.assert_allclose(panel_f[2], total_f, atol=1e-9 * np.abs(total_f).max())  # the whole holds them all
 
 
 @pytest.mark.parametrize("thickness", ["uniform", "per_particle"])

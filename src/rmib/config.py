@@ -10,6 +10,7 @@ import copy
 import difflib
 import json
 import math
+import re
 import tomllib
 import typing
 from importlib import resources
@@ -583,6 +584,45 @@ class StructureDynamics(_Section):
                              "[N m s/rad] for the water's damping of a free hull")
 
 
+MAX_PANELS = 256
+"Panels in a case at most (their step loads go through the step's single-thread tail)."
+
+
+def panel_names(panels: list) -> list[str]:
+    """Each panel's label: its name, else panel0, panel1, ... by its place in the list."""
+    return [p.name or f"panel{i}" for i, p in enumerate(panels)]
+
+
+class Panel(_Section):
+    """A part of a structure's surface whose load is recorded on its own (a hull panel, a strip of a pier's
+    face): the contacts whose contact points fall in the box, in the structure's frame."""
+
+    name: str | None = None
+    "Label in panels.csv and the summary (default: panel0, panel1, ... in order)."
+    lo: Vec3
+    "Lower corner of the box [m] in the structure's frame: x along its heading (forward), y across it (to its left), z up, about its reference point, moving and turning with it."
+    hi: Vec3
+    "Upper corner of the box [m], above lo in each axis. Let the box reach a little behind and in front of the surface: a contact counts where its contact point lies, on the ice's rim inside the face by the overlap."
+    area: Positive | None = None
+    "Area the pressure is taken over [m^2] (default: the area of the structure's surface inside the box, computed at the start; give the nominal contact area, width x ice thickness, for a pressure-area curve)."
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, value: str | None) -> str | None:
+        if value is not None and not re.fullmatch(r"[A-Za-z0-9_.\-]+", value):
+            raise ValueError(f"structure.panels.name = '{value}': allowed letters, digits and _ . - (it names CSV columns)")
+        return value
+
+    @model_validator(mode="after")
+    def _box(self) -> "Panel":
+        for axis, a, b in zip("xyz", self.lo, self.hi):
+            if not (math.isfinite(a) and math.isfinite(b) and b > a):
+                raise ValueError(f"structure.panels{'.' + self.name if self.name else ''}: lo = {list(self.lo)}, "
+                                 f"hi = {list(self.hi)}: {axis} from {a} to {b}; allowed: "
+                                 f"finite, hi > lo in x, y and z")
+        return self
+
+
 class Structure(_Section):
     """A rigid structure with prescribed motion: an analytic sphere, a finite inclined plane, a vertical
     cylinder, an upward-breaking cone, a ship's wedge bow or any triangulated surface read from a file."""
@@ -631,6 +671,16 @@ class Structure(_Section):
     "'wedge_bow': length of the parallel body aft of the bow's shoulder at the keel [m] (the model is cut square there)."
     dynamics: StructureDynamics | None = None
     "The structure moves under its ice load (a compliant structure, a ship under thrust): [structure.dynamics]; default: it follows its path rigidly."
+    panels: list[Panel] = []
+    "Parts of the surface whose loads and mean pressures are recorded on their own ([[structure.panels]]: lo, hi, name, area): panels.csv, summary.json -> structures.<name>.panels; at most 256 in a case."
+
+    @model_validator(mode="after")
+    def _panel_names(self) -> "Structure":
+        names = panel_names(self.panels)
+        seen = {n for n in names if names.count(n) > 1}
+        if seen:
+            raise ValueError(f"structure.panels: name(s) {sorted(seen)} used twice; allowed: one name per panel")
+        return self
 
     @model_validator(mode="after")
     def _path_sorted(self) -> "Structure":
@@ -787,6 +837,9 @@ class Case(_Section):
         if m.floe_thickness and len(m.floe_thickness) != len(m.floes):
             raise ValueError(f"mesh.floe_thickness: {len(m.floe_thickness)} values for {len(m.floes)} floes; "
                              "allowed: one thickness per floe of mesh.floes, in their order")
+        panels = sum(len(s.panels) for s in self.structure)
+        if panels > MAX_PANELS:
+            raise ValueError(f"structure.panels: {panels} panels in the case; allowed: at most {MAX_PANELS}")
         return self
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .analysis.loads import axis_motion, breaking_summary, motion_summary
+from .analysis.panels import panel_columns, panel_row, panel_summary
 from .forces.waves import describe_waves
 from .config import AXES, Case, case_to_dict
 from .io import PvdWriter, write_json_atomic, write_text_atomic
@@ -56,6 +57,7 @@ class Recorder:
         self.structures = SurfacePvdWriter(self.out_dir, "structures")
         self.rows: list[dict] = []
         self.load_rows: list[list[dict]] = [[] for _ in sim.structure_names]
+        self.panel_rows: list[list[dict]] = [[] for _ in sim.structure_names]
         self.dynamic_rows: list[dict] = []
         self.crack_geometry = None
         self.step0 = sim.state.step  # first step of this segment (a restart continues a run)
@@ -81,7 +83,7 @@ class Recorder:
         self._rest = m.bond_rest.numpy().astype(np.float64)
 
     #: row lists a restart continues (those this recorder has)
-    RESUMABLE_ROWS = ("rows", "load_rows", "dynamic_rows")
+    RESUMABLE_ROWS = ("rows", "load_rows", "panel_rows", "dynamic_rows")
 
     def run_state(self, wall_s: float) -> dict:
         """What a checkpoint needs to continue these outputs (history rows, frames, wall so far)."""
@@ -127,12 +129,32 @@ class Recorder:
             if sim.structures.host["yawing"][k]:
                 row.update(zip(YAW_FIELDS, np.degrees(yaws[k])))
             rows.append(row)
+        self._panel_loads(steps)
 
-    def _load_files(self) -> list[tuple[str, Path]]:
+    def _panels(self, k: int) -> tuple[list[str], slice]:
+        """Structure k's panel labels and their slice in the panels of all structures."""
+        panels = self.sim.structures.host["panels"]
+        lo, hi = panels["offsets"][k], panels["offsets"][k + 1]
+        return [label for _, label in panels["names"][lo:hi]], slice(lo, hi)
+
+    def _panel_loads(self, steps: int) -> None:
+        """One panels.csv row per structure with panels: their pressures and forces over the last `steps` steps."""
+        sim = self.sim
+        if sim.structures.panel_count == 0:
+            return
+        f_sum, fn_sum, fn_peak = sim.take_panel_sums()
+        area = sim.structures.host["panels"]["area"]
+        for k, rows in enumerate(self.panel_rows):
+            labels, part = self._panels(k)
+            if labels:
+                rows.append(panel_row(sim.state.time, labels, area[part], f_sum[part], fn_sum[part], fn_peak[part],
+                                      steps))
+
+    def _load_files(self, stem: str = "loads") -> list[tuple[str, Path]]:
         names = self.sim.structure_names
         if len(names) == 1:
-            return [(names[0], self.out_dir / "loads.csv")]
-        return [(name, self.out_dir / f"loads-{name}.csv") for name in names]
+            return [(names[0], self.out_dir / f"{stem}.csv")]
+        return [(name, self.out_dir / f"{stem}-{name}.csv") for name in names]
 
     def write_loads(self) -> None:
         fields = ["time", *LOAD_COMPONENTS, "fx_step_peak", "fy_step_peak", "fz_step_peak", "x", "y", "z", "heading_deg"]
@@ -140,6 +162,10 @@ class Recorder:
             extra = ((MOTION_FIELDS if self.sim.structures.host["dynamic"][k] else [])
                      + (YAW_FIELDS if self.sim.structures.host["yawing"][k] else []))
             write_text_atomic(path, _csv_text(fields + extra, rows))
+        for k, ((_, path), rows) in enumerate(zip(self._load_files("panels"), self.panel_rows)):
+            labels, _ = self._panels(k)
+            if labels:
+                write_text_atomic(path, _csv_text(["time", *panel_columns(labels)], rows))
 
     def load_summary(self) -> dict:
         """Per structure: mean (from first contact on), settled mean (over the second half of that time: a bow
@@ -165,6 +191,10 @@ class Recorder:
             if len(touching):
                 friction = float(self.sim.structures.host["facts"][k]["friction"])
                 stats["breaking"] = breaking_summary(t, data[:, 0], data[:, 1], data[:, 2], friction, start)
+            labels, part = self._panels(k)
+            if labels:
+                stats["panels"] = panel_summary(self.panel_rows[k], labels,
+                                                self.sim.structures.host["panels"]["facts"][part], start)
             dynamics = self.sim.case.structure[k].dynamics
             if dynamics is not None:
                 heading = np.radians([r["heading_deg"] for r in rows])  # the frame at each row's time

@@ -404,6 +404,17 @@ class Simulation:
             a.zero_()
         return sums.astype(np.float64), peak
 
+    def take_panel_sums(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(sum over steps of each panel's force (P, 3) [N], of its normal force (P,) [N], the largest normal force
+        of a step (P,) [N]) since the last call, the panels of all structures in order."""
+        count = self.structures.panel_count
+        st = self.state
+        out = (st.panel_f_sum.numpy()[:count].astype(np.float64), st.panel_fn_sum.numpy()[:count].astype(np.float64),
+               st.panel_fn_peak.numpy()[:count].astype(np.float64))
+        for a in (st.panel_f_sum, st.panel_fn_sum, st.panel_fn_peak):
+            a.zero_()
+        return out
+
     @property
     def active(self) -> np.ndarray:
         """1 for ice, 0 for particles crushed away, (n,)."""

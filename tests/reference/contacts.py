@@ -151,7 +151,8 @@ def filtered_speed(before, now, blend):
 
 def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, zeta, hertz=False, h_ref=None,
                       rate=None, crush_factor=1.0):
-    """Force on one particle from one structure, and the new (slip, crushed); None force when apart.
+    """Force on one particle from one structure, the new (slip, crushed), the contact point and the normal force
+    f_n; None force when apart.
     A particle crushed deeper than area / (2 r_p) (the face has done p_c h area of work on it) is removed.
     h: the particle's thickness; h_ref: the thickness the struct's stiffnesses hold at (default h).
     rate: contact.crushing_rate as {speed, factor, blend, filtered}: the cap is p_c h 2 r_p times the table's
@@ -204,9 +205,9 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     if g >= 0:
         if rate is not None:
             rate["filtered"] = -1.0
-        return None, np.zeros(3), crushed, None
+        return None, np.zeros(3), crushed, None, 0.0
     if -g > half_h and crushed == 0 and not np.any(slip):  # came round an edge: no contact
-        return None, slip, crushed, None
+        return None, slip, crushed, None, 0.0
     p_c = struct["p_c"]
     c_r, width = struct.get("iso", (0.0, 0.0))
     if c_r > 0 and h_ref is not None and h != h_ref:  # 'iso': ISO's p_G of the particle's own thickness
@@ -220,9 +221,9 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     force, k_tan, crushed = normal_force(-g, crushed, k_scale * struct["k_lin"], k_scale * struct["k_hertz"], hertz,
                                          cap)
     if crushed > area / (2 * r_p):  # crushed through: removed from the ice
-        return "removed", np.zeros(3), crushed, None
+        return "removed", np.zeros(3), crushed, None, 0.0
     if force <= 0:
-        return None, np.zeros(3), crushed, None
+        return None, np.zeros(3), crushed, None, 0.0
     c_n = 2 * zeta * np.sqrt(mass * k_tan)
     f_n = force - c_n * (rel_v @ n)
     if cap > 0:
@@ -233,7 +234,25 @@ def structure_contact(x, v, a, mass, area, r_p, h, struct, slip, crushed, dt, ze
     ft = k_t * np.linalg.norm(s)
     if ft > struct["mu"] * f_n:
         s = s * (struct["mu"] * f_n / ft)
-    return f_n * n - k_t * s, s, crushed, c
+    return f_n * n - k_t * s, s, crushed, c, f_n
+
+
+def panel_loads(contacts, centre, heading_rad, boxes):
+    """Force on each panel (P, 3) [N] and the sum of its normal forces (P,) [N] from `contacts` [(force on the
+    particle, normal force, contact point)]: a contact loads every box (lo, hi) that holds its contact point in
+    the structure's frame (x along the heading `heading_rad` (the turned one), y to its left, z up, about
+    `centre`)."""
+    e1 = np.array([np.cos(heading_rad), np.sin(heading_rad), 0.0])
+    e2 = np.array([-e1[1], e1[0], 0.0])
+    force, normal = np.zeros((len(boxes), 3)), np.zeros(len(boxes))
+    for f, f_n, c in contacts:
+        d = c - centre
+        xl = np.array([d @ e1, d @ e2, d[2]])
+        for q, (lo, hi) in enumerate(boxes):
+            if np.all(xl >= lo) and np.all(xl <= hi):
+                force[q] -= f
+                normal[q] += f_n
+    return force, normal
 
 
 def disk_pair_gap(dx, a_i, a_j, core_i, core_j, h):

@@ -380,6 +380,47 @@ def structure_shape(structures: StructureModel) -> StructureShape:
 
 
 @wp.struct
+class Panels:
+    """The structures' panels (sim/panels.py) for the contact kernel: their boxes and this step's loads."""
+
+    offsets: wp.array(dtype=wp.int32)  # CSR by structure (StructureModel.panel_offsets)
+    lo: wp.array(dtype=wp.vec3)
+    hi: wp.array(dtype=wp.vec3)
+    heading: wp.array(dtype=wp.vec3)  # each structure's initial heading: the frame's x axis before it turns
+    force: wp.array(dtype=wp.vec3)  # State.panel_f: the ice's force on each panel this step [N]
+    normal: wp.array(dtype=float)  # State.panel_fn: the sum of its contacts' normal forces this step [N]
+
+
+def panels_of(structures: StructureModel, state: State) -> Panels:
+    """The panels of `structures` and their step loads in `state` as one kernel argument."""
+    panels = Panels()
+    panels.offsets, panels.lo, panels.hi = structures.panel_offsets, structures.panel_lo, structures.panel_hi
+    panels.heading = structures.heading
+    panels.force, panels.normal = state.panel_f, state.panel_fn
+    return panels
+
+
+@wp.func
+def add_to_panels(k: int, c: wp.vec3, centre: wp.vec3, turn: wp.vec4, f: wp.vec3, f_n: float, panels: Panels):
+    """A contact's load (force f on the particle, normal force f_n, contact point c) to every panel of structure
+    k whose box, in the structure's frame (x its heading, y to the left, z up, about `centre`), holds c."""
+    first = panels.offsets[k]
+    last = panels.offsets[k + 1]
+    if last == first:
+        return
+    e1 = frame_along(panels.heading[k], turn)
+    d = c - centre
+    xl = wp.vec3(e1[0] * d[0] + e1[1] * d[1], e1[0] * d[1] - e1[1] * d[0], d[2])
+    for q in range(first, last):
+        lo = panels.lo[q]
+        hi = panels.hi[q]
+        if (xl[0] >= lo[0] and xl[0] <= hi[0] and xl[1] >= lo[1] and xl[1] <= hi[1] and xl[2] >= lo[2]
+                and xl[2] <= hi[2]):
+            wp.atomic_sub(panels.force, q, f)
+            wp.atomic_add(panels.normal, q, f_n)
+
+
+@wp.struct
 class CrushingRate:
     """contact.crushing_rate for the contact kernel: the factor table and each contact's filtered speed."""
 
@@ -525,6 +566,7 @@ def structure_kernels(surfaces: bool):
         crush_iso: wp.array(dtype=wp.vec2),
         crush_factor: wp.array(dtype=float),
         rate: CrushingRate,
+        panels: Panels,
         law: int,
         damping_ratio: float,
         dt: float,
@@ -613,6 +655,7 @@ def structure_kernels(surfaces: bool):
             wp.atomic_add(particle_f, i, f)
             wp.atomic_sub(structure_f, k, f)
             wp.atomic_sub(structure_m, k, wp.cross(c - (centre + moment_offset[k]), f))
+            add_to_panels(k, c, centre, turn, f, f_n, panels)
 
 
     @wp.kernel(name="structure_gap_kernel" + suffix)
@@ -693,6 +736,21 @@ def accumulate_load(
                        wp.max(f_max[k][2], wp.abs(f[2])))
 
 
+@wp.func
+def accumulate_panel_load(
+    q: int,
+    panel_f: wp.array(dtype=wp.vec3),
+    panel_fn: wp.array(dtype=float),
+    f_sum: wp.array(dtype=wp.vec3),
+    fn_sum: wp.array(dtype=float),
+    fn_max: wp.array(dtype=float),
+):
+    """Add panel q's load of this step to the recorder's sums and peak (the step's opening clears it)."""
+    f_sum[q] = f_sum[q] + panel_f[q]
+    fn_sum[q] = fn_sum[q] + panel_fn[q]
+    fn_max[q] = wp.max(fn_max[q], panel_fn[q])
+
+
 def update_structures(structures: StructureModel, state: State) -> None:
     """Move the structures to the clock's time and zero their per-step loads, as a launch of its own (the
     step does this in its first launch instead: solvers.opening)."""
@@ -704,6 +762,8 @@ def update_structures(structures: StructureModel, state: State) -> None:
                       state.structure_qdot, state.structure_yaw, state.clock],
               outputs=[state.structure_x, state.structure_v, state.structure_turn, state.structure_f,
                        state.structure_m])
+    state.panel_f.zero_()
+    state.panel_fn.zero_()
 
 
 def eval_structure_forces(model: Model, structures: StructureModel, state: State, dt: float, law: int,
@@ -716,7 +776,7 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
         inputs=[model.particle_X_device, model.particle_mass, model.particle_area, model.particle_contact_radius,
                 model.neighbor_offsets, model.neighbor_bond, model.particle_thickness, model.thickness, s.count,
                 structure_shape(s), s.moment_offset, s.contact_k, s.hertz_k, s.friction, s.crush_pressure, s.crush_iso,
-                model.particle_crush_factor, crushing_rate(s, state, dt), law,
+                model.particle_crush_factor, crushing_rate(s, state, dt), panels_of(s, state), law,
                 damping_ratio, dt, state.clock,
                 state.particle_u, state.particle_v, state.particle_normal, state.structure_x, state.structure_v,
                 state.structure_turn, state.particle_active, state.structure_contact_slip, state.structure_contact_crush,
@@ -725,4 +785,4 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     )
 
 
-__all__ = ["update_structures", "eval_structure_forces", "structure_gaps", "accumulate_load", "place_structure", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]
+__all__ = ["update_structures", "eval_structure_forces", "structure_gaps", "accumulate_load", "accumulate_panel_load", "place_structure", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]

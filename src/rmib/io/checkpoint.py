@@ -217,11 +217,13 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     # and a structure's displacement and yaw, 0 for every structure before structures could move or turn; and
     # the contacts' indentation speeds, used only by the rate-dependent crushing that came after them; and the
     # normals' orientation sign and rest planes, used only by sheets of varying thickness, which came after it.
-    # And the contacts' touches and the crack planes opened, which every step clears before it writes them.
+    # And the contacts' touches and the crack planes opened, which every step clears before it writes them; and
+    # the panels' loads, which came after every field above (a run without panels has them all zero).
     missing = [k for k in names if k not in ckpt.state and k not in ckpt.scalars
                and k not in ("clock", "structure_turn", "structure_q", "structure_qdot", "structure_yaw",
                              "structure_contact_rate", "particle_normal_sign", "particle_rest_normal",
-                             "particle_stencil_count", "particle_touch", "particle_crack")]
+                             "particle_stencil_count", "particle_touch", "particle_crack")
+               and not k.startswith("panel_")]
     if missing:
         raise CheckpointError(f"checkpoint '{ckpt.path}' lacks State field(s) {', '.join(sorted(missing))} "
                               f"(written by an older rmib)")

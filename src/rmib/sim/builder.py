@@ -597,6 +597,8 @@ def structure_state(model: Model) -> dict:
     count = model.structures.count if model.structures is not None else 0
     rows, dev = max(count, 1), model.device
     z3 = lambda k: wp.zeros(k, dtype=wp.vec3, device=dev)  # noqa: E731
+    z1 = lambda k: wp.zeros(k, dtype=float, device=dev)  # noqa: E731
+    panels = max(model.structures.panel_count if model.structures is not None else 0, 1)
     return {"structure_x": z3(rows), "structure_v": z3(rows), "structure_f": z3(rows), "structure_m": z3(rows),
             "structure_turn": wp.zeros(rows, dtype=wp.vec4, device=dev),
             "structure_q": z3(rows),
@@ -605,6 +607,8 @@ def structure_state(model: Model) -> dict:
             "structure_yaw": wp.array(np.asarray(model.structures.host["initial_yaw"], np.float64).reshape(-1, 2)
                                       if count else np.zeros((1, 2)), dtype=wp.vec2d, device=dev),
             "structure_f_sum": z3(rows), "structure_m_sum": z3(rows), "structure_f_peak": z3(rows),
+            "panel_f": z3(panels), "panel_fn": z1(panels), "panel_f_sum": z3(panels), "panel_fn_sum": z1(panels),
+            "panel_fn_peak": z1(panels),
             "structure_contact_slip": z3(model.particle_count * count),
             "structure_contact_crush": wp.zeros(model.particle_count * count, dtype=float, device=dev),
             "structure_contact_rate": wp.full(model.particle_count * count, -1.0, dtype=float, device=dev)}

@@ -247,6 +247,16 @@ class State:
     "Sum of structure_m over the same steps [N m], shape (s,) vec3."
     structure_f_peak: wp.array | None = None
     "Largest |component| of the per-step load since the last read [N], shape (s,) vec3."
+    panel_f: wp.array | None = None
+    "Ice load on each panel of the structures this step [N], shape (P,) vec3 (the step's tail clears it)."
+    panel_fn: wp.array | None = None
+    "Sum of the normal forces of each panel's contacts this step [N], shape (P,)."
+    panel_f_sum: wp.array | None = None
+    "Sum of panel_f over the steps since the recorder last read it [N], shape (P,) vec3."
+    panel_fn_sum: wp.array | None = None
+    "Sum of panel_fn over the same steps [N], shape (P,)."
+    panel_fn_peak: wp.array | None = None
+    "Largest panel_fn of a step since the last read [N], shape (P,)."
     structure_contact_slip: wp.array | None = None
     "Tangential spring of each (particle, structure) contact [m], shape (n*s,) vec3."
     structure_contact_crush: wp.array | None = None

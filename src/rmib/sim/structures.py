@@ -19,6 +19,7 @@ import numpy as np
 import warp as wp
 
 from ..config import Case, Structure
+from .panels import build_panels
 from .surfaces import load_surface, place_surface, prepare_surface, waterline_width as surface_waterline_width, wedge_bow
 
 SPHERE = 0
@@ -94,10 +95,21 @@ class StructureModel:
     "Factors on the crushing pressure at those speeds [-], shape (r,)."
     rate_filter_time: float = 0.0
     "Time constant of the contacts' indentation-speed filter [s] (0: no rate law)."
+    panel_offsets: wp.array | None = None
+    "CSR offsets of each structure's panels (sim/panels.py), shape (s+1,) int32."
+    panel_lo: wp.array | None = None
+    "Lower corner of each panel's box in its structure's frame [m], shape (P,) vec3 (one row without panels)."
+    panel_hi: wp.array | None = None
+    "Upper corner of that box [m], shape (P,) vec3."
     surfaces: list = field(default_factory=list)
     "The wp.Mesh objects (kept alive: the kernel holds only their ids)."
     # Host facts
     host: dict = field(default_factory=dict)
+
+    @property
+    def panel_count(self) -> int:
+        "Panels of all the structures together."
+        return len(self.host["panels"]["area"]) if "panels" in self.host else 0
 
     @property
     def has_surfaces(self) -> bool:
@@ -301,6 +313,7 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
     if not times:
         times, positions, turns, offsets = [0.0], [np.zeros(3)], [0.0], [0, 1]
 
+    panels = build_panels(case, placed, names)
     rate = case.contact.crushing_rate
     f32 = lambda a: wp.array(np.asarray(a, np.float32), dtype=float, device=device)  # noqa: E731
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=device)  # noqa: E731
@@ -318,8 +331,11 @@ def build_structures(case: Case, device: str, surfaces: dict | None = None) -> S
         dynamics_thrust=wp.array(thrust.astype(np.float32), dtype=wp.vec2, device=device),
         dynamics_yaw=v3(yaw),
         rate_speed=f32(rate.speed if rate else [0.0]), rate_factor=f32(rate.factor if rate else [1.0]),
-        rate_filter_time=rate.filter_time if rate else 0.0, surfaces=meshes,
-        host={"facts": facts, "surfaces": placed, "times": np.asarray(times), "positions": np.asarray(positions),
+        rate_filter_time=rate.filter_time if rate else 0.0,
+        panel_offsets=i32(panels["offsets"] if count else [0, 0]),
+        panel_lo=v3(panels["lo"] if len(panels["lo"]) else np.zeros((1, 3))),
+        panel_hi=v3(panels["hi"] if len(panels["hi"]) else np.zeros((1, 3))), surfaces=meshes,
+        host={"facts": facts, "panels": panels, "surfaces": placed, "times": np.asarray(times), "positions": np.asarray(positions),
               "offsets": np.asarray(offsets), "turns": np.asarray(turns), "extrapolate": extrapolate, "ramp": ramp,
               "contact_k": k_lin, "headings": headings,
               "dynamic": [s.dynamics is not None and s.dynamics.translates for s in structures],

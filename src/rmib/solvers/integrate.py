@@ -9,7 +9,7 @@ import math
 import warp as wp
 
 from ..forces.environment import CALM, WAVES, Environment, environment_params, has_waves, ramp
-from ..forces.structures import accumulate_load, move_structure
+from ..forces.structures import accumulate_load, accumulate_panel_load, move_structure
 from ..sim.model import Model, State
 from .clock import advance, clock_time
 
@@ -120,10 +120,16 @@ def end_step_kernel(
     yaw: wp.array(dtype=wp.vec3),
     moment_offset: wp.array(dtype=wp.vec3),
     dt: wp.float64,
+    panel_count: int,
+    panel_f: wp.array(dtype=wp.vec3),
+    panel_fn: wp.array(dtype=float),
     # Out:
     f_sum: wp.array(dtype=wp.vec3),
     m_sum: wp.array(dtype=wp.vec3),
     f_max: wp.array(dtype=wp.vec3),
+    panel_f_sum: wp.array(dtype=wp.vec3),
+    panel_fn_sum: wp.array(dtype=float),
+    panel_fn_max: wp.array(dtype=float),
     structure_q: wp.array(dtype=wp.vec3),
     structure_qdot: wp.array(dtype=wp.vec3),
     structure_yaw: wp.array(dtype=wp.vec2d),
@@ -136,6 +142,8 @@ def end_step_kernel(
         accumulate_load(k, structure_f, structure_m, f_sum, m_sum, f_max)
         move_structure(k, dt, structure_f, structure_v, structure_turn, heading, inv_mass, stiffness,
                        damping, thrust, yaw, structure_m, moment_offset, structure_q, structure_qdot, structure_yaw)
+    for q in range(panel_count):
+        accumulate_panel_load(q, panel_f, panel_fn, panel_f_sum, panel_fn_sum, panel_fn_max)
     advance(clock, dt)
 
 
@@ -151,8 +159,9 @@ def end_step(model: Model, state: State, dt: float) -> None:
         dyn = [state.structure_f] * 4 + [wp.zeros(1, dtype=wp.vec2, device=state.clock.device)] + [state.structure_f] * 2
     wp.launch(end_step_kernel, dim=1, device=state.clock.device,
               inputs=[count, state.structure_f, state.structure_m, state.structure_v, state.structure_turn, *dyn,
-                      float(dt)],
-              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.structure_q,
+                      float(dt), st.panel_count if st is not None else 0, state.panel_f, state.panel_fn],
+              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.panel_f_sum,
+                       state.panel_fn_sum, state.panel_fn_peak, state.structure_q,
                        state.structure_qdot, state.structure_yaw, state.clock])
 
 

@@ -1,5 +1,5 @@
 """The step's opening, done by the threads of its first launch (the normals pass) instead of launches of
-their own: particle_f = 0 (and the contacts' touches, read by the form drag, and the crack planes opened), and every structure moved to the clock's time with its per-step load zeroed.
+their own: particle_f = 0 (and the contacts' touches, read by the form drag, and the crack planes opened), and every structure moved to the clock's time with its per-step load (and its panels') zeroed.
 
 The normals pass reads neither the forces nor the structures, and every later launch of the step that
 adds to them comes after it, so this is the order that the memset and the motion kernel gave. It saves
@@ -41,6 +41,9 @@ class StepOpening:
     structure_turn: wp.array(dtype=wp.vec4)
     structure_f: wp.array(dtype=wp.vec3)
     structure_m: wp.array(dtype=wp.vec3)
+    panel_count: int
+    panel_f: wp.array(dtype=wp.vec3)
+    panel_fn: wp.array(dtype=float)
 
 
 @wp.func
@@ -53,6 +56,11 @@ def open_step(i: int, s: StepOpening):
         s.particle_touch[i] = wp.vec3(0.0)
     if s.particle_crack.shape[0] > 0:
         s.particle_crack[i] = 0
+    q = i  # the panels' step loads, a thread's share each
+    while q < s.panel_count:
+        s.panel_f[q] = wp.vec3(0.0)
+        s.panel_fn[q] = 0.0
+        q += s.particle_f.shape[0]
     if i == 0:
         for k in range(s.structure_count):
             place_structure(k, s.clock, s.path_offsets, s.path_time, s.path_position, s.path_turn,
@@ -75,6 +83,7 @@ def step_opening(model: Model, state: State) -> StepOpening:
         s.structure_yaw = state.structure_yaw
         s.structure_x, s.structure_v, s.structure_turn = state.structure_x, state.structure_v, state.structure_turn
         s.structure_f, s.structure_m = state.structure_f, state.structure_m
+        s.panel_count, s.panel_f, s.panel_fn = st.panel_count, state.panel_f, state.panel_fn
     return s
 
 
@@ -83,6 +92,7 @@ def no_opening() -> StepOpening:
     s = StepOpening()
     s.enabled = 0
     s.structure_count = 0
+    s.panel_count = 0
     return s
 
 
