@@ -14,6 +14,7 @@ import pytest
 
 from rmib.analysis.panels import pressure_area
 from rmib.config import CaseError, Structure, load_case
+from rmib.io.plots import NoData, plot_panels
 from rmib.runner import run_case
 from rmib.sim.panels import area_in_box, surface_in_frame
 from rmib.simulation import Simulation
@@ -132,6 +133,9 @@ def test_panels_csv_summary_and_restart(tmp_path):
     assert (tmp_path / "b" / "panels.csv").read_text() == (tmp_path / "a" / "panels.csv").read_text()
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert summary["structures"]["cylinder"]["panels"] == json.loads(json.dumps(panels))
+    assert plot_panels(tmp_path / "b", tmp_path / "panels.png").stat().st_size > 10_000
+    with pytest.raises(NoData, match="no panels"):
+        plot_panels(tmp_path / "a", tmp_path / "none.png", summary={"structures": {"cylinder": {"fx_mean": 0.0}}})
 
 
 def test_pressure_area_fit():

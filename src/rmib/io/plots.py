@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import RunDir
+from .results import RunDir, read_csv_columns
 
 __all__ = ["NoData", "PLOTS", "plot_crack_map", "plot_dynamic", "plot_energy", "plot_loads", "plot_pieces"]
 
@@ -338,5 +338,51 @@ def plot_energy(run_dir, out_png) -> Path:
     return _save(fig, out_png)
 
 
+# ---------------------------------------------------------------------------------- panels
+
+
+def plot_panels(run_dir, out_png, summary: dict | None = None) -> Path:
+    """Per structure with panels: their mean-pressure histories (panels.csv / panels-<name>.csv), and their peak
+    pressures against their areas with the fit p = C A^e (rmib.analysis.panels.pressure_area). `summary`: the
+    run's summary.json (default: read from the run)."""
+    from ..analysis.panels import pressure_area
+
+    plt = _plt()
+    run = _run(run_dir)
+    with_panels = {name: s["panels"] for name, s in (summary or run.summary).get("structures", {}).items()
+                   if isinstance(s, dict) and s.get("panels")}
+    if not with_panels:
+        raise NoData(f"'{run.path}' has no panels (structure.panels) in its summary.json")
+    fig, axes = plt.subplots(len(with_panels), 2, figsize=(11, 3.8 * len(with_panels)), squeeze=False,
+                             constrained_layout=True)
+    for (a1, a2), (name, panels) in zip(axes, with_panels.items()):
+        single = run.path / "panels.csv"
+        path = single if single.is_file() else run.path / f"panels-{name}.csv"
+        if not path.is_file():
+            raise NoData(f"'{run.path}' has no {path.name} for structure '{name}'")
+        cols = read_csv_columns(path)
+        for label in panels:
+            a1.plot(cols["time"], cols[f"{label}_pressure"] / 1e6, lw=1.1, label=label)
+        a1.set_xlabel("time [s]")
+        a1.set_ylabel("mean pressure [MPa]")
+        a1.set_title(f"{name}: panel pressures")
+        a1.grid(alpha=0.3)
+        a1.legend(fontsize=7, ncol=2)
+        area = np.array([p["area"] for p in panels.values()])
+        for key, marker in (("pressure_step_peak", "o"), ("pressure_peak", "s")):
+            a2.loglog(area, [p[key] / 1e6 for p in panels.values()], marker, ls="none", label=key.replace("_", " "))
+        fit = pressure_area(panels)
+        if fit is not None:
+            a = np.geomspace(area.min(), area.max(), 20)
+            a2.loglog(a, fit["coefficient"] * a ** fit["exponent"] / 1e6, "k--", lw=1,
+                      label=f"p = {fit['coefficient'] / 1e6:.3g} A^{fit['exponent']:.2f} MPa")
+        a2.set_xlabel("panel area [m²]")
+        a2.set_ylabel("pressure [MPa]")
+        a2.set_title(f"{name}: pressure against area")
+        a2.grid(alpha=0.3, which="both")
+        a2.legend(fontsize=7)
+    return _save(fig, out_png)
+
+
 PLOTS = {"cracks": plot_crack_map, "loads": plot_loads, "dynamic": plot_dynamic, "energy": plot_energy,
-         "pieces": plot_pieces}
+         "pieces": plot_pieces, "panels": plot_panels}
