@@ -14,7 +14,9 @@ import pytest
 
 from rmib.analysis.panels import pressure_area
 from rmib.config import CaseError, Structure, load_case
+from rmib.forces.structures import PANEL_KERNELS, kernels_for
 from rmib.io.plots import NoData, plot_panels
+from rmib.report.build import build_report
 from rmib.runner import run_case
 from rmib.sim.panels import area_in_box, surface_in_frame
 from rmib.simulation import Simulation
@@ -90,6 +92,7 @@ def test_panels_share_the_crushing_load_and_read_the_crushing_pressure():
     particles entering and leaving a panel 2-3 particles wide). The panels that tile the face carry the
     structure's load, interval by interval, to float32 summation (1e-4)."""
     sim, t, fn, f, total = _crushing_cylinder([STRIPS])
+    assert kernels_for(sim.structures) is PANEL_KERNELS[False]  # the panels' loop compiled in (only) here
     centre, left, right, front = range(4)
     np.testing.assert_allclose(f[:, left] + f[:, right] + f[:, centre], f[:, front], rtol=0, atol=1e-4 * np.abs(total).max())
     np.testing.assert_allclose(f[:, front], total, rtol=0, atol=1e-4 * np.abs(total).max())
@@ -134,6 +137,8 @@ def test_panels_csv_summary_and_restart(tmp_path):
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert summary["structures"]["cylinder"]["panels"] == json.loads(json.dumps(panels))
     assert plot_panels(tmp_path / "b", tmp_path / "panels.png").stat().st_size > 10_000
+    page = build_report(tmp_path / "b").read_text()
+    assert "peak step pressure" in page and "panels.png" in page and "stem" in page
     with pytest.raises(NoData, match="no panels"):
         plot_panels(tmp_path / "a", tmp_path / "none.png", summary={"structures": {"cylinder": {"fx_mean": 0.0}}})
 

@@ -65,10 +65,10 @@ def test_piece_sizes_two_components():
 def test_report_all_sections(run_dir, tmp_path):
     index = build_report(run_dir, tmp_path / "rep", crack_times=[0.0, 0.05, 0.1])
     text = index.read_text()
-    for title in ("Run", "Case &amp; mesh", "Loads", "Crack map", "Broken pieces", "Dynamic bonds", "Energy",
-                  "Performance", "Files"):
+    for title in ("Run", "Case &amp; mesh", "Loads", "Panels", "Crack map", "Broken pieces", "Dynamic bonds",
+                  "Energy", "Performance", "Files"):
         assert f">{title}</h2>" in text, title
-    assert "no structures in this run" in text
+    assert "no structures in this run" in text and "no panels in this run" in text
     assert ("dynamic.png" in text) == (run_dir / "dynamic.csv").exists()  # contact candidates, when detected
     assert "could not be made" not in text
     imgs = [p.name for p in (tmp_path / "rep").glob("*.png")]

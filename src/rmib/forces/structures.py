@@ -472,12 +472,14 @@ def indentation_speed(slot: int, rel_v: wp.vec3, n: wp.vec3, rate: CrushingRate)
 
 
 @functools.cache
-def structure_kernels(surfaces: bool):
+def structure_kernels(surfaces: bool, panels: bool = False):
     """(structure_gap, structure_contact_kernel, structure_gap_kernel) for structures of the analytic kinds
-    only (surfaces=False) or with triangulated surfaces among them. A surface's BVH query nearly doubles the
-    contact kernel's registers (and adds a 128 B traversal stack) on sm_90, which costs every run its
-    occupancy; compiled out, the analytic variant keeps them low (benchmarks/RESULTS.md)."""
-    suffix = "_surfaces" if surfaces else ""
+    only (surfaces=False) or with triangulated surfaces among them, and with panels to add the contacts to
+    or without. A surface's BVH query nearly doubles the contact kernel's registers (and adds a 128 B
+    traversal stack) on sm_90, which costs every run its occupancy; compiled out, the analytic variant keeps
+    them low (benchmarks/RESULTS.md). The panels' loop costs the analytic variant 4 registers (80 -> 84, 3 -> 2
+    blocks per SM), so it too is compiled in only where a structure has panels."""
+    suffix = ("_surfaces" if surfaces else "") + ("_panels" if panels else "")
 
     @wp.func(name="structure_gap" + suffix)
     def structure_gap(
@@ -566,7 +568,7 @@ def structure_kernels(surfaces: bool):
         crush_iso: wp.array(dtype=wp.vec2),
         crush_factor: wp.array(dtype=float),
         rate: CrushingRate,
-        panels: Panels,
+        panel_loads: Panels,
         law: int,
         damping_ratio: float,
         dt: float,
@@ -655,7 +657,8 @@ def structure_kernels(surfaces: bool):
             wp.atomic_add(particle_f, i, f)
             wp.atomic_sub(structure_f, k, f)
             wp.atomic_sub(structure_m, k, wp.cross(c - (centre + moment_offset[k]), f))
-            add_to_panels(k, c, centre, turn, f, f_n, panels)
+            if wp.static(panels):
+                add_to_panels(k, c, centre, turn, f, f_n, panel_loads)
 
 
     @wp.kernel(name="structure_gap_kernel" + suffix)
@@ -689,14 +692,19 @@ def structure_kernels(surfaces: bool):
     return structure_gap, structure_contact_kernel, structure_gap_kernel
 
 
-# Both variants are made at import, so that the module's kernels (and its hash) are fixed before a first
+# Every variant is made at import, so that the module's kernels (and its hash) are fixed before a first
 # launch: a kernel added later would reload the module, under a CUDA graph's capture too.
 ANALYTIC_KERNELS = structure_kernels(False)
 SURFACE_KERNELS = structure_kernels(True)
+PANEL_KERNELS = {False: structure_kernels(False, True), True: structure_kernels(True, True)}
+"The variants with panels, by whether a surface is among the structures."
 
 
 def kernels_for(structures: StructureModel):
-    """The kernel variant for these structures: with the BVH query only where one is a surface."""
+    """The kernel variant for these structures: with the BVH query only where one is a surface, and the
+    panels' loop only where a structure has panels."""
+    if structures.panel_count:
+        return PANEL_KERNELS[structures.has_surfaces]
     return SURFACE_KERNELS if structures.has_surfaces else ANALYTIC_KERNELS
 
 

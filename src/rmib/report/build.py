@@ -195,7 +195,7 @@ def _loads_section(run: RunDir, figs: _Figures) -> str:
         body += f"<p><b>{html.escape(name)}</b></p>"
         facts = [(k, x) for k, x in v.items() if not any(k.startswith(c + "_") for c in comps)
                  and not isinstance(x, dict)]
-        facts += [(f"{k}.{q}", y) for k, x in v.items() if isinstance(x, dict) and k != "motion"
+        facts += [(f"{k}.{q}", y) for k, x in v.items() if isinstance(x, dict) and k not in ("motion", "panels")
                   for q, y in x.items()]  # the breaking summary, one line each
         stats = sorted({k.split("_", 1)[1] for k in v if any(k.startswith(c + "_") for c in comps)},
                        key=lambda q: ("mean", "peak", "std", "step_peak").index(q)
@@ -228,6 +228,25 @@ def _loads_section(run: RunDir, figs: _Figures) -> str:
                        ["applied load", "mean [N]", "peak [N]", "peak time [s]"])
     body += figs.img("loads.png", lambda p: plot_loads(run, p), "load histories")
     return body
+
+
+PANEL_KEYS = ("area", "pressure_mean", "pressure_peak", "pressure_step_peak", "force_peak", "loaded_fraction")
+
+
+def _panels_section(run: RunDir, figs: _Figures) -> str:
+    from ..io.plots import plot_panels
+
+    structures = {name: v["panels"] for name, v in (run.summary.get("structures") or {}).items()
+                  if isinstance(v, dict) and v.get("panels")}
+    if not structures:
+        return _note("no panels in this run (structure.panels)")
+    body = ""
+    for name, panels in structures.items():
+        body += f"<p><b>{html.escape(name)}</b></p>"
+        body += _table([[label, *(p.get(k) for k in PANEL_KEYS)] for label, p in panels.items()],
+                       ["panel", "area [m²]", "mean pressure [Pa]", "peak interval pressure [Pa]",
+                        "peak step pressure [Pa]", "peak force [N]", "loaded fraction"])
+    return body + figs.img("panels.png", lambda p: plot_panels(run, p), "panel pressures and pressure against area")
 
 
 def _crack_times(run: RunDir, n: int = 4) -> list[float]:
@@ -344,7 +363,8 @@ def _perf_section(run: RunDir) -> str:
 def _files_section(run: RunDir, rel_root: str) -> str:
     names = ["run.pvd", "particles.pvd", "particles.vtkhdf.series", "structures.pvd", "summary.json", "case.json",
              "provenance.json", "history.csv", "loads.csv", "dynamic.csv", "crack_map.png"]
-    names += sorted(p.name for p in run.path.glob("loads-*.csv"))
+    names += sorted(p.name for p in run.path.glob("loads-*.csv")) + ["panels.csv"]
+    names += sorted(p.name for p in run.path.glob("panels-*.csv"))
     found = [n for n in names if (run.path / n).exists()]
     ck = sorted((run.path / "checkpoints").glob("checkpoint_*.h5")) if (run.path / "checkpoints").is_dir() else []
     items = "".join(f"<li><a href='{html.escape(rel_root + n)}'>{html.escape(n)}</a></li>" for n in found)
@@ -370,6 +390,7 @@ def build_report(run_dir, out_dir=None, embed: bool = False, crack_times=None) -
         ("Run", lambda: _run_section(run)),
         ("Case & mesh", lambda: _case_section(run)),
         ("Loads", lambda: _loads_section(run, figs)),
+        ("Panels", lambda: _panels_section(run, figs)),
         ("Crack map", lambda: _cracks_section(run, figs, crack_times)),
         ("Broken pieces", lambda: _pieces_section(run, figs)),
         ("Dynamic bonds", lambda: _dynamic_section(run, figs)),
