@@ -369,13 +369,14 @@ def plot_panels(run_dir, out_png, summary: dict | None = None) -> Path:
         a1.grid(alpha=0.3)
         a1.legend(fontsize=7, ncol=2)
         area = np.array([p["area"] for p in panels.values()])
-        for key, marker in (("pressure_step_peak", "o"), ("pressure_peak", "s")):
-            a2.loglog(area, [p[key] / 1e6 for p in panels.values()], marker, ls="none", label=key.replace("_", " "))
+        for key, marker in (("pressure_peak", "s"), ("pressure_step_peak", "o")):  # open circles over the squares
+            a2.loglog(area, [p[key] / 1e6 for p in panels.values()], marker, ls="none", mfc="none", ms=7,
+                      label=key.replace("_", " "))
         fit = pressure_area(panels)
         if fit is not None:
             a = np.geomspace(area.min(), area.max(), 20)
             a2.loglog(a, fit["coefficient"] * a ** fit["exponent"] / 1e6, "k--", lw=1,
-                      label=f"p = {fit['coefficient'] / 1e6:.3g} A^{fit['exponent']:.2f} MPa")
+                      label=f"fit over all panels: p = {fit['coefficient'] / 1e6:.3g} A^{fit['exponent']:.2f} MPa")
         a2.set_xlabel("panel area [m²]")
         a2.set_ylabel("pressure [MPa]")
         a2.set_title(f"{name}: pressure against area")
