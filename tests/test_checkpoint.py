@@ -187,6 +187,23 @@ def test_checkpoint_from_before_the_crack_planes_restarts_without_them(tmp_path)
     assert old.state.particle_crack.shape == (0,)
 
 
+def test_checkpoint_from_before_the_panels_restarts(tmp_path):
+    """A checkpoint written before the panels (session 32) has no State.panel_* fields; its case has no panels,
+    whose sums are then zero (one placeholder row each): it restores with them zeroed."""
+    sim = Simulation(load_case(None, TINY_STRUCTURE | {"structure": {**TINY_STRUCTURE["structure"], "panels": []}}),
+                     device="cpu")
+    sim.step(50)
+    path = write_checkpoint(tmp_path / "c.h5", sim)
+    with h5py.File(path, "r+") as h:
+        for k in [k for k in h["state"] if k.startswith("panel_")]:
+            del h["state"][k]
+    old = restore_simulation(path)
+    assert old.structures.panel_count == 0 and old.state.panel_fn_sum.numpy().tolist() == [0.0]
+    sim.step(50)
+    old.step(50)
+    np.testing.assert_array_equal(old.state.particle_u.numpy(), sim.state.particle_u.numpy())
+
+
 def test_checkpoint_errors(tmp_path):
     with pytest.raises(CheckpointError, match="not found"):
         read_checkpoint(tmp_path / "nope.h5")

@@ -105,6 +105,17 @@ def test_panels_share_the_crushing_load_and_read_the_crushing_pressure():
     assert np.all(fn[:, left] <= fn[:, front]) and fn[-1, left] > 0 and fn[-1, right] > 0
 
 
+def test_panels_leave_the_physics_bit_for_bit():
+    """Panels only read the contacts: a run with them (the panels' kernel variant) steps exactly as one without."""
+    with_panels, _, fn, _, _ = _crushing_cylinder([STRIPS], duration=0.6, spacing=0.6)
+    without, *_ = _crushing_cylinder([], duration=0.6, spacing=0.6)
+    assert fn[-1, 3] > 0  # in contact
+    a, b = with_panels.state.numpy(), without.state.numpy()
+    for k in a:
+        if not k.startswith("panel_"):
+            assert np.array_equal(a[k], b[k]), k
+
+
 def test_panels_csv_summary_and_restart(tmp_path):
     """panels.csv and summary.json's panels from a run, continued exactly by a restart from a checkpoint."""
     case = load_case(None, {"mesh.width": 8, "mesh.height": 6, "mesh.origin": [0, 0], "mesh.refine": [],
