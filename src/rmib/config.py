@@ -585,7 +585,7 @@ class StructureDynamics(_Section):
 
 
 MAX_PANELS = 256
-"Panels in a case at most (their step loads go through the step's single-thread tail)."
+"Panels in a case at most (the contact kernel tests each contact against every box of its structure)."
 
 
 def panel_names(panels: list) -> list[str]:

@@ -744,19 +744,40 @@ def accumulate_load(
                        wp.max(f_max[k][2], wp.abs(f[2])))
 
 
+@wp.struct
+class PanelSums:
+    """The panels' step loads and the recorder's sums of them (State.panel_*), for the closing pass."""
+
+    count: int  # panels of all the structures (0: nothing read or written)
+    step_f: wp.array(dtype=wp.vec3)
+    step_fn: wp.array(dtype=float)
+    f_sum: wp.array(dtype=wp.vec3)
+    fn_sum: wp.array(dtype=float)
+    fn_peak: wp.array(dtype=float)
+
+
+def panel_sums(structures: StructureModel | None, state: State) -> PanelSums:
+    """The panels of `structures` (none: count 0) and their sums in `state` as one kernel argument."""
+    s = PanelSums()
+    s.count = structures.panel_count if structures is not None else 0
+    s.step_f, s.step_fn = state.panel_f, state.panel_fn
+    s.f_sum, s.fn_sum, s.fn_peak = state.panel_f_sum, state.panel_fn_sum, state.panel_fn_peak
+    return s
+
+
 @wp.func
-def accumulate_panel_load(
-    q: int,
-    panel_f: wp.array(dtype=wp.vec3),
-    panel_fn: wp.array(dtype=float),
-    f_sum: wp.array(dtype=wp.vec3),
-    fn_sum: wp.array(dtype=float),
-    fn_max: wp.array(dtype=float),
-):
-    """Add panel q's load of this step to the recorder's sums and peak (the step's opening clears it)."""
-    f_sum[q] = f_sum[q] + panel_f[q]
-    fn_sum[q] = fn_sum[q] + panel_fn[q]
-    fn_max[q] = wp.max(fn_max[q], panel_fn[q])
+def add_panel_sums(i: int, threads: int, s: PanelSums):
+    """Thread i's share (panels i, i + threads, ...) of adding the panels' step loads to the recorder's sums and
+    peaks, once every contact of the step is in (the step's opening clears them). Spread over the closing
+    pass's threads rather than looped in the single-thread tail: on a GPU a loop of dependent memory round
+    trips there would cost about a microsecond a panel, every step."""
+    q = i
+    while q < s.count:
+        s.f_sum[q] = s.f_sum[q] + s.step_f[q]
+        fn = s.step_fn[q]
+        s.fn_sum[q] = s.fn_sum[q] + fn
+        s.fn_peak[q] = wp.max(s.fn_peak[q], fn)
+        q += threads
 
 
 def update_structures(structures: StructureModel, state: State) -> None:
@@ -793,4 +814,4 @@ def eval_structure_forces(model: Model, structures: StructureModel, state: State
     )
 
 
-__all__ = ["update_structures", "eval_structure_forces", "structure_gaps", "accumulate_load", "accumulate_panel_load", "place_structure", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]
+__all__ = ["update_structures", "eval_structure_forces", "structure_gaps", "accumulate_load", "add_panel_sums", "panel_sums", "place_structure", "move_structure", "LAW_LINEAR", "LAW_HERTZ"]

@@ -9,7 +9,7 @@ import math
 import warp as wp
 
 from ..forces.environment import CALM, WAVES, Environment, environment_params, has_waves, ramp
-from ..forces.structures import accumulate_load, accumulate_panel_load, move_structure
+from ..forces.structures import PanelSums, accumulate_load, add_panel_sums, move_structure, panel_sums
 from ..sim.model import Model, State
 from .clock import advance, clock_time
 
@@ -73,12 +73,15 @@ def environment_integrate_variant(waves: bool):
         velocity_decay: float,
         particle_active: wp.array(dtype=wp.int32),
         particle_touch: wp.array(dtype=wp.vec3),
+        panels: PanelSums,
         # In/out: the interaction forces in, the total force out (as the separate kernels leave it).
         particle_f: wp.array(dtype=wp.vec3),
     ):
         """The environment force and the leapfrog in one pass over the particles (one launch, one read of
-        u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog."""
+        u, v, f instead of two): the same arithmetic as environment_kernel followed by a separate leapfrog.
+        Its threads also add the panels' step loads to their sums (the structures' contacts are all in)."""
         i = wp.tid()
+        add_panel_sums(i, particle_f.shape[0], panels)
         f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active,
                                               particle_touch)
         particle_f[i] = f
@@ -100,7 +103,8 @@ def integrate_with_environment(model: Model, state: State, dt: float) -> None:
         INTEGRATE_WAVES if has_waves(model) else INTEGRATE_CALM, dim=model.particle_count, device=model.device,
         inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
                 model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
-                math.exp(-model.viscous_damping * dt), state.particle_active, state.particle_touch],
+                math.exp(-model.viscous_damping * dt), state.particle_active, state.particle_touch,
+                panel_sums(model.structures, state)],
         outputs=[state.particle_f],
     )
 
@@ -120,16 +124,10 @@ def end_step_kernel(
     yaw: wp.array(dtype=wp.vec3),
     moment_offset: wp.array(dtype=wp.vec3),
     dt: wp.float64,
-    panel_count: int,
-    panel_f: wp.array(dtype=wp.vec3),
-    panel_fn: wp.array(dtype=float),
     # Out:
     f_sum: wp.array(dtype=wp.vec3),
     m_sum: wp.array(dtype=wp.vec3),
     f_max: wp.array(dtype=wp.vec3),
-    panel_f_sum: wp.array(dtype=wp.vec3),
-    panel_fn_sum: wp.array(dtype=float),
-    panel_fn_max: wp.array(dtype=float),
     structure_q: wp.array(dtype=wp.vec3),
     structure_qdot: wp.array(dtype=wp.vec3),
     structure_yaw: wp.array(dtype=wp.vec2d),
@@ -142,8 +140,6 @@ def end_step_kernel(
         accumulate_load(k, structure_f, structure_m, f_sum, m_sum, f_max)
         move_structure(k, dt, structure_f, structure_v, structure_turn, heading, inv_mass, stiffness,
                        damping, thrust, yaw, structure_m, moment_offset, structure_q, structure_qdot, structure_yaw)
-    for q in range(panel_count):
-        accumulate_panel_load(q, panel_f, panel_fn, panel_f_sum, panel_fn_sum, panel_fn_max)
     advance(clock, dt)
 
 
@@ -159,9 +155,8 @@ def end_step(model: Model, state: State, dt: float) -> None:
         dyn = [state.structure_f] * 4 + [wp.zeros(1, dtype=wp.vec2, device=state.clock.device)] + [state.structure_f] * 2
     wp.launch(end_step_kernel, dim=1, device=state.clock.device,
               inputs=[count, state.structure_f, state.structure_m, state.structure_v, state.structure_turn, *dyn,
-                      float(dt), st.panel_count if st is not None else 0, state.panel_f, state.panel_fn],
-              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.panel_f_sum,
-                       state.panel_fn_sum, state.panel_fn_peak, state.structure_q,
+                      float(dt)],
+              outputs=[state.structure_f_sum, state.structure_m_sum, state.structure_f_peak, state.structure_q,
                        state.structure_qdot, state.structure_yaw, state.clock])
 
 
