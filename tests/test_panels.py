@@ -105,6 +105,23 @@ def test_panels_share_the_crushing_load_and_read_the_crushing_pressure():
     assert np.all(fn[:, left] <= fn[:, front]) and fn[-1, left] > 0 and fn[-1, right] > 0
 
 
+def test_a_panel_grid_tiles_its_box():
+    """[structure.panel_grid]: counts[0] x counts[1] x counts[2] cells over its box, those off the surface left
+    out; the cells' surface areas sum to the box's, and their loads to the load of one panel over the box."""
+    grid = "structure.panel_grid={name='g',lo=[-6,-3,-1],hi=[3,3,1],counts=[3,2,2]}"
+    whole = "structure.panels=[{name='box',lo=[-6,-3,-1],hi=[3,3,1]}]"
+    sim, t, fn, f, total = _crushing_cylinder([grid, whole], duration=1.2, spacing=0.6)
+    panels = sim.structures.host["panels"]
+    names = [label for _, label in panels["names"]]
+    # The cylinder (R = 2 m about the origin) passes through the cells of x from -3 to 3 only: x < -3 is off it.
+    assert names == ["box"] + [f"g_{i}_{j}_{k}" for i in (1, 2) for j in (0, 1) for k in (0, 1)]
+    area = panels["area"]
+    assert area[1:].sum() == pytest.approx(area[0], rel=1e-9)
+    np.testing.assert_allclose(f[:, 1:].sum(axis=1), f[:, 0], rtol=0, atol=1e-4 * np.abs(total).max())
+    np.testing.assert_allclose(fn[:, 1:].sum(axis=1), fn[:, 0], rtol=0, atol=1e-4 * fn[:, 0].max())
+    assert fn[-1, 0] > 0 and np.count_nonzero(fn[-1, 1:]) >= 2
+
+
 def test_panels_leave_the_physics_bit_for_bit():
     """Panels only read the contacts: a run with them (the panels' kernel variant) steps exactly as one without."""
     with_panels, _, fn, _, _ = _crushing_cylinder([STRIPS], duration=0.6, spacing=0.6)
@@ -125,10 +142,12 @@ def test_panels_csv_summary_and_restart(tmp_path):
                             "structure": {"kind": "cylinder", "radius": 2.0, "center": [4.0, -2.7],
                                           "heading_deg": 90.0, "velocity": 0.5,
                                           "panels": [{"name": "stem", "lo": [0, -0.5, -1], "hi": [3, 0.5, 1]},
-                                                     {"lo": [0, -3, -1], "hi": [3, 3, 1], "area": 2.0}]}})
+                                                     {"lo": [0, -3, -1], "hi": [3, 3, 1], "area": 2.0}],
+                                          "panel_grid": {"lo": [0, -3, -1], "hi": [3, 3, 1], "counts": [1, 3, 2]}}})
     straight = run_case(case, tmp_path / "a", progress=False, crack_map=False)
     panels = straight["structures"]["cylinder"]["panels"]
-    assert set(panels) == {"stem", "panel1"} and panels["panel1"]["area"] == 2.0
+    assert set(panels) == {"stem", "panel1", *(f"grid_0_{j}_{k}" for j in range(3) for k in range(2))}
+    assert panels["panel1"]["area"] == 2.0
     assert 0 < panels["stem"]["surface_area"] < panels["panel1"]["surface_area"]
     # (the step peak is a float32 maximum, the interval means float64 sums)
     assert panels["panel1"]["pressure_step_peak"] >= (1 - 1e-6) * panels["panel1"]["pressure_peak"] > 0
@@ -147,7 +166,7 @@ def test_panels_csv_summary_and_restart(tmp_path):
     assert (tmp_path / "b" / "panels.csv").read_text() == (tmp_path / "a" / "panels.csv").read_text()
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert summary["structures"]["cylinder"]["panels"] == json.loads(json.dumps(panels))
-    assert plot_panels(tmp_path / "b", tmp_path / "panels.png").stat().st_size > 10_000
+    assert plot_panels(tmp_path / "b", tmp_path / "panels.png").stat().st_size > 10_000  # with the grid's map
     page = build_report(tmp_path / "b").read_text()
     assert "peak step pressure" in page and "panels.png" in page and "stem" in page
     with pytest.raises(NoData, match="no panels"):
@@ -163,7 +182,7 @@ def test_pressure_area_fit():
 
 @pytest.mark.parametrize("panels,words", [
     ("[{lo=[0,0,0],hi=[1,0,1]}]", ["structure.panels", "y from 0.0 to 0.0", "hi > lo"]),
-    ("[{name='a b',lo=[0,0,0],hi=[1,1,1]}]", ["structure.panels.name = 'a b'", "letters, digits"]),
+    ("[{name='a b',lo=[0,0,0],hi=[1,1,1]}]", ["structure.0.panels.0.name", "'a b'", "letters, digits"]),
     ("[{name='a',lo=[0,0,0],hi=[1,1,1]},{name='a',lo=[0,0,0],hi=[1,1,1]}]", ["used twice", "['a']"]),
     ("[{lo=[0,0,0],hi=[1,1,1],area=0}]", ["area", "greater than 0"]),
 ])
@@ -174,9 +193,22 @@ def test_bad_panels_are_named(panels, words):
         assert w in str(err.value), (w, str(err.value))
 
 
+def test_bad_panel_grids_are_named():
+    for grid, words in (("{lo=[0,0,0],hi=[1,1,1],counts=[1,300,1]}", "300 cells and 1 panels; allowed: at most 256"),
+                        ("{lo=[0,0,0],hi=[1,0,1],counts=[1,2,1]}", "structure.panel_grid: lo = "),
+                        ("{lo=[0,0,0],hi=[1,1,1],counts=[1,0,1]}", "panel_grid.counts.1 = 0"),
+                        ("{name='g',lo=[0,0,0],hi=[1,1,1],counts=[1,2,1]}", None)):
+        overrides = [f"structure.panel_grid={grid}", "structure.panels=[{name='g_0_1_0',lo=[0,0,0],hi=[1,1,1]}]"]
+        if words is None:  # a panel named as one of the grid's cells
+            words = "['g_0_1_0'] used twice"
+        with pytest.raises(CaseError) as err:
+            load_case("sphere_bow", overrides)
+        assert words in str(err.value), (words, str(err.value))
+
+
 def test_too_many_panels_and_a_box_off_the_surface_are_refused():
     boxes = ",".join(f"{{lo=[0,{k},0],hi=[1,{k + 1},1]}}" for k in range(257))
-    with pytest.raises(CaseError, match="257 panels in the case; allowed: at most 256"):
+    with pytest.raises(CaseError, match="structure.panels: 257 panels; allowed: at most 256"):
         load_case("sphere_bow", [f"structure.panels=[{boxes}]"])
     case = load_case("sphere_bow", ["mesh.width=20", "mesh.height=20", "mesh.refine=[]",
                                     "structure.panels=[{name='far',lo=[100,0,0],hi=[101,1,1]}]"])

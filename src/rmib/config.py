@@ -593,34 +593,61 @@ def panel_names(panels: list) -> list[str]:
     return [p.name or f"panel{i}" for i, p in enumerate(panels)]
 
 
-class Panel(_Section):
-    """A part of a structure's surface whose load is recorded on its own (a hull panel, a strip of a pier's
-    face): the contacts whose contact points fall in the box, in the structure's frame."""
+class _Box(_Section):
+    """A box in a structure's frame with a name that labels CSV columns (a panel, a grid of them)."""
 
     name: str | None = None
-    "Label in panels.csv and the summary (default: panel0, panel1, ... in order)."
     lo: Vec3
     "Lower corner of the box [m] in the structure's frame: x along its heading (forward), y across it (to its left), z up, about its reference point, moving and turning with it."
     hi: Vec3
     "Upper corner of the box [m], above lo in each axis. Let the box reach a little behind and in front of the surface: a contact counts where its contact point lies, on the ice's rim inside the face by the overlap."
-    area: Positive | None = None
-    "Area the pressure is taken over [m^2] (default: the area of the structure's surface inside the box, computed at the start; give the nominal contact area, width x ice thickness, for a pressure-area curve)."
 
     @field_validator("name")
     @classmethod
     def _plain_name(cls, value: str | None) -> str | None:
         if value is not None and not re.fullmatch(r"[A-Za-z0-9_.\-]+", value):
-            raise ValueError(f"structure.panels.name = '{value}': allowed letters, digits and _ . - (it names CSV columns)")
+            raise ValueError(f"name = '{value}': allowed letters, digits and _ . - (it names CSV columns)")
         return value
 
     @model_validator(mode="after")
-    def _box(self) -> "Panel":
+    def _box(self) -> "_Box":
         for axis, a, b in zip("xyz", self.lo, self.hi):
             if not (math.isfinite(a) and math.isfinite(b) and b > a):
-                raise ValueError(f"structure.panels{'.' + self.name if self.name else ''}: lo = {list(self.lo)}, "
+                key = "structure.panel_grid" if isinstance(self, PanelGrid) else (
+                    f"structure.panels{'.' + self.name if self.name else ''}")
+                raise ValueError(f"{key}: lo = {list(self.lo)}, "
                                  f"hi = {list(self.hi)}: {axis} from {a} to {b}; allowed: "
                                  f"finite, hi > lo in x, y and z")
         return self
+
+
+class Panel(_Box):
+    """A part of a structure's surface whose load is recorded on its own (a hull panel, a strip of a pier's
+    face): the contacts whose contact points fall in the box, in the structure's frame."""
+
+    name: str | None = None
+    "Label in panels.csv and the summary (default: panel0, panel1, ... in order)."
+    area: Positive | None = None
+    "Area the pressure is taken over [m^2] (default: the area of the structure's surface inside the box, computed at the start; give the nominal contact area, width x ice thickness, for a pressure-area curve)."
+
+
+class PanelGrid(_Box):
+    """A grid of panels over a box in the structure's frame (a pressure map of a hull or a face): counts[0] x
+    counts[1] x counts[2] boxes; the cells the surface does not pass through are left out."""
+
+    name: str = "grid"
+    "Prefix of the cells' labels: <name>_<i>_<j>_<k> by their index along x, y and z."
+    counts: tuple[Annotated[int, Field(ge=1)], Annotated[int, Field(ge=1)], Annotated[int, Field(ge=1)]]
+    "Cells along x, y and z [-] (1 along an axis: the grid's whole depth in it, e.g. through a face)."
+
+    def cells(self) -> list[Panel]:
+        """The grid's cells as panels (their area: the surface's inside each)."""
+        lo, hi, n = [list(map(float, v)) for v in (self.lo, self.hi, self.counts)]
+        step = [(b - a) / c for a, b, c in zip(lo, hi, n)]
+        return [Panel(name=f"{self.name}_{i}_{j}_{k}",
+                      lo=(lo[0] + i * step[0], lo[1] + j * step[1], lo[2] + k * step[2]),
+                      hi=(lo[0] + (i + 1) * step[0], lo[1] + (j + 1) * step[1], lo[2] + (k + 1) * step[2]))
+                for i in range(self.counts[0]) for j in range(self.counts[1]) for k in range(self.counts[2])]
 
 
 class Structure(_Section):
@@ -674,9 +701,22 @@ class Structure(_Section):
     panels: list[Panel] = []
     "Parts of the surface whose loads and mean pressures are recorded on their own ([[structure.panels]]: lo, hi, name, area): panels.csv, summary.json -> structures.<name>.panels; at most 256 in a case."
 
+    panel_grid: PanelGrid | None = None
+    "A grid of panels ([structure.panel_grid]: lo, hi, counts, name): a pressure map of the surface; its cells count towards the 256."
+
+    @property
+    def all_panels(self) -> list[Panel]:
+        "The panels, then the grid's cells."
+        return list(self.panels) + (self.panel_grid.cells() if self.panel_grid is not None else [])
+
     @model_validator(mode="after")
     def _panel_names(self) -> "Structure":
-        names = panel_names(self.panels)
+        cells = math.prod(self.panel_grid.counts) if self.panel_grid is not None else 0
+        if cells + len(self.panels) > MAX_PANELS:
+            what = (f"structure.panel_grid.counts = {list(self.panel_grid.counts)}: {cells} cells and "
+                    if self.panel_grid is not None else "structure.panels: ")
+            raise ValueError(f"{what}{len(self.panels)} panels; allowed: at most {MAX_PANELS} in a case")
+        names = panel_names(self.all_panels)
         seen = {n for n in names if names.count(n) > 1}
         if seen:
             raise ValueError(f"structure.panels: name(s) {sorted(seen)} used twice; allowed: one name per panel")
@@ -837,7 +877,7 @@ class Case(_Section):
         if m.floe_thickness and len(m.floe_thickness) != len(m.floes):
             raise ValueError(f"mesh.floe_thickness: {len(m.floe_thickness)} values for {len(m.floes)} floes; "
                              "allowed: one thickness per floe of mesh.floes, in their order")
-        panels = sum(len(s.panels) for s in self.structure)
+        panels = sum(len(s.all_panels) for s in self.structure)
         if panels > MAX_PANELS:
             raise ValueError(f"structure.panels: {panels} panels in the case; allowed: at most {MAX_PANELS}")
         return self

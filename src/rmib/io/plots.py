@@ -6,6 +6,7 @@ data are absent raises `NoData` (the CLI turns it into a one-line message, the r
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -353,19 +354,27 @@ def plot_panels(run_dir, out_png, summary: dict | None = None) -> Path:
                    if isinstance(s, dict) and s.get("panels")}
     if not with_panels:
         raise NoData(f"'{run.path}' has no panels (structure.panels) in its summary.json")
-    fig, axes = plt.subplots(len(with_panels), 2, figsize=(11, 3.8 * len(with_panels)), squeeze=False,
+    grids = _panel_grids(run, with_panels)
+    ncols = 3 if grids else 2
+    fig, axes = plt.subplots(len(with_panels), ncols, figsize=(5.5 * ncols, 3.8 * len(with_panels)), squeeze=False,
                              constrained_layout=True)
-    for (a1, a2), (name, panels) in zip(axes, with_panels.items()):
+    for row, (name, panels) in zip(axes, with_panels.items()):
+        a1, a2 = row[:2]
+        if grids:
+            _draw_panel_grid(fig, row[2], name, panels, grids.get(name))
         single = run.path / "panels.csv"
         path = single if single.is_file() else run.path / f"panels-{name}.csv"
         if not path.is_file():
             raise NoData(f"'{run.path}' has no {path.name} for structure '{name}'")
         cols = read_csv_columns(path)
-        for label in panels:
+        # Many panels (a grid): the histories of the 8 with the highest peaks, so that they can be told apart.
+        shown = sorted(panels, key=lambda q: -panels[q]["pressure_step_peak"])[:8] if len(panels) > 12 else panels
+        for label in shown:
             a1.plot(cols["time"], cols[f"{label}_pressure"] / 1e6, lw=1.1, label=label)
         a1.set_xlabel("time [s]")
         a1.set_ylabel("mean pressure [MPa]")
-        a1.set_title(f"{name}: panel pressures")
+        a1.set_title(f"{name}: panel pressures" + (f" (the {len(shown)} of {len(panels)} with the highest peaks)"
+                                                  if len(shown) < len(panels) else ""))
         a1.grid(alpha=0.3)
         a1.legend(fontsize=7, ncol=2)
         area = np.array([p["area"] for p in panels.values()])
@@ -383,6 +392,43 @@ def plot_panels(run_dir, out_png, summary: dict | None = None) -> Path:
         a2.grid(alpha=0.3, which="both")
         a2.legend(fontsize=7)
     return _save(fig, out_png)
+
+
+def _panel_grids(run: RunDir, with_panels: dict) -> dict:
+    """{structure: its [structure.panel_grid] (dict: name, lo, hi, counts)} from case.json, for those with one."""
+    from types import SimpleNamespace
+
+    from ..sim.structures import structure_names
+
+    structures = (run.case or {}).get("structure") or []
+    names = structure_names([SimpleNamespace(name=s.get("name"), kind=s.get("kind", "sphere")) for s in structures])
+    return {n: s["panel_grid"] for n, s in zip(names, structures) if s.get("panel_grid") and n in with_panels}
+
+
+def _draw_panel_grid(fig, ax, name: str, panels: dict, grid: dict | None) -> None:
+    """The grid's peak step pressures as a map over its two finest axes (the largest over the third)."""
+    if grid is None:
+        ax.set_axis_off()
+        return
+    counts = grid["counts"]
+    peak = np.full(counts, np.nan)
+    for i in range(counts[0]):
+        for j in range(counts[1]):
+            for k in range(counts[2]):
+                cell = panels.get(f"{grid['name']}_{i}_{j}_{k}")
+                if cell is not None:
+                    peak[i, j, k] = cell["pressure_step_peak"] / 1e6
+    keep = sorted(sorted(range(3), key=lambda a: -counts[a])[:2])  # the two axes of most cells, in x, y, z order
+    drop = ({0, 1, 2} - set(keep)).pop()
+    with warnings.catch_warnings():  # a column of cells all off the surface stays blank
+        warnings.simplefilter("ignore", RuntimeWarning)
+        shown = np.nanmax(peak, axis=drop)
+    edges = [np.linspace(grid["lo"][a], grid["hi"][a], counts[a] + 1) for a in keep]
+    mesh = ax.pcolormesh(edges[0], edges[1], shown.T, cmap="inferno", shading="flat")
+    fig.colorbar(mesh, ax=ax, label="peak step pressure [MPa]")
+    ax.set_xlabel(f"{'xyz'[keep[0]]} in the structure's frame [m]")
+    ax.set_ylabel(f"{'xyz'[keep[1]]} [m]")
+    ax.set_title(f"{name}: pressure map ({grid['name']})")
 
 
 PLOTS = {"cracks": plot_crack_map, "loads": plot_loads, "dynamic": plot_dynamic, "energy": plot_energy,

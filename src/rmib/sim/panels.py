@@ -80,10 +80,13 @@ def build_panels(case: Case, surfaces: dict[str, tuple[np.ndarray, np.ndarray]],
     'hi' (P, 3), 'area' (P,) [m^2], 'names' [(structure, panel)], 'facts' per panel for the summary}."""
     offsets, lo, hi, area, labels, facts = [0], [], [], [], [], []
     for name, s in zip(names, case.structure):
-        if s.panels:
+        panels = s.all_panels
+        if panels:
             geometry = surface_in_frame(s, surfaces.get(name))
-        for p, label in zip(s.panels, panel_names(s.panels)):
+        for q, (p, label) in enumerate(zip(panels, panel_names(panels))):
             on_surface = area_in_box(*geometry, p.lo, p.hi)
+            if on_surface <= 0.0 and q >= len(s.panels):
+                continue  # a grid's cell off the surface
             if on_surface <= 0.0 and p.area is None:
                 raise CaseError(f"structure {name}: panels.{label} (lo = {list(p.lo)}, hi = {list(p.hi)}) holds none "
                                  f"of the structure's surface; allowed: a box the surface passes through (its frame: "
