@@ -148,17 +148,27 @@ def check_against_cpu(device: str, small: bool) -> dict:
     out["clock_equals_time"] = all(float(s.state.clock.numpy()[0]) == s.state.time for s in (g, p))
 
     stats = {}
+    # Panels too: four strips across the bow's whole face (their kernel variant, their sums in the closing pass).
+    strips = "structure.panel_grid={lo=[-30,-20,-30],hi=[30,20,30],counts=[1,4,1]}"
     for dev in ("cpu", device):
-        sim = Simulation(load_case("sphere_bow", ["structure.center=[0.0,-5.2]"], quick=True), device=dev)
+        sim = Simulation(load_case("sphere_bow", ["structure.center=[0.0,-5.2]", strips], quick=True), device=dev)
         steps = int(round(1.0 / sim.dt))
         sim.step(steps)
         sums, _ = sim.take_load_sums()
-        stats[dev] = {"broken": sim.broken_bond_count, "load_mean": (sums[0, :3] / steps).tolist()}
+        f_sum, fn_sum, _ = sim.take_panel_sums()
+        stats[dev] = {"broken": sim.broken_bond_count, "load_mean": (sums[0, :3] / steps).tolist(),
+                      "panel_normal_mean": (fn_sum / steps).tolist(),
+                      "panels_minus_load": float(np.linalg.norm(f_sum.sum(axis=0) - sums[0, :3]) / steps)}
     b_cpu, b_dev = stats["cpu"]["broken"], stats[device]["broken"]
     f_cpu, f_dev = np.array(stats["cpu"]["load_mean"]), np.array(stats[device]["load_mean"])
     out["sphere_bow"] = stats
     out["sphere_bow_broken_ok"] = abs(b_dev - b_cpu) <= 0.1 * max(b_cpu, 10)
     out["sphere_bow_loads_ok"] = bool(np.linalg.norm(f_dev - f_cpu) <= 0.1 * max(np.linalg.norm(f_cpu), 1.0))
+    # The strips carry the bow's load on the device as on the CPU (to float32 summation), and share it alike.
+    p_cpu, p_dev = np.array(stats["cpu"]["panel_normal_mean"]), np.array(stats[device]["panel_normal_mean"])
+    out["sphere_bow_panels_ok"] = bool(
+        stats[device]["panels_minus_load"] <= 1e-4 * max(np.linalg.norm(f_dev), 1.0)
+        and np.abs(p_dev - p_cpu).sum() <= 0.1 * max(p_cpu.sum(), 1.0))
     return out
 
 
