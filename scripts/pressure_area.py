@@ -1,6 +1,7 @@
 """Local pressures on a pier: peak mean pressure against panel area on a crushing vertical cylinder.
 
     python scripts/pressure_area.py [--duration 8] [--spacing 0.5] [--out docs/results/pressure_area.json]
+    python scripts/pressure_area.py --mesh-study 0.7,0.5,0.35 [--out docs/results/pressure_area_mesh.json]
 
 The vertical_cylinder preset's pier (D = 10 m, 0.3 m ice, ISO crushing pressure for w = 10 m, 0.5 m/s) in a
 30 x 16 m field with a 0.5 m band in front of it, run twice: uniform ice, and ice whose crushing strength
@@ -9,6 +10,8 @@ ones centred on the stagnation line, 0.5-8 m wide, and eight adjacent 1 m strips
 nominal area (width x h). Writes, per run, every panel's peak pressures and the fit p = C A^e of the nested
 ones at least two particles wide (rmib.analysis.panels.pressure_area), and for the strips how far their peaks fall apart in time
 (the non-simultaneous failure that makes a small area's peak pressure higher than a large one's).
+`--mesh-study` runs the uniform ice alone at each band spacing instead, to show how much of the curve is the
+mesh's.
 """
 
 from __future__ import annotations
@@ -72,9 +75,24 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=8.0)
     parser.add_argument("--spacing", type=float, default=0.5)
     parser.add_argument("--runs", default="runs/pressure_area")
-    parser.add_argument("--out", default="docs/results/pressure_area.json")
+    parser.add_argument("--out", default=None, help="default docs/results/pressure_area.json "
+                                                     "(pressure_area_mesh.json for --mesh-study)")
+    parser.add_argument("--mesh-study", default=None, help="band spacings [m], comma-separated")
     args = parser.parse_args()
     out_dir = Path(args.runs)
+    if args.mesh_study:
+        spacings = [float(x) for x in args.mesh_study.split(",")]
+        study = {"duration": args.duration, "thickness": H, "runs": {}}
+        for spacing in spacings:
+            r = run(f"uniform-{spacing:g}", [], args.duration, spacing, out_dir)
+            study["runs"][f"{spacing:g}"] = r
+            fit = r["fit_step_peak"]
+            print(f"band {spacing:g} m: {r['particles']} particles, {r['wall_s']:.0f} s wall; step-peak p = "
+                  f"{fit['coefficient'] / 1e6:.2f} A^{fit['exponent']:.2f} MPa over {len(fit['areas'])} panels; "
+                  + ", ".join(f"{k} {v['pressure_step_peak'] / 1e6:.2f}" for k, v in r["panels"].items()
+                              if k.startswith("w")) + " MPa", flush=True)
+        Path(args.out or "docs/results/pressure_area_mesh.json").write_text(json.dumps(study, indent=1) + "\n")
+        return
     results = {"duration": args.duration, "band_spacing": args.spacing, "thickness": H,
                "uniform": run("uniform", [], args.duration, args.spacing, out_dir),
                "varied": run("varied", ["ice.strength_variation={cv=0.3, correlation_length=1.0, seed=1, crushing=true}"],
@@ -92,7 +110,7 @@ def main() -> None:
             if k.startswith("w"):
                 print(f"  {k}: A = {v['area']:.2f} m2, mean {v['pressure_mean'] / 1e6:.2f}, interval peak "
                       f"{v['pressure_peak'] / 1e6:.2f}, step peak {v['pressure_step_peak'] / 1e6:.2f} MPa")
-    Path(args.out).write_text(json.dumps(results, indent=1) + "\n")
+    Path(args.out or "docs/results/pressure_area.json").write_text(json.dumps(results, indent=1) + "\n")
 
 
 if __name__ == "__main__":
