@@ -16,6 +16,7 @@ from rmib.analysis.panels import pressure_area
 from rmib.config import CaseError, Structure, load_case
 from rmib.forces.structures import PANEL_KERNELS, kernels_for
 from rmib.io.plots import NoData, plot_panels
+from rmib.io.results import read_csv_columns
 from rmib.report.build import build_report
 from rmib.runner import run_case
 from rmib.sim.panels import area_in_box, surface_in_frame
@@ -171,6 +172,33 @@ def test_panels_csv_summary_and_restart(tmp_path):
     assert "peak step pressure" in page and "panels.png" in page and "stem" in page
     with pytest.raises(NoData, match="no panels"):
         plot_panels(tmp_path / "a", tmp_path / "none.png", summary={"structures": {"cylinder": {"fx_mean": 0.0}}})
+
+
+def test_panels_of_two_structures(tmp_path):
+    """Panels on two structures (and none on a third): each structure's its own file, summary and CSR slice;
+    each's panel over its whole face carries that structure's load."""
+    pier = {"kind": "cylinder", "radius": 1.5, "heading_deg": 90.0, "velocity": 0.5}
+    face = {"name": "face", "lo": [0, -2, -1], "hi": [2, 2, 1]}
+    case = load_case(None, {"mesh.width": 12, "mesh.height": 6, "mesh.origin": [0, 0], "mesh.refine": [],
+                            "mesh.spacing": 1.0, "load": [], "run.duration": 0.6, "run.load_interval": 0.02,
+                            "run.output_interval": 0.6, "contact.crushing_pressure": 1e6,
+                            "hold": [{"shape": "edge", "side": "top"}],
+                            "structure": [{**pier, "name": "a", "center": [3.0, -2.2], "panels": [face]},
+                                          {**pier, "name": "b", "center": [6.0, -2.2]},
+                                          {**pier, "name": "c", "center": [9.0, -2.2],
+                                           "panels": [{"name": "left", "lo": [0, 0, -1], "hi": [2, 2, 1]}, face]}]})
+    summary = run_case(case, tmp_path / "run", progress=False, crack_map=False)
+    assert not (tmp_path / "run" / "panels-b.csv").exists() and "panels" not in summary["structures"]["b"]
+    for name, whole in (("a", "face"), ("c", "face")):
+        assert set(summary["structures"][name]["panels"]) == ({"face"} if name == "a" else {"left", "face"})
+        panels = read_csv_columns(tmp_path / "run" / f"panels-{name}.csv")
+        loads = read_csv_columns(tmp_path / "run" / f"loads-{name}.csv")
+        assert np.abs(loads["fy"]).max() > 0
+        np.testing.assert_allclose(panels[f"{whole}_fy"], loads["fy"], atol=1e-4 * np.abs(loads["fy"]).max())
+    c = read_csv_columns(tmp_path / "run" / "panels-c.csv")
+    # Its left half is part of the face: every contact pushes the pier back (-y), so the half carries less.
+    assert np.all(np.isfinite(c["left_pressure"])) and np.abs(c["left_fy"]).max() > 0
+    assert np.all(np.abs(c["left_fy"]) <= np.abs(c["face_fy"]) * (1 + 1e-6))
 
 
 def test_pressure_area_fit():

@@ -499,6 +499,13 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
                       f"{b['flexural_strength'] / 1e6:.3f} MPa (Timco & O'Brien 1994)")
     for line in describe_waves(sim.model.info):
         console.print(line)
+    panels = sim.structures.host["panels"] if sim.structures is not None and sim.structures.panel_count else None
+    if panels is not None:
+        for k, name in enumerate(sim.structure_names):
+            lo, hi = panels["offsets"][k], panels["offsets"][k + 1]
+            if hi > lo:
+                console.print(f"panels on {name}: {hi - lo}, areas {panels['area'][lo:hi].min():.3g}-"
+                              f"{panels['area'][lo:hi].max():.3g} m2 (panels.csv)", highlight=False)
     if "factors" in sim.model.info:
         console.print("calibration factors: " + ", ".join(f"{k} = {v:.4f}" for k, v in sim.model.info["factors"].items()))
     rec = Recorder(out_dir, sim, resume=resume, provenance=collect(sim, started, restarted_from))
