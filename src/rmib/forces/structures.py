@@ -9,7 +9,8 @@ models crushing (elastic-perfectly plastic: the excess indentation is stored as 
 crushed through (its area over 2 r_p deep) is removed (bonds released, frozen, no more contact). With
 contact.crushing_rate the cap is scaled by a factor of each contact's low-passed indentation speed.
 Forces on the structure (minus the sum over particles) and moments about its reference point are
-accumulated per step.
+accumulated per step, and where a structure has panels (sim/panels.py) each contact's force and normal force
+also on the panels whose boxes hold its contact point.
 """
 
 from __future__ import annotations
@@ -769,8 +770,8 @@ def panel_sums(structures: StructureModel | None, state: State) -> PanelSums:
 def add_panel_sums(i: int, threads: int, s: PanelSums):
     """Thread i's share (panels i, i + threads, ...) of adding the panels' step loads to the recorder's sums and
     peaks, once every contact of the step is in (the step's opening clears them). Spread over the closing
-    pass's threads rather than looped in the single-thread tail: on a GPU a loop of dependent memory round
-    trips there would cost about a microsecond a panel, every step."""
+    pass's threads rather than looped in the single-thread tail, where a GPU would serialise a memory round
+    trip per panel, every step."""
     q = i
     while q < s.count:
         s.f_sum[q] = s.f_sum[q] + s.step_f[q]
