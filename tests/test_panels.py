@@ -16,7 +16,7 @@ from rmib.analysis.panels import pressure_area
 from rmib.config import CaseError, Structure, load_case
 from rmib.forces.structures import PANEL_KERNELS, kernels_for
 from rmib.io.plots import NoData, plot_panels
-from rmib.io.results import read_csv_columns
+from rmib.io.results import RunDir, read_csv_columns
 from rmib.report.build import build_report
 from rmib.runner import run_case
 from rmib.sim.panels import area_in_box, surface_in_frame
@@ -167,6 +167,7 @@ def test_panels_csv_summary_and_restart(tmp_path):
     assert (tmp_path / "b" / "panels.csv").read_text() == (tmp_path / "a" / "panels.csv").read_text()
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert summary["structures"]["cylinder"]["panels"] == json.loads(json.dumps(panels))
+    assert list(RunDir(tmp_path / "b").panels()) == ["cylinder"]
     assert plot_panels(tmp_path / "b", tmp_path / "panels.png").stat().st_size > 10_000  # with the grid's map
     page = build_report(tmp_path / "b").read_text()
     assert "peak step pressure" in page and "panels.png" in page and "stem" in page
@@ -196,6 +197,7 @@ def test_panels_of_two_structures(tmp_path):
         assert np.abs(loads["fy"]).max() > 0
         np.testing.assert_allclose(panels[f"{whole}_fy"], loads["fy"], atol=1e-4 * np.abs(loads["fy"]).max())
     c = read_csv_columns(tmp_path / "run" / "panels-c.csv")
+    assert set(RunDir(tmp_path / "run").panels()) == {"a", "c"}
     # Its left half is part of the face: every contact pushes the pier back (-y), so the half carries less.
     assert np.all(np.isfinite(c["left_pressure"])) and np.abs(c["left_fy"]).max() > 0
     assert np.all(np.abs(c["left_fy"]) <= np.abs(c["face_fy"]) * (1 + 1e-6))

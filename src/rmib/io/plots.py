@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import RunDir, read_csv_columns
+from .results import RunDir
 
 __all__ = ["NoData", "PLOTS", "plot_crack_map", "plot_dynamic", "plot_energy", "plot_loads", "plot_pieces"]
 
@@ -358,15 +358,14 @@ def plot_panels(run_dir, out_png, summary: dict | None = None) -> Path:
     ncols = 3 if grids else 2
     fig, axes = plt.subplots(len(with_panels), ncols, figsize=(5.5 * ncols, 3.8 * len(with_panels)), squeeze=False,
                              constrained_layout=True)
+    tables = run.panels()
     for row, (name, panels) in zip(axes, with_panels.items()):
         a1, a2 = row[:2]
         if grids:
             _draw_panel_grid(fig, row[2], name, panels, grids.get(name))
-        single = run.path / "panels.csv"
-        path = single if single.is_file() else run.path / f"panels-{name}.csv"
-        if not path.is_file():
-            raise NoData(f"'{run.path}' has no {path.name} for structure '{name}'")
-        cols = read_csv_columns(path)
+        if name not in tables:
+            raise NoData(f"'{run.path}' has no panels.csv / panels-{name}.csv for structure '{name}'")
+        cols = tables[name]
         # Many panels (a grid): the histories of the 8 with the highest peaks, so that they can be told apart.
         shown = sorted(panels, key=lambda q: -panels[q]["pressure_step_peak"])[:8] if len(panels) > 12 else panels
         for label in shown:

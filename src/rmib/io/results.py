@@ -93,21 +93,29 @@ class RunDir:
         p = self.path / "dynamic.csv"
         return read_csv_columns(p) if p.is_file() else {}
 
-    def load_files(self) -> dict[str, Path]:
+    def load_files(self, stem: str = "loads") -> dict[str, Path]:
         """{structure name: CSV}: ``loads.csv`` (one structure, named after summary.json's single
-        structure or 'structure') and ``loads-<name>.csv`` (one per structure)."""
+        structure or 'structure') and ``loads-<name>.csv`` (one per structure); stem 'panels': the panels'."""
         out = {}
-        single = self.path / "loads.csv"
+        single = self.path / f"{stem}.csv"
         if single.is_file():
             names = list((self.summary.get("structures") or {}).keys())
+            if stem == "panels":  # the single structure with panels among several
+                names = [n for n, v in (self.summary.get("structures") or {}).items()
+                         if isinstance(v, dict) and v.get("panels")] or names
             out[names[0] if len(names) == 1 else "structure"] = single
-        for p in sorted(self.path.glob("loads-*.csv")):
-            out[p.stem[len("loads-"):]] = p
+        for p in sorted(self.path.glob(f"{stem}-*.csv")):
+            out[p.stem[len(stem) + 1:]] = p
         return out
 
     def loads(self) -> dict[str, dict[str, np.ndarray]]:
         """{structure: {'time', 'fx', 'fy', 'fz', 'mx', 'my', 'mz'}} (whatever columns the files hold)."""
         return {name: read_csv_columns(p) for name, p in self.load_files().items()}
+
+    def panels(self) -> dict[str, dict[str, np.ndarray]]:
+        """{structure: {'time', '<panel>_pressure', '<panel>_pressure_step_peak', '<panel>_fx', ...}} of the
+        structures with panels (panels.csv / panels-<name>.csv)."""
+        return {name: read_csv_columns(p) for name, p in self.load_files("panels").items()}
 
     # --- frames --------------------------------------------------------------------------------
 
