@@ -2,6 +2,7 @@
 
     python scripts/pressure_area.py [--duration 8] [--spacing 0.5] [--out docs/results/pressure_area.json]
     python scripts/pressure_area.py --mesh-study 0.7,0.5,0.35 [--out docs/results/pressure_area_mesh.json]
+    python scripts/pressure_area.py --seed-study 2,3 [--out docs/results/pressure_area_seeds.json]
 
 The vertical_cylinder preset's pier (D = 10 m, 0.3 m ice, ISO crushing pressure for w = 10 m, 0.5 m/s) in a
 30 x 16 m field with a 0.5 m band in front of it, run twice: uniform ice, and ice whose crushing strength
@@ -11,7 +12,7 @@ nominal area (width x h). Writes, per run, every panel's peak pressures and the 
 ones at least two particles wide (rmib.analysis.panels.pressure_area), and for the strips how far their peaks fall apart in time
 (the non-simultaneous failure that makes a small area's peak pressure higher than a large one's).
 `--mesh-study` runs the uniform ice alone at each band spacing instead, to show how much of the curve is the
-mesh's.
+mesh's; `--seed-study` the varied ice alone with other seeds of its strength field (the realisations' scatter).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from rmib.runner import run_case
 
 H = 0.3
 NESTED = (0.5, 1.0, 2.0, 4.0, 8.0)
+VARIED = "ice.strength_variation={{cv=0.3, correlation_length=1.0, seed={seed}, crushing=true}}"
 STRIPS = np.arange(-4.0, 4.0, 1.0)
 
 
@@ -78,8 +80,20 @@ def main() -> None:
     parser.add_argument("--out", default=None, help="default docs/results/pressure_area.json "
                                                      "(pressure_area_mesh.json for --mesh-study)")
     parser.add_argument("--mesh-study", default=None, help="band spacings [m], comma-separated")
+    parser.add_argument("--seed-study", default=None, help="seeds of the varied strength field, comma-separated")
     args = parser.parse_args()
     out_dir = Path(args.runs)
+    if args.seed_study:
+        study = {"duration": args.duration, "band_spacing": args.spacing, "runs": {}}
+        for seed in (int(x) for x in args.seed_study.split(",")):
+            r = run(f"varied-seed{seed}", [VARIED.format(seed=seed)], args.duration, args.spacing, out_dir)
+            study["runs"][str(seed)] = r
+            fit = r["fit_step_peak"]
+            print(f"seed {seed}: step-peak p = {fit['coefficient'] / 1e6:.2f} A^{fit['exponent']:.2f} MPa; "
+                  + ", ".join(f"{k} {v['pressure_step_peak'] / 1e6:.2f}" for k, v in r["panels"].items()
+                              if k.startswith("w")) + " MPa", flush=True)
+        Path(args.out or "docs/results/pressure_area_seeds.json").write_text(json.dumps(study, indent=1) + "\n")
+        return
     if args.mesh_study:
         spacings = [float(x) for x in args.mesh_study.split(",")]
         study = {"duration": args.duration, "thickness": H, "runs": {}}
@@ -95,8 +109,7 @@ def main() -> None:
         return
     results = {"duration": args.duration, "band_spacing": args.spacing, "thickness": H,
                "uniform": run("uniform", [], args.duration, args.spacing, out_dir),
-               "varied": run("varied", ["ice.strength_variation={cv=0.3, correlation_length=1.0, seed=1, crushing=true}"],
-                             args.duration, args.spacing, out_dir)}
+               "varied": run("varied", [VARIED.format(seed=1)], args.duration, args.spacing, out_dir)}
     for label in ("uniform", "varied"):
         r = results[label]
         fit = r["fit_step_peak"]
