@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from contextlib import contextmanager
@@ -531,32 +530,16 @@ class Simulation:
     def structure_surfaces(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """[(name, points (p, 3) [m], triangles (t, 3))] of every structure at the current time, for
         `structures.pvd`: spheres, finite planes, cylinders and cones tessellated at their current position, surfaces as given."""
-        from .io.vtk import tessellate_frustum, tessellate_rectangle, tessellate_sphere
-        from .sim.structures import plane_frame, turn_z
+        from .sim.structures import structure_tessellation, turn_z
 
         out = []
         positions = self.structure_positions()
         turns = self.structure_turns()
         for k, (name, s) in enumerate(zip(self.structure_names, self.case.structure)):
-            p = positions[k]
-            turned = turns[k]
-            if s.kind in ("wedge_bow", "mesh"):  # its own triangles, carried and turned by the reference point
-                points, tris = self.structures.host["surfaces"][name]
-                out.append((name, turn_z(points, turned) + p, tris))
-            elif s.kind == "sphere":
-                out.append((name, *tessellate_sphere(p, s.radius, n_lat=24, n_lon=48)))
-            elif s.kind == "cylinder":  # the reference point is on the axis at the water line
-                out.append((name, *tessellate_frustum(p, s.radius, s.radius, p[2] - s.length_below,
-                                                      p[2] + s.length_above)))
-            elif s.kind == "cone":  # from length_below under the water line to length_above over it, along the slope
-                a = math.radians(s.slope_deg)
-                out.append((name, *tessellate_frustum(
-                    p, s.radius + s.length_below * math.cos(a), s.radius - s.length_above * math.cos(a),
-                    p[2] - s.length_below * math.sin(a), p[2] + s.length_above * math.sin(a))))
-            else:  # plane: from length_below under the reference point to length_above over it, up the slope
-                _, up, across = (turn_z(v, turned) for v in plane_frame(s))
-                c = p + up * 0.5 * (s.length_above - s.length_below)
-                out.append((name, *tessellate_rectangle(c, up, across, s.length_below + s.length_above, s.width)))
+            points, tris = structure_tessellation(s, self.structures.host["surfaces"].get(name))
+            if s.kind not in ("sphere", "cylinder", "cone"):  # the others turn with the structure; these are round
+                points = turn_z(points, turns[k])
+            out.append((name, points + positions[k], tris))
         return out
 
     def summary(self) -> dict:

@@ -18,27 +18,11 @@ from ..config import Case, CaseError, Structure, panel_names
 
 def surface_in_frame(s: Structure, surface: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
     """(points (p, 3) [m], triangles (t, 3)) of structure s's contact surface in its frame at the start: the
-    faces the ice can touch (a cylinder's or cone's wall without its end caps), a sphere finely tessellated.
-    `surface`: a triangulated structure's (points, triangles) about its reference point, as placed."""
-    from ..io.vtk import tessellate_frustum, tessellate_rectangle, tessellate_sphere
-    from .structures import plane_frame, initial_heading_deg, turn_z
+    faces the ice can touch, finely tessellated (sim.structures.structure_tessellation, fine). `surface`: a
+    triangulated structure's (points, triangles) about its reference point, as placed."""
+    from .structures import initial_heading_deg, structure_tessellation, turn_z
 
-    if s.kind in ("wedge_bow", "mesh"):
-        points, tris = surface
-    elif s.kind == "sphere":
-        points, tris = tessellate_sphere(np.zeros(3), s.radius, n_lat=144, n_lon=288)
-    elif s.kind in ("cylinder", "cone"):
-        a = math.radians(90.0 if s.kind == "cylinder" else s.slope_deg)
-        below, above = (s.length_below, s.length_above) if s.kind == "cone" else (s.length_below / math.sin(a),
-                                                                                 s.length_above / math.sin(a))
-        n = 720
-        points, tris = tessellate_frustum(np.zeros(3), s.radius + below * math.cos(a), s.radius - above * math.cos(a),
-                                          -below * math.sin(a), above * math.sin(a), n_around=n)
-        tris = tris[np.all(tris < 2 * n, axis=1)]  # the wall: no fan on either end
-    else:  # plane: from length_below under the reference point to length_above over it, up the slope
-        _, up, across = plane_frame(s)
-        c = up * 0.5 * (s.length_above - s.length_below)
-        points, tris = tessellate_rectangle(c, up, across, s.length_below + s.length_above, s.width)
+    points, tris = structure_tessellation(s, surface, fine=True)
     # From the world's orientation at the start into the heading's frame.
     return turn_z(np.asarray(points, float), -math.radians(initial_heading_deg(s))), np.asarray(tris)
 

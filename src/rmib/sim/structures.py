@@ -233,6 +233,38 @@ def plane_frame(s: Structure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return normal, up, across
 
 
+def structure_tessellation(s: Structure, surface: tuple[np.ndarray, np.ndarray] | None = None,
+                           fine: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(points (p, 3) [m], triangles (t, 3)) of structure s about its reference point, in the world's
+    orientation at the start (a turned structure is turned by the caller): a triangulated one's own (`surface`,
+    as placed), the analytic kinds tessellated. fine=False: for output, a closed sphere (24 x 48) and frustums
+    with their end caps (48 around); fine=True: for measuring areas (sim/panels.py), a finer sphere
+    (144 x 288) and a cylinder's or cone's wall alone (720 around), the faces the ice can touch."""
+    from ..io.vtk import tessellate_frustum, tessellate_rectangle, tessellate_sphere
+
+    origin = np.zeros(3)
+    if s.kind in ("wedge_bow", "mesh"):
+        return surface
+    if s.kind == "sphere":
+        return tessellate_sphere(origin, s.radius, n_lat=144 if fine else 24, n_lon=288 if fine else 48)
+    if s.kind in ("cylinder", "cone"):
+        # The reference point is on the axis at the water line; a cone's face runs from length_below under it to
+        # length_above over it, along the slope, a cylinder's wall from length_below to length_above in height.
+        below, above = s.length_below, s.length_above
+        n = 720 if fine else 48
+        if s.kind == "cylinder":
+            points, tris = tessellate_frustum(origin, s.radius, s.radius, -below, above, n_around=n)
+        else:
+            a = math.radians(s.slope_deg)
+            points, tris = tessellate_frustum(origin, s.radius + below * math.cos(a), s.radius - above * math.cos(a),
+                                              -below * math.sin(a), above * math.sin(a), n_around=n)
+        return (points, tris[np.all(tris < 2 * n, axis=1)]) if fine else (points, tris)  # fine: no end fans
+    # plane: from length_below under the reference point to length_above over it, up the slope
+    _, up, across = plane_frame(s)
+    return tessellate_rectangle(up * 0.5 * (s.length_above - s.length_below), up, across,
+                                s.length_below + s.length_above, s.width)
+
+
 def build_structures(case: Case, device: str, surfaces: dict | None = None) -> StructureModel:
     """The device arrays of the case's structures. `surfaces`: {name: (points, triangles)} of the surface
     structures about their reference points, as stored in a checkpoint (default: made or read from the case)."""
