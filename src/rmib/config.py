@@ -709,10 +709,15 @@ class Structure(_Section):
         "The panels, then the grid's cells."
         return list(self.panels) + (self.panel_grid.cells() if self.panel_grid is not None else [])
 
+    @property
+    def panel_count(self) -> int:
+        "The panels and the grid's cells, counted without making the cells."
+        return len(self.panels) + (math.prod(self.panel_grid.counts) if self.panel_grid is not None else 0)
+
     @model_validator(mode="after")
     def _panel_names(self) -> "Structure":
-        cells = math.prod(self.panel_grid.counts) if self.panel_grid is not None else 0
-        if cells + len(self.panels) > MAX_PANELS:
+        cells = self.panel_count - len(self.panels)
+        if self.panel_count > MAX_PANELS:
             what = (f"structure.panel_grid.counts = {list(self.panel_grid.counts)}: {cells} cells and "
                     if self.panel_grid is not None else "structure.panels: ")
             raise ValueError(f"{what}{len(self.panels)} panels; allowed: at most {MAX_PANELS} in a case")
@@ -877,7 +882,7 @@ class Case(_Section):
         if m.floe_thickness and len(m.floe_thickness) != len(m.floes):
             raise ValueError(f"mesh.floe_thickness: {len(m.floe_thickness)} values for {len(m.floes)} floes; "
                              "allowed: one thickness per floe of mesh.floes, in their order")
-        panels = sum(len(s.all_panels) for s in self.structure)
+        panels = sum(s.panel_count for s in self.structure)
         if panels > MAX_PANELS:
             raise ValueError(f"structure.panels: {panels} panels in the case; allowed: at most {MAX_PANELS}")
         return self

@@ -131,12 +131,6 @@ class Recorder:
             rows.append(row)
         self._panel_loads(steps)
 
-    def _panels(self, k: int) -> tuple[list[str], slice]:
-        """Structure k's panel labels and their slice in the panels of all structures."""
-        panels = self.sim.structures.host["panels"]
-        lo, hi = panels["offsets"][k], panels["offsets"][k + 1]
-        return [label for _, label in panels["names"][lo:hi]], slice(lo, hi)
-
     def _panel_loads(self, steps: int) -> None:
         """One panels.csv row per structure with panels: their pressures and forces over the last `steps` steps."""
         sim = self.sim
@@ -145,7 +139,7 @@ class Recorder:
         f_sum, fn_sum, fn_peak = sim.take_panel_sums()
         area = sim.structures.host["panels"]["area"]
         for k, rows in enumerate(self.panel_rows):
-            labels, part = self._panels(k)
+            labels, part = self.sim.structures.panel_slice(k)
             if labels:
                 rows.append(panel_row(sim.state.time, labels, area[part], f_sum[part], fn_sum[part], fn_peak[part],
                                       steps))
@@ -163,7 +157,7 @@ class Recorder:
                      + (YAW_FIELDS if self.sim.structures.host["yawing"][k] else []))
             write_text_atomic(path, _csv_text(fields + extra, rows))
         for k, ((_, path), rows) in enumerate(zip(self._load_files("panels"), self.panel_rows)):
-            labels, _ = self._panels(k)
+            labels, _ = self.sim.structures.panel_slice(k)
             if labels:
                 write_text_atomic(path, _csv_text(["time", *panel_columns(labels)], rows))
 
@@ -191,7 +185,7 @@ class Recorder:
             if len(touching):
                 friction = float(self.sim.structures.host["facts"][k]["friction"])
                 stats["breaking"] = breaking_summary(t, data[:, 0], data[:, 1], data[:, 2], friction, start)
-            labels, part = self._panels(k)
+            labels, part = self.sim.structures.panel_slice(k)
             if labels:
                 stats["panels"] = panel_summary(self.panel_rows[k], labels,
                                                 self.sim.structures.host["panels"]["facts"][part], start)
@@ -499,13 +493,12 @@ def run_case(case: Case, out_dir: Path, device: str | None = None, console=None,
                       f"{b['flexural_strength'] / 1e6:.3f} MPa (Timco & O'Brien 1994)")
     for line in describe_waves(sim.model.info):
         console.print(line)
-    panels = sim.structures.host["panels"] if sim.structures is not None and sim.structures.panel_count else None
-    if panels is not None:
-        for k, name in enumerate(sim.structure_names):
-            lo, hi = panels["offsets"][k], panels["offsets"][k + 1]
-            if hi > lo:
-                console.print(f"panels on {name}: {hi - lo}, areas {panels['area'][lo:hi].min():.3g}-"
-                              f"{panels['area'][lo:hi].max():.3g} m2 (panels.csv)", highlight=False)
+    for k, name in enumerate(sim.structure_names):
+        labels, part = sim.structures.panel_slice(k)
+        if labels:
+            area = sim.structures.host["panels"]["area"][part]
+            console.print(f"panels on {name}: {len(labels)}, areas {area.min():.3g}-{area.max():.3g} m2",
+                          highlight=False)
     if "factors" in sim.model.info:
         console.print("calibration factors: " + ", ".join(f"{k} = {v:.4f}" for k, v in sim.model.info["factors"].items()))
     rec = Recorder(out_dir, sim, resume=resume, provenance=collect(sim, started, restarted_from))

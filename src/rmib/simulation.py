@@ -394,25 +394,25 @@ class Simulation:
         m = self.state.structure_m.numpy()[:count].astype(np.float64)
         return np.hstack([f, m])
 
+    @staticmethod
+    def _take(arrays, count: int) -> list[np.ndarray]:
+        """The first `count` rows of each recorder array as float64, each array then zeroed for the next read."""
+        out = [a.numpy()[:count].astype(np.float64) for a in arrays]
+        for a in arrays:
+            a.zero_()
+        return out
+
     def take_load_sums(self) -> tuple[np.ndarray, np.ndarray]:
         """(sum over steps of the (s, 6) loads, peak |component| of the forces (s, 3)) since the last call."""
-        count = self.structures.count
-        sums = np.hstack([self.state.structure_f_sum.numpy()[:count], self.state.structure_m_sum.numpy()[:count]])
-        peak = self.state.structure_f_peak.numpy()[:count].astype(np.float64)
-        for a in (self.state.structure_f_sum, self.state.structure_m_sum, self.state.structure_f_peak):
-            a.zero_()
-        return sums.astype(np.float64), peak
+        st = self.state
+        f, m, peak = self._take((st.structure_f_sum, st.structure_m_sum, st.structure_f_peak), self.structures.count)
+        return np.hstack([f, m]), peak
 
     def take_panel_sums(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(sum over steps of each panel's force (P, 3) [N], of its normal force (P,) [N], the largest normal force
         of a step (P,) [N]) since the last call, the panels of all structures in order."""
-        count = self.structures.panel_count
         st = self.state
-        out = (st.panel_f_sum.numpy()[:count].astype(np.float64), st.panel_fn_sum.numpy()[:count].astype(np.float64),
-               st.panel_fn_peak.numpy()[:count].astype(np.float64))
-        for a in (st.panel_f_sum, st.panel_fn_sum, st.panel_fn_peak):
-            a.zero_()
-        return out
+        return tuple(self._take((st.panel_f_sum, st.panel_fn_sum, st.panel_fn_peak), self.structures.panel_count))
 
     @property
     def active(self) -> np.ndarray:

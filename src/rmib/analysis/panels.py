@@ -48,6 +48,12 @@ def panel_summary(rows: list[dict], labels: list[str], facts: list[dict], start:
     return out
 
 
+def structure_panels(summary: dict) -> dict[str, dict]:
+    """{structure: its panels' summary (panel_summary)} of a summary.json, for the structures that have panels."""
+    return {name: v["panels"] for name, v in (summary.get("structures") or {}).items()
+            if isinstance(v, dict) and v.get("panels")}
+
+
 def pressure_area(panels: dict, key: str = "pressure_step_peak") -> dict | None:
     """Least-squares fit of log p = log C + e log A over the panels' `key` pressures [Pa] and areas [m^2]:
     {'coefficient' C [Pa at 1 m^2], 'exponent' e, 'areas', 'pressures'}; None with fewer than two distinct
@@ -62,4 +68,4 @@ def pressure_area(panels: dict, key: str = "pressure_step_peak") -> dict | None:
             "areas": area[keep].tolist(), "pressures": pressure[keep].tolist()}
 
 
-__all__ = ["PANEL_FIELDS", "panel_columns", "panel_row", "panel_summary", "pressure_area"]
+__all__ = ["PANEL_FIELDS", "panel_columns", "panel_row", "panel_summary", "structure_panels", "pressure_area"]

@@ -346,12 +346,11 @@ def plot_panels(run_dir, out_png, summary: dict | None = None) -> Path:
     """Per structure with panels: their mean-pressure histories (panels.csv / panels-<name>.csv), and their peak
     pressures against their areas with the fit p = C A^e (rmib.analysis.panels.pressure_area). `summary`: the
     run's summary.json (default: read from the run)."""
-    from ..analysis.panels import pressure_area
+    from ..analysis.panels import pressure_area, structure_panels
 
     plt = _plt()
     run = _run(run_dir)
-    with_panels = {name: s["panels"] for name, s in (summary or run.summary).get("structures", {}).items()
-                   if isinstance(s, dict) and s.get("panels")}
+    with_panels = structure_panels(summary or run.summary)
     if not with_panels:
         raise NoData(f"'{run.path}' has no panels (structure.panels) in its summary.json")
     grids = _panel_grids(run, with_panels)

@@ -101,8 +101,9 @@ class RunDir:
         if single.is_file():
             names = list((self.summary.get("structures") or {}).keys())
             if stem == "panels":  # the single structure with panels among several
-                names = [n for n, v in (self.summary.get("structures") or {}).items()
-                         if isinstance(v, dict) and v.get("panels")] or names
+                from ..analysis.panels import structure_panels
+
+                names = list(structure_panels(self.summary)) or names
             out[names[0] if len(names) == 1 else "structure"] = single
         for p in sorted(self.path.glob(f"{stem}-*.csv")):
             out[p.stem[len(stem) + 1:]] = p

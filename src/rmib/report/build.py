@@ -234,10 +234,10 @@ PANEL_KEYS = ("area", "pressure_mean", "pressure_peak", "pressure_step_peak", "f
 
 
 def _panels_section(run: RunDir, figs: _Figures) -> str:
+    from ..analysis.panels import structure_panels
     from ..io.plots import plot_panels
 
-    structures = {name: v["panels"] for name, v in (run.summary.get("structures") or {}).items()
-                  if isinstance(v, dict) and v.get("panels")}
+    structures = structure_panels(run.summary)
     if not structures:
         return _note("no panels in this run (structure.panels)")
     body = ""

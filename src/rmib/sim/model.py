@@ -248,7 +248,7 @@ class State:
     structure_f_peak: wp.array | None = None
     "Largest |component| of the per-step load since the last read [N], shape (s,) vec3."
     panel_f: wp.array | None = None
-    "Ice load on each panel of the structures this step [N], shape (P,) vec3 (the step's tail clears it)."
+    "Ice load on each panel of the structures this step [N], shape (P,) vec3 (the step's opening clears it)."
     panel_fn: wp.array | None = None
     "Sum of the normal forces of each panel's contacts this step [N], shape (P,)."
     panel_f_sum: wp.array | None = None

@@ -111,6 +111,12 @@ class StructureModel:
         "Panels of all the structures together."
         return len(self.host["panels"]["area"]) if "panels" in self.host else 0
 
+    def panel_slice(self, k: int) -> tuple[list[str], slice]:
+        """Structure k's panel labels and their slice in the panels of all structures (host["panels"])."""
+        panels = self.host["panels"]
+        lo, hi = panels["offsets"][k], panels["offsets"][k + 1]
+        return [label for _, label in panels["names"][lo:hi]], slice(lo, hi)
+
     @property
     def has_surfaces(self) -> bool:
         "Whether a triangulated surface is among the structures (its contact needs the BVH query's kernel)."
