@@ -72,40 +72,41 @@ def run(label: str, extra: list[str], duration: float, spacing: float, out_dir: 
     }
 
 
+def study(cases: list, duration: float, out_dir: Path, out: str, facts: dict) -> None:
+    """Run each (key, title, run label, overrides, band spacing) of a study, print its fit and nested peaks, and
+    write {'duration', **facts, 'runs': {key: run's result}} to `out`."""
+    results = {"duration": duration, **facts, "runs": {}}
+    for key, title, label, extra, spacing in cases:
+        r = results["runs"][key] = run(label, extra, duration, spacing, out_dir)
+        fit = r["fit_step_peak"]
+        print(f"{title}: {r['particles']} particles, {r['wall_s']:.0f} s wall; step-peak p = "
+              f"{fit['coefficient'] / 1e6:.2f} A^{fit['exponent']:.2f} MPa over {len(fit['areas'])} panels; "
+              + ", ".join(f"{k} {v['pressure_step_peak'] / 1e6:.2f}" for k, v in r["panels"].items()
+                          if k.startswith("w")) + " MPa", flush=True)
+    Path(out).write_text(json.dumps(results, indent=1) + "\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=8.0)
     parser.add_argument("--spacing", type=float, default=0.5)
     parser.add_argument("--runs", default="runs/pressure_area")
     parser.add_argument("--out", default=None, help="default docs/results/pressure_area.json "
-                                                     "(pressure_area_mesh.json for --mesh-study)")
+                                                     "(_mesh.json for --mesh-study, _seeds.json for --seed-study)")
     parser.add_argument("--mesh-study", default=None, help="band spacings [m], comma-separated")
     parser.add_argument("--seed-study", default=None, help="seeds of the varied strength field, comma-separated")
     args = parser.parse_args()
     out_dir = Path(args.runs)
     if args.seed_study:
-        study = {"duration": args.duration, "band_spacing": args.spacing, "runs": {}}
-        for seed in (int(x) for x in args.seed_study.split(",")):
-            r = run(f"varied-seed{seed}", [VARIED.format(seed=seed)], args.duration, args.spacing, out_dir)
-            study["runs"][str(seed)] = r
-            fit = r["fit_step_peak"]
-            print(f"seed {seed}: step-peak p = {fit['coefficient'] / 1e6:.2f} A^{fit['exponent']:.2f} MPa; "
-                  + ", ".join(f"{k} {v['pressure_step_peak'] / 1e6:.2f}" for k, v in r["panels"].items()
-                              if k.startswith("w")) + " MPa", flush=True)
-        Path(args.out or "docs/results/pressure_area_seeds.json").write_text(json.dumps(study, indent=1) + "\n")
+        seeds = [int(x) for x in args.seed_study.split(",")]
+        study([(str(seed), f"seed {seed}", f"varied-seed{seed}", [VARIED.format(seed=seed)], args.spacing)
+               for seed in seeds], args.duration, out_dir, args.out or "docs/results/pressure_area_seeds.json",
+              {"band_spacing": args.spacing})
         return
     if args.mesh_study:
         spacings = [float(x) for x in args.mesh_study.split(",")]
-        study = {"duration": args.duration, "thickness": H, "runs": {}}
-        for spacing in spacings:
-            r = run(f"uniform-{spacing:g}", [], args.duration, spacing, out_dir)
-            study["runs"][f"{spacing:g}"] = r
-            fit = r["fit_step_peak"]
-            print(f"band {spacing:g} m: {r['particles']} particles, {r['wall_s']:.0f} s wall; step-peak p = "
-                  f"{fit['coefficient'] / 1e6:.2f} A^{fit['exponent']:.2f} MPa over {len(fit['areas'])} panels; "
-                  + ", ".join(f"{k} {v['pressure_step_peak'] / 1e6:.2f}" for k, v in r["panels"].items()
-                              if k.startswith("w")) + " MPa", flush=True)
-        Path(args.out or "docs/results/pressure_area_mesh.json").write_text(json.dumps(study, indent=1) + "\n")
+        study([(f"{sp:g}", f"band {sp:g} m", f"uniform-{sp:g}", [], sp) for sp in spacings], args.duration, out_dir,
+              args.out or "docs/results/pressure_area_mesh.json", {"thickness": H})
         return
     results = {"duration": args.duration, "band_spacing": args.spacing, "thickness": H,
                "uniform": run("uniform", [], args.duration, args.spacing, out_dir),
