@@ -48,6 +48,7 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
          if b["vertical_over_horizontal"] else "-"),
         ("breaking period", f"{cyc['period']:.2f} s" if cyc["period"] else "-"),
     ]
+    out += extreme_rows(rd, name)
     # H in 10 s windows: does the load settle?
     win = []
     for a in np.arange(0.0, t[-1], 10.0):
@@ -103,6 +104,23 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     out.append(("host work", f"{s.get('rebuild_count', 0)} rebuilds, {s.get('repair_count', 0):,} flip repairs; "
                              f"{100 * (s.get('rebuild_wall_fraction', 0) + s.get('repair_wall_fraction', 0)):.1f} % of wall "
                              f"and {s['steps_per_s']:.0f} steps/s {scope}"))
+    return out
+
+
+def extreme_rows(rd: RunDir, name: str) -> list[tuple[str, str]]:
+    """The largest H to expect over each of the run's exposures, from its breaking peaks (RunDir.extremes:
+    Weibull and exponential-tail fits, their most probable largest with its 90 % bootstrap interval)."""
+    e = rd.extremes()[name]
+    if "weibull" not in e:
+        return [("H extremes", e.get("note", "-"))]
+    fits = (("weibull", "Weibull"), ("exponential_tail", "exponential tail"))
+    out = [("H peak fits", "; ".join(f"{label} AD p {e[f]['anderson_darling_p']:.2f}, the run's characteristic "
+                                     f"largest {e[f]['largest_in_run'] / 1e3:.1f} kN" for f, label in fits)
+            + f" (observed {e['observed_largest'] / 1e3:.1f} kN)")]
+    for x in e["exposures"].values():
+        out.append((f"largest H of {x['duration_s']:g} s ({x['peaks']:.0f} peaks)", "; ".join(
+            f"{label} {x[f]['most_probable'] / 1e3:.1f} kN ({x[f]['most_probable_ci'][0] / 1e3:.1f}-"
+            f"{x[f]['most_probable_ci'][1] / 1e3:.1f}), p90 {x[f]['p90'] / 1e3:.1f} kN" for f, label in fits)))
     return out
 
 

@@ -71,6 +71,7 @@ def test_mesh_command_prints_stats():
     (["--set", "contact.crushing_pressure='off'", "--set", "contact.crushing_rate={speed=[0,0.1],factor=[2,1]}"],
      ["contact.crushing_rate", "crushing_pressure", "'off'"]),
     (["--set", "bond.model=magic"], ["bond.model", "magic", "calibrated"]),
+    (["--set", "run.extreme_load_exposures=[3600,0]"], ["run.extreme_load_exposures", "= 0", "greater than 0"]),
     (["--set", "mesh.polygon=[[0,0],[10,10],[10,0],[0,10]]"], ["mesh", "intersect"]),
     (["--set", "bond.model=thesis"], ["poisson_ratio", "0.33", "0.25"]),
     (["no_such_case"], ["no_such_case", "presets"]),

@@ -167,6 +167,8 @@ def test_panels_csv_summary_and_restart(tmp_path):
     assert (tmp_path / "b" / "panels.csv").read_text() == (tmp_path / "a" / "panels.csv").read_text()
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert summary["structures"]["cylinder"]["panels"] == json.loads(json.dumps(panels))
+    extremes = straight["structures"]["cylinder"]["extremes"]  # from loads.csv's rows, restored in full
+    assert summary["structures"]["cylinder"]["extremes"] == json.loads(json.dumps(extremes))
     assert list(RunDir(tmp_path / "b").panels()) == ["cylinder"]
     assert plot_panels(tmp_path / "b", tmp_path / "panels.png").stat().st_size > 10_000  # with the grid's map
     page = build_report(tmp_path / "b").read_text()

@@ -109,7 +109,7 @@ def report(
 @app.command()
 def plot(
     run_dir: Path = typer.Argument(..., help="A run directory written by `rmib run`."),
-    what: str = typer.Argument(..., help="loads | cracks | dynamic | energy | pieces | panels"),
+    what: str = typer.Argument(..., help="loads | cracks | dynamic | energy | pieces | panels | extremes"),
     out: Optional[Path] = typer.Option(None, "--out", help="PNG path (default RUN_DIR/<what>.png)."),
     time_: Optional[list[float]] = typer.Option(None, "--time", help="Crack-map time(s) [s] (default: last frame)."),
     deformed: bool = typer.Option(False, "--deformed", help="Crack map at the current positions (broken ice: where the floes went)."),

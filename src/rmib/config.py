@@ -823,6 +823,8 @@ class Run(_Section):
     "Simulated time between output frames [s]."
     load_interval: Positive = 0.05
     "Simulated time between rows of loads.csv [s]; each row is the structure load averaged over the interval."
+    extreme_load_exposures: Annotated[list[Positive], Field(max_length=8)] = [600.0, 3600.0]
+    "Durations of the same interaction [s] for which summary.json gives the largest horizontal load to expect, from the statistics of the run's breaking peaks (structures.<name>.extremes; docs/structures.md 'Extreme loads'); [] for the fits alone."
     mass_scale: Annotated[float, Field(ge=1)] = 1.0
     "Inertia scaling for quasi-static relaxation only (1 = true dynamics) [-]."
     viscous_damping: NonNegative = 0.0

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis.extremes import horizontal_peak_statistics
 from .analysis.loads import axis_motion, breaking_summary, motion_summary
 from .analysis.panels import panel_columns, panel_row, panel_summary
 from .forces.waves import describe_waves
@@ -161,9 +162,11 @@ class Recorder:
             if labels:
                 write_text_atomic(path, _csv_text(["time", *panel_columns(labels)], rows))
 
-    def load_summary(self) -> dict:
+    def load_summary(self, final: bool = False) -> dict:
         """Per structure: mean (from first contact on), settled mean (over the second half of that time: a bow
-        or a face fully in the ice) and peak (largest |interval mean|, signed) of each component."""
+        or a face fully in the ice) and peak (largest |interval mean|, signed) of each component; in the final
+        summary also the extreme-value statistics of the horizontal load's breaking peaks (a few seconds of
+        fitting and resampling, so not in the summaries written while running)."""
         out = {}
         for k, (name, rows) in enumerate(zip(self.sim.structure_names, self.load_rows)):
             if not rows:
@@ -185,6 +188,9 @@ class Recorder:
             if len(touching):
                 friction = float(self.sim.structures.host["facts"][k]["friction"])
                 stats["breaking"] = breaking_summary(t, data[:, 0], data[:, 1], data[:, 2], friction, start)
+                if final:
+                    stats["extremes"] = horizontal_peak_statistics(t, data[:, 0], data[:, 1], data[:, 2],
+                                                                   self.sim.case.run.extreme_load_exposures)
             labels, part = self.sim.structures.panel_slice(k)
             if labels:
                 stats["panels"] = panel_summary(self.panel_rows[k], labels,
@@ -353,7 +359,7 @@ class Recorder:
     def summary(self, wall_s: float, status: str, message: str = "", final: bool = False) -> dict:
         sim = self.sim
         out = sim.summary()
-        out["structures"] = self.load_summary()
+        out["structures"] = self.load_summary(final or status != "running")
         for facts in sim.structures.host["facts"]:  # what the model made of each (the model info's own list)
             out["structures"].setdefault(facts["name"], {})["model"] = {k: v for k, v in facts.items() if k != "name"}
         out.update(self.dynamic_summary(wall_s))

@@ -13,7 +13,8 @@ import numpy as np
 
 from .results import RunDir
 
-__all__ = ["NoData", "PLOTS", "plot_crack_map", "plot_dynamic", "plot_energy", "plot_loads", "plot_pieces"]
+__all__ = ["NoData", "PLOTS", "plot_crack_map", "plot_dynamic", "plot_energy", "plot_extremes", "plot_loads",
+           "plot_pieces"]
 
 DPI = 110
 
@@ -392,6 +393,52 @@ def plot_panels(run_dir, out_png, summary: dict | None = None) -> Path:
     return _save(fig, out_png)
 
 
+def plot_extremes(run_dir, out_png, exposures=None, start_time: float | None = None) -> Path:
+    """Per structure: the largest horizontal load against the number of breaking peaks, on a log axis: the
+    run's peaks at their plotting positions (the i-th largest of N at (N + 1)/i peaks), each fit's
+    characteristic largest (rmib.analysis.extremes) and, at each exposure, its most probable largest with its
+    bootstrap interval. `exposures` [s] and `start_time` [s]: as RunDir.extremes."""
+    from ..analysis.extremes import empirical_exceedance, frozen_fits, horizontal_load, largest_of
+    from ..analysis.loads import load_cycles
+
+    plt = _plt()
+    run = _run(run_dir)
+    extremes = {name: e for name, e in run.extremes(exposures, start_time).items() if "weibull" in e}
+    if not extremes:
+        raise NoData(f"'{run.path}' has no structure with enough breaking peaks to fit (loads.csv)")
+    loads = run.loads()
+    fig, axes = plt.subplots(1, len(extremes), figsize=(6.5 * len(extremes), 4.5), squeeze=False,
+                             constrained_layout=True)
+    for ax, (name, e) in zip(axes[0], extremes.items()):
+        cols = loads[name]
+        t, h = horizontal_load(cols["time"], cols["fx"], cols["fy"], cols["fz"], start_time)
+        peaks = np.asarray(load_cycles(t, h, e["prominence"])["peak_values"])
+        x, exceed = empirical_exceedance(peaks)
+        ax.semilogx(1.0 / exceed, x / 1e3, "ko", mfc="none", ms=5, label=f"run: {len(peaks)} peaks")
+        most = max([len(peaks)] + [v["peaks"] for v in e["exposures"].values()]) * 1.5
+        n = np.geomspace((len(peaks) + 1) / len(peaks), most, 60)  # from the smallest plotting position
+        for (fit, (dist, share)), colour in zip(frozen_fits(e).items(), ("C0", "C3")):
+            curve = [largest_of(dist, k * share) for k in n]
+            ax.semilogx(n, [np.nan if c is None else c / 1e3 for c in curve], color=colour, lw=1.3,
+                        label=f"{fit.replace('_', ' ')} (Anderson-Darling p {e[fit].get('anderson_darling_p', float('nan')):.2f})")
+            for v in e["exposures"].values():
+                q = v[fit]
+                if q.get("most_probable_ci"):
+                    lo, hi = q["most_probable_ci"]
+                    ax.errorbar(v["peaks"], q["most_probable"] / 1e3, yerr=[[(q["most_probable"] - lo) / 1e3],
+                                [(hi - q["most_probable"]) / 1e3]], fmt="s", color=colour, capsize=4, ms=5)
+        for v in e["exposures"].values():
+            ax.axvline(v["peaks"], color="0.6", lw=0.8, ls=":")
+            ax.annotate(f"{v['duration_s']:g} s", (v["peaks"], ax.get_ylim()[0]), fontsize=7, color="0.4",
+                        rotation=90, va="bottom", ha="right")
+        ax.set_xlabel("number of breaking peaks (the largest of so many)")
+        ax.set_ylabel("horizontal load [kN]")
+        ax.set_title(f"{name}: largest horizontal load")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="upper left")
+    return _save(fig, out_png)
+
+
 def _panel_grids(run: RunDir, with_panels: dict) -> dict:
     """{structure: its [structure.panel_grid] (dict: name, lo, hi, counts)} from case.json, for those with one."""
     from types import SimpleNamespace
@@ -430,4 +477,4 @@ def _draw_panel_grid(fig, ax, name: str, panels: dict, grid: dict | None) -> Non
 
 
 PLOTS = {"cracks": plot_crack_map, "loads": plot_loads, "dynamic": plot_dynamic, "energy": plot_energy,
-         "pieces": plot_pieces, "panels": plot_panels}
+         "pieces": plot_pieces, "panels": plot_panels, "extremes": plot_extremes}

@@ -118,6 +118,30 @@ class RunDir:
         structures with panels (panels.csv / panels-<name>.csv)."""
         return {name: read_csv_columns(p) for name, p in self.load_files("panels").items()}
 
+    def extremes(self, exposures=None, start_time: float | None = None) -> dict[str, dict]:
+        """{structure: the extreme-value statistics of its horizontal load's breaking peaks}
+        (rmib.analysis.extremes.horizontal_peak_statistics): summary.json's `extremes` where the run wrote
+        them for these exposures, else computed from its loads file (a run from before session 33, other
+        exposures [s], default the case's run.extreme_load_exposures, or peaks from `start_time` [s] on
+        instead of the first contact)."""
+        from ..analysis.extremes import horizontal_peak_statistics
+        from ..config import Run
+
+        if exposures is None:
+            exposures = (self.case.get("run") or {}).get("extreme_load_exposures",
+                                                         Run().extreme_load_exposures)
+        structures = self.summary.get("structures") or {}
+        out = {}
+        for name, cols in self.loads().items():
+            written = (structures.get(name) or {}).get("extremes")
+            same = [e["duration_s"] for e in ((written or {}).get("exposures") or {}).values()] == list(exposures)
+            if written and same and start_time is None:
+                out[name] = written
+            elif all(c in cols for c in ("time", "fx", "fy", "fz")):
+                out[name] = horizontal_peak_statistics(cols["time"], cols["fx"], cols["fy"], cols["fz"], exposures,
+                                                       start_time)
+        return out
+
     # --- frames --------------------------------------------------------------------------------
 
     def frames(self, part: str = "particles") -> list[tuple[float, Path]]:

@@ -195,7 +195,8 @@ def _loads_section(run: RunDir, figs: _Figures) -> str:
         body += f"<p><b>{html.escape(name)}</b></p>"
         facts = [(k, x) for k, x in v.items() if not any(k.startswith(c + "_") for c in comps)
                  and not isinstance(x, dict)]
-        facts += [(f"{k}.{q}", y) for k, x in v.items() if isinstance(x, dict) and k not in ("motion", "panels")
+        facts += [(f"{k}.{q}", y) for k, x in v.items() if isinstance(x, dict)
+                  and k not in ("motion", "panels", "extremes")
                   for q, y in x.items()]  # the breaking summary, one line each
         stats = sorted({k.split("_", 1)[1] for k in v if any(k.startswith(c + "_") for c in comps)},
                        key=lambda q: ("mean", "peak", "std", "step_peak").index(q)
@@ -247,6 +248,35 @@ def _panels_section(run: RunDir, figs: _Figures) -> str:
                        ["panel", "area [m²]", "mean pressure [Pa]", "peak interval pressure [Pa]",
                         "peak step pressure [Pa]", "peak force [N]", "loaded fraction"])
     return body + figs.img("panels.png", lambda p: plot_panels(run, p), "panel pressures and pressure against area")
+
+
+def _extremes_section(run: RunDir, figs: _Figures) -> str:
+    from ..analysis.extremes import FITS
+    from ..io.plots import plot_extremes
+
+    extremes = run.extremes()
+    if not extremes:
+        return _note("no structures in this run (no loads.csv / loads-<name>.csv)")
+    body, fitted = "", False
+    for name, e in extremes.items():
+        body += f"<p><b>{html.escape(name)}</b>: {e['peak_count']} breaking peaks of the horizontal load in " \
+                f"{e['window_s']:.4g} s, the largest {e['observed_largest'] or 0:.4g} N</p>"
+        if "weibull" not in e:
+            body += _note(e.get("note", "no fit"))
+            continue
+        fitted = True
+        body += _table([[f.replace("_", " "), ", ".join(f"{k} {v:.4g}" for k, v in e[f].items()
+                                                       if k not in ("largest_in_run", "anderson_darling_p")),
+                         e[f].get("anderson_darling_p"), e[f]["largest_in_run"]] for f in FITS],
+                       ["fit", "parameters [N]", "Anderson-Darling p", "characteristic largest of the run's peaks [N]"])
+        body += _table([[x["duration_s"], x["peaks"], f.replace("_", " "), x[f]["most_probable"],
+                         " – ".join(f"{v:.4g}" for v in x[f].get("most_probable_ci") or []), x[f]["p90"]]
+                        for x in e["exposures"].values() for f in FITS],
+                       ["exposure [s]", "peaks", "fit", "most probable largest [N]", "90 % interval [N]",
+                        "largest not exceeded with 0.9 [N]"])
+    if fitted:
+        body += figs.img("extremes.png", lambda p: plot_extremes(run, p), "largest horizontal load against peaks")
+    return body
 
 
 def _crack_times(run: RunDir, n: int = 4) -> list[float]:
@@ -391,6 +421,7 @@ def build_report(run_dir, out_dir=None, embed: bool = False, crack_times=None) -
         ("Case & mesh", lambda: _case_section(run)),
         ("Loads", lambda: _loads_section(run, figs)),
         ("Panels", lambda: _panels_section(run, figs)),
+        ("Extreme loads", lambda: _extremes_section(run, figs)),
         ("Crack map", lambda: _cracks_section(run, figs, crack_times)),
         ("Broken pieces", lambda: _pieces_section(run, figs)),
         ("Dynamic bonds", lambda: _dynamic_section(run, figs)),
