@@ -204,6 +204,22 @@ def test_checkpoint_from_before_the_panels_restarts(tmp_path):
     np.testing.assert_array_equal(old.state.particle_u.numpy(), sim.state.particle_u.numpy())
 
 
+def test_checkpoint_from_before_the_held_wave_field_restarts(tmp_path):
+    """A checkpoint written before the wave field was held between sums (session 33) has no State.wave_held*:
+    the restart's first step sums the field afresh, and the run goes on as the uninterrupted one to the hold's
+    remainder (a step or two summed at other times: displacements within 1e-6 m; measured 7e-9 m)."""
+    sim = Simulation(load_case(None, TINY_WAVES), device="cpu")
+    sim.step(157)  # not on a hold's end: the stored field is mid-hold
+    path = write_checkpoint(tmp_path / "c.h5", sim)
+    with h5py.File(path, "r+") as h:
+        del h["state"]["wave_held"], h["state"]["wave_held_time"]
+    old = restore_simulation(path)
+    assert old.state.wave_held_time.numpy().max() == -1e300
+    sim.step(200)
+    old.step(200)
+    np.testing.assert_allclose(old.state.particle_u.numpy(), sim.state.particle_u.numpy(), rtol=0, atol=1e-6)
+
+
 def test_checkpoint_errors(tmp_path):
     with pytest.raises(CheckpointError, match="not found"):
         read_checkpoint(tmp_path / "nope.h5")

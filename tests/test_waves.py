@@ -12,16 +12,19 @@ The kernel's force against the numpy reference is in tests/test_kernels_vs_refer
 - a wave that decays into the ice (attenuation) bends it as its local amplitude, and breaks it only near
   the edge;
 - an irregular sea (water.wave_spectrum): the JONSWAP spectrum and its components, and a floe heaving with
-  them.
+  them;
+- the field held between sums (forces.waves.held_surface) against the field summed at every step.
 """
 
 import math
 
 import numpy as np
 import pytest
+import warp as wp
 
 import rmib
-from rmib.forces.waves import dispersion
+from rmib.forces.environment import waves_params
+from rmib.forces.waves import HOLD_PHASE, MAX_HOLD_STEPS, Waves, dispersion, held_surface, hold_steps, wave_surface
 from rmib.io.results import piece_sizes
 from rmib.validation.plates import free_beam_in_wave
 
@@ -283,3 +286,68 @@ def test_wave_keys_are_checked():
     ):
         with pytest.raises(rmib.CaseError, match=message):
             rmib.Simulation("default", device="cpu", overrides=[*small, *overrides])
+
+
+@wp.kernel
+def _held_and_summed(x: wp.array(dtype=wp.vec3), clock: wp.array(dtype=wp.float64), waves: Waves,
+                     held: wp.array(dtype=wp.vec4), summed: wp.array(dtype=wp.vec4)):
+    i = wp.tid()
+    eta, u, slope = held_surface(i, x[i], clock, waves)
+    held[2 * i] = wp.vec4(eta, u[0], u[1], u[2])
+    held[2 * i + 1] = wp.vec4(slope[0], slope[1], 0.0, 0.0)
+    eta, u, slope = wave_surface(x[i], wp.float32(clock[0]), waves)
+    summed[2 * i] = wp.vec4(eta, u[0], u[1], u[2])
+    summed[2 * i + 1] = wp.vec4(slope[0], slope[1], 0.0, 0.0)
+
+
+@pytest.mark.parametrize("start", [0.4, 20.0])  # while the sea grows (the ramp's rate counts) and after
+def test_the_held_wave_field_follows_the_summed_one(start):
+    """forces.waves.held_surface: at fixed points of a decaying JONSWAP sea (32 components, the fastest
+    2.8 omega_p) the field held over hold_steps steps and carried forward by its rates stays on the field summed
+    at every step: elevation, orbital velocity and slope within (HOLD_PHASE)^2 / 2 of what the components add up
+    to (each's share of its amplitude: 1e-5; measured 5.7e-8 and 1.1e-6 x sum A) beside float32's rounding of the
+    sums (2e-6 x sum A allowed), and it sums afresh when the hold has run out (values equal there)."""
+    sim = rmib.Simulation("sea_ice_edge", device="cpu", overrides=["water.wave_ramp_time=5.0"])
+    m = sim.model
+    steps = hold_steps(m.wave_omega_max, sim.dt)
+    assert steps == MAX_HOLD_STEPS  # a 5.66 s sea at dt ~ 7e-5 s: the cap
+    points = wp.array(np.c_[np.linspace(-10.0, 120.0, 64), np.linspace(0.0, 40.0, 64), np.zeros(64)],
+                      dtype=wp.vec3)
+    state = sim.state
+    waves = waves_params(m, state, sim.dt)
+    held, summed = (wp.zeros(128, dtype=wp.vec4) for _ in range(2))
+    motion = m.wave_motion.numpy()
+    amplitude, velocity = motion[:, 0].sum(), motion[:, 2].sum()  # sum A, sum A omega (the slope: sum A k)
+    slope = (motion[:, 0] * np.hypot(*m.wave_phase.numpy()[:, :2].T)).sum()
+    scale = np.array([amplitude, velocity, velocity, velocity, slope, slope, 1.0, 1.0])
+    worst = 0.0
+    for j in range(3 * steps + 1):
+        state.set_time(start + j * sim.dt)
+        wp.launch(_held_and_summed, 64, inputs=[points, state.clock, waves, held, summed])
+        error = np.abs(held.numpy() - summed.numpy()).reshape(64, 8) / scale
+        if j % steps == 0:  # summed afresh at the hold's end
+            assert error.max() == 0.0, j
+        worst = max(worst, error.max())
+    assert worst <= 2e-6 + HOLD_PHASE**2 / 2, worst
+
+
+def test_stepping_with_the_held_field_moves_the_ice_as_summing_every_step():
+    """The sea_ice_edge quick strip (unbreakable, 785 particles, 16 components), 10,000 steps (0.7 s) held
+    against summed every step: displacements within 2e-6 m of up to 0.15 m (measured 8.6e-7 m); a sea 1e-5
+    higher, summed every step, moves them by 1.4e-6 m: the hold's error is below the strip's response to a
+    change of the sea's height the size of the hold's remainder."""
+    def run(hold: bool, height: float = 1.0):
+        spectrum = ("{significant_height = %r, peak_period = 5.66, components = 16, attenuation = 0.03, "
+                    "attenuation_exponent = 2.0}" % height)  # the quick variant's sea, of height `height`
+        case = rmib.load_case("sea_ice_edge", ["bond.breakable=false", "water.wave_ramp_time=1.0",
+                                               f"water.wave_spectrum={spectrum}"], quick=True)
+        sim = rmib.Simulation(case, device="cpu")
+        if not hold:
+            sim.model.wave_omega_max = 1e9  # hold_steps -> 1: summed at every step
+        sim.step(10000)
+        return sim.state.particle_u.numpy()
+
+    summed = run(False)
+    held, higher = np.abs(run(True) - summed).max(), np.abs(run(False, 1.0 + 1e-5) - summed).max()
+    assert held <= 2e-6 and held < higher, (held, higher)
+    assert np.abs(summed).max() > 0.05

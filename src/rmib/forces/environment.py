@@ -12,7 +12,7 @@ import warp as wp
 from ..sim.model import Model, State
 from ..solvers.clock import clock_time
 from .form_drag import Faces, faces_params, form_drag_force
-from .waves import Waves, wave_surface
+from .waves import Waves, held_surface, hold_steps
 
 # Forward-only kernels: no adjoint code to compile; fast math is safe for these force laws.
 wp.set_module_options({"enable_backward": False, "fast_math": True})
@@ -131,7 +131,7 @@ def environment_variant(waves: bool) -> SimpleNamespace:
         water_v = env.current
         slope = wp.vec3(0.0)
         if wp.static(waves):  # compiled into the waves' variant only
-            eta, orbital, slope = wave_surface(env.waves.position[i] + particle_u[i], clock_time(clock), env.waves)
+            eta, orbital, slope = held_surface(i, env.waves.position[i] + particle_u[i], clock, env.waves)
             level += eta
             water_v += orbital
         return level, water_v, slope
@@ -209,8 +209,9 @@ def has_waves(model: Model) -> bool:
     return model.water_enabled and model.wave_phase is not None and model.wave_phase.shape[0] > 0
 
 
-def environment_params(model: Model) -> Environment:
-    """The Environment launch argument from the model's current arrays and constants."""
+def environment_params(model: Model, state: State, dt: float = 0.0) -> Environment:
+    """The Environment launch argument from the model's current arrays and constants and the state's held wave
+    field; with the stepping's time step dt that field is held between sums (waves_params)."""
     env = Environment()
     env.z0, env.mass, env.area, env.heave_c = (model.particle_z0, model.particle_mass, model.particle_area,
                                                model.particle_heave_c)
@@ -223,17 +224,23 @@ def environment_params(model: Model) -> Environment:
     env.coriolis = model.coriolis
     env.current, env.wind, env.c_air = wp.vec3(*model.current, 0.0), wp.vec3(*model.wind, 0.0), model.air_drag
     env.faces = faces_params(model)
-    env.waves = waves_params(model)
+    env.waves = waves_params(model, state, dt)
     return env
 
 
-def waves_params(model: Model) -> Waves:
-    """The Waves launch argument: the model's incident waves (count 0 in calm water)."""
+def waves_params(model: Model, state: State, dt: float = 0.0) -> Waves:
+    """The Waves launch argument: the model's incident waves (count 0 in calm water). With the stepping's time
+    step dt their field is held in the state for hold_steps steps between sums (forces.waves.held_surface);
+    with dt = 0 (a force evaluation on its own), and in calm water, it is summed at every call."""
     waves = Waves()
     waves.count = model.wave_phase.shape[0] if has_waves(model) else 0
     waves.position = model.particle_X_device
     waves.phase, waves.motion, waves.ramp_time = model.wave_phase, model.wave_motion, model.wave_ramp_time
     waves.decay = model.wave_decay
+    steps = hold_steps(model.wave_omega_max, dt) if waves.count else 1
+    held = state.wave_held.shape[0] == 3 * model.particle_count  # (empty in calm water)
+    waves.hold = (steps - 0.5) * dt if steps > 1 and held else 0.0
+    waves.held, waves.held_time = state.wave_held, state.wave_held_time
     return waves
 
 
@@ -279,7 +286,7 @@ def eval_environment_forces(model: Model, state: State) -> None:
     if model.particle_count == 0:
         return
     wp.launch((WAVES if has_waves(model) else CALM).kernel, dim=model.particle_count, device=model.device,
-              inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
+              inputs=[environment_params(model, state), state.clock, state.particle_u, state.particle_v, state.bond_state,
                       state.particle_active, state.particle_touch],
               outputs=[state.particle_f])
 
@@ -290,6 +297,6 @@ def eval_form_drag(model: Model, state: State) -> None:
     if model.particle_count == 0:
         return
     wp.launch((WAVES if has_waves(model) else CALM).form_drag_kernel, dim=model.particle_count, device=model.device,
-              inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
+              inputs=[environment_params(model, state), state.clock, state.particle_u, state.particle_v, state.bond_state,
                       state.particle_active, state.particle_touch],
               outputs=[state.particle_f])

@@ -27,6 +27,14 @@ phases from a seed and attenuation alpha_p (omega / omega_p)^n (spectrum_waves);
 The field is prescribed: the ice neither damps nor scatters it beyond the given alpha, and the water under it
 moves as in open water with the local amplitude. Valid for thin ice, where the waves are long against the
 ice's flexural length and the sheet follows them.
+
+Held between evaluations (held_surface): the field is summed over its components at each particle every
+`hold_steps` steps (hold_steps: the fastest component turns by at most HOLD_PHASE rad over the hold, at most
+MAX_HOLD_STEPS steps), with its time derivative, and carried forward in between as value + rate (t - t_held):
+a first-order Taylor step whose remainder is at most (HOLD_PHASE)^2 / 2 = 1e-5 of each component's amplitude.
+A sea's tens of components cost the step most of its time when summed every step (benchmarks/RESULTS.md);
+the particle's own motion over the hold (under a millimetre) is not followed. The held values and their
+time are State arrays (checkpointed: a restart continues bit for bit).
 """
 
 from __future__ import annotations
@@ -41,6 +49,10 @@ from ..config import Wave
 wp.set_module_options({"enable_backward": False, "fast_math": True})
 
 STEEPEST = math.pi / 7.0  # A k of the steepest (breaking) Stokes wave, H / lambda = 1/7
+HOLD_PHASE = 0.0045
+"Largest phase [rad] the fastest wave turns through while the field is held: the Taylor remainder (1e-5)."
+MAX_HOLD_STEPS = 16
+"Most steps the field is held (beyond ~16 the sum's cost is already a few per cent of the step)."
 
 
 @wp.struct
@@ -53,6 +65,9 @@ class Waves:
     motion: wp.array(dtype=wp.vec4)  # (A [m], A omega coth(k H) / k [m^2/s], A omega [m/s], 0) of each wave
     decay: wp.array(dtype=wp.vec2)  # (alpha [1/m], s_0 [m]) of each wave: its attenuation past the ice edge
     ramp_time: float  # t_r [s]; 0: at full height from the start
+    hold: wp.float64  # re-sum the field once it has been held this long [s] ((hold_steps - 1/2) dt); 0: every call
+    held: wp.array(dtype=wp.vec4)  # per particle 3 rows: (eta, u), their rates, (grad eta x, y, its rates x, y)
+    held_time: wp.array(dtype=wp.float64)  # the time each particle's held field was summed at [s]
 
 
 @wp.func
@@ -64,12 +79,23 @@ def wave_ramp(time: float, ramp_time: float):
 
 
 @wp.func
-def wave_surface(x: wp.vec3, time: float, waves: Waves):
+def wave_ramp_rate(time: float, ramp_time: float):
+    """d/dt of wave_ramp [1/s]: (pi / 2 t_r) sin(pi t / t_r) up to t_r, then 0."""
+    if time >= ramp_time:
+        return 0.0
+    return 1.5707963267949 / ramp_time * wp.sin(3.14159265358979 * time / ramp_time)
+
+
+@wp.func
+def wave_surface_rates(x: wp.vec3, time: float, waves: Waves):
     """(eta [m], the water's orbital velocity at the surface [m/s], grad(eta) (x, y, 0) [-]) at horizontal
-    position x and time."""
+    position x and time, and their time derivatives at x (theta' = -omega; the ramp's by the product rule)."""
     eta = float(0.0)
     u = wp.vec3(0.0)
     slope = wp.vec3(0.0)
+    eta_rate = float(0.0)
+    u_rate = wp.vec3(0.0)
+    slope_rate = wp.vec3(0.0)
     for c in range(waves.count):
         p = waves.phase[c]
         m = waves.motion[c]
@@ -79,17 +105,62 @@ def wave_surface(x: wp.vec3, time: float, waves: Waves):
         sin_t = wp.sin(theta)
         f = float(1.0)  # the amplitude's share left at x
         decay_slope = float(0.0)  # the decay's own slope, alpha cos(theta) / k past the edge
+        decay_rate = float(0.0)  # and its rate over omega, alpha sin(theta) / k
         if d[0] > 0.0:
             k = wp.sqrt(p[0] * p[0] + p[1] * p[1])
             s = (p[0] * x[0] + p[1] * x[1]) / k - d[1]  # distance into the ice along the wave
             if s > 0.0:
                 f = wp.exp(-d[0] * s)
                 decay_slope = d[0] * cos_t / k
+                decay_rate = d[0] * sin_t / k
+        fw = f * p[2]
         eta += f * m[0] * cos_t
         u += f * wp.vec3(m[1] * cos_t * p[0], m[1] * cos_t * p[1], m[2] * sin_t)
         slope -= (f * m[0] * (sin_t + decay_slope)) * wp.vec3(p[0], p[1], 0.0)
-    scale = wave_ramp(time, waves.ramp_time)
-    return scale * eta, scale * u, scale * slope
+        eta_rate += fw * m[0] * sin_t
+        u_rate += fw * wp.vec3(m[1] * sin_t * p[0], m[1] * sin_t * p[1], -m[2] * cos_t)
+        slope_rate += (fw * m[0] * (cos_t - decay_rate)) * wp.vec3(p[0], p[1], 0.0)
+    r = wave_ramp(time, waves.ramp_time)
+    dr = wave_ramp_rate(time, waves.ramp_time)
+    return r * eta, r * u, r * slope, dr * eta + r * eta_rate, dr * u + r * u_rate, dr * slope + r * slope_rate
+
+
+@wp.func
+def wave_surface(x: wp.vec3, time: float, waves: Waves):
+    """(eta [m], the water's orbital velocity at the surface [m/s], grad(eta) (x, y, 0) [-]) at horizontal
+    position x and time, summed over the components."""
+    eta, u, slope, eta_rate, u_rate, slope_rate = wave_surface_rates(x, time, waves)
+    return eta, u, slope
+
+
+@wp.func
+def held_surface(i: int, x: wp.vec3, clock: wp.array(dtype=wp.float64), waves: Waves):
+    """wave_surface at particle i (at x) and the clock's time: summed afresh once the field has been held for
+    `waves.hold` (or the clock went back), and stored with its rates; in between the held values carried
+    forward by their rates. waves.hold = 0: summed at every call, nothing stored."""
+    now = clock[0]
+    if waves.hold <= wp.float64(0.0):
+        return wave_surface(x, wp.float32(now), waves)
+    age = now - waves.held_time[i]
+    if age >= waves.hold or age < wp.float64(0.0):
+        eta, u, slope, eta_rate, u_rate, slope_rate = wave_surface_rates(x, wp.float32(now), waves)
+        waves.held[3 * i] = wp.vec4(eta, u[0], u[1], u[2])
+        waves.held[3 * i + 1] = wp.vec4(eta_rate, u_rate[0], u_rate[1], u_rate[2])
+        waves.held[3 * i + 2] = wp.vec4(slope[0], slope[1], slope_rate[0], slope_rate[1])
+        waves.held_time[i] = now
+        return eta, u, slope
+    a = waves.held[3 * i] + wp.float32(age) * waves.held[3 * i + 1]
+    g = waves.held[3 * i + 2]
+    t = wp.float32(age)
+    return a[0], wp.vec3(a[1], a[2], a[3]), wp.vec3(g[0] + t * g[2], g[1] + t * g[3], 0.0)
+
+
+def hold_steps(omega_max: float, dt: float) -> int:
+    """Steps the wave field is held (Waves.hold): the fastest component turns by at most HOLD_PHASE over
+    them, at most MAX_HOLD_STEPS; 1 (summed every step) for none or a time step too long for holding."""
+    if omega_max <= 0.0 or dt <= 0.0:
+        return 1
+    return int(max(1, min(MAX_HOLD_STEPS, math.floor(HOLD_PHASE / (omega_max * dt)))))
 
 
 def jonswap(omega: np.ndarray, significant_height: float, peak_period: float, gamma: float = 3.3) -> np.ndarray:
@@ -245,5 +316,6 @@ def wave_arrays(case, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return phase, motion, decay, ramp
 
 
-__all__ = ["Waves", "wave_surface", "wave_ramp", "dispersion", "wave_table", "wave_arrays", "ice_edges", "jonswap", "spectrum_waves",
+__all__ = ["Waves", "HOLD_PHASE", "MAX_HOLD_STEPS", "held_surface", "hold_steps", "wave_surface", "wave_surface_rates",
+           "wave_ramp", "wave_ramp_rate", "dispersion", "wave_table", "wave_arrays", "ice_edges", "jonswap", "spectrum_waves",
            "incident_waves", "describe_wave", "describe_waves", "STEEPEST"]

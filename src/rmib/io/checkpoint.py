@@ -218,12 +218,13 @@ def restore_simulation(ckpt: Checkpoint | str | Path, device: str | None = None,
     # the contacts' indentation speeds, used only by the rate-dependent crushing that came after them; and the
     # normals' orientation sign and rest planes, used only by sheets of varying thickness, which came after it.
     # And the contacts' touches and the crack planes opened, which every step clears before it writes them; and
-    # the panels' loads, which came after every field above (a run without panels has them all zero).
+    # the panels' loads, which came after every field above (a run without panels has them all zero); and the
+    # held wave field, which the first step then sums afresh (a run from before it summed it every step).
     missing = [k for k in names if k not in ckpt.state and k not in ckpt.scalars
                and k not in ("clock", "structure_turn", "structure_q", "structure_qdot", "structure_yaw",
                              "structure_contact_rate", "particle_normal_sign", "particle_rest_normal",
                              "particle_stencil_count", "particle_touch", "particle_crack")
-               and not k.startswith("panel_")]
+               and not k.startswith(("panel_", "wave_held"))]
     if missing:
         raise CheckpointError(f"checkpoint '{ckpt.path}' lacks State field(s) {', '.join(sorted(missing))} "
                               f"(written by an older rmib)")

@@ -12,7 +12,7 @@ from ..mesh import Outline, RefineRegion, SheetMesh, generate_mesh, rectangle_ou
 from ..mesh.floes import (DEFAULT_GAP_SPACINGS, MIN_FLOE_WIDTH_SPACINGS, FloeField, FloeFieldSpec, floe_field,
                           floes_mesh)
 from ..forces.bonds import crack_planes_active
-from ..forces.environment import free_drift_velocity
+from ..forces.environment import free_drift_velocity, has_waves
 from ..forces.form_drag import form_drag_active, wind_profile
 from ..forces.waves import STEEPEST, incident_waves, spectrum_waves, wave_arrays, wave_table
 from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
@@ -507,6 +507,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         wave_phase=v4(wave_phase), wave_motion=v4(wave_motion),
         wave_decay=wp.array(np.asarray(wave_decay, np.float32).reshape(-1, 2), dtype=wp.vec2, device=device),
         wave_ramp_time=wave_ramp,
+        wave_omega_max=float(np.max(np.asarray(wave_phase).reshape(-1, 4)[:, 2], initial=0.0)),
         coriolis=coriolis_parameter(water.latitude_deg),
         air_roughness=case.wind.roughness if case.wind else Model.air_roughness, initial_velocity=v_start,
         particle_heave_c=f32(heave_c), info=info,
@@ -588,6 +589,8 @@ def initial_state(model: Model) -> State:
         particle_normal_sign=wp.full(curved, 1.0, dtype=float, device=dev),
         particle_rest_normal=zeros3(curved), particle_stencil_count=wp.zeros(curved, dtype=wp.int32, device=dev),
         clock=wp.zeros(1, dtype=wp.float64, device=dev),
+        wave_held=wp.zeros(3 * n if has_waves(model) else 0, dtype=wp.vec4, device=dev),
+        wave_held_time=wp.full(n if has_waves(model) else 0, -1e300, dtype=wp.float64, device=dev),
         **structure_state(model),
     )
 

@@ -162,6 +162,8 @@ class Model:
     "(alpha [1/m], s_0 [m]) of each wave: its amplitude's attenuation past the ice edge s_0, shape (c,) vec2."
     wave_ramp_time: float = 0.0
     "Time over which the waves grow from calm [s]."
+    wave_omega_max: float = 0.0
+    "Largest omega of the waves [1/s]: how long the stepping may hold their field (forces.waves.hold_steps)."
     initial_velocity: np.ndarray | tuple = (0.0, 0.0)
     "Horizontal velocity of the particles that are not held at the start [m/s], (2,) or per particle (n, 2) (ice.initial_velocity; 'free_drift' floe by floe)."
     heave_damping: np.ndarray | None = None
@@ -225,6 +227,10 @@ class State:
     "Rest normal a0_i of particle i's intact stencil (the plane its bonds' deviations are measured from), shape (n,) vec3; fitted by the first normal pass and refitted when a bond of the stencil fails; empty for a flat sheet."
     particle_stencil_count: wp.array | None = None
     "Intact neighbours particle_rest_normal was fitted to, shape (n,) int32 (0 before the first fit); empty for a flat sheet."
+    wave_held: wp.array | None = None
+    "The wave field held at each particle between its sums (forces.waves.held_surface): rows 3i, 3i+1, 3i+2 = (eta, orbital velocity), their rates, (grad eta x, y, their rates), shape (3n,) vec4; empty in calm water."
+    wave_held_time: wp.array | None = None
+    "The time particle i's held wave field was summed at [s], shape (n,) float64 (-1e300 before the first sum); empty in calm water."
     structure_x: wp.array | None = None
     "Reference-point position of each structure [m], shape (s,) vec3."
     structure_v: wp.array | None = None

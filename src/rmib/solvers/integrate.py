@@ -101,7 +101,7 @@ def integrate_with_environment(model: Model, state: State, dt: float) -> None:
         return
     wp.launch(
         INTEGRATE_WAVES if has_waves(model) else INTEGRATE_CALM, dim=model.particle_count, device=model.device,
-        inputs=[environment_params(model), state.clock, state.particle_u, state.particle_v, state.bond_state,
+        inputs=[environment_params(model, state, dt), state.clock, state.particle_u, state.particle_v, state.bond_state,
                 model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
                 math.exp(-model.viscous_damping * dt), state.particle_active, state.particle_touch,
                 panel_sums(model.structures, state)],
