@@ -177,3 +177,18 @@ def test_run_dir_plot_and_report(tmp_path):
     assert plot_extremes(tmp_path, tmp_path / "extremes.png").stat().st_size > 10_000
     page = build_report(tmp_path).read_text()
     assert "Extreme loads" in page and "most probable" in page and "extremes.png" in page
+
+
+def test_panels_carry_their_pressure_extremes():
+    """In the final summary each panel's mean-pressure peaks are fitted as the structure's load is (without
+    the interval and the goodness of fit: seconds a panel); the report lists the longest exposure's."""
+    from rmib.analysis.panels import panel_summary
+
+    t, p = breaking_history(20.0 * WEIBULL.rvs(20, random_state=np.random.default_rng(9)))  # ~2 MPa
+    rows = [{"time": ti, "stem_pressure": x, "stem_pressure_step_peak": 1.2 * x, "stem_fx": 0.0, "stem_fy": x,
+             "stem_fz": 0.0} for ti, x in zip(t, p)]
+    facts = [{"area": 1.0, "lo": [0, 0, 0], "hi": [1, 1, 1]}]
+    out = panel_summary(rows, ["stem"], facts, 0, [3600.0])["stem"]
+    assert out["extremes"] == peak_statistics(t, p, [3600.0], resamples=0, goodness_samples=0)
+    assert out["extremes"]["peak_count"] == 20 and "most_probable_ci" not in out["extremes"]["exposures"]["3600s"]["weibull"]
+    assert "extremes" not in panel_summary(rows, ["stem"], facts, 0)["stem"]

@@ -194,7 +194,8 @@ class Recorder:
             labels, part = self.sim.structures.panel_slice(k)
             if labels:
                 stats["panels"] = panel_summary(self.panel_rows[k], labels,
-                                                self.sim.structures.host["panels"]["facts"][part], start)
+                                                self.sim.structures.host["panels"]["facts"][part], start,
+                                                self.sim.case.run.extreme_load_exposures if final else None)
             dynamics = self.sim.case.structure[k].dynamics
             if dynamics is not None:
                 heading = np.radians([r["heading_deg"] for r in rows])  # the frame at each row's time

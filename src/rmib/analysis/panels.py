@@ -30,10 +30,15 @@ def panel_row(time: float, labels: list[str], area: np.ndarray, f_sum: np.ndarra
     return row
 
 
-def panel_summary(rows: list[dict], labels: list[str], facts: list[dict], start: int) -> dict:
+def panel_summary(rows: list[dict], labels: list[str], facts: list[dict], start: int, exposures=None) -> dict:
     """Per panel: its box and area, and from row `start` on (the structure's first contact) its mean pressure,
     the largest interval-mean and single-step pressures, the largest interval-mean force and the fraction of
-    intervals it was loaded in."""
+    intervals it was loaded in; with `exposures` [s] also `extremes`, the peak statistics of its mean pressure
+    (rmib.analysis.extremes.peak_statistics, the fits and each exposure's largest pressure, without the
+    bootstrap interval and the goodness of fit, which cost seconds a panel: peak_statistics on the panel's
+    panels.csv column gives them)."""
+    from .extremes import peak_statistics
+
     out = {}
     for label, fact in zip(labels, facts):
         p = np.array([r[f"{label}_pressure"] for r in rows[start:]])
@@ -45,6 +50,9 @@ def panel_summary(rows: list[dict], labels: list[str], facts: list[dict], start:
                       "pressure_step_peak": float(peak.max()) if len(peak) else 0.0,
                       "force_peak": float(np.linalg.norm(f, axis=1).max()) if len(f) else 0.0,
                       "loaded_fraction": float(np.mean(p > 0.0)) if len(p) else 0.0}
+        if exposures is not None:
+            t = np.array([r["time"] for r in rows[start:]])
+            out[label]["extremes"] = peak_statistics(t, p, exposures, resamples=0, goodness_samples=0)
     return out
 
 

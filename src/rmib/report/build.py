@@ -244,9 +244,17 @@ def _panels_section(run: RunDir, figs: _Figures) -> str:
     body = ""
     for name, panels in structures.items():
         body += f"<p><b>{html.escape(name)}</b></p>"
-        body += _table([[label, *(p.get(k) for k in PANEL_KEYS)] for label, p in panels.items()],
-                       ["panel", "area [m²]", "mean pressure [Pa]", "peak interval pressure [Pa]",
-                        "peak step pressure [Pa]", "peak force [N]", "loaded fraction"])
+        # The largest mean pressure of the longest exposure (the final summary's peak fits), where fitted.
+        longest = [list((p.get("extremes") or {}).get("exposures", {}).values())[-1:] for p in panels.values()]
+        hours = next((x[0]["duration_s"] for x in longest if x), None)
+        rows = [[label, *(p.get(k) for k in PANEL_KEYS)]
+                + ([" / ".join(f"{x[0][f]['most_probable']:.4g}" for f in ("weibull", "exponential_tail"))
+                    if x else (p.get("extremes") or {}).get("note", "")] if hours else [])
+                for (label, p), x in zip(panels.items(), longest)]
+        body += _table(rows, ["panel", "area [m²]", "mean pressure [Pa]", "peak interval pressure [Pa]",
+                              "peak step pressure [Pa]", "peak force [N]", "loaded fraction"]
+                       + ([f"most probable largest pressure of {hours:g} s, Weibull / exponential tail [Pa]"]
+                          if hours else []))
     return body + figs.img("panels.png", lambda p: plot_panels(run, p), "panel pressures and pressure against area")
 
 
