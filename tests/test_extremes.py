@@ -118,6 +118,20 @@ def test_too_few_peaks_fit_nothing():
     assert peak_statistics([0.0], [0.0])["peak_count"] == 0
 
 
+def test_peaks_that_cannot_be_fitted_are_said_so():
+    """Peaks all alike (no spread), and an unstable run's non-finite rows: a note or the finite rows' fit,
+    never an exception (the final summary of an unstable run must still be written)."""
+    t, h = breaking_history(np.full(12, 5e4))
+    out = peak_statistics(t, h, resamples=20, goodness_samples=20)
+    assert "weibull" not in out and "all alike" in out["note"] and out["peak_count"] == 12
+    peaks = WEIBULL.rvs(12, random_state=np.random.default_rng(10))
+    t, h = breaking_history(np.r_[peaks, 0.5 * peaks.min()])
+    h[-3:] = [np.nan, np.inf, np.nan]  # the last event's rows: the run blew up
+    out = peak_statistics(t, h, resamples=20, goodness_samples=20)
+    assert out["peak_count"] == 12 and out["observed_largest"] == pytest.approx(peaks.max())
+    assert np.isfinite(out["exposures"]["3600s"]["weibull"]["most_probable"])
+
+
 def _tiny_structure_case(**run):
     return load_case(None, {"mesh.width": 8, "mesh.height": 6, "mesh.origin": [0, 0], "mesh.refine": [],
                             "mesh.spacing": 1.0, "load": [], "run.duration": 0.4, "run.output_interval": 0.4,

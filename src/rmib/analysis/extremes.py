@@ -65,9 +65,18 @@ def frozen_fits(result: dict) -> dict:
     return {f: frozen(f, result[f], result["peak_count"]) for f in FITS if f in result}
 
 
+class FitError(ValueError):
+    """The peaks cannot be fitted (all alike, or no tail above the threshold)."""
+
+
 def _fits(peaks: np.ndarray, tail_fraction: float) -> dict:
-    "{fit: (distribution, share of peaks, parameters)} of a sample of peaks."
+    "{fit: (distribution, share of peaks, parameters)} of a sample of peaks; FitError where one cannot be made."
+    if np.ptp(peaks) <= 1e-9 * np.abs(peaks).max():
+        raise FitError(f"the {len(peaks)} peaks are all alike ({peaks[0]:.6g}): no spread to fit")
     params = {"weibull": fit_weibull(peaks), "exponential_tail": fit_exponential_tail(peaks, tail_fraction)}
+    if params["exponential_tail"]["tail_count"] < 2 or not all(
+            np.isfinite(v) and v > 0 for p in params.values() for k, v in p.items() if k != "threshold"):
+        raise FitError(f"no fit of the {len(peaks)} peaks: {params}")
     return {f: (*frozen(f, p, len(peaks)), p) for f, p in params.items()}
 
 
@@ -82,14 +91,23 @@ def largest_of(dist, events: float, probability: float | None = None) -> float |
     return float(dist.ppf(probability ** (1.0 / events)))
 
 
-def _exposure_loads(fits: dict, counts: list[float]) -> np.ndarray:
-    """Characteristic largest of each fit for each count of peaks, fit by fit (the bootstrap's statistic)."""
+def _exposure_loads(peaks: np.ndarray, tail_fraction: float, counts: list[float]) -> np.ndarray:
+    """Characteristic largest of each fit of `peaks` for each count of peaks, fit by fit (the bootstrap's
+    statistic; NaN for a resample that cannot be fitted, e.g. one peak drawn every time)."""
+    try:
+        fits = _fits(peaks, tail_fraction)
+    except FitError:
+        return np.full(len(FITS) * len(counts), np.nan)
     return np.array([largest_of(dist, n * share) or np.nan for dist, share, _ in fits.values() for n in counts])
 
 
-def _anderson_darling_p(dist_family, data: np.ndarray, samples: int, rng) -> float:
-    result = stats.goodness_of_fit(dist_family, data, known_params={"loc": 0.0}, statistic="ad",
-                                   n_mc_samples=samples, rng=rng)
+def _anderson_darling_p(dist_family, data: np.ndarray, samples: int, rng) -> float | None:
+    "Anderson-Darling p-value of `data` against the family (location 0), refitted per sample; None if it fails."
+    try:
+        result = stats.goodness_of_fit(dist_family, data, known_params={"loc": 0.0}, statistic="ad",
+                                       n_mc_samples=samples, rng=rng)
+    except (ValueError, RuntimeError, FloatingPointError):
+        return None
     return float(result.pvalue)
 
 
@@ -104,7 +122,9 @@ def peak_statistics(time: np.ndarray, load: np.ndarray, exposures=(3600.0,), pro
     count of peaks and per fit `most_probable`, `p90` and `most_probable_ci` (CONFIDENCE bootstrap interval).
     Deterministic for a given `seed`; `resamples` (bootstrap) or `goodness_samples` (Anderson-Darling's Monte
     Carlo) = 0 skips that part (each costs a Weibull fit a sample, ~5 ms)."""
-    t = np.asarray(time, float)
+    t, load = np.asarray(time, float), np.asarray(load, float)
+    finite = np.isfinite(load)  # an unstable run's last rows
+    t, load = t[finite], load[finite]
     cycles = load_cycles(t, load, prominence)
     peaks = np.asarray(cycles["peak_values"], float)
     window = float(t[-1] - t[0]) if len(t) > 1 else 0.0
@@ -115,7 +135,11 @@ def peak_statistics(time: np.ndarray, load: np.ndarray, exposures=(3600.0,), pro
     if len(peaks) < MIN_PEAKS or not window > 0:
         out["note"] = f"{len(peaks)} breaking peaks; at least {MIN_PEAKS} are fitted"
         return out
-    fits = _fits(peaks, tail_fraction)
+    try:
+        fits = _fits(peaks, tail_fraction)
+    except FitError as e:
+        out["note"] = str(e)
+        return out
     rng = np.random.default_rng(seed)
     for name, (dist, share, params) in fits.items():
         out[name] = {**params, "largest_in_run": largest_of(dist, len(peaks) * share)}
@@ -126,7 +150,7 @@ def peak_statistics(time: np.ndarray, load: np.ndarray, exposures=(3600.0,), pro
         out["exponential_tail"]["anderson_darling_p"] = _anderson_darling_p(stats.expon, excess, goodness_samples, rng)
     counts = [out["peak_rate"] * float(d) for d in exposures]
     if resamples > 0 and counts:
-        boot = stats.bootstrap((peaks,), lambda x: _exposure_loads(_fits(x, tail_fraction), counts),
+        boot = stats.bootstrap((peaks,), lambda x: _exposure_loads(x, tail_fraction, counts),
                                n_resamples=resamples, confidence_level=CONFIDENCE, method="percentile",
                                vectorized=False, rng=rng)
         low, high = (np.asarray(v).reshape(len(FITS), len(counts)) for v in
@@ -137,7 +161,7 @@ def peak_statistics(time: np.ndarray, load: np.ndarray, exposures=(3600.0,), pro
         for f, (name, (dist, share, _)) in enumerate(fits.items()):
             entry[name] = {"most_probable": largest_of(dist, n * share),
                            "p90": largest_of(dist, n * share, PROBABILITY)}
-            if resamples > 0 and entry[name]["most_probable"] is not None:
+            if resamples > 0 and entry[name]["most_probable"] is not None and np.isfinite([low[f, e], high[f, e]]).all():
                 entry[name]["most_probable_ci"] = [float(low[f, e]), float(high[f, e])]
         out["exposures"][exposure_key(duration)] = entry
     return out
