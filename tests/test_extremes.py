@@ -189,6 +189,7 @@ def test_run_dir_plot_and_report(tmp_path):
     later = run.extremes([3600.0], start_time=10.0)["cylinder"]  # the peaks from 10 s on: a settled stretch
     assert later["peak_count"] == np.count_nonzero(np.arange(25) + 0.8 >= 10.0) and later["window_s"] < got["window_s"]
     assert plot_extremes(tmp_path, tmp_path / "extremes.png").stat().st_size > 10_000
+    assert plot_extremes(tmp_path, tmp_path / "later.png", start_time=10.0).stat().st_size > 10_000
     page = build_report(tmp_path).read_text()
     assert "Extreme loads" in page and "most probable" in page and "extremes.png" in page
 

@@ -111,7 +111,7 @@ def plot(
     run_dir: Path = typer.Argument(..., help="A run directory written by `rmib run`."),
     what: str = typer.Argument(..., help="loads | cracks | dynamic | energy | pieces | panels | extremes"),
     out: Optional[Path] = typer.Option(None, "--out", help="PNG path (default RUN_DIR/<what>.png)."),
-    time_: Optional[list[float]] = typer.Option(None, "--time", help="Crack-map time(s) [s] (default: last frame)."),
+    time_: Optional[list[float]] = typer.Option(None, "--time", help="Crack-map time(s) [s] (default: last frame); extremes: fit the peaks from this time on (default: the first contact)."),
     deformed: bool = typer.Option(False, "--deformed", help="Crack map at the current positions (broken ice: where the floes went)."),
 ):
     """Write one figure of a run directory as PNG."""
@@ -124,6 +124,8 @@ def plot(
     try:
         if what == "cracks":
             path = PLOTS[what](run_dir, target, times=time_ or None, deformed=deformed)
+        elif what == "extremes":
+            path = PLOTS[what](run_dir, target, start_time=time_[0] if time_ else None)
         else:
             path = PLOTS[what](run_dir, target)
     except (RunDirError, NoData) as exc:

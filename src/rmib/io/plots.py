@@ -433,7 +433,7 @@ def plot_extremes(run_dir, out_png, exposures=None, start_time: float | None = N
                         rotation=90, va="bottom", ha="right")
         ax.set_xlabel("number of breaking peaks (the largest of so many)")
         ax.set_ylabel("horizontal load [kN]")
-        ax.set_title(f"{name}: largest horizontal load")
+        ax.set_title(f"{name}: largest horizontal load" + (f" (peaks from {start_time:g} s)" if start_time else ""))
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7, loc="upper left")
     return _save(fig, out_png)
