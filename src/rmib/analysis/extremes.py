@@ -161,8 +161,9 @@ def peak_statistics(time: np.ndarray, load: np.ndarray, exposures=(3600.0,), pro
         for f, (name, (dist, share, _)) in enumerate(fits.items()):
             entry[name] = {"most_probable": largest_of(dist, n * share),
                            "p90": largest_of(dist, n * share, PROBABILITY)}
-            if resamples > 0 and entry[name]["most_probable"] is not None and np.isfinite([low[f, e], high[f, e]]).all():
-                entry[name]["most_probable_ci"] = [float(low[f, e]), float(high[f, e])]
+            interval = [float(low[f, e]), float(high[f, e])] if resamples > 0 else [np.nan]
+            if entry[name]["most_probable"] is not None and np.isfinite(interval).all():
+                entry[name]["most_probable_ci"] = interval
         out["exposures"][exposure_key(duration)] = entry
     return out
 
@@ -196,7 +197,6 @@ def empirical_exceedance(peaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x, 1.0 - np.arange(1, len(x) + 1) / (len(x) + 1)
 
 
-__all__ = ["FITS", "MIN_PEAKS", "PROBABILITY", "CONFIDENCE", "TAIL_FRACTION", "empirical_exceedance", "exposure_key",
-           "fit_exponential_tail", "fit_weibull", "frozen", "frozen_fits", "horizontal_load", "horizontal_peak_statistics",
-           "largest_of",
-           "peak_statistics"]
+__all__ = ["FITS", "MIN_PEAKS", "PROBABILITY", "CONFIDENCE", "TAIL_FRACTION", "FitError", "empirical_exceedance",
+           "exposure_key", "fit_exponential_tail", "fit_weibull", "frozen", "frozen_fits", "horizontal_load",
+           "horizontal_peak_statistics", "largest_of", "peak_statistics"]

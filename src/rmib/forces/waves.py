@@ -317,5 +317,5 @@ def wave_arrays(case, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 __all__ = ["Waves", "HOLD_PHASE", "MAX_HOLD_STEPS", "held_surface", "hold_steps", "wave_surface", "wave_surface_rates",
-           "wave_ramp", "wave_ramp_rate", "dispersion", "wave_table", "wave_arrays", "ice_edges", "jonswap", "spectrum_waves",
-           "incident_waves", "describe_wave", "describe_waves", "STEEPEST"]
+           "wave_ramp", "wave_ramp_rate", "dispersion", "wave_table", "wave_arrays", "ice_edges", "jonswap",
+           "spectrum_waves", "incident_waves", "describe_wave", "describe_waves", "STEEPEST"]

@@ -419,8 +419,9 @@ def plot_extremes(run_dir, out_png, exposures=None, start_time: float | None = N
         n = np.geomspace((len(peaks) + 1) / len(peaks), most, 60)  # from the smallest plotting position
         for (fit, (dist, share)), colour in zip(frozen_fits(e).items(), ("C0", "C3")):
             curve = [largest_of(dist, k * share) for k in n]
+            p = e[fit].get("anderson_darling_p")
             ax.semilogx(n, [np.nan if c is None else c / 1e3 for c in curve], color=colour, lw=1.3,
-                        label=f"{fit.replace('_', ' ')} (Anderson-Darling p {e[fit].get('anderson_darling_p', float('nan')):.2f})")
+                        label=fit.replace("_", " ") + (f" (Anderson-Darling p {p:.2f})" if p is not None else ""))
             for v in e["exposures"].values():
                 q = v[fit]
                 if q.get("most_probable_ci"):
