@@ -21,7 +21,9 @@
    of a replayed graph of trivial kernels over as many threads as it has particles (launch_floor: where
    the steps/s target is missed, this says how much of the step is launch gaps), and the host work between
    two replays (host_between_replays: replays and blocks in the timed sphere_bow window, whether the graph
-   is a device loop, and the read of the loop's counters and staleness flag after a replay).
+   is a device loop, and the read of the loop's counters and staleness flag after a replay). Last, a sea
+   (sea_hold): the sea_ice_edge preset's steps/s with its wave field held between sums and summed at every
+   step; the check in 1. also runs the sea_ice_edge quick strip (unbreakable) against the CPU.
 3. Prints a table and writes benchmarks/results/gpu-<device>-<date>.json (and a copy under $OUT when set)
    with keys device, bond_updates_per_s, sphere_bow_steps_per_s, sphere_bow_70s_projected_s,
    bandwidth_fraction, plus the details. The JSON is written after every section (and during the sizes
@@ -52,6 +54,7 @@ sys.path.insert(0, str(HERE.parent / "src"))
 
 SIZES = {"50k": 128.0, "600k": 444.0, "3M": 992.0}  # lattice side [m] at 1 m spacing -> bonds ~ 3 side^2
 SMALL = {"50k": 40.0, "600k": 60.0, "3M": 80.0}
+SEA_STRIP = ["bond.breakable=false", "water.wave_ramp_time=1.0"]  # the sea_ice_edge quick strip, unbreakable
 SPHERE_INTO_S = 1.5  # the sphere_bow window starts here: past first contact (0.95 s) and first radial crack (1.41 s)
 HOST_WORK_RATES = HERE / "results" / "sphere_bow-host-work.json"  # a whole CPU run's candidate updates
 
@@ -169,6 +172,39 @@ def check_against_cpu(device: str, small: bool) -> dict:
     out["sphere_bow_panels_ok"] = bool(
         stats[device]["panels_minus_load"] <= 1e-4 * max(np.linalg.norm(f_dev), 1.0)
         and np.abs(p_dev - p_cpu).sum() <= 0.1 * max(p_cpu.sum(), 1.0))
+
+    # A sea: the held wave field (forces.waves.held_surface, its values and time in State) on the device as on
+    # the CPU, on the unbreakable sea_ice_edge quick strip (positions, relative L2 < 1e-4 as for the sheet).
+    disp = {}
+    for dev in ("cpu", device):
+        sim = Simulation(load_case("sea_ice_edge", SEA_STRIP, quick=True), device=dev)
+        sim.step(1000)
+        disp[dev] = sim.displacements
+    rel = float(np.linalg.norm(disp[device] - disp["cpu"]) / max(np.linalg.norm(disp["cpu"]), 1e-30))
+    out["sea_displacements_rel_l2"] = rel
+    out["sea_ok"] = rel < 1e-4
+    return out
+
+
+def sea_hold(device: str, small: bool) -> dict:
+    """Steps/s of the sea_ice_edge preset (the quick strip with --small) with its wave field held between sums
+    (the default) and summed at every step (Model.wave_omega_max raised: hold_steps 1), from the same start."""
+    from rmib.config import load_case
+    from rmib.forces.waves import hold_steps
+    from rmib.simulation import Simulation
+
+    out = {}
+    steps = 2000 if device != "cpu" else 100
+    for name, summed in (("held", False), ("summed", True)):
+        sim = Simulation(load_case("sea_ice_edge", quick=small), device=device)
+        if summed:
+            sim.model.wave_omega_max = 1e9
+        sim.step(320)
+        out[name] = steps / time_steps(sim, steps)
+        if not summed:
+            out["hold_steps"] = hold_steps(sim.model.wave_omega_max, sim.dt)
+        out["particles"], out["components"] = sim.model.particle_count, sim.model.wave_phase.shape[0]
+    out["speedup"] = out["held"] / out["summed"]
     return out
 
 
@@ -499,6 +535,7 @@ def main() -> None:
     report.section("launch_floor", launch_floor, "sphere_bow")
     report.section("host_between_replays", host_between_replays, "sphere_bow")
     report.section("graph_vs_plain_50k", graph_vs_plain)
+    report.section("sea_hold", lambda: result.update(sea_hold=sea_hold(device, args.small)))
     result["total_wall_s"] = time.perf_counter() - t_all
     report.save()
     print_summary(result, target)

@@ -29,7 +29,10 @@ def test_gpu_script_small_on_cpu(tmp_path):
     assert all(rate > 0 for rate in result["bond_updates_per_s"].values())
     checks = result["check"]
     assert all(checks[k] for k in ("intact_displacements_ok", "graph_ok", "clock_equals_time",
-                                   "sphere_bow_broken_ok", "sphere_bow_loads_ok", "sphere_bow_panels_ok")), checks
+                                   "sphere_bow_broken_ok", "sphere_bow_loads_ok", "sphere_bow_panels_ok",
+                                   "sea_ok")), checks
+    sea = result["sea_hold"]
+    assert sea["held"] > 0 and sea["summed"] > 0 and sea["hold_steps"] == 16 and sea["components"] == 16
     assert 0 < result["bandwidth_fraction"] and result["sphere_bow_70s_projected_s"] > 0
     floor = result["launch_floor"]
     # The step's launches as docs/gpu.md lists them: a new launch is a cost on a GPU and belongs in that table.
