@@ -134,7 +134,9 @@ def test_sea_ice_edge_quick_preset_breaks_the_ice_near_its_edge(tmp_path):
     alpha = 0.03 1/m at the peak, 20 s) breaks it, and only where its waves are still high: every crack lies
     within the reach of H_s at A_c, ln(H_s / A_c) / alpha = 51 m (A_c = 0.216 m at the peak's 50 m, the
     beam's flexural strength, tests/test_waves.py), plus 3 flexural lengths. Measured: 52 broken bonds,
-    cracks at x = 8.7-19.3 m, 4 rigid pieces (floes of ~9 m) while the bond graph still holds one piece."""
+    cracks at x = 8.7-19.3 m, 4 rigid pieces (floes of ~9 m) while the bond graph still holds one piece; the
+    summary's wave_break_up: reach 19.5 m, half the broken bonds within 11.0 m, 90 % within 18.5 m (session
+    33, with the wave field held between sums: the same 52 bonds and cracks as summed every step)."""
     out = tmp_path / "sea"
     result = CliRunner().invoke(app, ["run", "sea_ice_edge", "--quick", "--out", str(out), "--no-progress",
                                       "--device", "cpu"])
@@ -146,3 +148,8 @@ def test_sea_ice_edge_quick_preset_breaks_the_ice_near_its_edge(tmp_path):
     x = [c["centroid"][0] for c in summary["cracks"]["cracks"]]
     assert summary["broken_bond_count"] > 10 and len(x) > 0 and max(x) < reach, (summary["broken_bond_count"], x)
     assert summary["pieces"]["rigid_piece_count"] >= 1
+    # The break-up's reach along the sea from its edge (x = 0): the furthest broken bond, within the same bound.
+    zone = summary["wave_break_up"]
+    assert zone["direction_deg"] == 0.0 and zone["ice_edge"] == 0.0
+    assert zone["broken_bond_count"] == summary["broken_bond_count"]
+    assert 0 < zone["reach_median"] <= zone["reach_p90"] <= zone["reach"] < reach, zone

@@ -272,7 +272,7 @@ class Recorder:
     # --- cracks ---------------------------------------------------------------------------------
 
     def crack_summary(self) -> dict:
-        from .analysis.cracks import analyse_cracks, analyse_pieces, crack_geometry
+        from .analysis.cracks import analyse_cracks, analyse_pieces, crack_geometry, wave_break_up
         from .sim.structures import plane_frame
 
         sim = self.sim
@@ -304,7 +304,10 @@ class Recorder:
                 return np.tile(centres[0], (len(np.atleast_1d(t)), 1))
         cracks = analyse_cracks(sim.mesh, state, bt, centre, front, self.crack_geometry)
         pieces = analyse_pieces(sim.mesh, state, sim.model.host["area"], sim.active, self.crack_geometry)
-        return {"cracks": cracks, "pieces": pieces}
+        out = {"cracks": cracks, "pieces": pieces}
+        if sim.model.info.get("waves"):
+            out["wave_break_up"] = wave_break_up(sim.mesh, state, bt, sim.model.info["waves"])
+        return out
 
     def frame(self, wall_s: float) -> None:
         t0 = time.perf_counter()

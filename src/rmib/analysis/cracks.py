@@ -243,4 +243,25 @@ def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, ac
     }
 
 
-__all__ = ["analyse_cracks", "analyse_pieces", "rigid_clusters", "rigid_pieces", "crack_geometry", "crack_segments", "CrackGeometry"]
+
+
+def wave_break_up(mesh: SheetMesh, bond_state: np.ndarray, break_time: np.ndarray, waves: list[dict]) -> dict:
+    """How far into the ice the waves broke it (the marginal ice zone's width): along the direction of the
+    highest wave (`waves`: Model.info's, each with amplitude, direction_deg and ice_edge s_0), the distance
+    past the edge of the broken bonds' reference midpoints: the furthest (`reach`), those within which half and
+    90 % of them lie, and the first break's time; reach None while none is broken."""
+    w = max(waves, key=lambda x: x["amplitude"])
+    d = np.array([np.cos(np.radians(w["direction_deg"])), np.sin(np.radians(w["direction_deg"]))])
+    broken = bond_state != BOND_INTACT
+    mid = 0.5 * (mesh.points[mesh.bonds[broken, 0], :2] + mesh.points[mesh.bonds[broken, 1], :2])
+    s = mid @ d - w["ice_edge"]
+    out = {"direction_deg": w["direction_deg"], "ice_edge": w["ice_edge"], "broken_bond_count": int(broken.sum()),
+           "reach": None, "reach_median": None, "reach_p90": None, "first_break_time": None}
+    if broken.any():
+        out.update(reach=float(s.max()), reach_median=float(np.median(s)), reach_p90=float(np.quantile(s, 0.9)),
+                   first_break_time=float(np.asarray(break_time)[broken].min()))
+    return out
+
+
+__all__ = ["analyse_cracks", "analyse_pieces", "rigid_clusters", "rigid_pieces", "crack_geometry", "crack_segments",
+           "CrackGeometry", "wave_break_up"]
