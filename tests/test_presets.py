@@ -153,3 +153,6 @@ def test_sea_ice_edge_quick_preset_breaks_the_ice_near_its_edge(tmp_path):
     assert zone["direction_deg"] == 0.0 and zone["ice_edge"] == 0.0
     assert zone["broken_bond_count"] == summary["broken_bond_count"]
     assert 0 < zone["reach_median"] <= zone["reach_p90"] <= zone["reach"] < reach, zone
+    from rmib.report.build import build_report
+
+    assert "summary.json wave_break_up" in build_report(out).read_text()  # in the broken pieces' section

@@ -316,7 +316,7 @@ def _pieces_section(run: RunDir, figs: _Figures) -> str:
 
     s = run.summary
     body = ""
-    for key in ("cracks", "pieces"):
+    for key in ("cracks", "pieces", "wave_break_up"):
         v = s.get(key)
         if isinstance(v, dict):
             scalars = [(k, x) for k, x in v.items() if not isinstance(x, (dict, list)) or
