@@ -7,7 +7,11 @@ edge) at its last frame: the broken bonds by distance from the edge (their refer
 break time in each band, the pieces (connected by intact bonds, RunDir.pieces) with their extents along x,
 and the rigid pieces (intact triangles joined through intact bonds, rmib.analysis.cracks.rigid_clusters, on the
 mesh of the run's latest checkpoint: what parts where the bond graph still hangs together through hinges)
-of more than `--floe` m^2 with their extents and areas, and the reach a decaying regular wave of amplitude
+of more than `--floe` m^2 with their extents and areas, the floe size distribution of the broken-off rigid
+pieces (equivalent diameters sqrt(4 A / pi); the exponent b of N(> d) ~ d^-b fitted by maximum likelihood over
+those of at least `--floe`'s diameter, scipy.stats.pareto: the observed FSDs of the marginal ice zone read
+b ~ 2 for floes past tens of metres, Toyota et al. 2011, which a 40 m wide sheet at l = 1 m can only touch),
+and the reach a decaying regular wave of amplitude
 H_s/2 and H_s would break to, ln(A/A_c)/alpha at the peak
 wavelength (scripts/wave_attenuation.py's x*: between them the sea's reach should lie, docs/cases.md).
 Prints a markdown table.
@@ -19,6 +23,7 @@ import argparse
 import math
 
 import numpy as np
+from scipy import stats
 
 from rmib.analysis.cracks import rigid_clusters
 from rmib.io.checkpoint import list_checkpoints, read_checkpoint
@@ -78,6 +83,15 @@ def main() -> None:
         big = sorted((lo[c] - edge, hi[c] - edge, a[c]) for c in range(k) if a[c] > args.floe)
         print(f"| rigid pieces of more than {args.floe:g} m² | {len(big)} of {k}: "
               + ", ".join(f"{u:.0f}–{v:.0f} m ({s:,.0f} m²)" for u, v, s in big) + " |")
+        pieces = np.sort(a)[:-1]  # all but the parent sheet (the largest)
+        d = np.sqrt(4.0 * pieces / np.pi)
+        d_min = math.sqrt(4.0 * args.floe / math.pi)
+        fit = d[d >= d_min]
+        if len(fit) >= 5:
+            b, _, _ = stats.pareto.fit(fit, floc=0.0, fscale=d_min)
+            print(f"| floe sizes (rigid pieces but the parent) | {len(d)}, diameters {d.min():.1f}–{d.max():.1f} m, "
+                  f"median {np.median(d):.1f} m; N(> d) ~ d^-b over the {len(fit)} of d >= {d_min:.1f} m: "
+                  f"b = {b:.2f} ± {b / math.sqrt(len(fit)):.2f} |")
     for start in np.arange(0.0, float(reference[:, 0].max()) - edge, args.band):
         sel = broken & (x_mid - edge >= start) & (x_mid - edge < start + args.band)
         if sel.any():
