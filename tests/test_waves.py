@@ -351,3 +351,21 @@ def test_stepping_with_the_held_field_moves_the_ice_as_summing_every_step():
     held, higher = np.abs(run(True) - summed).max(), np.abs(run(False, 1.0 + 1e-5) - summed).max()
     assert held <= 2e-6 and held < higher, (held, higher)
     assert np.abs(summed).max() > 0.05
+
+
+def test_the_held_field_steps_the_same_bits_in_any_chunking_and_through_the_graph():
+    """The held field's sums fall on the steps its stored time says, not on the calls: one call of 357 steps
+    through the graph, and calls of 3, 100 and 254 steps kernel by kernel, end in bitwise the same state."""
+    overrides = ["water.wave_spectrum={significant_height=0.3, peak_period=4.0, components=8}",
+                 "water.wave_ramp_time=0.0"]
+    from rmib.solvers.graph import StepGraph
+
+    graph = rmib.Simulation(rmib.load_case("sea_ice_edge", overrides, quick=True), device="cpu")
+    graph.graph = StepGraph(graph.device, graph.CANDIDATE_CHECK_STEPS)  # on the CPU too (tests/test_clock.py)
+    plain = rmib.Simulation(rmib.load_case("sea_ice_edge", [*overrides, "run.graph=false"], quick=True), device="cpu")
+    assert hold_steps(graph.model.wave_omega_max, graph.dt) > 1
+    graph.step(357)
+    assert graph.graph.replay_count > 0
+    for count in (3, 100, 254):
+        plain.step(count)
+    assert graph.state.sha256() == plain.state.sha256()
