@@ -369,3 +369,13 @@ def test_the_held_field_steps_the_same_bits_in_any_chunking_and_through_the_grap
     for count in (3, 100, 254):
         plain.step(count)
     assert graph.state.sha256() == plain.state.sha256()
+
+
+def test_hold_steps_keep_the_fastest_wave_within_the_hold_phase():
+    """As many steps as keep omega_max x steps x dt <= HOLD_PHASE, at least 1 (summed every step: calm water,
+    no time step, or a wave too fast to hold), at most MAX_HOLD_STEPS."""
+    dt = 1e-4
+    assert hold_steps(0.0, dt) == hold_steps(2.0, 0.0) == 1
+    assert hold_steps(HOLD_PHASE / (3.5 * dt), dt) == 3  # 3.5 steps of turn allowed: 3
+    assert hold_steps(HOLD_PHASE / (0.5 * dt), dt) == 1  # a wave turning 2 x HOLD_PHASE a step
+    assert hold_steps(1.0, dt) == MAX_HOLD_STEPS  # a 6 s wave: 45 steps allowed, capped
