@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .analysis.extremes import horizontal_peak_statistics
-from .analysis.loads import axis_motion, breaking_summary, motion_summary
+from .analysis.loads import axis_motion, breaking_summary, contact_rows, motion_summary
 from .analysis.panels import panel_columns, panel_row, panel_summary
 from .forces.waves import describe_waves
 from .config import AXES, Case, case_to_dict
@@ -173,7 +173,7 @@ class Recorder:
                 continue
             data = np.array([[r[c] for c in LOAD_COMPONENTS] for r in rows])
             t = np.array([r["time"] for r in rows])
-            touching = np.nonzero(np.abs(data[:, :3]).sum(axis=1) > 0)[0]
+            touching = contact_rows(data[:, :3])
             start = touching[0] if len(touching) else len(rows)
             stats = {"contact_start_time": float(t[start]) if len(touching) else None,
                      "load_interval": self.sim.case.run.load_interval}

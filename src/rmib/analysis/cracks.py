@@ -243,8 +243,6 @@ def analyse_pieces(mesh: SheetMesh, bond_state: np.ndarray, area: np.ndarray, ac
     }
 
 
-
-
 def wave_break_up(mesh: SheetMesh, bond_state: np.ndarray, break_time: np.ndarray, waves: list[dict]) -> dict:
     """How far into the ice the waves broke it (the marginal ice zone's width): along the direction of the
     highest wave (`waves`: Model.info's, each with amplitude, direction_deg and ice_edge s_0), the distance

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from .loads import PEAK_PROMINENCE, load_cycles
+from .loads import PEAK_PROMINENCE, contact_rows, load_cycles
 
 MIN_PEAKS = 10
 "Fewest peaks fitted; with fewer, peak_statistics says so and fits nothing."
@@ -174,7 +174,9 @@ def horizontal_load(time: np.ndarray, fx: np.ndarray, fy: np.ndarray, fz: np.nda
     from `start_time` if later (a settled stretch of a run whose load still grows after the contact)."""
     t = np.asarray(time, float)
     f = np.stack([np.asarray(c, float) for c in (fx, fy, fz)], axis=1)
-    touching = np.flatnonzero((np.abs(f).sum(axis=1) > 0) & (t >= (start_time if start_time is not None else -np.inf)))
+    touching = contact_rows(f)
+    if start_time is not None:
+        touching = touching[t[touching] >= start_time]
     start = touching[0] if len(touching) else len(f)
     return t[start:], np.hypot(f[start:, 0], f[start:, 1])
 

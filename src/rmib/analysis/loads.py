@@ -20,6 +20,12 @@ PEAK_PROMINENCE = 0.25
 "Smallest drop on both sides of a counted peak, as a fraction of the largest load [-]."
 
 
+def contact_rows(forces: np.ndarray) -> np.ndarray:
+    """Rows of a structure's load records (rows of fx, fy, fz [N]) with any force on it: the first is its first
+    contact, from which the summaries count."""
+    return np.flatnonzero(np.abs(np.asarray(forces, float)).sum(axis=1) > 0)
+
+
 def load_cycles(time: np.ndarray, load: np.ndarray, prominence: float = PEAK_PROMINENCE) -> dict:
     """Breaking cycles of a load history (time [s], load [N] >= 0, e.g. |horizontal load|).
 
@@ -149,5 +155,5 @@ def run_yaw_balance(loads: dict, dynamics) -> dict:
                        np.r_[0.0, loads["mz"]], dynamics.yaw_inertia, dynamics.yaw_stiffness, dynamics.yaw_damping)
 
 
-__all__ = ["PEAK_PROMINENCE", "axis_motion", "breaking_summary", "dominant_frequency", "effective_slope_deg", "load_cycles",
+__all__ = ["PEAK_PROMINENCE", "axis_motion", "breaking_summary", "contact_rows", "dominant_frequency", "effective_slope_deg", "load_cycles",
            "motion_summary", "run_yaw_balance", "settling_time", "yaw_balance"]

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .extremes import peak_statistics
+
 PANEL_FIELDS = ("pressure", "pressure_step_peak", "fx", "fy", "fz")
 "Columns of each panel in panels.csv, after its name: [Pa], [Pa], [N] x 3."
 
@@ -37,8 +39,6 @@ def panel_summary(rows: list[dict], labels: list[str], facts: list[dict], start:
     (rmib.analysis.extremes.peak_statistics, the fits and each exposure's largest pressure, without the
     bootstrap interval and the goodness of fit, which cost seconds a panel: peak_statistics on the panel's
     panels.csv column gives them)."""
-    from .extremes import peak_statistics
-
     out = {}
     for label, fact in zip(labels, facts):
         p = np.array([r[f"{label}_pressure"] for r in rows[start:]])

@@ -149,9 +149,9 @@ def held_surface(i: int, x: wp.vec3, clock: wp.array(dtype=wp.float64), waves: W
         waves.held[3 * i + 2] = wp.vec4(slope[0], slope[1], slope_rate[0], slope_rate[1])
         waves.held_time[i] = now
         return eta, u, slope
-    a = waves.held[3 * i] + wp.float32(age) * waves.held[3 * i + 1]
-    g = waves.held[3 * i + 2]
     t = wp.float32(age)
+    a = waves.held[3 * i] + t * waves.held[3 * i + 1]
+    g = waves.held[3 * i + 2]
     return a[0], wp.vec3(a[1], a[2], a[3]), wp.vec3(g[0] + t * g[2], g[1] + t * g[3], 0.0)
 
 
