@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rmib.analysis.loads import breaking_summary, load_cycles, run_yaw_balance, settling_time
+from rmib.analysis.loads import breaking_summary, contact_rows, load_cycles, run_yaw_balance, settling_time
 from rmib.analysis.crushing import crushing_envelope
 from rmib.analysis.resistance import attainable_speed, lindqvist_resistance, net_thrust, wedge_bow_length
 from rmib.analysis.rideup import iso_load_band, ride_up_history
@@ -33,7 +33,8 @@ def rows(run: Path, structure: str | None = None, friction: float = 0.25) -> lis
     L = rd.loads()[name]
     t, fx, fy, fz = L["time"], L["fx"], L["fy"], L["fz"]
     h = np.hypot(fx, fy)
-    start = int(np.argmax(h > 0)) if np.any(h > 0) else 0
+    touching = contact_rows(np.column_stack([fx, fy, fz]))
+    start = int(touching[0]) if len(touching) else 0  # the summary's own first contact
     b = breaking_summary(t, fx, fy, fz, friction, start)
     cyc = load_cycles(t[start:], h[start:])
     v = np.abs(fz[start:])
