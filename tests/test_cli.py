@@ -74,6 +74,10 @@ def test_mesh_command_prints_stats():
     (["--set", "run.extreme_load_exposures=[3600,0]"], ["run.extreme_load_exposures", "= 0", "greater than 0"]),
     (["--set", "mesh.polygon=[[0,0],[10,10],[10,0],[0,10]]"], ["mesh", "intersect"]),
     (["--set", "bond.model=thesis"], ["poisson_ratio", "0.33", "0.25"]),
+    (["--set", "run.dt=inf"], ["run.dt = Infinity", "finite number", "'auto'"]),
+    (["--set", "structure.velocity=nan"], ["structure.0.velocity = NaN", "finite number"]),
+    (["sphere_bow", "--set", "ice.density=1100"], ["ice.density = 1100", "sinks", "below water.density"]),
+    (["--set", "water.depth=0.2"], ["water.depth = 0.2", "draft 0.269 m", "deeper than the draft"]),
     (["no_such_case"], ["no_such_case", "presets"]),
 ])
 def test_bad_input_one_line_exit_2(args, words, tmp_path):

@@ -32,7 +32,9 @@ class CaseError(ValueError):
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # No infinities or NaNs anywhere in a case: an infinite time step or speed has no meaning and would run
+    # on to NaNs (a bound such as gt=0 alone lets inf through).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class StrengthVariation(_Section):
@@ -887,7 +889,21 @@ class Case(_Section):
         panels = sum(s.panel_count for s in self.structure)
         if panels > MAX_PANELS:
             raise ValueError(f"structure.panels: {panels} panels in the case; allowed: at most {MAX_PANELS}")
+        if self.water.enabled:
+            self._check_floats()
         return self
+
+    def _check_floats(self) -> None:
+        """ValueError unless the ice floats (ice denser than the water has no buoyancy to stand on) and the
+        water is deeper than its draft. Snow heavy enough to flood the ice is refused at the particles'
+        own thicknesses (sim.builder.hydrostatic_draft)."""
+        ice, rho_w = self.ice, self.water.density
+        if ice.density >= rho_w:
+            raise ValueError(f"ice.density = {ice.density:g}: ice this dense sinks in water of water.density = "
+                             f"{rho_w:g}; allowed: below water.density (or water.enabled = false, a dry sheet)")
+        if self.water.depth is not None and self.water.depth <= ice.areal_mass() / rho_w:
+            raise ValueError(f"water.depth = {self.water.depth:g}: no deeper than the ice's draft "
+                             f"{ice.areal_mass() / rho_w:.3g} m; allowed: deeper than the draft (the sea floor is not modelled)")
 
 
 # ----------------------------------------------------------------------------------------------
