@@ -1,4 +1,4 @@
-"""Command line: `rmib run | report | plot | sweep | mesh | validate | presets`. Bad input: one line on stderr, exit code 2."""
+"""Command line: `rmib run | report | plot | sweep | mesh | validate | keys | presets`. Bad input: one line on stderr, exit code 2."""
 
 from __future__ import annotations
 
@@ -231,6 +231,31 @@ def sweep(
         raise typer.Exit(130)
     if outcome.completed != len(outcome.runs):
         raise typer.Exit(1)
+
+
+@app.command()
+def keys(
+    section: str = typer.Argument("", help="A section (ice, structure.dynamics, mesh.refine) or one key (run.dt); none: the top level."),
+    all_: bool = typer.Option(False, "--all", help="Every key below SECTION too, one line each."),
+):
+    """List a case file's keys: type and bounds, default, description (from rmib.config itself)."""
+    from rich.console import Console
+    from rich.table import Table
+    from rich.text import Text
+
+    from .keys import all_keys, find
+
+    try:
+        rows = all_keys(section) if all_ else find(section)
+    except CaseError as exc:
+        _fail(str(exc))
+    # Text cells: the descriptions' units ([m]) and the types' vectors ([x, y]) are not rich markup.
+    table = Table("key", "type", "default", "description", title=Text(f"[{section}]" if section else "case file"))
+    for key in rows:
+        name = key.name if all_ else key.name[len(section) + 1:] if section and key.name != section else key.name
+        table.add_row(*(Text(cell) for cell in (name + (f" ({key.kind})" if key.kind else ""), key.type, key.default,
+                                                 key.description)))
+    Console(width=None if sys.stdout.isatty() else 160).print(table)
 
 
 @app.command()

@@ -34,7 +34,7 @@ class CaseError(ValueError):
 class _Section(BaseModel):
     # No infinities or NaNs anywhere in a case: an infinite time step or speed has no meaning and would run
     # on to NaNs (a bound such as gt=0 alone lets inf through).
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True)
 
 
 class StrengthVariation(_Section):
@@ -299,7 +299,10 @@ class Wind(_Section):
 
 
 class Band(_Section):
+    """A band of finer mesh along a segment (a structure's path)."""
+
     kind: Literal["band"] = "band"
+    "'band': a strip of half_width about the segment p0-p1."
     p0: Vec2
     "Band start point [m]."
     p1: Vec2
@@ -311,7 +314,10 @@ class Band(_Section):
 
 
 class Disk(_Section):
+    """A disk of finer mesh (a loaded patch)."""
+
     kind: Literal["disk"] = "disk"
+    "'disk': a circle of radius about center."
     center: Vec2
     "Disk centre [m]."
     radius: Positive
@@ -806,6 +812,7 @@ class Hold(Region):
 
 class Load(Region):
     shape: Literal["box", "disk", "edge"] = "disk"
+    "'box' (min/max corners), 'disk' (center, radius) or 'edge' (side of the floe's bounding box within `depth`)."
     force: Vec3 = (0.0, 0.0, -1.0e4)
     "Total force at full load [N], spread over the region by particle area."
     ramp_time: NonNegative = 0.0
@@ -850,19 +857,29 @@ class Run(_Section):
 
 class Case(_Section):
     name: str = "case"
+    "The case's name (the preset's or the file's stem by default), in outputs and reports."
     description: str = ""
+    "One line on what the case is, in reports."
     ice: Ice = Ice()
+    "The ice's thickness, densities, elasticity, strengths and how they vary ([ice])."
     water: Water = Water()
+    "The water under the ice: buoyancy, drags, current, waves ([water])."
     wind: Wind | None = None
     "Wind driving the ice ([wind]); none by default."
     mesh: Mesh = Mesh()
+    "The ice's outline (rectangle, polygon, floes or a floe field) and its triangulation ([mesh])."
     bond: Bond = Bond()
+    "The bond model, its calibration and failure ([bond])."
     contact: Contact = Contact()
+    "Ice-ice and ice-structure contact: friction, laws, crushing, candidate search ([contact])."
     structure: list[Structure] = []
     "Rigid structures ([structure] for one, [[structure]] for several)."
     hold: list[Hold] = []
+    "Regions of particles held at a prescribed velocity ([[hold]])."
     load: list[Load] = []
+    "Patch loads on the ice ([[load]])."
     run: Run = Run()
+    "Duration, time step, outputs, checkpoints and device ([run])."
 
     @field_validator("structure", mode="before")
     @classmethod
