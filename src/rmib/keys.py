@@ -4,6 +4,7 @@ description. So the listing cannot drift from what the case accepts."""
 
 from __future__ import annotations
 
+import types
 import typing
 from dataclasses import dataclass
 from typing import Annotated, Literal, Union
@@ -57,7 +58,7 @@ def type_text(annotation, metadata=()) -> str:
         return "table"
     if origin is Literal:
         return " | ".join(repr(a) for a in args)
-    if origin in (Union, getattr(__import__("types"), "UnionType", Union)):
+    if origin in (Union, types.UnionType):
         return " | ".join(type_text(a) for a in args) + suffix
     if origin is tuple:
         if len(args) == 2 and args[1] is Ellipsis:
