@@ -117,3 +117,15 @@ def test_validate_quick_json(tmp_path):
     records = json.loads(path.read_text())
     assert {r["name"] for r in records} == {"T1.youngs_modulus", "T1.poisson_ratio"}
     assert set(records[0]) == {"name", "measured", "expected", "unit", "rel_tol", "passed"}
+
+
+def test_presets_list_with_descriptions_and_print_a_case_file(tmp_path):
+    listing = rmib("presets", check_code=0).stdout.splitlines()
+    assert len(listing) >= 12 and any(line.startswith("sphere_bow ") and "Table 1" in line for line in listing)
+    text = rmib("presets", "cone", check_code=0).stdout
+    (tmp_path / "my_cone.toml").write_text(text)  # a user's own copy reads as the preset
+    mesh = rmib("mesh", str(tmp_path / "my_cone.toml"), "--set", "mesh.spacing=4", "--set", "mesh.refine=[]",
+                check_code=0)
+    assert "nodes:" in mesh.stdout
+    bad = rmib("presets", "con", check_code=2)
+    assert bad.stderr.count("\n") == 1 and "presets 'con': no such preset; presets: broken_ice, cone" in bad.stderr

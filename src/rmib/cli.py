@@ -259,10 +259,18 @@ def keys(
 
 
 @app.command()
-def presets():
-    """List the shipped cases."""
-    for name in preset_names():
-        typer.echo(name)
+def presets(name: str = typer.Argument("", help="A preset: print its case file (a start for your own).")):
+    """List the shipped cases with what each is; with NAME, print that case file."""
+    from importlib import resources
+
+    if not name:
+        width = max(map(len, preset_names()))
+        for preset in preset_names():
+            typer.echo(f"{preset:<{width}}  {load_case(preset).description}")
+        return
+    if name not in preset_names():
+        _fail(f"presets '{name}': no such preset; presets: {', '.join(preset_names())}")
+    typer.echo((resources.files("rmib.cases") / f"{name}.toml").read_text(), nl=False)
 
 
 def main() -> None:  # pragma: no cover
