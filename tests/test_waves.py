@@ -292,7 +292,7 @@ def test_wave_keys_are_checked():
 def _held_and_summed(x: wp.array(dtype=wp.vec3), clock: wp.array(dtype=wp.float64), waves: Waves,
                      held: wp.array(dtype=wp.vec4), summed: wp.array(dtype=wp.vec4)):
     i = wp.tid()
-    eta, u, slope = held_surface(i, x[i], clock, waves)
+    eta, u, slope, _ = held_surface(i, x[i], clock, waves)
     held[2 * i] = wp.vec4(eta, u[0], u[1], u[2])
     held[2 * i + 1] = wp.vec4(slope[0], slope[1], 0.0, 0.0)
     eta, u, slope = wave_surface(x[i], wp.float32(clock[0]), waves)

@@ -266,6 +266,8 @@ class Water(_Section):
     "Form-drag coefficient C_f [-] of the exposed vertical faces (outline, open cracks): -1/2 rho_w C_f d L (w.n)^2 n on each face leading into the flow; 0 turns it off."
     heave_damping_ratio: NonNegative = 0.2
     "Heave dashpot damping ratio zeta_h [-] (stands in for wave radiation)."
+    heave_added_mass: Annotated[float, Field(ge=0, le=5)] = 0.0
+    "Added-mass coefficient C_a of the ice's vertical motion [-]: a particle in the water heaves as if C_a x its mass of water moved with it, and the waves' vertical acceleration drives that water (physics.md section 4: a flexing sheet's is frequency-dependent, rho_w/q per area; C_a = 0-1 for a sensitivity study); the heave dashpot keeps its damping ratio; 0: none."
     current: Vec2 = (0.0, 0.0)
     "Ocean current U_w [m/s] (x, y): the skin drag acts on the ice's velocity relative to it."
     turning_angle_deg: Annotated[float, Field(ge=-45, le=45)] = 0.0

@@ -487,11 +487,17 @@ class Simulation:
         mass = m.host["mass"]
         inertia = mass * self.case.run.mass_scale
         fix = m.host["fix"]
-        v = self.velocities + 0.5 * self.dt * f / inertia[:, None]
+        # Per-axis inertia: the vertical one of a particle in the water carries the added mass (calm water's
+        # level; the integrator's, forces.environment, is the waves' surface where there are waves).
+        axes = np.repeat(inertia[:, None], 3, axis=1)
+        if m.heave_added_mass > 0.0:
+            z, h = self.positions[:, 2], m.host["thickness"]
+            axes[m.water_level - (z - 0.5 * h) > 0.0, 2] *= 1.0 + m.heave_added_mass
+        v = self.velocities + 0.5 * self.dt * f / axes
         for bit, c in ((1, 0), (2, 1), (4, 2)):
             held = (fix & bit) != 0
             v[held, c] = self.velocities[held, c]
-        kinetic = 0.5 * float(np.sum(inertia[:, None] * v**2))
+        kinetic = 0.5 * float(np.sum(axes * v**2))
         u = self.displacements
         bi, bj = self.mesh.bonds[:, 0], self.mesh.bonds[:, 1]
         d = m.bond_rest.numpy().astype(np.float64) + u[bj] - u[bi]

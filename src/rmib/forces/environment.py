@@ -89,6 +89,7 @@ class Environment:
     wind: wp.vec3
     c_air: float  # rho_a C_a [kg/m^3]; 0 without wind
     faces: Faces  # the exposed faces' form drag (forces.form_drag)
+    added_mass: float  # C_a of the heave (water.heave_added_mass); 0: none
     waves: Waves  # the incident waves (forces.waves); count 0: calm water
 
 
@@ -124,17 +125,18 @@ def environment_variant(waves: bool) -> SimpleNamespace:
 
     @wp.func(name="local_water" + suffix)
     def local_water(i: int, env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3)):
-        """(water level [m], the water's velocity [m/s], the surface's slope grad(eta) [-]) at particle i: the
-        still level, the current and no slope, with the waves' elevation, orbital velocity and slope in the
-        waves' variant."""
+        """(water level [m], the water's velocity [m/s], the surface's slope grad(eta) [-], its vertical
+        acceleration [m/s^2]) at particle i: the still level, the current, no slope and no acceleration, with
+        the waves' elevation, orbital velocity, slope and acceleration in the waves' variant."""
         level = env.water_level
         water_v = env.current
         slope = wp.vec3(0.0)
+        accel = float(0.0)
         if wp.static(waves):  # compiled into the waves' variant only
-            eta, orbital, slope = held_surface(i, env.waves.position[i] + particle_u[i], clock, env.waves)
+            eta, orbital, slope, accel = held_surface(i, env.waves.position[i] + particle_u[i], clock, env.waves)
             level += eta
             water_v += orbital
-        return level, water_v, slope
+        return level, water_v, slope, accel
 
     @wp.func(name="environment_force" + suffix)
     def environment_force(i: int, env: Environment, clock: wp.array(dtype=wp.float64),
@@ -142,13 +144,17 @@ def environment_variant(waves: bool) -> SimpleNamespace:
                           bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
                           particle_touch: wp.array(dtype=wp.vec3)):
         """Gravity, water (buoyancy, drag, heave dashpot), Coriolis, wind, the exposed faces' form drag of both and
-        the external load share of particle i [N]."""
+        the external load share of particle i [N]; and, for the added mass, the water's vertical acceleration
+        [m/s^2] where the particle is in the water (wet = 1) or 0 and wet = 0 where it is not."""
         m = env.mass[i]
         f = wp.vec3(0.0, 0.0, -m * env.gravity)
         z = env.z0[i] + particle_u[i][2]
         # The water around the particle, once: the waves' trigonometry is most of their cost.
-        level, water_v, slope = local_water(i, env, clock, particle_u)
+        level, water_v, slope, accel = local_water(i, env, clock, particle_u)
+        wet = float(0.0)
         if env.water_enabled != 0:
+            if submerged_depth(z, env.thickness[i], level) > 0.0:
+                wet = 1.0
             v = particle_v[i]
             f += water_force(z, v, m, env.area[i], env.heave_c[i], env.thickness[i],
                              env.rho_w, env.gravity, level, env.c_dz, env.c_w, water_v, env.turning, slope)
@@ -166,7 +172,7 @@ def environment_variant(waves: bool) -> SimpleNamespace:
                 f += env.load_share[i] * time * env.load_rate[g]
             else:
                 f += env.load_share[i] * ramp(time, env.load_ramp[g]) * env.load_force[g]
-        return f
+        return f, wet, wet * accel
 
     @wp.kernel(name="environment_kernel" + suffix)
     def environment_kernel(
@@ -182,8 +188,9 @@ def environment_variant(waves: bool) -> SimpleNamespace:
         particle_f: wp.array(dtype=wp.vec3),
     ):
         i = wp.tid()
-        particle_f[i] = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state,
-                                                          particle_active, particle_touch)
+        f, wet, accel = environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active,
+                                          particle_touch)
+        particle_f[i] = particle_f[i] + f
 
     @wp.kernel(name="form_drag_kernel" + suffix)
     def form_drag_kernel(env: Environment, clock: wp.array(dtype=wp.float64), particle_u: wp.array(dtype=wp.vec3),
@@ -191,7 +198,7 @@ def environment_variant(waves: bool) -> SimpleNamespace:
                          particle_active: wp.array(dtype=wp.int32), particle_touch: wp.array(dtype=wp.vec3),
                          particle_f: wp.array(dtype=wp.vec3)):
         i = wp.tid()
-        level, water_v, slope = local_water(i, env, clock, particle_u)
+        level, water_v, slope, accel = local_water(i, env, clock, particle_u)
         particle_f[i] = particle_f[i] + exposed_faces_drag(i, env, env.z0[i] + particle_u[i][2], particle_v[i],
                                                            level, water_v, particle_u, bond_state, particle_active,
                                                            particle_touch)
@@ -224,6 +231,7 @@ def environment_params(model: Model, state: State, dt: float = 0.0) -> Environme
     env.coriolis = model.coriolis
     env.current, env.wind, env.c_air = wp.vec3(*model.current, 0.0), wp.vec3(*model.wind, 0.0), model.air_drag
     env.faces = faces_params(model)
+    env.added_mass = model.heave_added_mass
     env.waves = waves_params(model, state, dt)
     return env
 

@@ -135,12 +135,15 @@ def wave_surface(x: wp.vec3, time: float, waves: Waves):
 
 @wp.func
 def held_surface(i: int, x: wp.vec3, clock: wp.array(dtype=wp.float64), waves: Waves):
-    """wave_surface at particle i (at x) and the clock's time: summed afresh once the field has been held for
-    `waves.hold` (or the clock went back), and stored with its rates; in between the held values carried
-    forward by their rates. waves.hold = 0: summed at every call, nothing stored."""
+    """wave_surface at particle i (at x) and the clock's time, and the water's vertical acceleration there
+    [m/s^2] (the held rate of its vertical orbital velocity, for the added mass): summed afresh once the field
+    has been held for `waves.hold` (or the clock went back), and stored with its rates; in between the held
+    values carried forward by their rates. waves.hold = 0 (a force evaluation, no step): summed at every call,
+    nothing stored, no acceleration (0)."""
     now = clock[0]
     if waves.hold <= wp.float64(0.0):
-        return wave_surface(x, wp.float32(now), waves)
+        eta, u, slope = wave_surface(x, wp.float32(now), waves)
+        return eta, u, slope, 0.0
     age = now - waves.held_time[i]
     if age >= waves.hold or age < wp.float64(0.0):
         eta, u, slope, eta_rate, u_rate, slope_rate = wave_surface_rates(x, wp.float32(now), waves)
@@ -148,11 +151,12 @@ def held_surface(i: int, x: wp.vec3, clock: wp.array(dtype=wp.float64), waves: W
         waves.held[3 * i + 1] = wp.vec4(eta_rate, u_rate[0], u_rate[1], u_rate[2])
         waves.held[3 * i + 2] = wp.vec4(slope[0], slope[1], slope_rate[0], slope_rate[1])
         waves.held_time[i] = now
-        return eta, u, slope
+        return eta, u, slope, u_rate[2]
     t = wp.float32(age)
-    a = waves.held[3 * i] + t * waves.held[3 * i + 1]
+    rate = waves.held[3 * i + 1]
+    a = waves.held[3 * i] + t * rate
     g = waves.held[3 * i + 2]
-    return a[0], wp.vec3(a[1], a[2], a[3]), wp.vec3(g[0] + t * g[2], g[1] + t * g[3], 0.0)
+    return a[0], wp.vec3(a[1], a[2], a[3]), wp.vec3(g[0] + t * g[2], g[1] + t * g[3], 0.0), rate[3]
 
 
 def hold_steps(omega_max: float, dt: float) -> int:

@@ -410,7 +410,9 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         moment_scale = 3.0 * edge_scale * bend_k / h_p**2
     c_b = 2.0 * bond.damping_ratio * np.sqrt(m_pair * k_b)
     bend_c = 2.0 * bond.bending_damping_ratio * np.sqrt(mass * bend_k)
-    heave_c = 2.0 * water.heave_damping_ratio * np.sqrt(mass * water.density * case.run.gravity * area)
+    # The dashpot keeps its damping ratio on the heave's inertia, the added mass's included.
+    heave_c = 2.0 * water.heave_damping_ratio * np.sqrt(
+        (1.0 + water.heave_added_mass) * mass * water.density * case.run.gravity * area)
 
     # Prescribed velocities: later holds override earlier ones on shared particles.
     fix = np.zeros(n, np.int32)
@@ -502,6 +504,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         viscous_damping=case.run.viscous_damping,
         water_enabled=water.enabled, water_density=water.density, water_level=water.level,
         drag_vertical=water.vertical_drag, drag_skin=water.skin_drag, form_drag=water.form_drag, heave_damping=heave_c,
+        heave_added_mass=water.heave_added_mass if water.enabled else 0.0,
         current=tuple(water.current), wind=tuple(wind), air_drag=air_drag, air_form_drag=wind_form_pressure(case),
         snow_thickness=ice.snow_thickness, turning_angle=math.radians(water.turning_angle_deg),
         wave_phase=v4(wave_phase), wave_motion=v4(wave_motion),

@@ -166,6 +166,8 @@ class Model:
     "Largest omega of the waves [1/s]: how long the stepping may hold their field (forces.waves.hold_steps)."
     initial_velocity: np.ndarray | tuple = (0.0, 0.0)
     "Horizontal velocity of the particles that are not held at the start [m/s], (2,) or per particle (n, 2) (ice.initial_velocity; 'free_drift' floe by floe)."
+    heave_added_mass: float = 0.0
+    "C_a: a particle in the water moves vertically with (1 + C_a) x its inertia (water.heave_added_mass)."
     heave_damping: np.ndarray | None = None
     "Heave dashpot c_h per particle [N s/m] (host copy); the device copy is particle_heave_c."
     particle_heave_c: wp.array | None = None

@@ -51,10 +51,12 @@ def leapfrog(
     particle_u[i] = particle_u[i] + dt * v
 
 
-def environment_integrate_variant(waves: bool):
+def environment_integrate_variant(waves: bool, added_mass: bool = False):
     """The fused environment-and-leapfrog kernel of the environment's variant without waves or with them
-    (forces.environment.environment_variant: the calm one keeps the water's level and velocity constants)."""
-    suffix = "_waves" if waves else ""
+    (forces.environment.environment_variant: the calm one keeps the water's level and velocity constants),
+    and with the heave's added mass (water.heave_added_mass > 0) or without: its arithmetic costs the calm
+    kernel 8 registers on sm_90 (48 -> 56, 62.5 -> 50 % occupancy), so runs without it do not carry it."""
+    suffix = ("_waves" if waves else "") + ("_added_mass" if added_mass else "")
     environment_force = (WAVES if waves else CALM).force
 
     @wp.kernel(name="environment_integrate_kernel" + suffix)
@@ -82,17 +84,24 @@ def environment_integrate_variant(waves: bool):
         Its threads also add the panels' step loads to their sums (the structures' contacts are all in)."""
         i = wp.tid()
         add_panel_sums(i, particle_f.shape[0], panels)
-        f = particle_f[i] + environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active,
+        f_env, wet, accel = environment_force(i, env, clock, particle_u, particle_v, bond_state, particle_active,
                                               particle_touch)
+        f = particle_f[i] + f_env
         particle_f[i] = f
+        if wp.static(added_mass) and wet > 0.0:  # compiled into the added mass's variants only
+            # Added mass m_a = C_a m of water heaves with a particle in it, driven by the water's acceleration:
+            # (m + m_a) a_z = f_z + m_a a_w, i.e. the leapfrog's a_z = f_z' / m with f_z' as below.
+            m = 1.0 / particle_inv_inertia[i]
+            f = wp.vec3(f[0], f[1], (f[2] + env.added_mass * m * accel) / (1.0 + env.added_mass))
         leapfrog(i, f, particle_inv_inertia, particle_fix, particle_fix_velocity, particle_fix_ramp, dt, clock,
                  velocity_decay, particle_active, particle_u, particle_v)
 
     return environment_integrate_kernel
 
 
-INTEGRATE_CALM, INTEGRATE_WAVES = environment_integrate_variant(False), environment_integrate_variant(True)
-environment_integrate_kernel = INTEGRATE_CALM
+# (waves, added mass) -> kernel
+INTEGRATE = {(w, a): environment_integrate_variant(w, a) for w in (False, True) for a in (False, True)}
+environment_integrate_kernel = INTEGRATE[False, False]
 
 
 def integrate_with_environment(model: Model, state: State, dt: float) -> None:
@@ -100,7 +109,7 @@ def integrate_with_environment(model: Model, state: State, dt: float) -> None:
     if model.particle_count == 0:
         return
     wp.launch(
-        INTEGRATE_WAVES if has_waves(model) else INTEGRATE_CALM, dim=model.particle_count, device=model.device,
+        INTEGRATE[has_waves(model), model.heave_added_mass > 0.0], dim=model.particle_count, device=model.device,
         inputs=[environment_params(model, state, dt), state.clock, state.particle_u, state.particle_v, state.bond_state,
                 model.particle_inv_inertia, model.particle_fix, model.particle_fix_velocity, model.particle_fix_ramp, dt,
                 math.exp(-model.viscous_damping * dt), state.particle_active, state.particle_touch,

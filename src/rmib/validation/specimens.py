@@ -376,7 +376,8 @@ def t3b_heave(sp: Specimen) -> list[dict]:
     ice, water = sp.material()
     areal_mass = ice.areal_mass()  # with its snow, if any
     draft = areal_mass / water.density
-    period = 2 * math.pi / math.sqrt(water.density * 9.81 / areal_mass)
+    # The heave's inertia carries the added mass of water that moves with it (water.heave_added_mass).
+    period = 2 * math.pi / math.sqrt(water.density * 9.81 / ((1.0 + water.heave_added_mass) * areal_mass))
     base = {
         "name": "T3b", "mesh": {"width": 10.0, "height": 10.0, "spacing": 2.0, "lloyd_iterations": 5},
         "bond": {"breakable": False},
