@@ -1,4 +1,4 @@
-"""Command line: `rmib run | report | plot | sweep | mesh | validate | keys | presets`. Bad input: one line on stderr, exit code 2."""
+"""Command line: `rmib run | report | plot | compare | sweep | mesh | validate | keys | presets`. Bad input: one line on stderr, exit code 2."""
 
 from __future__ import annotations
 
@@ -233,29 +233,61 @@ def sweep(
         raise typer.Exit(1)
 
 
+def _print_table(title: str, header: list[str], rows: list[list[str]]) -> None:
+    """A rich table of plain text (units such as [m] and vectors such as [x, y] are not markup), as wide as
+    the terminal, or 160 columns into a file or pipe."""
+    from rich.console import Console
+    from rich.table import Table
+    from rich.text import Text
+
+    table = Table(*header, title=Text(title))
+    for row in rows:
+        table.add_row(*(Text(cell) for cell in row))
+    Console(width=None if sys.stdout.isatty() else 160).print(table)
+
+
+@app.command()
+def compare(
+    run_dirs: list[Path] = typer.Argument(..., help="Two or more run directories written by `rmib run`."),
+    metric: Optional[list[str]] = typer.Option(None, "--metric", help="Metrics to show: globs over summary.json's numbers, flattened as a sweep's table ('*.fy_peak', 'pieces.*'); default: loads, breaking, cracks, pieces, cost."),
+    all_: bool = typer.Option(False, "--all", help="Every metric whose values differ."),
+):
+    """Runs side by side: the case keys they set differently, then their results (with two runs, the change of magnitude against the first)."""
+    from .io.compare import change, compare_runs, value_text
+    from .io.results import RunDirError
+
+    if len(run_dirs) < 2:
+        _fail(f"compare: {len(run_dirs)} run directory given; allowed: at least two")
+    try:
+        c = compare_runs(run_dirs, metric, every=all_)
+    except RunDirError as exc:
+        _fail(str(exc))
+    names = [Path(r).name for r in c.runs]
+    names = names if len(set(names)) == len(names) else c.runs
+    if c.case:
+        _print_table("case keys set differently", ["key", *names], [[k, *map(value_text, v)] for k, v in c.case])
+    else:
+        typer.echo("the cases set every key alike")
+    two = len(names) == 2
+    _print_table("results", ["metric", *names, *(["change"] if two else [])],
+                 [[k, *map(value_text, v), *([change(*v)] if two else [])] for k, v in c.metrics])
+
+
 @app.command()
 def keys(
     section: str = typer.Argument("", help="A section (ice, structure.dynamics, mesh.refine) or one key (run.dt); none: the top level."),
     all_: bool = typer.Option(False, "--all", help="Every key below SECTION too, one line each."),
 ):
     """List a case file's keys: type and bounds, default, description (from rmib.config itself)."""
-    from rich.console import Console
-    from rich.table import Table
-    from rich.text import Text
-
     from .keys import all_keys, find
 
     try:
         rows = all_keys(section) if all_ else find(section)
     except CaseError as exc:
         _fail(str(exc))
-    # Text cells: the descriptions' units ([m]) and the types' vectors ([x, y]) are not rich markup.
-    table = Table("key", "type", "default", "description", title=Text(f"[{section}]" if section else "case file"))
-    for key in rows:
-        name = key.name if all_ else key.name[len(section) + 1:] if section and key.name != section else key.name
-        table.add_row(*(Text(cell) for cell in (name + (f" ({key.kind})" if key.kind else ""), key.type, key.default,
-                                                 key.description)))
-    Console(width=None if sys.stdout.isatty() else 160).print(table)
+    short = lambda name: name if all_ or not section or name == section else name[len(section) + 1:]  # noqa: E731
+    _print_table(f"[{section}]" if section else "case file", ["key", "type", "default", "description"],
+                 [[short(k.name) + (f" ({k.kind})" if k.kind else ""), k.type, k.default, k.description] for k in rows])
 
 
 @app.command()
