@@ -909,10 +909,10 @@ class Case(_Section):
         if panels > MAX_PANELS:
             raise ValueError(f"structure.panels: {panels} panels in the case; allowed: at most {MAX_PANELS}")
         if self.water.enabled:
-            self._check_floats()
+            self._check_afloat()
         return self
 
-    def _check_floats(self) -> None:
+    def _check_afloat(self) -> None:
         """ValueError unless the ice floats (ice denser than the water has no buoyancy to stand on) and the
         water is deeper than its draft. Snow heavy enough to flood the ice is refused at the particles'
         own thicknesses (sim.builder.hydrostatic_draft)."""

@@ -147,12 +147,13 @@ def all_keys(path: str = "") -> list[Key]:
     out = []
     for key in section_keys(path):
         out.append(key)
-        if _section_models_at(key.name):
+        if is_section(key.name):
             out += all_keys(key.name)
     return out
 
 
-def _section_models_at(name: str) -> bool:
+def is_section(name: str) -> bool:
+    """Whether the dotted name is a section (a table of keys), not a key."""
     try:
         _models(name)
     except CaseError:
@@ -162,7 +163,7 @@ def _section_models_at(name: str) -> bool:
 
 def find(path: str) -> list[Key]:
     """The keys of the section at `path`, or the one key it names (ice.thickness); CaseError otherwise."""
-    if not path or _section_models_at(path):
+    if not path or is_section(path):
         return section_keys(path)
     parent, _, last = path.rpartition(".")
     keys = [k for k in section_keys(parent, path) if k.name == path]
