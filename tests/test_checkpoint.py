@@ -65,8 +65,12 @@ TINY_WAVES = {**TINY_FLOES, "water.waves": [{"amplitude": 0.2, "wavelength": 10.
               "water.wave_ramp_time": 0.0}
 
 
-@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES, TINY_VARIED, TINY_WAVES],
-                         ids=["patch-load", "sphere", "floes", "varied-thickness", "waves"])
+# And with the heave's added mass, driven by the held field's vertical acceleration.
+TINY_WAVES_ADDED_MASS = {**TINY_WAVES, "water.heave_added_mass": 0.5}
+
+
+@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES, TINY_VARIED, TINY_WAVES, TINY_WAVES_ADDED_MASS],
+                         ids=["patch-load", "sphere", "floes", "varied-thickness", "waves", "waves-added-mass"])
 def test_restart_is_bit_identical_cpu(bit_identical_restart, overrides):
     straight = bit_identical_restart(load_case(None, overrides))
     assert straight.broken_bond_count > 0  # the restart must carry damage
