@@ -143,9 +143,10 @@ def environment_variant(waves: bool) -> SimpleNamespace:
                           particle_u: wp.array(dtype=wp.vec3), particle_v: wp.array(dtype=wp.vec3),
                           bond_state: wp.array(dtype=wp.int32), particle_active: wp.array(dtype=wp.int32),
                           particle_touch: wp.array(dtype=wp.vec3)):
-        """Gravity, water (buoyancy, drag, heave dashpot), Coriolis, wind, the exposed faces' form drag of both and
-        the external load share of particle i [N]; and, for the added mass, the water's vertical acceleration
-        [m/s^2] where the particle is in the water (wet = 1) or 0 and wet = 0 where it is not."""
+        """(force [N], wet, a_w): gravity, water (buoyancy, drag, heave dashpot), Coriolis, wind, the exposed
+        faces' form drag of both and the external load share of particle i; for the heave's added mass, wet = 1
+        where the particle is in the water (else 0) and a_w the water's vertical acceleration there [m/s^2]
+        (0 out of it and in calm water)."""
         m = env.mass[i]
         f = wp.vec3(0.0, 0.0, -m * env.gravity)
         z = env.z0[i] + particle_u[i][2]
