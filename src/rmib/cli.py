@@ -166,16 +166,9 @@ def validate(
                                  only=only.split(",") if only else None, echo=lambda s: typer.echo(s, err=True))
     except CaseError as exc:
         _fail(str(exc))
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title="rmib validation")
-    for col in ("name", "measured", "expected", "unit", "rel_tol", "passed"):
-        table.add_column(col)
-    for r in records:
-        table.add_row(r["name"], f"{r['measured']:.5g}", f"{r['expected']:.5g}", r["unit"], f"{r['rel_tol']:.3g}",
-                      "yes" if r["passed"] else "NO")
-    Console().print(table)
+    _print_table("rmib validation", ["name", "measured", "expected", "unit", "rel_tol", "passed"],
+                 [[r["name"], f"{r['measured']:.5g}", f"{r['expected']:.5g}", r["unit"], f"{r['rel_tol']:.3g}",
+                   "yes" if r["passed"] else "NO"] for r in records])
     if json_path:
         write_json_atomic(json_path, records)
     if not all(r["passed"] for r in records):
