@@ -920,9 +920,10 @@ class Case(_Section):
         if ice.density >= rho_w:
             raise ValueError(f"ice.density = {ice.density:g}: ice this dense sinks in water of water.density = "
                              f"{rho_w:g}; allowed: below water.density (or water.enabled = false, a dry sheet)")
-        if self.water.depth is not None and self.water.depth <= ice.areal_mass() / rho_w:
-            raise ValueError(f"water.depth = {self.water.depth:g}: no deeper than the ice's draft "
-                             f"{ice.areal_mass() / rho_w:.3g} m; allowed: deeper than the draft (the sea floor is not modelled)")
+        draft = ice.areal_mass() / rho_w
+        if self.water.depth is not None and self.water.depth <= draft:
+            raise ValueError(f"water.depth = {self.water.depth:g}: no deeper than the ice's draft {draft:.3g} m; "
+                             "allowed: deeper than the draft (the sea floor is not modelled)")
 
 
 # ----------------------------------------------------------------------------------------------

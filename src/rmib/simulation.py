@@ -487,12 +487,13 @@ class Simulation:
         mass = m.host["mass"]
         inertia = mass * self.case.run.mass_scale
         fix = m.host["fix"]
+        z, h = self.positions[:, 2], m.host["thickness"]
+        below = m.water_level - (z - 0.5 * h)  # how deep each slab's bottom is under the still water line
         # Per-axis inertia: the vertical one of a particle in the water carries the added mass (calm water's
         # level; the integrator's, forces.environment, is the waves' surface where there are waves).
         axes = np.repeat(inertia[:, None], 3, axis=1)
         if m.heave_added_mass > 0.0:
-            z, h = self.positions[:, 2], m.host["thickness"]
-            axes[m.water_level - (z - 0.5 * h) > 0.0, 2] *= 1.0 + m.heave_added_mass
+            axes[below > 0.0, 2] *= 1.0 + m.heave_added_mass
         v = self.velocities + 0.5 * self.dt * f / axes
         for bit, c in ((1, 0), (2, 1), (4, 2)):
             held = (fix & bit) != 0
@@ -521,13 +522,10 @@ class Simulation:
                 w_ji -= sign[bj] * np.einsum("ij,ij->i", rest, a0[bj])  # +d . a_j here: the kernel's w_ji negated
             ks = m.host["bend_k"]
             bending = 0.5 * float(np.sum((ks[bi] * w_ij**2 + ks[bj] * w_ji**2)[intact]))
-        z = self.positions[:, 2]
         gravity = float(np.sum(mass * m.gravity * z))
         buoyancy = 0.0
         if m.water_enabled:
-            h = m.host["thickness"]
-            s = m.water_level - (z - 0.5 * h)
-            phi = np.where(s <= 0, 0.0, np.where(s < h, 0.5 * s**2, 0.5 * h**2 + h * (s - h)))
+            phi = np.where(below <= 0, 0.0, np.where(below < h, 0.5 * below**2, 0.5 * h**2 + h * (below - h)))
             buoyancy = float(np.sum(m.water_density * m.gravity * m.host["area"] * phi))
         return Energy(kinetic, axial, bending, gravity, buoyancy)
 
