@@ -69,8 +69,14 @@ TINY_WAVES = {**TINY_FLOES, "water.waves": [{"amplitude": 0.2, "wavelength": 10.
 TINY_WAVES_ADDED_MASS = {**TINY_WAVES, "water.heave_added_mass": 0.5}
 
 
-@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES, TINY_VARIED, TINY_WAVES, TINY_WAVES_ADDED_MASS],
-                         ids=["patch-load", "sphere", "floes", "varied-thickness", "waves", "waves-added-mass"])
+# The sphere in ice of sea ice's toughness: the cracked particles' times carry the crack-tip strength on.
+TINY_TOUGHNESS = {**TINY_STRUCTURE, "ice.fracture_toughness": 0.15e6}
+
+
+@pytest.mark.parametrize("overrides", [TINY, TINY_STRUCTURE, TINY_FLOES, TINY_VARIED, TINY_WAVES, TINY_WAVES_ADDED_MASS,
+                                       TINY_TOUGHNESS],
+                         ids=["patch-load", "sphere", "floes", "varied-thickness", "waves", "waves-added-mass",
+                              "fracture-toughness"])
 def test_restart_is_bit_identical_cpu(bit_identical_restart, overrides):
     straight = bit_identical_restart(load_case(None, overrides))
     assert straight.broken_bond_count > 0  # the restart must carry damage

@@ -78,6 +78,9 @@ def test_mesh_command_prints_stats():
     (["--set", "structure.velocity=nan"], ["structure.0.velocity = NaN", "finite number"]),
     (["sphere_bow", "--set", "ice.density=1100"], ["ice.density = 1100", "sinks", "below water.density"]),
     (["--set", "water.depth=0.2"], ["water.depth = 0.2", "draft 0.269 m", "deeper than the draft"]),
+    (["--set", "ice.fracture_toughness=-2e5"], ["ice.fracture_toughness = -200000", "greater than 0"]),
+    (["--set", "ice.fracture_toughness=2e5", "--set", "bond.model=thesis", "--set", "ice.poisson_ratio=0.2"],
+     ["ice.fracture_toughness", "bond.model = 'thesis'", "calibrated bond model only"]),
     (["no_such_case"], ["no_such_case", "presets"]),
 ])
 def test_bad_input_one_line_exit_2(args, words, tmp_path):

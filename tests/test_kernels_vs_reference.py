@@ -334,13 +334,15 @@ def test_bending_alone(device):
 VARIED = "ice.strength_variation={cv=0.3, correlation_length=2.0, seed=5}"
 
 
-@pytest.mark.parametrize("rotate, varied, weighted, edge", [(False, False, False, False), (True, False, False, False),
-                                                           (False, True, False, False), (True, False, True, False),
-                                                           (False, True, False, True)],
-                         ids=["plain", "rotated", "varied_strength", "stencil_weights", "edge_factors"])
-def test_failure(device, rotate, varied, weighted, edge):
+@pytest.mark.parametrize("rotate, varied, weighted, edge, tough",
+                         [(False, False, False, False, False), (True, False, False, False, False),
+                          (False, True, False, False, False), (True, False, True, False, False),
+                          (False, True, False, True, False), (False, True, False, False, True)],
+                         ids=["plain", "rotated", "varied_strength", "stencil_weights", "edge_factors", "toughness"])
+def test_failure(device, rotate, varied, weighted, edge, tough):
     # the criterion alone: the crack planes' companions (test_crack_plane) off
-    sim = make_sim(device, "bond.crack_plane=false", *([VARIED] if varied else []))
+    sim = make_sim(device, "bond.crack_plane=false", *([VARIED] if varied else []),
+                   *(["ice.fracture_toughness=0.4e6"] if tough else []))
     h = Host(sim)
     ice, m = sim.case.ice, sim.model
     alpha = random_stress_weights(h, 41) if weighted else None
@@ -366,7 +368,12 @@ def test_failure(device, rotate, varied, weighted, edge):
     state0[rng.choice(h.nb, 6, replace=False)] = ref.BROKEN  # already broken: never re-broken
     t = 0.123
     h.set(u=u, v=v, bond_state=state0, time=t)
-    h.state.bond_break_time.assign(np.full(h.nb, -1.0, np.float32))
+    bt0 = np.full(h.nb, -1.0, np.float32)
+    if tough:  # broken in earlier steps: cracks whose tips weaken the bonds at their corners, all but the
+        # last two, broken too recently (less than a bond's length per crack speed ago) to count yet
+        bt0[state0 == ref.BROKEN] = np.float32(t - 0.01)
+        bt0[np.flatnonzero(state0 == ref.BROKEN)[:2]] = np.float32(t - 1e-4)
+    h.state.bond_break_time.assign(bt0)
     F = h.bond_forces()
     u, v = h.u, h.v
     a, ok = h.ref_lmn(u, state0)
@@ -394,6 +401,16 @@ def test_failure(device, rotate, varied, weighted, edge):
     else:
         assert m.bond_strength.shape == (0,)
     c_F = c_F * flex_scale
+    if tough:  # at a crack's tip both limits scale by the bond's crack-tip factor phi_b
+        delay = np.linalg.norm(h.rest, axis=1) / m.crack_speed
+        tip = ref.crack_tip_bonds(h.bi, h.bj, sim.mesh.triangles, bt0, np.float32(t), delay)
+        assert tip.sum() < ref.crack_tip_bonds(h.bi, h.bj, sim.mesh.triangles, bt0, np.float32(t), 0.0).sum()
+        phi = np.where(tip, m.bond_tip_strength.numpy().astype(np.float64), 1.0)
+        assert 10 <= tip.sum() <= 0.5 * h.nb and phi.min() < 0.6
+        below_strength = ~ref.failure_mask(*args, c_T * (1 - 1e-3), c_F * (1 - 1e-3))
+        c_T, c_F = c_T * phi, c_F * phi
+    else:
+        assert m.bond_tip_strength.shape == (0,)
     margin = 1e-3  # bonds whose failure index is within 0.1 % of 1 may go either way in float32
     sure = ref.failure_mask(*args, c_T * (1 + margin), c_F * (1 + margin))
     maybe = ref.failure_mask(*args, c_T * (1 - margin), c_F * (1 - margin))
@@ -403,9 +420,11 @@ def test_failure(device, rotate, varied, weighted, edge):
     assert not (broke & ~maybe).any(), f"kernel broke bonds below the criterion: {np.flatnonzero(broke & ~maybe)}"
     assert not (sure & ~broke).any(), f"kernel missed bonds above the criterion: {np.flatnonzero(sure & ~broke)}"
     assert (new_state[state0 == ref.BROKEN] == ref.BROKEN).all()
+    if tough:
+        assert (broke & below_strength).sum() >= 3  # broken at a crack's tip below the strength
     bt = h.state.bond_break_time.numpy()
     np.testing.assert_array_equal(bt[broke], np.float32(t))
-    np.testing.assert_array_equal(bt[~broke], -1.0)
+    np.testing.assert_array_equal(bt[~broke], bt0[~broke])
     # forces of this call: the bonds that broke already use the broken law; bending uses the normals
     # computed before the failures (stencils without the broken bonds)
     slip0 = np.zeros((h.nb, 3))
@@ -627,7 +646,7 @@ def test_thesis_failure_and_broken(device, varied):
     assert not (broke & ~maybe).any() and not (sure & ~broke).any()
     bt = h.state.bond_break_time.numpy()
     np.testing.assert_array_equal(bt[broke], np.float32(t))
-    np.testing.assert_array_equal(bt[~broke], -1.0)
+    np.testing.assert_array_equal(bt[~broke], bt0[~broke])
     a_ref = ref.thesis_normals(u, h.X, h.tri, *h.ring)
     F_fr, s_new = ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, m.friction_ice_ice, slip, DT,
                                       new_state)

@@ -151,6 +151,8 @@ class Ice(_Section):
     "Flexural strength sigma_f [Pa] (set by [ice.brine] when that is given)."
     tensile_strength: Positive = 0.5e6
     "Tensile strength sigma_t [Pa]."
+    fracture_toughness: Positive | None = None
+    "Fracture toughness K_IC [Pa m^0.5] (sea ice 0.1-0.25e6, physics.md section 3.1): a bond ahead of a crack's tip breaks at phi = K_IC / K_lat(l) of its strength, so that cracks run at K_IC, not at the lattice's own 0.6-0.9e6 (docs/model.md 'Fracture toughness'); none: the lattice's own (calibrated bond model only)."
     snow_thickness: NonNegative = 0.0
     "Snow cover h_s on the ice [m]: its weight joins each particle's mass and lowers the ice in the water (less freeboard); it adds no stiffness or strength, and it stands above the freeboard in the wind's form drag."
     snow_density: Positive = 330.0
@@ -908,6 +910,9 @@ class Case(_Section):
         panels = sum(s.panel_count for s in self.structure)
         if panels > MAX_PANELS:
             raise ValueError(f"structure.panels: {panels} panels in the case; allowed: at most {MAX_PANELS}")
+        if self.ice.fracture_toughness is not None and self.bond.model != "calibrated":
+            raise ValueError(f"ice.fracture_toughness: given with bond.model = '{self.bond.model}'; allowed: the "
+                             "calibrated bond model only (the thesis' bonds break on one displacement)")
         if self.water.enabled:
             self._check_afloat()
         return self

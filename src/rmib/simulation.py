@@ -311,6 +311,24 @@ class Simulation:
     def broken_bond_count(self) -> int:
         return int(np.count_nonzero(self.bond_states != BOND_INTACT))
 
+    def cut_crack(self, start, end) -> int:
+        """Cut a straight crack from `start` to `end` ((x, y) in the reference configuration [m]): every
+        intact bond whose rest segment crosses it breaks now (it still pushes in compression, as a broken bond
+        does), at the current time. Returns how many bonds it cut. With ice.fracture_toughness its two ends are
+        crack tips from the next step on, as a crack's that failure made (forces.bonds.at_crack_tip)."""
+        p, q = np.asarray(start, float)[:2], np.asarray(end, float)[:2]
+        a, b = self.model.particle_X[self.mesh.bonds[:, 0], :2], self.model.particle_X[self.mesh.bonds[:, 1], :2]
+        side = lambda o, d, x: np.sign(d[..., 0] * (x - o)[..., 1] - d[..., 1] * (x - o)[..., 0])  # noqa: E731
+        state = self.state.bond_state.numpy()
+        cut = ((side(p, q - p, a) * side(p, q - p, b) < 0) & (side(a, b - a, p) * side(a, b - a, q) < 0)
+               & (state == BOND_INTACT))
+        state[cut] = BOND_BROKEN
+        self.state.bond_state.assign(state)
+        when = self.state.bond_break_time.numpy()
+        when[cut] = self.state.time
+        self.state.bond_break_time.assign(when)
+        return int(cut.sum())
+
     def forces(self) -> np.ndarray:
         """Total force at the current state [N], (n, 3); does not advance time (contact springs do not slide).
 

@@ -531,6 +531,31 @@ def failure_mask(u, rest_vec, bond_i, bond_j, state, S, fix, E, sigma_t, sigma_f
     return brk
 
 
+def crack_tip_bonds(bond_i, bond_j, triangles, break_time, now, delay) -> np.ndarray:
+    """Bonds with an end ahead of a crack's tip, shape (b,) bool (ice.fracture_toughness): a tip triangle has
+    exactly one edge broken before `now` (0 <= break_time < now); bond b counts it once that edge broke at
+    least delay[b] (its length over the crack speed) before now, and if b's end is the triangle's corner
+    opposite the broken edge. Such bonds break at their crack-tip strength phi_b (docs/model.md)."""
+    edge = {(min(int(i), int(j)), max(int(i), int(j))): b for b, (i, j) in enumerate(zip(bond_i, bond_j))}
+    delay = _per(delay, len(bond_i))
+    ring = {}
+    for tri in triangles:
+        for p in tri:
+            ring.setdefault(int(p), []).append([int(x) for x in tri])
+    tip = np.zeros(len(bond_i), dtype=bool)
+    for b, (i, j) in enumerate(zip(bond_i, bond_j)):
+        for p in (int(i), int(j)):
+            for tri in ring.get(p, []):
+                broken = []
+                for x, y in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
+                    t = float(break_time[edge[(min(x, y), max(x, y))]])
+                    if 0.0 <= t < now:
+                        broken.append((t, x, y))
+                if len(broken) == 1 and broken[0][0] <= now - delay[b] and p not in broken[0][1:]:
+                    tip[b] = True
+    return tip
+
+
 def crack_plane_cuts(u, rest_vec, bond_i, bond_j, state, broke, S, a, fix, E, st, sf, cos_limit,
                      margin=0.0):
     """Bonds that the crack planes of this step's bending failures cut, as (sure, maybe) masks (b,).

@@ -35,17 +35,9 @@ class CrackGeometry:
 
 
 def crack_geometry(mesh: SheetMesh) -> CrackGeometry:
-    pts = mesh.points[:, :2]
-    tri = mesh.triangles
-    n = mesh.node_count
-    bonds = mesh.bonds
-    key_b = np.minimum(bonds[:, 0], bonds[:, 1]).astype(np.int64) * n + np.maximum(bonds[:, 0], bonds[:, 1])
-    order = np.argsort(key_b)
-    tb = np.empty((len(tri), 3), np.int64)
-    for c, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):
-        key = np.minimum(tri[:, a], tri[:, b]).astype(np.int64) * n + np.maximum(tri[:, a], tri[:, b])
-        tb[:, c] = order[np.searchsorted(key_b[order], key)]
-    return CrackGeometry(tb, 0.5 * (pts[bonds[:, 0]] + pts[bonds[:, 1]]), pts[tri].mean(axis=1))
+    pts, bonds = mesh.points[:, :2], mesh.bonds
+    return CrackGeometry(mesh.triangle_bonds, 0.5 * (pts[bonds[:, 0]] + pts[bonds[:, 1]]),
+                         pts[mesh.triangles].mean(axis=1))
 
 
 def crack_segments(geom: CrackGeometry, broken: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

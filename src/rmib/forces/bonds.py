@@ -365,6 +365,34 @@ def triangle_normal_kernel(
     normal_ok_out[i] = 1
 
 
+@wp.func
+def at_crack_tip(p: int, ring_offsets: wp.array(dtype=wp.int32), ring_triangles: wp.array(dtype=wp.int32),
+                 triangles: wp.array(dtype=wp.int32), triangle_bonds: wp.array(dtype=wp.int32),
+                 bond_break_time: wp.array(dtype=float), now: float, delay: float):
+    """Whether particle p is the apex of a crack's tip triangle: one with exactly one broken edge, opposite p
+    (a crack that runs across a triangle breaks two of its edges, so one is where a crack ends; its faces'
+    have two), broken at least `delay` before now (a crack runs no faster than its speed limit). p's bonds
+    are the ones ahead of the tip; the broken edge's own ends lie on the crack's faces, which keep the
+    strength. Only edges broken before this step count (one breaking this step carries this step's time):
+    the same in any thread order."""
+    tip = bool(False)
+    for r in range(ring_offsets[p], ring_offsets[p + 1]):
+        t = ring_triangles[r]
+        broken = int(0)
+        edge = int(0)
+        first = float(0.0)
+        for c in range(3):
+            tb = bond_break_time[triangle_bonds[3 * t + c]]
+            if tb >= 0.0 and tb < now:
+                broken += 1
+                edge = c
+                first = tb
+        # edge c joins corners c and c + 1: its apex is corner c + 2
+        if broken == 1 and first <= now - delay and triangles[3 * t + (edge + 2) % 3] == p:
+            tip = True
+    return tip
+
+
 @wp.kernel
 def bond_force_kernel(
     # Model:
@@ -376,6 +404,12 @@ def bond_force_kernel(
     bond_c: wp.array(dtype=float),
     bond_strength: wp.array(dtype=float),
     bond_flexural_scale: wp.array(dtype=float),
+    bond_tip_strength: wp.array(dtype=float),
+    crack_speed: float,
+    ring_offsets: wp.array(dtype=wp.int32),
+    ring_triangles: wp.array(dtype=wp.int32),
+    triangles: wp.array(dtype=wp.int32),
+    triangle_bonds: wp.array(dtype=wp.int32),
     particle_bend_k: wp.array(dtype=float),
     particle_bend_c: wp.array(dtype=float),
     bending_damped: int,
@@ -453,6 +487,17 @@ def bond_force_kernel(
             limit = 1.0
             if bond_strength.shape[0] > 0:  # ice.strength_variation: the bond's own strength
                 limit = bond_strength[b]
+            if bond_tip_strength.shape[0] > 0 and index >= limit * bond_tip_strength[b]:
+                # ice.fracture_toughness: a bond with an end at a crack's tip breaks at its crack-tip strength
+                # (the tip's stress peak spans the bonds of the triangle ahead of the broken edge, whose apex
+                # is such an end; a crack's faces behind the tip keep the strength).
+                now = clock_time(clock)
+                delay = L0 / crack_speed  # a bond's length per crack speed: the crack's next step
+                if (at_crack_tip(i, ring_offsets, ring_triangles, triangles, triangle_bonds, bond_break_time, now,
+                                 delay)
+                        or at_crack_tip(j, ring_offsets, ring_triangles, triangles, triangle_bonds, bond_break_time,
+                                        now, delay)):
+                    limit = limit * bond_tip_strength[b]
             if index >= limit and (particle_fix[i] != 7 or particle_fix[j] != 7):
                 state = BROKEN
                 bond_state[b] = BROKEN
@@ -676,7 +721,8 @@ def eval_bond_forces(model: Model, state: State, dt: float, candidates: ContactC
     wp.launch(
         bond_force_kernel, dim=model.bond_count + pair_threads, device=model.device,
         inputs=[model.bond_i, model.bond_j, model.bond_rest, model.bond_rest_length, model.bond_k,
-                model.bond_c, model.bond_strength, model.bond_flexural_scale, model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
+                model.bond_c, model.bond_strength, model.bond_flexural_scale, model.bond_tip_strength,
+                model.crack_speed, model.ring_offsets, model.ring_triangles, model.triangles, model.triangle_bonds, model.particle_bend_k, model.particle_bend_c, int(model.bending_damped), model.particle_thickness,
                 model.youngs_modulus,
                 model.tensile_strength * model.tensile_factor, model.flexural_strength * model.flexural_factor,
                 int(model.breakable), model.bond_crack_slots, model.friction_ice_ice, dt, state.clock,

@@ -111,6 +111,18 @@ class SheetMesh:
         return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
 
     @property
+    def triangle_bonds(self) -> np.ndarray:
+        """(t, 3) bond id of each triangle's edges: (0, 1), (1, 2), (2, 0)."""
+        tri, bonds, n = self.triangles, self.bonds, self.node_count
+        key_b = np.minimum(bonds[:, 0], bonds[:, 1]).astype(np.int64) * n + np.maximum(bonds[:, 0], bonds[:, 1])
+        order = np.argsort(key_b)
+        tb = np.empty((len(tri), 3), np.int64)
+        for c, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):
+            key = np.minimum(tri[:, a], tri[:, b]).astype(np.int64) * n + np.maximum(tri[:, a], tri[:, b])
+            tb[:, c] = order[np.searchsorted(key_b[order], key)]
+        return tb
+
+    @property
     def contact_radius(self) -> np.ndarray:
         """(n,) sphero-disk contact radius [m]: half the mean length of the node's bonds, so a broken bond and
         a general contact start pushing at the same distance (physics.md section 5.1)."""

@@ -19,6 +19,7 @@ from .model import MODEL_CALIBRATED, MODEL_THESIS, Model, State, sym6
 from .structures import build_structures
 from .strength_field import mesh_strength_factors
 from .strength_field import summary as strength_summary
+from .toughness import crack_tip_factors, local_spacing, rayleigh_speed
 from .thickness_field import map_thickness, summary as thickness_summary, thickness_factors
 
 
@@ -458,6 +459,16 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     if strength is not None:
         info["strength_variation"] = strength_summary(ice.strength_variation, strength, case.mesh.seed, crush_factor)
 
+    tip_strength, triangle_bonds = np.zeros(0), np.zeros(0)
+    if ice.fracture_toughness is not None and bond.breakable:
+        triangle_bonds = mesh.triangle_bonds.reshape(-1)
+        tip_strength = crack_tip_factors(ice.fracture_toughness, ice.tensile_strength * factors["tensile_factor"],
+                                         local_spacing(mesh))
+        info["fracture_toughness"] = {"K_IC": ice.fracture_toughness, "crack_speed": rayleigh_speed(ice),
+                                      "tip_factor_min": float(tip_strength.min()),
+                                      "tip_factor_median": float(np.median(tip_strength)),
+                                      "tip_factor_max": float(tip_strength.max())}
+
     contact_radius = mesh.contact_radius
     wind, air_drag = wind_drag(case)
     v_start = start_velocity(case, mesh, h_p)
@@ -489,6 +500,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         bond_i=i32(bi), bond_j=i32(bj), bond_rest=v3(rest), bond_rest_length=f32(L0), bond_k=f32(k_b),
         bond_c=f32(c_b), bond_strength=f32(strength if strength is not None else np.zeros(0)),
         bond_flexural_scale=f32(flexural_scale),
+        bond_tip_strength=f32(tip_strength), triangle_bonds=i32(triangle_bonds),
         particle_crush_factor=f32(crush_factor if crush_factor is not None else np.zeros(0)),
         particle_fix=i32(fix), particle_fix_velocity=v3(fix_v), particle_fix_ramp=f32(fix_ramp),
         particle_load_share=f32(load_share), particle_load_group=i32(load_group), load_force=v3(load_force),
@@ -498,6 +510,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         tensile_factor=factors["tensile_factor"], flexural_factor=factors["flexural_factor"],
         thesis_shear_k=shear_k, thesis_delta0=delta0, breakable=bond.breakable,
         crack_plane_cos=math.cos(math.radians(bond.crack_plane_angle_deg)) if crack_planes else 0.0,
+        crack_speed=rayleigh_speed(ice),
         bond_crack_slots=i32(crack_slots(mesh, bi) if crack_planes else np.zeros(0)),
         bending_damped=bool(np.any(bend_c > 0)),
         friction_ice_ice=case.contact.ice_ice_friction, gravity=case.run.gravity,

@@ -91,6 +91,10 @@ class Model:
     "Local strength factor of each bond [-] (ice.strength_variation: it scales the tensile and flexural limits, or the thesis' delta0), shape (b,); shape (0,) for uniform ice (the kernels then read nothing)."
     bond_flexural_scale: wp.array
     "Each bond's flexural limit over the sheet's sigma_f c_F [-]: the outline bonds' factor over c_F (bond.edge_flexural_factor; Calibration.edge_flexural_factor), 1 inside, shape (b,); shape (0,): every bond sigma_f c_F."
+    bond_tip_strength: wp.array
+    "Each bond's strength at a crack's tip over its strength elsewhere, phi_b = min(1, K_IC / K_lat(l_b)) [-] (ice.fracture_toughness; sim.toughness), shape (b,); shape (0,): the lattice's own toughness."
+    triangle_bonds: wp.array
+    "Bond ids of each triangle's edges, shape (t, 3) flattened to (3t,) (forces.bonds.at_crack_tip); shape (0,) without ice.fracture_toughness."
 
     # Held particles and external loads.
     particle_fix: wp.array
@@ -122,6 +126,8 @@ class Model:
     thesis_shear_k: float = 0.0
     thesis_delta0: float = 1.0
     breakable: bool = True
+    crack_speed: float = 1.0
+    "Fastest a crack runs with ice.fracture_toughness, the ice's Rayleigh wave speed c_R [m/s] (sim.toughness.rayleigh_speed): a crack's tip advances one bond per L0 / c_R."
     crack_plane_cos: float = 0.0
     "cos of bond.crack_plane_angle_deg: bonds closer than this to a crack plane's normal are cut with it; 0: no crack planes (bond.crack_plane = false)."
     bond_crack_slots: wp.array | None = None

@@ -8,6 +8,7 @@ drives the simulation quasi-statically with damping, and returns records
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,12 +47,14 @@ class Specimen:
         return case.ice, case.water
 
     def simulation(self, spec: dict) -> Simulation:
-        """Specimen-specific keys on top of the base material; the user's overrides win for ice/mesh spacing."""
+        """Specimen-specific keys on top of the base material; the user's overrides win for ice and the mesh's
+        spacing and seed."""
         data = apply_overrides(spec, {})
         for section in ("ice", "water", "bond"):
             data.setdefault(section, {}).update(self.base.get(section, {}))
-        if "spacing" in self.base.get("mesh", {}):
-            data["mesh"]["spacing"] = self.base["mesh"]["spacing"]
+        for key in ("spacing", "seed"):  # the user's mesh spacing and draw
+            if key in self.base.get("mesh", {}):
+                data["mesh"][key] = self.base["mesh"][key]
         data["run"].setdefault("duration", 1.0)
         return Simulation(build_case(data, spec.get("name", "specimen")), device=self.device)
 
@@ -423,12 +426,14 @@ def t4_tension_bar(sp: Specimen) -> list[dict]:
     return [record("T4.tensile_strength", sigma, ice.tensile_strength, "Pa", 0.10)]
 
 
-def tension_bar(sp: Specimen, W: float = 20.0, H: float = 5.0) -> tuple[float, Simulation]:
-    """A W x H bar (no water, gravity off) pulled along x at a strain rate of 1e-3/s until it fails: the
-    largest mean stress it carried [Pa] and the simulation at its end (its broken bonds show the crack)."""
+def tension_bar(sp: Specimen, W: float = 20.0, H: float = 5.0, prepare: Callable[[Simulation], None] | None = None,
+                strain_rate: float = 1.0e-3) -> tuple[float, Simulation]:
+    """A W x H bar (no water, gravity off) pulled along x at strain_rate [1/s] until it fails: the largest
+    mean stress it carried [Pa] and the simulation at its end (its broken bonds show the crack).
+    prepare(sim), if given, runs before the pull (e.g. cuts a crack: scripts/lattice_toughness.py); a bar that
+    fails far below sigma_t needs a slower pull, to fail after the 0.05 s ramp of its held edge's speed."""
     ice, _ = sp.material()
     l = _spacing(sp, 0.5)
-    strain_rate = 1.0e-3
     sim = sp.simulation({
         "name": "T4", "water": {"enabled": False},
         "mesh": {"width": W, "height": H, "spacing": l},
@@ -439,6 +444,8 @@ def tension_bar(sp: Specimen, W: float = 20.0, H: float = 5.0) -> tuple[float, S
                  {"shape": "box", "min": [-1e-9, -1e-9], "max": [0.51 * l, 0.51 * l], "fix": ["x", "y", "z"]}],
         "run": {"gravity": 0.0, "dt_safety": 0.5},
     })
+    if prepare is not None:
+        prepare(sim)
     right = sim.mesh.points[:, 0] >= sim.mesh.points[:, 0].max() - 0.5 * l
     f_max = 0.0
     limit = 3 * ice.tensile_strength / ice.youngs_modulus / strain_rate
