@@ -56,7 +56,8 @@ def main() -> None:
                         help="ice.fracture_toughness K_IC [Pa m^0.5] (default: none, the lattice's own)")
     parser.add_argument("--strain-rate", type=float, default=None,
                         help="pull [1/s] (default 1e-3, 1e-4 with --toughness: such plates fail 10 x lower)")
-    parser.add_argument("--out", default=None, help="JSON file (default docs/results/lattice_toughness[_K].json)")
+    parser.add_argument("--out", default=None,
+                        help="JSON file (default docs/results/lattice_toughness[_K<K_IC in MPa m^0.5>].json)")
     args = parser.parse_args()
     rows = []
     rate = args.strain_rate or (1e-4 if args.toughness else 1e-3)
@@ -76,7 +77,8 @@ def main() -> None:
             G = np.array([r["G"] for r in rows if r["spacing"] == l and r["half_length"] == a])
             summary.append({"spacing": l, "half_length": a, "K_mean": float(K.mean()), "K_std": float(K.std()),
                             "G_mean": float(G.mean())})
-    out = args.out or ("docs/results/lattice_toughness" + (f"_{args.toughness:.3g}" if args.toughness else "") + ".json")
+    out = args.out or ("docs/results/lattice_toughness" + (f"_K{args.toughness / 1e6:g}" if args.toughness else "")
+                       + ".json")
     write_json_atomic(Path(out), {"runs": rows, "summary": summary})
     for s in summary:
         print(f"l = {s['spacing']:.2f} m, a = {s['half_length']:.1f} m: K = {s['K_mean'] / 1e6:.3f} +- "
