@@ -3,7 +3,7 @@
 A centre-cracked plate, 20 m wide and 30 m long, pulled across its 6 m crack (T4's pull, 1e-3/s): a brittle
 solid is notch-sensitive, so it fails below 0.85 x the net section's strength sigma_t (1 - 2a/H) that a
 ductile one would carry (measured 0.73 x at l = 1 m: the crack's tip concentrates the stress; the lattice's
-own toughness is 2.3-3.9 x sea ice's K_IC, docs/model.md); and the crack runs on from both tips across the
+own toughness is 2.3-3.6 x sea ice's K_IC, docs/model.md); and the crack runs on from both tips across the
 pull (mode I), through the whole ligament: the new broken bonds' median within l of the crack's line and
 90 % within 2 l (a random mesh at l = 1 m lets the path wander by a bond or two; where the crack meets the
 free edge it breaks a few edge bonds beside it).

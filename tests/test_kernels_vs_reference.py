@@ -646,7 +646,7 @@ def test_thesis_failure_and_broken(device, varied):
     assert not (broke & ~maybe).any() and not (sure & ~broke).any()
     bt = h.state.bond_break_time.numpy()
     np.testing.assert_array_equal(bt[broke], np.float32(t))
-    np.testing.assert_array_equal(bt[~broke], bt0[~broke])
+    np.testing.assert_array_equal(bt[~broke], -1.0)
     a_ref = ref.thesis_normals(u, h.X, h.tri, *h.ring)
     F_fr, s_new = ref.friction_forces(u, v, h.rest, h.bi, h.bj, h.k_b, h.c_b, m.friction_ice_ice, slip, DT,
                                       new_state)

@@ -1,7 +1,7 @@
 """Fracture toughness (`ice.fracture_toughness`): each bond's crack-tip strength factor phi_b.
 
 A lattice of brittle bonds runs its cracks at its own toughness, 0.6-0.9 MPa m^0.5 at the spacings a sheet
-can afford (0.35-1 m: scripts/lattice_toughness.py), 2.3-3.9 x sea ice's K_IC, and refining the mesh lowers
+can afford (0.35-1 m: scripts/lattice_toughness.py), 2.3-3.6 x sea ice's K_IC, and refining the mesh lowers
 it only as about l^0.2. With K_IC given, a bond ahead of a crack's tip (forces.bonds.at_crack_tip) breaks
 at phi_b = min(1, K_IC / (beta c_T sigma_t sqrt(l_b))) of its strength, beta calibrated on centre-cracked
 plates so that they fail at K_IC (docs/model.md, "Fracture toughness"); a bond away from every crack still
