@@ -314,8 +314,9 @@ class Simulation:
     def cut_crack(self, start, end) -> int:
         """Cut a straight crack from `start` to `end` ((x, y) in the reference configuration [m]): every
         intact bond whose rest segment crosses it breaks now (it still pushes in compression, as a broken bond
-        does), at the current time. Returns how many bonds it cut. With ice.fracture_toughness its two ends are
-        crack tips from the next step on, as a crack's that failure made (forces.bonds.at_crack_tip)."""
+        does), at the current time. Returns how many bonds it cut. With ice.fracture_toughness its two ends act
+        as the tips of a crack that failure made (forces.bonds.at_crack_tip: a bond's length per crack speed on).
+        The cut bonds count among the broken ones (summary.json's counts and first break time)."""
         p, q = np.asarray(start, float)[:2], np.asarray(end, float)[:2]
         a, b = self.model.particle_X[self.mesh.bonds[:, 0], :2], self.model.particle_X[self.mesh.bonds[:, 1], :2]
         side = lambda o, d, x: np.sign(d[..., 0] * (x - o)[..., 1] - d[..., 1] * (x - o)[..., 0])  # noqa: E731

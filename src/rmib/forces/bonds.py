@@ -380,15 +380,15 @@ def at_crack_tip(p: int, ring_offsets: wp.array(dtype=wp.int32), ring_triangles:
         t = ring_triangles[r]
         broken = int(0)
         edge = int(0)
-        first = float(0.0)
+        when = float(0.0)
         for c in range(3):
             tb = bond_break_time[triangle_bonds[3 * t + c]]
             if tb >= 0.0 and tb < now:
                 broken += 1
                 edge = c
-                first = tb
+                when = tb
         # edge c joins corners c and c + 1: its apex is corner c + 2
-        if broken == 1 and first <= now - delay and triangles[3 * t + (edge + 2) % 3] == p:
+        if broken == 1 and when <= now - delay and triangles[3 * t + (edge + 2) % 3] == p:
             tip = True
     return tip
 
@@ -488,9 +488,8 @@ def bond_force_kernel(
             if bond_strength.shape[0] > 0:  # ice.strength_variation: the bond's own strength
                 limit = bond_strength[b]
             if bond_tip_strength.shape[0] > 0 and index >= limit * bond_tip_strength[b]:
-                # ice.fracture_toughness: a bond with an end at a crack's tip breaks at its crack-tip strength
-                # (the tip's stress peak spans the bonds of the triangle ahead of the broken edge, whose apex
-                # is such an end; a crack's faces behind the tip keep the strength).
+                # ice.fracture_toughness: a bond with an end ahead of a crack's tip (the apex of a triangle with
+                # one broken edge) breaks at its crack-tip strength; the crack's faces keep the strength.
                 now = clock_time(clock)
                 delay = L0 / crack_speed  # a bond's length per crack speed: the crack's next step
                 if (at_crack_tip(i, ring_offsets, ring_triangles, triangles, triangle_bonds, bond_break_time, now,

@@ -459,12 +459,12 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
     if strength is not None:
         info["strength_variation"] = strength_summary(ice.strength_variation, strength, case.mesh.seed, crush_factor)
 
-    tip_strength, triangle_bonds = np.zeros(0), np.zeros(0)
+    tip_strength, triangle_bonds, crack_speed = np.zeros(0), np.zeros(0), rayleigh_speed(ice)
     if ice.fracture_toughness is not None and bond.breakable:
         triangle_bonds = mesh.triangle_bonds.reshape(-1)
         tip_strength = crack_tip_factors(ice.fracture_toughness, ice.tensile_strength * factors["tensile_factor"],
                                          local_spacing(mesh))
-        info["fracture_toughness"] = {"K_IC": ice.fracture_toughness, "crack_speed": rayleigh_speed(ice),
+        info["fracture_toughness"] = {"K_IC": ice.fracture_toughness, "crack_speed": crack_speed,
                                       "tip_factor_min": float(tip_strength.min()),
                                       "tip_factor_median": float(np.median(tip_strength)),
                                       "tip_factor_max": float(tip_strength.max())}
@@ -510,7 +510,7 @@ def build_model(case: Case, mesh: SheetMesh, device: str, surfaces: dict | None 
         tensile_factor=factors["tensile_factor"], flexural_factor=factors["flexural_factor"],
         thesis_shear_k=shear_k, thesis_delta0=delta0, breakable=bond.breakable,
         crack_plane_cos=math.cos(math.radians(bond.crack_plane_angle_deg)) if crack_planes else 0.0,
-        crack_speed=rayleigh_speed(ice),
+        crack_speed=crack_speed,
         bond_crack_slots=i32(crack_slots(mesh, bi) if crack_planes else np.zeros(0)),
         bending_damped=bool(np.any(bend_c > 0)),
         friction_ice_ice=case.contact.ice_ice_friction, gravity=case.run.gravity,
