@@ -1,15 +1,16 @@
 """The lattice's own fracture toughness: centre-cracked plates pulled apart (physics.md section 3.3).
 
     python scripts/lattice_toughness.py [--spacings 1.0 0.7 0.5 0.35] [--half-lengths 2 3 5] [--seeds 3]
+                                        [--toughness K_IC] [--strain-rate RATE]
 
-A plate H wide (across the crack) and 1.5 H long, no water, is pulled along x at 1e-3/s like T4
-(validation.specimens.tension_bar); a crack of length 2a across the middle (x = 0.75 H, |y - H/2| < a) is cut
-before the pull (Simulation.cut_crack: its bonds start broken; they still push in compression). With
---toughness K_IC the plates are ice.fracture_toughness's (the crack-tip strength), and K should read K_IC. The peak nominal stress sigma_N
-gives the apparent toughness K = sigma_N sqrt(pi a) sqrt(sec(pi a / H)) (Feddersen's finite-width factor),
-to set against sea ice's K_IC = 0.1-0.25 MPa m^0.5 and against physics.md's energy estimate
-G_lat = (sqrt 3 / 2) sigma_c^2 l / E, sigma_c = c_T sigma_t (the bonds' tensile limit), K = sqrt(E G/(1 - nu^2)).
-Writes docs/results/lattice_toughness.json.
+A plate H wide (across the crack) and 1.5 H long, no water, with a crack of length 2a cut across its middle
+(validation.specimens.cracked_plate: the cut bonds start broken, and still push in compression), is pulled
+along x like T4. The peak nominal stress sigma_N gives the apparent toughness
+K = sigma_N sqrt(pi a sec(pi a / H)) (Feddersen's finite-width factor), to set against sea ice's
+K_IC = 0.1-0.25 MPa m^0.5 and against physics.md's energy estimate G_lat = (sqrt 3 / 2) sigma_c^2 l / E,
+sigma_c = c_T sigma_t (the bonds' tensile limit), K = sqrt(E G / (1 - nu^2)). With --toughness K_IC the plates
+are ice.fracture_toughness's (the crack-tip strength), and K should read K_IC. Writes
+docs/results/lattice_toughness.json (lattice_toughness_K<K_IC in MPa m^0.5>.json with --toughness).
 """
 
 from __future__ import annotations
@@ -22,28 +23,25 @@ from pathlib import Path
 import numpy as np
 
 from rmib.io.atomic import write_json_atomic
-from rmib.validation.specimens import Specimen, tension_bar
+from rmib.validation.specimens import Specimen, cracked_plate
 
 
 def measure(spacing: float, a: float, H: float, seed: int, toughness: float | None = None,
             strain_rate: float = 1e-3) -> dict:
-    cut = {}
     ice = {"fracture_toughness": toughness} if toughness else {}
     sp = Specimen(base={"mesh": {"spacing": spacing, "seed": seed}, "ice": ice}, quick=False, device="cpu")
     start = time.perf_counter()
-    sigma, sim = tension_bar(sp, W=1.5 * H, H=H, prepare=lambda s: cut.update(
-        bonds=s.cut_crack((0.75 * H, H / 2 - a), (0.75 * H, H / 2 + a))), strain_rate=strain_rate)
+    plate = cracked_plate(sp, H, a, strain_rate)
+    sim, K = plate.sim, plate.toughness
     ice = sim.case.ice
-    bonds = sim.mesh.bonds
-    l = float(np.linalg.norm(sim.model.particle_X[bonds[:, 1]] - sim.model.particle_X[bonds[:, 0]], axis=1).mean())
-    K = sigma * math.sqrt(math.pi * a / math.cos(math.pi * a / H))
+    l = float(sim.mesh.bond_length.mean())
     limit = ice.tensile_strength * sim.model.tensile_factor
     G_estimate = math.sqrt(3) / 2 * limit**2 * l / ice.youngs_modulus
-    return {"fracture_toughness": toughness, "spacing": spacing, "mean_bond_length": l, "half_length": a, "width": H, "seed": seed,
-            "strain_rate": strain_rate, "particles": sim.model.particle_count, "cut_bonds": cut["bonds"], "sigma_N": sigma, "K": K,
-            "K_over_limit_sqrt_l": K / (limit * math.sqrt(l)), "tensile_factor": sim.model.tensile_factor,
-            "G": K**2 * (1 - ice.poisson_ratio**2) / ice.youngs_modulus, "G_estimate": G_estimate,
-            "broken": sim.broken_bond_count, "wall_s": time.perf_counter() - start}
+    return {"fracture_toughness": toughness, "spacing": spacing, "mean_bond_length": l, "half_length": a,
+            "width": H, "seed": seed, "strain_rate": strain_rate, "particles": sim.model.particle_count,
+            "cut_bonds": plate.cut, "sigma_N": plate.sigma, "K": K, "K_over_limit_sqrt_l": K / (limit * math.sqrt(l)),
+            "tensile_factor": sim.model.tensile_factor, "G": K**2 * (1 - ice.poisson_ratio**2) / ice.youngs_modulus,
+            "G_estimate": G_estimate, "broken": sim.broken_bond_count, "wall_s": time.perf_counter() - start}
 
 
 def main() -> None:

@@ -69,7 +69,7 @@ TINY_WAVES = {**TINY_FLOES, "water.waves": [{"amplitude": 0.2, "wavelength": 10.
 TINY_WAVES_ADDED_MASS = {**TINY_WAVES, "water.heave_added_mass": 0.5}
 
 
-# The sphere in ice of sea ice's toughness: the cracked particles' times carry the crack-tip strength on.
+# The sphere in ice of sea ice's toughness: the bonds' break times carry the cracks' tips across the restart.
 TINY_TOUGHNESS = {**TINY_STRUCTURE, "ice.fracture_toughness": 0.15e6}
 
 

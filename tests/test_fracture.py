@@ -15,23 +15,19 @@ and a bar without a crack keeps its strength (T4: its first failure is the stren
 0.998 x the bar's without).
 """
 
-import math
-
 import numpy as np
 import pytest
 
-from rmib.validation.specimens import Specimen, tension_bar
+from rmib.validation.specimens import Specimen, cracked_plate, tension_bar
 
 H, A, L = 20.0, 3.0, 1.0
 
 
 def test_a_cracked_plate_fails_brittle_and_splits_along_its_crack(device):
-    cut = []
-    sigma, sim = tension_bar(Specimen(base={"mesh": {"spacing": L}}, quick=True, device=device), W=1.5 * H, H=H,
-                             prepare=lambda s: cut.append(s.cut_crack((0.75 * H, H / 2 - A), (0.75 * H, H / 2 + A))))
-    ice = sim.case.ice
-    assert cut[0] >= 2 * A / L
-    assert sigma < 0.85 * ice.tensile_strength * (1 - 2 * A / H)  # notch-sensitive
+    plate = cracked_plate(Specimen(base={"mesh": {"spacing": L}}, quick=True, device=device), H, A)
+    sim = plate.sim
+    assert plate.cut >= 2 * A / L
+    assert plate.sigma < 0.85 * sim.case.ice.tensile_strength * (1 - 2 * A / H)  # notch-sensitive
     X, bonds = sim.model.particle_X, sim.mesh.bonds
     mid = 0.5 * (X[bonds[:, 0]] + X[bonds[:, 1]])
     new = sim.state.bond_break_time.numpy() > 0  # the cut broke at t = 0
@@ -53,11 +49,9 @@ def test_a_specimen_takes_the_users_mesh_seed(device):
 def test_a_crack_runs_at_the_fracture_toughness(device, spacing):
     K_IC, H, a = 0.25e6, 30.0, 5.0
     sp = Specimen(base={"mesh": {"spacing": spacing}, "ice": {"fracture_toughness": K_IC}}, quick=True, device=device)
-    sigma, sim = tension_bar(sp, W=1.5 * H, H=H, strain_rate=1e-4,
-                             prepare=lambda s: s.cut_crack((0.75 * H, H / 2 - a), (0.75 * H, H / 2 + a)))
-    K = sigma * math.sqrt(math.pi * a / math.cos(math.pi * a / H))
-    assert abs(K / K_IC - 1) < 0.15, K / K_IC
-    assert sim.broken_bond_count > H / spacing  # and it split the plate
+    plate = cracked_plate(sp, H, a, strain_rate=1e-4)
+    assert abs(plate.toughness / K_IC - 1) < 0.15, plate.toughness / K_IC
+    assert plate.sim.broken_bond_count > H / spacing  # and it split the plate
 
 
 def test_toughness_leaves_the_strength(device):

@@ -11,6 +11,7 @@ import numpy as np
 import warp as wp
 
 from .config import Case, load_case
+from .mesh import segments_cross
 from .sim.builder import build_model, choose_device, initial_state, mesh_case
 from .sim.fpenv import flushed_denormals
 from .sim.model import BOND_BROKEN, BOND_INTACT, MODEL_THESIS
@@ -319,10 +320,8 @@ class Simulation:
         The cut bonds count among the broken ones (summary.json's counts and first break time)."""
         p, q = np.asarray(start, float)[:2], np.asarray(end, float)[:2]
         a, b = self.model.particle_X[self.mesh.bonds[:, 0], :2], self.model.particle_X[self.mesh.bonds[:, 1], :2]
-        side = lambda o, d, x: np.sign(d[..., 0] * (x - o)[..., 1] - d[..., 1] * (x - o)[..., 0])  # noqa: E731
         state = self.state.bond_state.numpy()
-        cut = ((side(p, q - p, a) * side(p, q - p, b) < 0) & (side(a, b - a, p) * side(a, b - a, q) < 0)
-               & (state == BOND_INTACT))
+        cut = segments_cross(a, b, p, q) & (state == BOND_INTACT)
         state[cut] = BOND_BROKEN
         self.state.bond_state.assign(state)
         when = self.state.bond_break_time.numpy()

@@ -2,7 +2,7 @@
 
 from .errors import MeshError
 from .geometry import MeshStats, SheetMesh, mesh_from_arrays, regular_triangular_lattice
-from .outline import Outline, rectangle_outline, validate_outline
+from .outline import Outline, rectangle_outline, segments_cross, validate_outline
 from .triangulate import RefineRegion, generate_mesh
 
 __all__ = [
@@ -15,5 +15,6 @@ __all__ = [
     "mesh_from_arrays",
     "rectangle_outline",
     "regular_triangular_lattice",
+    "segments_cross",
     "validate_outline",
 ]

@@ -88,6 +88,13 @@ def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def segments_cross(a0, a1, b0, b1) -> np.ndarray:
+    """Proper crossing of segments a0a1 and b0b1: each one's ends strictly on either side of the other's line
+    (touching does not count), broadcasting over leading axes."""
+    return ((np.sign(_cross(b0, b1, a0)) * np.sign(_cross(b0, b1, a1)) < 0)
+            & (np.sign(_cross(a0, a1, b0)) * np.sign(_cross(a0, a1, b1)) < 0))
+
+
 def _on_segment(p, a, b, tol) -> np.ndarray:
     """p lies within the bounding box of segment ab (used once p is known to be collinear)."""
     lo, hi = np.minimum(a, b) - tol, np.maximum(a, b) + tol

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy import optimize, special
@@ -455,6 +456,27 @@ def tension_bar(sp: Specimen, W: float = 20.0, H: float = 5.0, prepare: Callable
         if sim.broken_bond_count > 0.5 * H / l and -sim.state.particle_f.numpy()[right, 0].sum() < 0.2 * f_max:
             break
     return f_max / (H * ice.thickness), sim
+
+
+class CrackedPlate(NamedTuple):
+    sigma: float
+    "Largest nominal stress the plate carried [Pa]."
+    toughness: float
+    "Its apparent toughness K = sigma sqrt(pi a sec(pi a / H)) [Pa m^0.5] (Feddersen's finite-width factor)."
+    cut: int
+    "Bonds the crack cut."
+    sim: Simulation
+    "The simulation at its end."
+
+
+def cracked_plate(sp: Specimen, H: float, a: float, strain_rate: float = 1.0e-3) -> CrackedPlate:
+    """A centre-cracked plate: H wide across the crack and 1.5 H long, a crack of length 2a cut across its
+    middle (x = 0.75 H, |y - H/2| < a; Simulation.cut_crack) before tension_bar's pull
+    (scripts/lattice_toughness.py, tests/test_fracture.py)."""
+    cut = []
+    sigma, sim = tension_bar(sp, W=1.5 * H, H=H, strain_rate=strain_rate,
+                             prepare=lambda s: cut.append(s.cut_crack((0.75 * H, H / 2 - a), (0.75 * H, H / 2 + a))))
+    return CrackedPlate(sigma, sigma * math.sqrt(math.pi * a / math.cos(math.pi * a / H)), cut[0], sim)
 
 
 TESTS = {
